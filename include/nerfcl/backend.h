@@ -1,0 +1,236 @@
+/* nerfcl: the backend interface.  The scalar C reference and the OpenCL
+ * backend fill the same table of function pointers (ggml/dav1d style); the
+ * model, trainer, tests and bench only ever talk to an nc_backend.
+ *
+ * Layouts (all row-major float32 unless noted):
+ *   samples are packed: ray r owns samples [ray_start[r], ray_start[r] + ray_count[r])
+ *   of the flat per-sample arrays (int32 start/count), so rays can have
+ *   different sample counts (the fast model's empty-space skipping needs it). */
+#ifndef NERFCL_BACKEND_H
+#define NERFCL_BACKEND_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "nerfcl/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct nc_backend nc_backend;
+
+/* A device buffer: host memory on the reference backend, a cl_mem on OpenCL. */
+typedef struct nc_buf {
+    nc_backend *be;
+    size_t bytes;
+    int is_view;
+    void *host;   /* reference backend */
+    void *handle; /* cl_mem on the OpenCL backend */
+} nc_buf;
+
+/* ---- activations ---------------------------------------------------------
+ * NaN policy everywhere: NaN in gives NaN out (relu/clamps never turn NaN into
+ * a number), so a bad value reaches the loss and the trainer's check. */
+typedef enum {
+    NC_ACT_NONE = 0,
+    NC_ACT_RELU = 1,
+    NC_ACT_SIGMOID = 2,
+    NC_ACT_SOFTPLUS = 3, /* log(1+exp(x)), x for x > 20 */
+    NC_ACT_EXP = 4       /* exp(min(x, NC_EXP_CLAMP)); zero gradient above the clamp */
+} nc_act;
+#define NC_EXP_CLAMP 15.0f
+#define NC_ACT_COUNT 5
+const char *nc_act_name(nc_act a);
+int nc_act_from_name(const char *name); /* -1 if unknown */
+
+/* ---- 1. frequency encoding -------------------------------------------------
+ * in [n][dim] -> out [n][out_dim], out = [x?, sin(f0 x), cos(f0 x), sin(f1 x), ...]
+ * with f_l = 2^l (times pi when use_pi), each block dim wide (released-code order). */
+typedef struct {
+    int n, dim, n_freqs, include_input, use_pi;
+} nc_encode_params;
+int nc_encode_out_dim(const nc_encode_params *p);
+
+/* ---- 2. linear layer fused with bias and activation -----------------------
+ * y[n][out] = act(x1[n][:k1] . w[o][:k1] + x2[n][:k2] . w[o][k1:] + b[o]).
+ * Two input segments express a skip connection by concatenation without a copy. */
+typedef struct {
+    int n, k1, k2, out;
+    nc_act act;
+} nc_linear_params;
+typedef struct {
+    nc_buf *x1, *x2, *w, *b, *y;
+} nc_linear_fwd_args;
+/* dz = dy * act'(y) (dz may alias dy); dx1/dx2 (either may be NULL) and dw/db
+ * are written, or added to when the matching accum flag is set. */
+typedef struct {
+    nc_buf *x1, *x2, *w, *y, *dy, *dz, *dx1, *dx2, *dw, *db;
+    int accum_dx1, accum_dx2, accum_dw;
+} nc_linear_bwd_args;
+
+/* ---- 3. rays from pinhole cameras ------------------------------------------
+ * A camera is NC_CAM_FLOATS floats: fx fy cx cy, then the 3x4 camera-to-world
+ * matrix (row-major, OpenGL convention: camera looks down -Z, +Y up).
+ * Pixel id = cam * w * h + y * w + x.  Ray r's pixel: pix[r] (LIST), first + r
+ * (RANGE), or a Philox draw (RANDOM).  dirs are unnormalized (z = -1 in camera). */
+#define NC_CAM_FLOATS 16
+typedef enum { NC_PIX_LIST = 0, NC_PIX_RANGE = 1, NC_PIX_RANDOM = 2 } nc_pix_mode;
+typedef struct {
+    int n_rays, n_cams, img_w, img_h;
+    nc_pix_mode mode;
+    uint32_t first, step;
+    uint64_t seed;
+    float near, far, pixel_offset; /* 0.5 = through pixel centres */
+} nc_rays_params;
+typedef struct {
+    nc_buf *cams, *pix_in, *origins, *dirs, *near, *far, *pix_out;
+} nc_rays_args;
+
+/* ---- 4. stratified sampling ----------------------------------------------
+ * n_samples bins between near and far per ray, one sample per bin at
+ * (i + u)/N with u Philox(seed, ray, i, STRATIFIED, step), or 0.5 when
+ * deterministic; lindisp spaces bins linearly in disparity.  delta_i =
+ * t_{i+1} - t_i, the last one last_delta (1e10 in the paper).  Writes the
+ * packed layout too (start = r*N, count = N). */
+typedef struct {
+    int n_rays, n_samples, deterministic, lindisp;
+    uint64_t seed;
+    uint32_t step;
+    float last_delta;
+} nc_sample_params;
+typedef struct {
+    nc_buf *near, *far, *t, *delta, *ray_start, *ray_count;
+} nc_sample_args;
+
+/* Sample points: xyz = o + t d and the unit view direction, per packed sample. */
+typedef struct {
+    int n_rays;
+} nc_points_params;
+typedef struct {
+    nc_buf *origins, *dirs, *ray_start, *ray_count, *t, *xyz, *viewdir;
+} nc_points_args;
+
+/* ---- 5. volume compositing -------------------------------------------------
+ * tau_i = sigma_i delta_i (0 where either is 0, NaN where either is NaN),
+ * alpha_i = -expm1(-tau_i), T_i = exp(-sum_{j<i} tau_j), w_i = T_i alpha_i,
+ * rgb = sum w c + (1 - acc) bg, acc = sum w, depth = sum w t.
+ * t_eps > 0: samples from the first with T < t_eps on get w = 0 and zero grad.
+ * bg: per-ray buffer [n_rays][3] when given, else params.bg. */
+typedef struct {
+    int n_rays;
+    float bg[3];
+    float t_eps;
+} nc_composite_params;
+typedef struct {
+    nc_buf *ray_start, *ray_count, *sigma, *rgb, *delta, *t, *bg;
+    nc_buf *out_rgb, *out_acc, *out_depth, *weights;
+} nc_composite_fwd_args;
+/* Gradients of the outputs in, of sigma and the sample colours out.  The
+ * backward never divides by (1 - alpha): dL/dtau_k = T_{k+1} v_k - sum_{i>k} w_i v_i. */
+typedef struct {
+    nc_buf *ray_start, *ray_count, *sigma, *rgb, *delta, *t, *bg;
+    nc_buf *g_rgb, *g_acc, *g_depth; /* g_acc and g_depth may be NULL */
+    nc_buf *d_sigma, *d_rgb;
+} nc_composite_bwd_args;
+
+/* ---- 6. inverse-CDF resampling (the released code's sample_pdf) ------------
+ * Per ray, from n_coarse sorted depths t_c and their weights w_c: bins are
+ * the midpoints of t_c (n_coarse - 1 edges), pdf = (w_c[1:-1] + 1e-5)
+ * normalized, n_fine draws with u_j = (j + r)/N (r Philox) or (j + 0.5)/N
+ * (deterministic), or u from the optional buffer.  merge: output the sorted
+ * union [n_rays][n_coarse + n_fine], else [n_rays][n_fine]; deltas as in
+ * sampling.  A ray whose weights are not finite gets NaN depths.
+ * Differs from the released code in one guard: it replaces a CDF step below
+ * 1e-5 by 1, but an empty bin's step is 1e-5/sum(w), right at that threshold,
+ * so float rounding decided the branch; nerfcl guards true degeneracy only
+ * (step < 1e-10).  u must be nondecreasing per ray. */
+typedef struct {
+    int n_rays, n_coarse, n_fine, deterministic, merge;
+    uint64_t seed;
+    uint32_t step;
+    float last_delta;
+} nc_resample_params;
+typedef struct {
+    nc_buf *t_coarse, *w_coarse, *u, *t_out, *delta_out;
+} nc_resample_args;
+
+/* ---- 7. photometric loss ---------------------------------------------------
+ * loss[0] = scale * mean((pred - target)^2) over n values;
+ * grad = scale * 2 (pred - target) / n (accumulated into grad when accum).
+ * Summed in fixed chunks with compensation: deterministic for any work-group size. */
+typedef struct {
+    int n, accum;
+    float scale;
+} nc_mse_params;
+typedef struct {
+    nc_buf *pred, *target, *loss, *grad;
+} nc_mse_args;
+double nc_psnr_from_mse(double mse);
+
+/* ---- 8. Adam -----------------------------------------------------------------
+ * m = b1 m + (1-b1) g; v = b2 v + (1-b2) g^2;
+ * p -= lr * (m * c1) / (sqrt(v * c2) + eps), c1 = 1/(1-b1^t), c2 = 1/(1-b2^t)
+ * (the caller picks lr, e.g. its exponential decay, and the step t). */
+typedef struct {
+    int n;
+    float lr, beta1, beta2, eps;
+    int step; /* 1-based */
+} nc_adam_params;
+typedef struct {
+    nc_buf *param, *grad, *m, *v;
+} nc_adam_args;
+
+/* ---- the table ---------------------------------------------------------- */
+struct nc_backend {
+    const char *name;
+    void *impl;
+    nc_status (*buf_alloc)(nc_backend *be, size_t bytes, nc_buf **out);
+    void (*buf_free)(nc_buf *b);
+    nc_status (*buf_write)(nc_buf *b, size_t offset, size_t bytes, const void *src);
+    nc_status (*buf_read)(nc_buf *b, size_t offset, size_t bytes, void *dst);
+    nc_status (*buf_fill0)(nc_buf *b);
+    /* A view of bytes [offset, offset + bytes) of parent; offset must be a
+     * multiple of view_align.  Free it with buf_free before the parent. */
+    nc_status (*buf_view)(nc_buf *parent, size_t offset, size_t bytes, nc_buf **out);
+    size_t view_align;
+    nc_status (*finish)(nc_backend *be);
+    void (*destroy)(nc_backend *be);
+
+    nc_status (*encode_fwd)(nc_backend *, const nc_encode_params *, nc_buf *in, nc_buf *out);
+    nc_status (*encode_bwd)(nc_backend *, const nc_encode_params *, nc_buf *in, nc_buf *dout,
+                            nc_buf *din);
+    nc_status (*linear_fwd)(nc_backend *, const nc_linear_params *, const nc_linear_fwd_args *);
+    nc_status (*linear_bwd)(nc_backend *, const nc_linear_params *, const nc_linear_bwd_args *);
+    nc_status (*rays)(nc_backend *, const nc_rays_params *, const nc_rays_args *);
+    nc_status (*sample)(nc_backend *, const nc_sample_params *, const nc_sample_args *);
+    nc_status (*points)(nc_backend *, const nc_points_params *, const nc_points_args *);
+    nc_status (*composite_fwd)(nc_backend *, const nc_composite_params *,
+                               const nc_composite_fwd_args *);
+    nc_status (*composite_bwd)(nc_backend *, const nc_composite_params *,
+                               const nc_composite_bwd_args *);
+    nc_status (*resample)(nc_backend *, const nc_resample_params *, const nc_resample_args *);
+    nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
+    nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
+};
+
+/* Convenience wrappers (check shapes once, then dispatch). */
+nc_status nc_buf_new(nc_backend *be, size_t bytes, nc_buf **out);
+void nc_buf_release(nc_buf *b);
+
+/* Backends. */
+nc_status nc_ref_backend_create(nc_backend **out);
+typedef struct nc_cl_options {
+    const char *device;         /* NULL: $NERFCL_DEVICE, else first GPU, else first CPU */
+    const char *extra_build;    /* extra OpenCL build options, e.g. -cl-denorms-are-zero */
+    size_t wg_override;         /* 0: per-device default; else the 1D work-group size */
+} nc_cl_options;
+nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out);
+/* Open the backend named by spec: "ref" or an OpenCL device spec. */
+nc_status nc_backend_open(const char *spec, nc_backend **out);
+void nc_backend_destroy(nc_backend *be);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,25 @@
+/* Image I/O through OpenImageIO (a thin C++ shim with this C API). */
+#ifndef NERFCL_IMAGE_H
+#define NERFCL_IMAGE_H
+
+#include "nerfcl/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct {
+    int w, h, c;  /* c: channels as stored (1 gray, 2 gray+alpha, 3 RGB, 4 RGBA) */
+    float *data;  /* [h][w][c], values in [0,1] as in the file (no colour conversion) */
+} nc_image;
+
+/* Any 8/16-bit or float image OpenImageIO reads; one line naming the file on failure. */
+nc_status nc_image_read(const char *path, nc_image *out);
+/* 8-bit PNG (or any format OIIO infers from the name), values clamped to [0,1]. */
+nc_status nc_image_write(const char *path, int w, int h, int c, const float *data);
+void nc_image_free(nc_image *img);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

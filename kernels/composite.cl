@@ -1,0 +1,93 @@
+/* Volume compositing over the packed ray layout: one work-item per ray,
+ * front to back.  See include/nerfcl/backend.h for the formulas. */
+
+inline float nc_tau(float sigma, float delta)
+{
+    if (isnan(sigma) || isnan(delta))
+        return NAN;
+    if (sigma == 0.0f || delta == 0.0f)
+        return 0.0f;
+    return sigma * delta;
+}
+
+__kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t_eps,
+                            __global const int *start, __global const int *count,
+                            __global const float *sigma, __global const float *rgb,
+                            __global const float *delta, __global const float *t,
+                            __global const float *bg, __global float *out_rgb,
+                            __global float *out_acc, __global float *out_depth,
+                            __global float *weights)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    float3 c = (float3)(0.0f);
+    float acc = 0.0f, depth = 0.0f, S = 0.0f;
+    int alive = 1;
+    int s0 = start[r], s1 = s0 + count[r];
+    for (int s = s0; s < s1; s++) {
+        float T = exp(-S);
+        if (t_eps > 0.0f && T < t_eps)
+            alive = 0;
+        float tau = nc_tau(sigma[s], delta[s]);
+        float w = alive ? T * -expm1(-tau) : 0.0f;
+        weights[s] = w;
+        c += w * vload3(s, rgb);
+        acc += w;
+        depth += w * t[s];
+        S += tau;
+    }
+    float3 b = bg ? vload3(r, bg) : (float3)(bg0, bg1, bg2);
+    vstore3(c + (1.0f - acc) * b, r, out_rgb);
+    out_acc[r] = acc;
+    out_depth[r] = depth;
+}
+
+__kernel void composite_bwd(int n_rays, float bg0, float bg1, float bg2, float t_eps,
+                            __global const int *start, __global const int *count,
+                            __global const float *sigma, __global const float *rgb,
+                            __global const float *delta, __global const float *t,
+                            __global const float *bg, __global const float *g_rgb,
+                            __global const float *g_acc, __global const float *g_depth,
+                            __global float *d_sigma, __global float *d_rgb)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    float3 b = bg ? vload3(r, bg) : (float3)(bg0, bg1, bg2);
+    float3 g = vload3(r, g_rgb);
+    float ga = (g_acc ? g_acc[r] : 0.0f) - dot(g, b);
+    float gd = g_depth ? g_depth[r] : 0.0f;
+    int s0 = start[r], s1 = s0 + count[r], end = s1;
+    float total = 0.0f, S = 0.0f;
+    for (int s = s0; s < s1; s++) {
+        float T = exp(-S);
+        if (t_eps > 0.0f && T < t_eps) {
+            end = s;
+            break;
+        }
+        float tau = nc_tau(sigma[s], delta[s]);
+        float w = T * -expm1(-tau);
+        float v = dot(g, vload3(s, rgb)) + ga + gd * t[s];
+        total += w * v;
+        S += tau;
+    }
+    float prefix = 0.0f;
+    S = 0.0f;
+    for (int s = s0; s < s1; s++) {
+        if (s >= end) {
+            d_sigma[s] = 0.0f;
+            vstore3((float3)(0.0f), s, d_rgb);
+            continue;
+        }
+        float T = exp(-S);
+        float tau = nc_tau(sigma[s], delta[s]);
+        float w = T * -expm1(-tau);
+        float v = dot(g, vload3(s, rgb)) + ga + gd * t[s];
+        prefix += w * v;
+        S += tau;
+        float dtau = exp(-S) * v - (total - prefix);
+        d_sigma[s] = dtau == 0.0f ? 0.0f : dtau * delta[s];
+        vstore3(w * g, s, d_rgb);
+    }
+}

@@ -1,0 +1,59 @@
+/* Photometric loss (MSE) and Adam. */
+#ifndef NC_MSE_CHUNK
+#define NC_MSE_CHUNK 256
+#endif
+
+/* Work-item g: squared errors of [g*CHUNK, (g+1)*CHUNK) summed with Kahan
+ * compensation into partial[g], and the gradient of those elements. */
+__kernel void mse_partial(int n, int accum, float gscale, __global const float *pred,
+                          __global const float *target, __global float *grad,
+                          __global float *partial)
+{
+    int g = get_global_id(0);
+    int i0 = g * NC_MSE_CHUNK;
+    if (i0 >= n)
+        return;
+    int i1 = min(i0 + NC_MSE_CHUNK, n);
+    float sum = 0.0f, comp = 0.0f;
+    for (int i = i0; i < i1; i++) {
+        float d = pred[i] - target[i];
+        float y = d * d - comp;
+        float t = sum + y;
+        comp = (t - sum) - y;
+        sum = t;
+        float gi = gscale * d;
+        grad[i] = accum ? grad[i] + gi : gi;
+    }
+    partial[g] = sum;
+}
+
+/* One work-item: the partials in order, compensated; loss = scale * sum / n. */
+__kernel void mse_final(int n_partial, int n, float scale, __global const float *partial,
+                        __global float *loss)
+{
+    if (get_global_id(0) != 0)
+        return;
+    float sum = 0.0f, comp = 0.0f;
+    for (int i = 0; i < n_partial; i++) {
+        float y = partial[i] - comp;
+        float t = sum + y;
+        comp = (t - sum) - y;
+        sum = t;
+    }
+    loss[0] = scale * (sum / (float)n);
+}
+
+__kernel void adam_step(int n, float lr, float b1, float b2, float eps, float c1, float c2,
+                        __global float *p, __global const float *g, __global float *m,
+                        __global float *v)
+{
+    int i = get_global_id(0);
+    if (i >= n)
+        return;
+    float gi = g[i];
+    float mi = b1 * m[i] + (1.0f - b1) * gi;
+    float vi = b2 * v[i] + (1.0f - b2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= lr * (mi * c1) / (sqrt(vi * c2) + eps);
+}

@@ -1,0 +1,87 @@
+/* Ray generation, stratified sampling and sample points. */
+
+/* One work-item per ray.  cams: 16 floats each (fx fy cx cy, 3x4 c2w row-major). */
+__kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
+                       uint step, uint2 key, float near, float far, float pixel_offset,
+                       __global const float *cams, __global const uint *pix_in,
+                       __global float *origins, __global float *dirs, __global float *near_out,
+                       __global float *far_out, __global uint *pix_out)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    uint per_cam = (uint)img_w * (uint)img_h;
+    uint id;
+    if (mode == 0)
+        id = pix_in[r];
+    else if (mode == 1)
+        id = first + (uint)r;
+    else
+        id = nc_rng_u32(key, (uint)r, 0u, NC_RNG_PIXEL, step) % (per_cam * (uint)n_cams);
+    uint cam = id / per_cam, rem = id % per_cam;
+    uint py = rem / (uint)img_w, px = rem % (uint)img_w;
+    __global const float *c = cams + (size_t)cam * 16;
+    float dx = ((float)px + pixel_offset - c[2]) / c[0];
+    float dy = -(((float)py + pixel_offset - c[3]) / c[1]);
+    for (int i = 0; i < 3; i++) {
+        __global const float *row = c + 4 + 4 * i;
+        dirs[r * 3 + i] = row[0] * dx + row[1] * dy - row[2];
+        origins[r * 3 + i] = row[3];
+    }
+    near_out[r] = near;
+    far_out[r] = far;
+    pix_out[r] = id;
+}
+
+inline float nc_depth_at(int lindisp, float near, float far, float s)
+{
+    if (lindisp)
+        return 1.0f / ((1.0f / near) * (1.0f - s) + (1.0f / far) * s);
+    return near * (1.0f - s) + far * s;
+}
+
+inline float nc_strat_t(int r, int i, int N, int det, int lindisp, uint2 key, uint step,
+                        float near, float far)
+{
+    float u = det ? 0.5f : nc_rng_uniform(key, (uint)r, (uint)i, NC_RNG_STRATIFIED, step);
+    return nc_depth_at(lindisp, near, far, ((float)i + u) / (float)N);
+}
+
+/* One work-item per (ray, sample). */
+__kernel void sample_stratified(int n_rays, int N, int det, int lindisp, uint2 key, uint step,
+                                float last_delta, __global const float *near,
+                                __global const float *far, __global float *t,
+                                __global float *delta, __global int *start, __global int *count)
+{
+    int gid = get_global_id(0);
+    if (gid >= n_rays * N)
+        return;
+    int r = gid / N, i = gid % N;
+    float nr = near[r], fr = far[r];
+    float ti = nc_strat_t(r, i, N, det, lindisp, key, step, nr, fr);
+    t[gid] = ti;
+    delta[gid] = i + 1 < N ? nc_strat_t(r, i + 1, N, det, lindisp, key, step, nr, fr) - ti
+                           : last_delta;
+    if (i == 0) {
+        start[r] = r * N;
+        count[r] = N;
+    }
+}
+
+/* One work-item per ray: positions and unit view directions of its samples. */
+__kernel void sample_points(int n_rays, __global const float *origins,
+                            __global const float *dirs, __global const int *start,
+                            __global const int *count, __global const float *t,
+                            __global float *xyz, __global float *viewdir)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    float3 o = vload3(r, origins), d = vload3(r, dirs);
+    float3 vd = d / sqrt(dot(d, d));
+    int s0 = start[r], s1 = s0 + count[r];
+    for (int s = s0; s < s1; s++) {
+        vstore3(o + t[s] * d, s, xyz);
+        vstore3(vd, s, viewdir);
+    }
+}

@@ -1,0 +1,44 @@
+project('nerfcl', ['c', 'cpp'],
+  version : '0.1.0',
+  license : 'MIT',
+  meson_version : '>=1.0',
+  default_options : ['c_std=c11', 'cpp_std=c++17', 'warning_level=3', 'buildtype=release',
+                     'b_ndebug=false'])
+
+cc = meson.get_compiler('c')
+m_dep = cc.find_library('m', required : false)
+opencl_dep = dependency('OpenCL')
+oiio_dep = dependency('OpenImageIO')
+cjson_dep = dependency('libcjson')
+thread_dep = dependency('threads')
+
+# Kernels are compiled by the OpenCL driver without -cl-fast-relaxed-math;
+# the host reference must not use fast math either.
+add_project_arguments('-D_POSIX_C_SOURCE=200809L', '-fno-fast-math', language : 'c')
+
+inc = include_directories('include')
+subdir('kernels')
+
+core_src = files(
+  'src/core/status.c',
+  'src/ops/backend.c',
+  'src/ops/op_desc.c',
+  'src/ref/ref_ops.c',
+  'src/ref/ref_backend.c',
+  'src/cl/cl_ctx.c',
+  'src/cl/cl_backend.c',
+  'src/model/mlp.c',
+  'src/io/image_oiio.cpp',
+)
+
+nerfcl_lib = static_library('nerfcl', core_src, kernels_c,
+  include_directories : [inc, include_directories('src/cl')],
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, m_dep, thread_dep])
+nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
+  include_directories : [inc, include_directories('src')],
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, m_dep, thread_dep])
+
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', dependencies : nerfcl_dep, install : true)
+
+subdir('tests')
+subdir('bench')

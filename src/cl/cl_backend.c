@@ -1,0 +1,447 @@
+/* The OpenCL backend: fills the nc_backend table with launchers of the
+ * kernels of the kernels/ directory.  One in-order queue; no blocking transfers inside
+ * an op (except the ones the caller asks for with buf_read). */
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cl_ctx.h"
+#include "nerfcl/backend.h"
+
+typedef struct {
+    nc_cl_ctx *cl;
+    size_t wg_override;
+    nc_buf *scratch; /* partial sums of the loss */
+} clb;
+
+#define CLB(be) ((clb *)(be)->impl)
+#define MEM(b) ((cl_mem)(b)->handle)
+
+static nc_status clerr(cl_int e, const char *what)
+{
+    return nc_set_error(NC_ERR_CL, "%s: %s", what, nc_cl_errstr(e));
+}
+
+static nc_status cb_alloc(nc_backend *be, size_t bytes, nc_buf **out)
+{
+    nc_buf *b = calloc(1, sizeof *b);
+    if (!b)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    cl_int err;
+    b->be = be;
+    b->bytes = bytes;
+    b->handle = clCreateBuffer(CLB(be)->cl->context, CL_MEM_READ_WRITE, bytes ? bytes : 4, NULL, &err);
+    if (err != CL_SUCCESS) {
+        free(b);
+        return nc_set_error(NC_ERR_NOMEM, "device '%s': cannot allocate a buffer of %zu bytes (%s)",
+                            CLB(be)->cl->device_name, bytes, nc_cl_errstr(err));
+    }
+    *out = b;
+    return NC_OK;
+}
+
+static void cb_free(nc_buf *b)
+{
+    if (!b)
+        return;
+    clReleaseMemObject(MEM(b));
+    free(b);
+}
+
+static nc_status cb_write(nc_buf *b, size_t off, size_t n, const void *src)
+{
+    if (off + n > b->bytes)
+        return nc_set_error(NC_ERR_INVALID, "buffer write of %zu bytes at %zu past its %zu bytes", n,
+                            off, b->bytes);
+    if (!n)
+        return NC_OK;
+    cl_int e = clEnqueueWriteBuffer(CLB(b->be)->cl->queue, MEM(b), CL_TRUE, off, n, src, 0, NULL, NULL);
+    return e == CL_SUCCESS ? NC_OK : clerr(e, "clEnqueueWriteBuffer");
+}
+
+static nc_status cb_read(nc_buf *b, size_t off, size_t n, void *dst)
+{
+    if (off + n > b->bytes)
+        return nc_set_error(NC_ERR_INVALID, "buffer read of %zu bytes at %zu past its %zu bytes", n,
+                            off, b->bytes);
+    if (!n)
+        return NC_OK;
+    cl_int e = clEnqueueReadBuffer(CLB(b->be)->cl->queue, MEM(b), CL_TRUE, off, n, dst, 0, NULL, NULL);
+    return e == CL_SUCCESS ? NC_OK : clerr(e, "clEnqueueReadBuffer (a kernel before it may have failed)");
+}
+
+static nc_status cb_view(nc_buf *parent, size_t off, size_t bytes, nc_buf **out)
+{
+    if (off + bytes > parent->bytes)
+        return nc_set_error(NC_ERR_INVALID, "view [%zu, +%zu) past its buffer's %zu bytes", off,
+                            bytes, parent->bytes);
+    if (off % parent->be->view_align)
+        return nc_set_error(NC_ERR_INVALID, "view offset %zu is not a multiple of %zu", off,
+                            parent->be->view_align);
+    nc_buf *b = calloc(1, sizeof *b);
+    if (!b)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    cl_buffer_region reg = {off, bytes ? bytes : 4};
+    cl_int err;
+    b->handle = clCreateSubBuffer(MEM(parent), CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION,
+                                  &reg, &err);
+    if (err != CL_SUCCESS) {
+        free(b);
+        return clerr(err, "clCreateSubBuffer");
+    }
+    b->be = parent->be;
+    b->bytes = bytes;
+    b->is_view = 1;
+    *out = b;
+    return NC_OK;
+}
+
+static nc_status cb_fill0(nc_buf *b)
+{
+    /* clEnqueueFillBuffer is OpenCL 1.2; a host copy keeps 1.1 devices working too */
+    void *z = calloc(1, b->bytes ? b->bytes : 1);
+    if (!z)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    nc_status s = cb_write(b, 0, b->bytes, z);
+    free(z);
+    return s;
+}
+
+static nc_status cb_finish(nc_backend *be)
+{
+    cl_int e = clFinish(CLB(be)->cl->queue);
+    return e == CL_SUCCESS ? NC_OK : clerr(e, "clFinish");
+}
+
+static void cb_destroy(nc_backend *be)
+{
+    clb *b = CLB(be);
+    if (b->scratch)
+        cb_free(b->scratch);
+    nc_cl_ctx_destroy(b->cl);
+    free(b);
+    free(be);
+}
+
+/* Set kernel args from a format: i int, u uint, f float, k uint2 key (from a
+ * uint64_t), b nc_buf* (NULL allowed: a NULL pointer in the kernel). */
+static nc_status kargs(cl_kernel k, const char *name, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    cl_int e = CL_SUCCESS;
+    for (cl_uint i = 0; fmt[i] && e == CL_SUCCESS; i++) {
+        switch (fmt[i]) {
+        case 'i': {
+            cl_int v = va_arg(ap, int);
+            e = clSetKernelArg(k, i, sizeof v, &v);
+            break;
+        }
+        case 'u': {
+            cl_uint v = va_arg(ap, unsigned);
+            e = clSetKernelArg(k, i, sizeof v, &v);
+            break;
+        }
+        case 'f': {
+            cl_float v = (cl_float)va_arg(ap, double);
+            e = clSetKernelArg(k, i, sizeof v, &v);
+            break;
+        }
+        case 'k': {
+            uint64_t s = va_arg(ap, uint64_t);
+            cl_uint2 v;
+            v.s[0] = (cl_uint)s;
+            v.s[1] = (cl_uint)(s >> 32);
+            e = clSetKernelArg(k, i, sizeof v, &v);
+            break;
+        }
+        case 'b': {
+            nc_buf *b = va_arg(ap, nc_buf *);
+            cl_mem m = b ? MEM(b) : NULL;
+            e = clSetKernelArg(k, i, sizeof m, b ? &m : NULL);
+            break;
+        }
+        default: e = CL_INVALID_VALUE;
+        }
+        if (e != CL_SUCCESS) {
+            va_end(ap);
+            return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg %u): %s", name, i, nc_cl_errstr(e));
+        }
+    }
+    va_end(ap);
+    return NC_OK;
+}
+
+/* Work-group size: the tunable, capped by what the kernel allows (queried). */
+static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
+                            const size_t *items)
+{
+    clb *b = CLB(be);
+    size_t kmax = 0;
+    clGetKernelWorkGroupInfo(k, b->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
+    size_t local[2], global[2];
+    if (dims == 1) {
+        local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg1d;
+        local[1] = 1;
+    } else {
+        local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
+        local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
+    }
+    while (kmax && local[0] * local[1] > kmax) {
+        if (local[1] > 1)
+            local[1] /= 2;
+        else
+            local[0] /= 2;
+    }
+    for (cl_uint d = 0; d < dims; d++) {
+        if (items[d] == 0)
+            return NC_OK;
+        global[d] = (items[d] + local[d] - 1) / local[d] * local[d];
+    }
+    cl_int e = clEnqueueNDRangeKernel(b->cl->queue, k, dims, NULL, global, local, 0, NULL, NULL);
+    if (e != CL_SUCCESS)
+        return nc_set_error(NC_ERR_CL, "kernel %s: clEnqueueNDRangeKernel: %s", name, nc_cl_errstr(e));
+    return NC_OK;
+}
+
+#define KERNEL(file, name)                                   \
+    cl_kernel k;                                             \
+    NC_CHECK(nc_cl_kernel(CLB(be)->cl, file, name, &k));     \
+    const char *kname_ = name
+
+#define RUN1(n)                                              \
+    do {                                                     \
+        size_t it_[1] = {(size_t)(n)};                       \
+        NC_CHECK(run_kernel(be, k, kname_, 1, it_));         \
+    } while (0)
+
+static size_t cdiv(size_t a, size_t b) { return (a + b - 1) / b; }
+
+static nc_status cb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf *in, nc_buf *out)
+{
+    KERNEL("encode", "encode_fwd");
+    NC_CHECK(kargs(k, kname_, "iiiiibb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
+                   in, out));
+    RUN1((size_t)p->n * p->dim);
+    return NC_OK;
+}
+
+static nc_status cb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf *in,
+                               nc_buf *dy, nc_buf *dx)
+{
+    KERNEL("encode", "encode_bwd");
+    NC_CHECK(kargs(k, kname_, "iiiiibbb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
+                   in, dy, dx));
+    RUN1((size_t)p->n * p->dim);
+    return NC_OK;
+}
+
+static nc_status cb_linear_fwd(nc_backend *be, const nc_linear_params *p,
+                               const nc_linear_fwd_args *a)
+{
+    KERNEL("linear", "linear_fwd");
+    nc_cl_tunables *t = &CLB(be)->cl->tun;
+    NC_CHECK(kargs(k, kname_, "iiiiibbbbb", p->n, p->k1, p->k2, p->out, (int)p->act, a->x1,
+                   p->k2 ? a->x2 : NULL, a->w, a->b, a->y));
+    size_t it[2] = {cdiv((size_t)p->out, (size_t)t->TN), cdiv((size_t)p->n, (size_t)t->TM)};
+    return run_kernel(be, k, kname_, 2, it);
+}
+
+static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *w,
+                         nc_buf *dx, int ks, int koff, int accum)
+{
+    KERNEL("linear", "linear_dx");
+    nc_cl_tunables *t = &CLB(be)->cl->tun;
+    NC_CHECK(kargs(k, kname_, "iiiiiibbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, dz, w, dx));
+    size_t it[2] = {cdiv((size_t)ks, (size_t)t->TN), cdiv((size_t)p->n, (size_t)t->TM)};
+    return run_kernel(be, k, kname_, 2, it);
+}
+
+static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *x,
+                         nc_buf *dw, int ks, int koff, int accum)
+{
+    KERNEL("linear", "linear_dw");
+    nc_cl_tunables *t = &CLB(be)->cl->tun;
+    NC_CHECK(kargs(k, kname_, "iiiiiibbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, dz, x, dw));
+    size_t it[2] = {cdiv((size_t)ks, (size_t)t->TN), cdiv((size_t)p->out, (size_t)t->TM)};
+    return run_kernel(be, k, kname_, 2, it);
+}
+
+static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
+                               const nc_linear_bwd_args *a)
+{
+    {
+        KERNEL("linear", "linear_dz");
+        NC_CHECK(kargs(k, kname_, "iibbb", p->n * p->out, (int)p->act, a->y, a->dy, a->dz));
+        RUN1((size_t)p->n * p->out);
+    }
+    if (a->dx1 && p->k1)
+        NC_CHECK(gemm_dx(be, p, a->dz, a->w, a->dx1, p->k1, 0, a->accum_dx1));
+    if (a->dx2 && p->k2)
+        NC_CHECK(gemm_dx(be, p, a->dz, a->w, a->dx2, p->k2, p->k1, a->accum_dx2));
+    if (p->k1)
+        NC_CHECK(gemm_dw(be, p, a->dz, a->x1, a->dw, p->k1, 0, a->accum_dw));
+    if (p->k2)
+        NC_CHECK(gemm_dw(be, p, a->dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw));
+    if (a->db) {
+        KERNEL("linear", "linear_db");
+        NC_CHECK(kargs(k, kname_, "iiibb", p->n, p->out, a->accum_dw, a->dz, a->db));
+        RUN1(p->out);
+    }
+    return NC_OK;
+}
+
+static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
+{
+    KERNEL("rays", "rays_gen");
+    NC_CHECK(kargs(k, kname_, "iiiiiuukfffbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
+                   (int)p->mode, p->first, p->step, p->seed, (double)p->near, (double)p->far,
+                   (double)p->pixel_offset, a->cams, a->pix_in, a->origins, a->dirs, a->near,
+                   a->far, a->pix_out));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
+static nc_status cb_sample(nc_backend *be, const nc_sample_params *p, const nc_sample_args *a)
+{
+    KERNEL("rays", "sample_stratified");
+    NC_CHECK(kargs(k, kname_, "iiiikufbbbbbb", p->n_rays, p->n_samples, p->deterministic,
+                   p->lindisp, p->seed, p->step, (double)p->last_delta, a->near, a->far, a->t,
+                   a->delta, a->ray_start, a->ray_count));
+    RUN1((size_t)p->n_rays * p->n_samples);
+    return NC_OK;
+}
+
+static nc_status cb_points(nc_backend *be, const nc_points_params *p, const nc_points_args *a)
+{
+    KERNEL("rays", "sample_points");
+    NC_CHECK(kargs(k, kname_, "ibbbbbbb", p->n_rays, a->origins, a->dirs, a->ray_start,
+                   a->ray_count, a->t, a->xyz, a->viewdir));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
+static nc_status cb_composite_fwd(nc_backend *be, const nc_composite_params *p,
+                                  const nc_composite_fwd_args *a)
+{
+    KERNEL("composite", "composite_fwd");
+    NC_CHECK(kargs(k, kname_, "iffffbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+                   (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
+                   a->rgb, a->delta, a->t, a->bg, a->out_rgb, a->out_acc, a->out_depth,
+                   a->weights));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
+static nc_status cb_composite_bwd(nc_backend *be, const nc_composite_params *p,
+                                  const nc_composite_bwd_args *a)
+{
+    KERNEL("composite", "composite_bwd");
+    NC_CHECK(kargs(k, kname_, "iffffbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+                   (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
+                   a->rgb, a->delta, a->t, a->bg, a->g_rgb, a->g_acc, a->g_depth, a->d_sigma,
+                   a->d_rgb));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
+static nc_status cb_resample(nc_backend *be, const nc_resample_params *p,
+                             const nc_resample_args *a)
+{
+    if (p->n_coarse < 3 || p->n_fine < 1)
+        return nc_set_error(NC_ERR_INVALID, "resample: need n_coarse >= 3 and n_fine >= 1");
+    KERNEL("resample", "resample");
+    NC_CHECK(kargs(k, kname_, "iiiiikufbbbbb", p->n_rays, p->n_coarse, p->n_fine,
+                   p->deterministic, p->merge, p->seed, p->step, (double)p->last_delta,
+                   a->t_coarse, a->w_coarse, a->u, a->t_out, a->delta_out));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
+#define MSE_CHUNK 256
+
+static nc_status cb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_args *a)
+{
+    clb *b = CLB(be);
+    size_t np = cdiv((size_t)p->n, MSE_CHUNK);
+    if (!b->scratch || b->scratch->bytes < np * sizeof(float)) {
+        if (b->scratch)
+            cb_free(b->scratch);
+        b->scratch = NULL;
+        NC_CHECK(cb_alloc(be, np * sizeof(float), &b->scratch));
+    }
+    {
+        KERNEL("optim", "mse_partial");
+        NC_CHECK(kargs(k, kname_, "iifbbbb", p->n, p->accum, (double)(p->scale * 2.0f / (float)p->n),
+                       a->pred, a->target, a->grad, b->scratch));
+        RUN1(np);
+    }
+    {
+        KERNEL("optim", "mse_final");
+        NC_CHECK(kargs(k, kname_, "iifbb", (int)np, p->n, (double)p->scale, b->scratch, a->loss));
+        RUN1(1);
+    }
+    return NC_OK;
+}
+
+static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_args *a)
+{
+    KERNEL("optim", "adam_step");
+    double c1 = 1.0 / (1.0 - pow((double)p->beta1, p->step));
+    double c2 = 1.0 / (1.0 - pow((double)p->beta2, p->step));
+    NC_CHECK(kargs(k, kname_, "iffffffbbbb", p->n, (double)p->lr, (double)p->beta1,
+                   (double)p->beta2, (double)p->eps, c1, c2, a->param, a->grad, a->m, a->v));
+    RUN1(p->n);
+    return NC_OK;
+}
+
+nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
+{
+    nc_cl_options def = {0};
+    if (!opt)
+        opt = &def;
+    nc_cl_ctx *cl;
+    NC_CHECK(nc_cl_ctx_create(opt->device, opt->extra_build, &cl));
+    nc_backend *be = calloc(1, sizeof *be);
+    clb *b = calloc(1, sizeof *b);
+    if (!be || !b) {
+        free(be);
+        free(b);
+        nc_cl_ctx_destroy(cl);
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    }
+    b->cl = cl;
+    b->wg_override = opt->wg_override;
+    be->name = cl->device_name;
+    be->impl = b;
+    be->buf_alloc = cb_alloc;
+    be->buf_free = cb_free;
+    be->buf_write = cb_write;
+    be->buf_read = cb_read;
+    be->buf_fill0 = cb_fill0;
+    be->buf_view = cb_view;
+    {
+        cl_uint bits = 0; /* sub-buffer offsets must be aligned to this (queried) */
+        clGetDeviceInfo(cl->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof bits, &bits, NULL);
+        be->view_align = bits >= 8 ? bits / 8 : 128;
+        if (be->view_align < 64)
+            be->view_align = 64;
+    }
+    be->finish = cb_finish;
+    be->destroy = cb_destroy;
+    be->encode_fwd = cb_encode_fwd;
+    be->encode_bwd = cb_encode_bwd;
+    be->linear_fwd = cb_linear_fwd;
+    be->linear_bwd = cb_linear_bwd;
+    be->rays = cb_rays;
+    be->sample = cb_sample;
+    be->points = cb_points;
+    be->composite_fwd = cb_composite_fwd;
+    be->composite_bwd = cb_composite_bwd;
+    be->resample = cb_resample;
+    be->mse = cb_mse;
+    be->adam = cb_adam;
+    *out = be;
+    return NC_OK;
+}

@@ -1,0 +1,317 @@
+/* OpenCL device layer; see cl_ctx.h. */
+#include "cl_ctx.h"
+
+#include <ctype.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cl_sources.h"
+
+const char *nc_cl_errstr(cl_int e)
+{
+    switch (e) {
+#define C(x) case x: return #x;
+        C(CL_SUCCESS) C(CL_DEVICE_NOT_FOUND) C(CL_DEVICE_NOT_AVAILABLE)
+        C(CL_COMPILER_NOT_AVAILABLE) C(CL_MEM_OBJECT_ALLOCATION_FAILURE) C(CL_OUT_OF_RESOURCES)
+        C(CL_OUT_OF_HOST_MEMORY) C(CL_BUILD_PROGRAM_FAILURE) C(CL_INVALID_VALUE)
+        C(CL_INVALID_DEVICE) C(CL_INVALID_CONTEXT) C(CL_INVALID_COMMAND_QUEUE)
+        C(CL_INVALID_MEM_OBJECT) C(CL_INVALID_PROGRAM) C(CL_INVALID_PROGRAM_EXECUTABLE)
+        C(CL_INVALID_KERNEL_NAME) C(CL_INVALID_KERNEL) C(CL_INVALID_ARG_INDEX)
+        C(CL_INVALID_ARG_VALUE) C(CL_INVALID_ARG_SIZE) C(CL_INVALID_KERNEL_ARGS)
+        C(CL_INVALID_WORK_DIMENSION) C(CL_INVALID_WORK_GROUP_SIZE) C(CL_INVALID_WORK_ITEM_SIZE)
+        C(CL_INVALID_GLOBAL_OFFSET) C(CL_INVALID_BUFFER_SIZE) C(CL_INVALID_OPERATION)
+        C(CL_INVALID_BUILD_OPTIONS) C(CL_INVALID_PLATFORM)
+#undef C
+    default: return "unknown OpenCL error";
+    }
+}
+
+static int has_substr_ci(const char *hay, const char *needle)
+{
+    size_t n = strlen(needle);
+    for (; *hay; hay++) {
+        size_t i = 0;
+        while (i < n && hay[i] && tolower((unsigned char)hay[i]) == tolower((unsigned char)needle[i]))
+            i++;
+        if (i == n)
+            return 1;
+    }
+    return n == 0;
+}
+
+#define MAXP 16
+#define MAXD 16
+
+static cl_uint get_platforms(cl_platform_id *p)
+{
+    cl_uint np = 0;
+    if (clGetPlatformIDs(MAXP, p, &np) != CL_SUCCESS)
+        return 0;
+    return np > MAXP ? MAXP : np;
+}
+
+static cl_uint get_devices(cl_platform_id p, cl_device_id *d)
+{
+    cl_uint nd = 0;
+    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, MAXD, d, &nd) != CL_SUCCESS)
+        return 0;
+    return nd > MAXD ? MAXD : nd;
+}
+
+int nc_cl_list_devices(FILE *f)
+{
+    cl_platform_id plats[MAXP];
+    cl_uint np = get_platforms(plats);
+    int count = 0;
+    for (cl_uint i = 0; i < np; i++) {
+        char pname[256] = "", pver[256] = "";
+        clGetPlatformInfo(plats[i], CL_PLATFORM_NAME, sizeof pname, pname, NULL);
+        clGetPlatformInfo(plats[i], CL_PLATFORM_VERSION, sizeof pver, pver, NULL);
+        fprintf(f, "platform %u: %s (%s)\n", i, pname, pver);
+        cl_device_id devs[MAXD];
+        cl_uint nd = get_devices(plats[i], devs);
+        for (cl_uint j = 0; j < nd; j++) {
+            char dname[256] = "";
+            cl_device_type t = 0;
+            cl_uint cu = 0;
+            cl_ulong mem = 0;
+            clGetDeviceInfo(devs[j], CL_DEVICE_NAME, sizeof dname, dname, NULL);
+            clGetDeviceInfo(devs[j], CL_DEVICE_TYPE, sizeof t, &t, NULL);
+            clGetDeviceInfo(devs[j], CL_DEVICE_MAX_COMPUTE_UNITS, sizeof cu, &cu, NULL);
+            clGetDeviceInfo(devs[j], CL_DEVICE_GLOBAL_MEM_SIZE, sizeof mem, &mem, NULL);
+            fprintf(f, "  device %u:%u: %s [%s, %u compute units, %.1f GiB]\n", i, j, dname,
+                    (t & CL_DEVICE_TYPE_GPU) ? "GPU" : (t & CL_DEVICE_TYPE_CPU) ? "CPU" : "other",
+                    cu, (double)mem / (1024.0 * 1024.0 * 1024.0));
+            count++;
+        }
+    }
+    return count;
+}
+
+static nc_status select_device(const char *spec, cl_platform_id *op, cl_device_id *od)
+{
+    cl_platform_id plats[MAXP];
+    cl_uint np = get_platforms(plats);
+    if (np == 0)
+        return nc_set_error(NC_ERR_NO_DEVICE,
+                            "no OpenCL platform found (is an ICD such as pocl-opencl-icd installed?)");
+    if (spec && *spec) {
+        /* "P" or "P:D" */
+        char *end = NULL;
+        long pi = strtol(spec, &end, 10), di = 0;
+        int numeric = end != spec && (*end == 0 || *end == ':');
+        if (numeric && *end == ':') {
+            const char *q = end + 1;
+            di = strtol(q, &end, 10);
+            numeric = end != q && *end == 0;
+        }
+        if (numeric) {
+            if (pi < 0 || (cl_uint)pi >= np)
+                return nc_set_error(NC_ERR_NO_DEVICE, "OpenCL device '%s': no platform %ld (%u found)",
+                                    spec, pi, np);
+            cl_device_id devs[MAXD];
+            cl_uint nd = get_devices(plats[pi], devs);
+            if (di < 0 || (cl_uint)di >= nd)
+                return nc_set_error(NC_ERR_NO_DEVICE, "OpenCL device '%s': platform %ld has no device %ld",
+                                    spec, pi, di);
+            *op = plats[pi];
+            *od = devs[di];
+            return NC_OK;
+        }
+        for (cl_uint i = 0; i < np; i++) {
+            char pname[256] = "";
+            clGetPlatformInfo(plats[i], CL_PLATFORM_NAME, sizeof pname, pname, NULL);
+            cl_device_id devs[MAXD];
+            cl_uint nd = get_devices(plats[i], devs);
+            for (cl_uint j = 0; j < nd; j++) {
+                char dname[256] = "";
+                clGetDeviceInfo(devs[j], CL_DEVICE_NAME, sizeof dname, dname, NULL);
+                if (has_substr_ci(dname, spec) || has_substr_ci(pname, spec)) {
+                    *op = plats[i];
+                    *od = devs[j];
+                    return NC_OK;
+                }
+            }
+        }
+        return nc_set_error(NC_ERR_NO_DEVICE, "no OpenCL device matches '%s' (see 'nerfcl devices')",
+                            spec);
+    }
+    const cl_device_type order[2] = {CL_DEVICE_TYPE_GPU, CL_DEVICE_TYPE_CPU};
+    for (int k = 0; k < 2; k++)
+        for (cl_uint i = 0; i < np; i++) {
+            cl_device_id d;
+            cl_uint nd = 0;
+            if (clGetDeviceIDs(plats[i], order[k], 1, &d, &nd) == CL_SUCCESS && nd > 0) {
+                *op = plats[i];
+                *od = d;
+                return NC_OK;
+            }
+        }
+    return nc_set_error(NC_ERR_NO_DEVICE, "no OpenCL GPU or CPU device found on %u platform(s)", np);
+}
+
+static void default_tunables(nc_cl_ctx *c)
+{
+    if (c->type & CL_DEVICE_TYPE_GPU) {
+        c->tun.TM = 4;
+        c->tun.TN = 4;
+        c->tun.wg1d = 64;
+        c->tun.wg2d[0] = 16;
+        c->tun.wg2d[1] = 4;
+    } else {
+        /* PoCL: work-items of a group become the vectorized loop */
+        c->tun.TM = 4;
+        c->tun.TN = 4;
+        c->tun.wg1d = 16;
+        c->tun.wg2d[0] = 16;
+        c->tun.wg2d[1] = 1;
+    }
+}
+
+nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out)
+{
+    if (!spec || !*spec)
+        spec = getenv("NERFCL_DEVICE");
+    nc_cl_ctx *c = calloc(1, sizeof *c);
+    if (!c)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    nc_status s = select_device(spec, &c->platform, &c->device);
+    if (s != NC_OK) {
+        free(c);
+        return s;
+    }
+    clGetDeviceInfo(c->device, CL_DEVICE_NAME, sizeof c->device_name, c->device_name, NULL);
+    clGetPlatformInfo(c->platform, CL_PLATFORM_NAME, sizeof c->platform_name, c->platform_name, NULL);
+    clGetDeviceInfo(c->device, CL_DEVICE_TYPE, sizeof c->type, &c->type, NULL);
+    cl_int err;
+    cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)c->platform, 0};
+    c->context = clCreateContext(props, 1, &c->device, NULL, NULL, &err);
+    if (err != CL_SUCCESS) {
+        free(c);
+        return nc_set_error(NC_ERR_CL, "clCreateContext on '%s': %s", c->device_name, nc_cl_errstr(err));
+    }
+    c->queue = clCreateCommandQueue(c->context, c->device, 0, &err);
+    if (err != CL_SUCCESS) {
+        clReleaseContext(c->context);
+        free(c);
+        return nc_set_error(NC_ERR_CL, "clCreateCommandQueue on '%s': %s", c->device_name,
+                            nc_cl_errstr(err));
+    }
+    default_tunables(c);
+    const char *e = getenv("NERFCL_TUNE");
+    if (e) /* "TM,TN": override the GEMM register block (bench/tuning) */
+        sscanf(e, "%d,%d", &c->tun.TM, &c->tun.TN);
+    snprintf(c->extra_build, sizeof c->extra_build, "%s", extra_build ? extra_build : "");
+    *out = c;
+    return NC_OK;
+}
+
+void nc_cl_ctx_destroy(nc_cl_ctx *c)
+{
+    if (!c)
+        return;
+    for (int i = 0; i < c->n_kernels; i++)
+        clReleaseKernel(c->kernels[i].kernel);
+    for (int i = 0; i < c->n_programs; i++)
+        clReleaseProgram(c->programs[i].program);
+    clReleaseCommandQueue(c->queue);
+    clReleaseContext(c->context);
+    free(c);
+}
+
+/* Source text of kernels/<name>.cl: embedded, or from $NERFCL_KERNEL_DIR. */
+static char *load_source(const char *name)
+{
+    const char *dir = getenv("NERFCL_KERNEL_DIR");
+    if (dir && *dir) {
+        char path[1024];
+        snprintf(path, sizeof path, "%s/%s.cl", dir, name);
+        FILE *f = fopen(path, "rb");
+        if (!f) {
+            nc_set_error(NC_ERR_IO, "%s: cannot open kernel source (NERFCL_KERNEL_DIR)", path);
+            return NULL;
+        }
+        fseek(f, 0, SEEK_END);
+        long n = ftell(f);
+        fseek(f, 0, SEEK_SET);
+        char *txt = malloc((size_t)n + 1);
+        if (!txt || fread(txt, 1, (size_t)n, f) != (size_t)n) {
+            fclose(f);
+            free(txt);
+            nc_set_error(NC_ERR_IO, "%s: cannot read kernel source", path);
+            return NULL;
+        }
+        fclose(f);
+        txt[n] = 0;
+        return txt;
+    }
+    for (const nc_cl_source *s = nc_cl_sources; s->name; s++)
+        if (strcmp(s->name, name) == 0)
+            return strdup(s->text);
+    nc_set_error(NC_ERR_INVALID, "no embedded kernel source '%s.cl'", name);
+    return NULL;
+}
+
+static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
+{
+    char opts[512];
+    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_TN=%d %s", c->tun.TM, c->tun.TN,
+             c->extra_build);
+    for (int i = 0; i < c->n_programs; i++)
+        if (strcmp(c->programs[i].file, file) == 0 && strcmp(c->programs[i].options, opts) == 0) {
+            *out = c->programs[i].program;
+            return NC_OK;
+        }
+    if (c->n_programs >= NC_CL_MAX_PROGRAMS)
+        return nc_set_error(NC_ERR_INVALID, "program cache full");
+    char *common = load_source("common"), *body = common ? load_source(file) : NULL;
+    if (!body) {
+        free(common);
+        return NC_ERR_IO;
+    }
+    const char *srcs[2] = {common, body};
+    cl_int err;
+    cl_program p = clCreateProgramWithSource(c->context, 2, srcs, NULL, &err);
+    free(common);
+    free(body);
+    if (err != CL_SUCCESS)
+        return nc_set_error(NC_ERR_CL, "clCreateProgramWithSource(%s.cl): %s", file, nc_cl_errstr(err));
+    err = clBuildProgram(p, 1, &c->device, opts, NULL, NULL);
+    if (err != CL_SUCCESS) {
+        char log[4096] = "";
+        clGetProgramBuildInfo(p, c->device, CL_PROGRAM_BUILD_LOG, sizeof log - 1, log, NULL);
+        for (char *q = log; *q; q++)
+            if (*q == '\n')
+                *q = ' ';
+        clReleaseProgram(p);
+        return nc_set_error(NC_ERR_BUILD, "kernels/%s.cl failed to build on '%s' (%s): %s", file,
+                            c->device_name, opts, log);
+    }
+    snprintf(c->programs[c->n_programs].file, sizeof c->programs[0].file, "%s", file);
+    snprintf(c->programs[c->n_programs].options, sizeof c->programs[0].options, "%s", opts);
+    c->programs[c->n_programs++].program = p;
+    *out = p;
+    return NC_OK;
+}
+
+nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kernel *out)
+{
+    cl_program p;
+    NC_CHECK(get_program(c, file, &p));
+    for (int i = 0; i < c->n_kernels; i++)
+        if (c->kernels[i].program == p && strcmp(c->kernels[i].name, name) == 0) {
+            *out = c->kernels[i].kernel;
+            return NC_OK;
+        }
+    if (c->n_kernels >= NC_CL_MAX_KERNELS)
+        return nc_set_error(NC_ERR_INVALID, "kernel cache full");
+    cl_int err;
+    cl_kernel k = clCreateKernel(p, name, &err);
+    if (err != CL_SUCCESS)
+        return nc_set_error(NC_ERR_CL, "clCreateKernel(%s in %s.cl): %s", name, file, nc_cl_errstr(err));
+    c->kernels[c->n_kernels].program = p;
+    snprintf(c->kernels[c->n_kernels].name, sizeof c->kernels[0].name, "%s", name);
+    c->kernels[c->n_kernels++].kernel = k;
+    *out = k;
+    return NC_OK;
+}

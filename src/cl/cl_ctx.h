@@ -1,0 +1,56 @@
+/* The OpenCL device layer: device selection, one context and in-order queue,
+ * programs built once per (source, options) and cached, kernels cached per
+ * program.  Tunables are -D macros with per-device defaults. */
+#ifndef NERFCL_CL_CTX_H
+#define NERFCL_CL_CTX_H
+
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+#include <stdio.h>
+
+#include "nerfcl/status.h"
+
+#define NC_CL_MAX_PROGRAMS 32
+#define NC_CL_MAX_KERNELS 64
+
+typedef struct {
+    int TM, TN;     /* register block of the GEMM kernels */
+    size_t wg1d;    /* work-group size of 1D kernels */
+    size_t wg2d[2]; /* work-group size of the GEMM kernels */
+} nc_cl_tunables;
+
+typedef struct {
+    cl_platform_id platform;
+    cl_device_id device;
+    cl_context context;
+    cl_command_queue queue;
+    char device_name[256], platform_name[256];
+    cl_device_type type;
+    nc_cl_tunables tun;
+    char extra_build[256];
+    struct {
+        char file[32];
+        char options[512];
+        cl_program program;
+    } programs[NC_CL_MAX_PROGRAMS];
+    int n_programs;
+    struct {
+        cl_program program;
+        char name[64];
+        cl_kernel kernel;
+    } kernels[NC_CL_MAX_KERNELS];
+    int n_kernels;
+} nc_cl_ctx;
+
+const char *nc_cl_errstr(cl_int err);
+/* spec: NULL or "" = $NERFCL_DEVICE, else the default (first GPU, else first CPU);
+ * "P" or "P:D" indices, or a case-insensitive substring of platform or device name. */
+nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out);
+void nc_cl_ctx_destroy(nc_cl_ctx *c);
+/* Kernel `name` from kernels/<file>.cl (common.cl prepended), built with the
+ * device's tunables plus extra options; cached. */
+nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kernel *out);
+/* Print every platform and device the ICD loader sees; returns the count. */
+int nc_cl_list_devices(FILE *f);
+
+#endif

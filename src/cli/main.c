@@ -1,0 +1,67 @@
+/* nerfcl command line. */
+#include <stdio.h>
+#include <string.h>
+
+#include "../cl/cl_ctx.h"
+#include "nerfcl/backend.h"
+
+#define NERFCL_VERSION "0.1.0"
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: nerfcl <command> [options]\n"
+            "commands:\n"
+            "  devices [--device SPEC]   list OpenCL platforms and devices; with --device, show\n"
+            "                            which one SPEC selects (index P[:D] or a name substring)\n"
+            "  version                   print the version\n"
+            "Device selection everywhere: --device SPEC or $NERFCL_DEVICE; default first GPU,\n"
+            "else first CPU.  'ref' selects the scalar C reference backend.\n");
+}
+
+static int cmd_devices(int argc, char **argv)
+{
+    const char *spec = NULL;
+    for (int i = 0; i < argc; i++) {
+        if (strcmp(argv[i], "--device") == 0 && i + 1 < argc)
+            spec = argv[++i];
+        else {
+            fprintf(stderr, "nerfcl devices: unknown option '%s'\n", argv[i]);
+            return 2;
+        }
+    }
+    int n = nc_cl_list_devices(stdout);
+    if (n == 0) {
+        fprintf(stderr, "nerfcl: no OpenCL device found (install an ICD, e.g. pocl-opencl-icd)\n");
+        return 2;
+    }
+    nc_cl_ctx *c;
+    if (nc_cl_ctx_create(spec, NULL, &c) != NC_OK) {
+        fprintf(stderr, "nerfcl: %s\n", nc_last_error());
+        return 2;
+    }
+    printf("selected: %s / %s\n", c->platform_name, c->device_name);
+    nc_cl_ctx_destroy(c);
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        usage(stderr);
+        return 2;
+    }
+    const char *cmd = argv[1];
+    if (strcmp(cmd, "devices") == 0)
+        return cmd_devices(argc - 2, argv + 2);
+    if (strcmp(cmd, "version") == 0 || strcmp(cmd, "--version") == 0) {
+        printf("nerfcl %s\n", NERFCL_VERSION);
+        return 0;
+    }
+    if (strcmp(cmd, "help") == 0 || strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0) {
+        usage(stdout);
+        return 0;
+    }
+    fprintf(stderr, "nerfcl: unknown command '%s' (see 'nerfcl --help')\n", cmd);
+    return 2;
+}

@@ -1,0 +1,76 @@
+// Thin C++ shim over OpenImageIO with the C API of include/nerfcl/image.h.
+#include <OpenImageIO/imageio.h>
+
+#include <cstdlib>
+#include <memory>
+#include <string>
+
+#include "nerfcl/image.h"
+
+using namespace OIIO;
+
+extern "C" nc_status nc_image_read(const char *path, nc_image *out)
+{
+    out->data = nullptr;
+    auto in = ImageInput::open(path);
+    if (!in) {
+        std::string e = OIIO::geterror();
+        return nc_set_error(NC_ERR_IO, "%s: cannot open image (%s)", path,
+                            e.empty() ? "unreadable or missing" : e.c_str());
+    }
+    const ImageSpec &spec = in->spec();
+    if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.nchannels > 4 ||
+        (size_t)spec.width * spec.height > ((size_t)1 << 28)) {
+        in->close();
+        return nc_set_error(NC_ERR_PARSE, "%s: unsupported image (%dx%d, %d channels)", path,
+                            spec.width, spec.height, spec.nchannels);
+    }
+    size_t n = (size_t)spec.width * spec.height * spec.nchannels;
+    float *data = (float *)std::malloc(n * sizeof(float));
+    if (!data) {
+        in->close();
+        return nc_set_error(NC_ERR_NOMEM, "%s: cannot allocate %zu floats", path, n);
+    }
+    if (!in->read_image(0, 0, 0, spec.nchannels, TypeDesc::FLOAT, data)) {
+        std::string e = in->geterror();
+        in->close();
+        std::free(data);
+        return nc_set_error(NC_ERR_PARSE, "%s: cannot decode image (%s)", path, e.c_str());
+    }
+    in->close();
+    out->w = spec.width;
+    out->h = spec.height;
+    out->c = spec.nchannels;
+    out->data = data;
+    return NC_OK;
+}
+
+extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const float *data)
+{
+    auto o = ImageOutput::create(path);
+    if (!o)
+        return nc_set_error(NC_ERR_IO, "%s: no image writer for this file name", path);
+    ImageSpec spec(w, h, c, TypeDesc::UINT8);
+    if (!o->open(path, spec)) {
+        std::string e = o->geterror();
+        return nc_set_error(NC_ERR_IO, "%s: cannot write (%s)", path, e.c_str());
+    }
+    size_t n = (size_t)w * h * c;
+    std::unique_ptr<float[]> clamped(new float[n]);
+    for (size_t i = 0; i < n; i++) {
+        float v = data[i];
+        clamped[i] = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
+    }
+    bool ok = o->write_image(TypeDesc::FLOAT, clamped.get());
+    std::string e = ok ? "" : o->geterror();
+    ok = o->close() && ok;
+    if (!ok)
+        return nc_set_error(NC_ERR_IO, "%s: write failed (%s)", path, e.c_str());
+    return NC_OK;
+}
+
+extern "C" void nc_image_free(nc_image *img)
+{
+    std::free(img->data);
+    img->data = nullptr;
+}

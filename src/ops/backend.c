@@ -1,0 +1,53 @@
+/* Backend-independent helpers of the op interface. */
+#include <math.h>
+#include <string.h>
+
+#include "nerfcl/backend.h"
+
+static const char *const act_names[NC_ACT_COUNT] = {"none", "relu", "sigmoid", "softplus", "exp"};
+
+const char *nc_act_name(nc_act a)
+{
+    return (unsigned)a < NC_ACT_COUNT ? act_names[a] : "?";
+}
+
+int nc_act_from_name(const char *name)
+{
+    for (int i = 0; i < NC_ACT_COUNT; i++)
+        if (strcmp(name, act_names[i]) == 0)
+            return i;
+    return -1;
+}
+
+int nc_encode_out_dim(const nc_encode_params *p)
+{
+    return p->dim * (p->include_input ? 1 : 0) + 2 * p->dim * p->n_freqs;
+}
+
+double nc_psnr_from_mse(double mse) { return -10.0 * log10(mse); }
+
+nc_status nc_buf_new(nc_backend *be, size_t bytes, nc_buf **out)
+{
+    return be->buf_alloc(be, bytes, out);
+}
+
+void nc_buf_release(nc_buf *b)
+{
+    if (b)
+        b->be->buf_free(b);
+}
+
+nc_status nc_backend_open(const char *spec, nc_backend **out)
+{
+    if (spec && strcmp(spec, "ref") == 0)
+        return nc_ref_backend_create(out);
+    nc_cl_options o = {0};
+    o.device = spec;
+    return nc_cl_backend_create(&o, out);
+}
+
+void nc_backend_destroy(nc_backend *be)
+{
+    if (be)
+        be->destroy(be);
+}

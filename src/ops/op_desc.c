@@ -1,0 +1,557 @@
+/* Op descriptors: one per backend op, shared by tests/ and bench/. */
+#include "nerfcl/op_desc.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "nerfcl/rng.h"
+#include "../ref/ref_ops.h"
+
+void nc_fill_uniform(float *x, size_t n, uint64_t seed, uint32_t stream, float lo, float hi)
+{
+    for (size_t i = 0; i < n; i++)
+        x[i] = lo + (hi - lo) * nc_rng_uniform(seed, (uint32_t)i, (uint32_t)(i >> 32), NC_RNG_TEST,
+                                               stream);
+}
+
+static void *add(nc_op_case *c, const char *name, nc_dtype type, nc_role role, size_t count)
+{
+    nc_tensor *t = &c->t[c->n_t++];
+    t->name = name;
+    t->type = type;
+    t->role = role;
+    t->count = count;
+    t->host = calloc(count ? count : 1, 4);
+    t->atol = 1e-5;
+    t->rtol = 1e-4;
+    t->nmse = 1e-8;
+    return t->host;
+}
+
+static void tol(nc_op_case *c, double atol, double rtol, double nmse)
+{
+    nc_tensor *t = &c->t[c->n_t - 1];
+    t->atol = atol;
+    t->rtol = rtol;
+    t->nmse = nmse;
+}
+
+void nc_op_case_free(nc_op_case *c)
+{
+    for (int i = 0; i < c->n_t; i++)
+        free(c->t[i].host);
+    c->n_t = 0;
+}
+
+const nc_op_desc *nc_op_find(const char *name)
+{
+    for (int i = 0; nc_op_descs[i]; i++)
+        if (strcmp(nc_op_descs[i]->name, name) == 0)
+            return nc_op_descs[i];
+    return NULL;
+}
+
+void nc_op_shape_str(const nc_op_case *c, char *buf, size_t n)
+{
+    const int *d = c->shape.d;
+    snprintf(buf, n, "%s(%d,%d,%d,%d,%d,%d) [%s]", c->op->name, d[0], d[1], d[2], d[3], d[4],
+             d[5], c->op->shape_doc);
+}
+
+static double *to_double(const float *f, size_t n)
+{
+    double *d = malloc((n ? n : 1) * sizeof *d);
+    for (size_t i = 0; i < n; i++)
+        d[i] = f[i];
+    return d;
+}
+
+/* ---- encoding ------------------------------------------------------------ */
+static nc_status enc_setup_common(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
+{
+    nc_encode_params *p = &c->p.encode;
+    *p = (nc_encode_params){s->d[0], s->d[1], s->d[2], s->d[3], s->d[4]};
+    size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
+    nc_fill_uniform(add(c, "x", NC_F32, NC_IN, ni), ni, seed, 0, -1.5f, 1.5f);
+    /* float32 rounding of the argument 2^l*pi*x (|x| < 1.5): half an ulp of
+     * about 2^l * 4.7, i.e. 2.8e-7 * 2^l; without pi the argument is exact */
+    double fwd_err = 2e-7, bwd_err = 0.0;
+    for (int l = 0; l < p->n_freqs; l++) {
+        double arg = p->use_pi ? 2.8e-7 * ldexp(1.0, l) : 0.0, f = ldexp(p->use_pi ? 3.2 : 1.0, l);
+        if (arg + 2e-7 > fwd_err)
+            fwd_err = arg + 2e-7;
+        bwd_err += 2.0 * f * (arg + 2e-7);
+    }
+    double nmse = p->use_pi ? 1e-7 : 1e-10;
+    if (!bwd) {
+        add(c, "out", NC_F32, NC_OUT, no);
+        tol(c, fwd_err, 1e-5, nmse);
+    } else {
+        nc_fill_uniform(add(c, "dout", NC_F32, NC_IN, no), no, seed, 1, -1.0f, 1.0f);
+        add(c, "din", NC_F32, NC_OUT, ni);
+        tol(c, bwd_err + 1e-5, 1e-5, nmse);
+    }
+    return NC_OK;
+}
+static nc_status enc_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return enc_setup_common(c, s, seed, 0);
+}
+static nc_status enc_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return enc_setup_common(c, s, seed, 1);
+}
+static nc_status enc_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    return be->encode_fwd(be, &c->p.encode, b[0], b[1]);
+}
+static nc_status enc_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    return be->encode_bwd(be, &c->p.encode, b[0], b[1], b[2]);
+}
+static double enc_flops(const nc_shape *s) { return (double)s->d[0] * s->d[1] * s->d[2] * 2 * 20; }
+static double enc_bytes(const nc_shape *s)
+{
+    return 4.0 * s->d[0] * s->d[1] * (1 + s->d[3] + 2 * s->d[2]);
+}
+
+static const nc_op_desc op_encode_fwd = {
+    "encode_fwd", "n, dim, n_freqs, include_input, use_pi", 7,
+    {{{1, 3, 10, 1, 0}}, {{7, 3, 4, 1, 0}}, {{93, 3, 10, 1, 0}}, {{93, 3, 10, 0, 1}},
+     {{93, 2, 1, 1, 0}}, {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}},
+    {{262144, 3, 10, 1, 0}}, enc_fwd_setup, enc_fwd_run, enc_flops, enc_bytes};
+static const nc_op_desc op_encode_bwd = {
+    "encode_bwd", "n, dim, n_freqs, include_input, use_pi", 6,
+    {{{1, 3, 10, 1, 0}}, {{7, 3, 4, 1, 0}}, {{93, 3, 10, 1, 0}}, {{93, 3, 10, 0, 1}},
+     {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}},
+    {{262144, 3, 10, 1, 0}}, enc_bwd_setup, enc_bwd_run, enc_flops, enc_bytes};
+
+/* ---- linear ----------------------------------------------------------------- */
+static void linear_inputs(nc_op_case *c, uint64_t seed, float **x1, float **x2, float **w, float **b)
+{
+    nc_linear_params *p = &c->p.linear;
+    int K = p->k1 + p->k2;
+    float wb = 1.0f / sqrtf((float)K);
+    *x1 = add(c, "x1", NC_F32, NC_IN, (size_t)p->n * p->k1);
+    nc_fill_uniform(*x1, (size_t)p->n * p->k1, seed, 0, -1.0f, 1.0f);
+    *x2 = add(c, "x2", NC_F32, NC_IN, (size_t)p->n * p->k2);
+    nc_fill_uniform(*x2, (size_t)p->n * p->k2, seed, 1, -1.0f, 1.0f);
+    *w = add(c, "w", NC_F32, NC_IN, (size_t)p->out * K);
+    nc_fill_uniform(*w, (size_t)p->out * K, seed, 2, -wb, wb);
+    *b = add(c, "b", NC_F32, NC_IN, (size_t)p->out);
+    nc_fill_uniform(*b, (size_t)p->out, seed, 3, -0.5f, 0.5f);
+}
+
+static nc_status lin_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.linear = (nc_linear_params){s->d[0], s->d[1], s->d[2], s->d[3], (nc_act)s->d[4]};
+    float *x1, *x2, *w, *b;
+    linear_inputs(c, seed, &x1, &x2, &w, &b);
+    add(c, "y", NC_F32, NC_OUT, (size_t)s->d[0] * s->d[3]);
+    tol(c, 1e-5, 1e-4, 1e-10);
+    return NC_OK;
+}
+
+static nc_status lin_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_linear_params *p = &c->p.linear;
+    *p = (nc_linear_params){s->d[0], s->d[1], s->d[2], s->d[3], (nc_act)s->d[4]};
+    int accum = s->d[5];
+    int K = p->k1 + p->k2;
+    size_t ny = (size_t)p->n * p->out;
+    float *x1, *x2, *w, *b;
+    linear_inputs(c, seed, &x1, &x2, &w, &b);
+    /* y from the reference forward, so activation masks are consistent */
+    double *dx1 = to_double(x1, (size_t)p->n * p->k1), *dx2 = to_double(x2, (size_t)p->n * p->k2);
+    double *dw = to_double(w, (size_t)p->out * K), *db = to_double(b, (size_t)p->out);
+    double *y = malloc((ny + 1) * sizeof *y);
+    ref_linear_fwd(p, dx1, dx2, dw, db, y);
+    float *yf = add(c, "y", NC_F32, NC_IN, ny);
+    for (size_t i = 0; i < ny; i++)
+        yf[i] = (float)y[i];
+    free(dx1);
+    free(dx2);
+    free(dw);
+    free(db);
+    free(y);
+    nc_fill_uniform(add(c, "dy", NC_F32, NC_IN, ny), ny, seed, 4, -1.0f, 1.0f);
+    /* float sums of n products: absolute error grows with the batch */
+    double big = 2e-7 * p->n + 1e-5;
+    nc_role r = accum ? NC_INOUT : NC_OUT;
+    add(c, "dz", NC_F32, NC_OUT, ny);
+    tol(c, 1e-6, 1e-5, 1e-10);
+    nc_fill_uniform(add(c, "dx1", NC_F32, r, (size_t)p->n * p->k1), (size_t)p->n * p->k1, seed, 5, -1, 1);
+    tol(c, 1e-5, 1e-4, 1e-9);
+    nc_fill_uniform(add(c, "dx2", NC_F32, r, (size_t)p->n * p->k2), (size_t)p->n * p->k2, seed, 6, -1, 1);
+    tol(c, 1e-5, 1e-4, 1e-9);
+    nc_fill_uniform(add(c, "dw", NC_F32, r, (size_t)p->out * K), (size_t)p->out * K, seed, 7, -1, 1);
+    tol(c, big, 1e-4, 1e-9);
+    nc_fill_uniform(add(c, "db", NC_F32, r, (size_t)p->out), (size_t)p->out, seed, 8, -1, 1);
+    tol(c, big, 1e-4, 1e-9);
+    return NC_OK;
+}
+
+static nc_status lin_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_linear_fwd_args a = {b[0], c->p.linear.k2 ? b[1] : NULL, b[2], b[3], b[4]};
+    return be->linear_fwd(be, &c->p.linear, &a);
+}
+
+static nc_status lin_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    int acc = c->shape.d[5];
+    int k2 = c->p.linear.k2;
+    /* tensors: x1 x2 w b y dy dz dx1 dx2 dw db */
+    nc_linear_bwd_args a = {b[0], k2 ? b[1] : NULL, b[2], b[4], b[5], b[6], b[7],
+                            k2 ? b[8] : NULL, b[9], b[10], acc, acc, acc};
+    return be->linear_bwd(be, &c->p.linear, &a);
+}
+
+static double lin_flops(const nc_shape *s) { return 2.0 * s->d[0] * (s->d[1] + s->d[2]) * s->d[3]; }
+static double lin_bwd_flops(const nc_shape *s) { return 2.0 * lin_flops(s); }
+static double lin_bytes(const nc_shape *s)
+{
+    return 4.0 * ((double)s->d[0] * (s->d[1] + s->d[2] + s->d[3]) + (double)(s->d[1] + s->d[2]) * s->d[3]);
+}
+
+#define LIN_SHAPES                                                                              \
+    {{{1, 3, 0, 1, NC_ACT_RELU, 0}}, {{7, 5, 0, 3, NC_ACT_NONE, 0}},                             \
+     {{93, 63, 0, 256, NC_ACT_RELU, 0}}, {{93, 63, 256, 256, NC_ACT_RELU, 1}},                    \
+     {{93, 256, 27, 128, NC_ACT_RELU, 0}}, {{7, 93, 0, 7, NC_ACT_SIGMOID, 1}},                    \
+     {{93, 17, 0, 9, NC_ACT_SOFTPLUS, 0}}, {{93, 17, 0, 9, NC_ACT_EXP, 0}},                       \
+     {{1000, 64, 0, 64, NC_ACT_RELU, 0}}, {{65536, 63, 0, 256, NC_ACT_RELU, 0}}}
+
+static const nc_op_desc op_linear_fwd = {
+    "linear_fwd", "n, k1, k2, out, act, -", 10, LIN_SHAPES,
+    {{65536, 256, 0, 256, NC_ACT_RELU, 0}}, lin_fwd_setup, lin_fwd_run, lin_flops, lin_bytes};
+static const nc_op_desc op_linear_bwd = {
+    "linear_bwd", "n, k1, k2, out, act, accum", 10, LIN_SHAPES,
+    {{65536, 256, 0, 256, NC_ACT_RELU, 0}}, lin_bwd_setup, lin_bwd_run, lin_bwd_flops, lin_bytes};
+
+/* ---- rays ------------------------------------------------------------------- */
+static void random_camera(float *c, int w, int h, uint64_t seed, uint32_t idx)
+{
+    float r[6];
+    for (int i = 0; i < 6; i++)
+        r[i] = nc_rng_uniform(seed, idx, (uint32_t)i, NC_RNG_TEST, 77);
+    float f = 0.6f * (float)w + 0.8f * (float)w * r[0];
+    c[0] = f;
+    c[1] = f * (0.9f + 0.2f * r[1]);
+    c[2] = 0.5f * (float)w + 2.0f * (r[2] - 0.5f);
+    c[3] = 0.5f * (float)h + 2.0f * (r[3] - 0.5f);
+    /* rotation: yaw then pitch; camera on a sphere of radius 4 looking at the origin */
+    double th = 6.2831853 * r[4], ph = 1.4 * (r[5] - 0.5);
+    double fwd[3] = {cos(ph) * cos(th), cos(ph) * sin(th), sin(ph)}; /* camera -> origin */
+    double back[3] = {-fwd[0], -fwd[1], -fwd[2]};
+    double up0[3] = {0, 0, 1};
+    double right[3] = {up0[1] * back[2] - up0[2] * back[1], up0[2] * back[0] - up0[0] * back[2],
+                       up0[0] * back[1] - up0[1] * back[0]};
+    double rn = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
+    for (int i = 0; i < 3; i++)
+        right[i] /= rn;
+    double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
+                    back[0] * right[1] - back[1] * right[0]};
+    for (int i = 0; i < 3; i++) {
+        c[4 + 4 * i + 0] = (float)right[i];
+        c[4 + 4 * i + 1] = (float)up[i];
+        c[4 + 4 * i + 2] = (float)back[i];
+        c[4 + 4 * i + 3] = (float)(4.0 * back[i]);
+    }
+}
+
+static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_rays_params *p = &c->p.rays;
+    *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], (nc_pix_mode)s->d[1], 3, 7, seed,
+                          2.0f, 6.0f, 0.5f};
+    uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
+    if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays + p->first > total)
+        p->first = 0;
+    if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays > total)
+        return nc_set_error(NC_ERR_INVALID, "rays: more rays than pixels in range mode");
+    float *cams = add(c, "cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
+    for (int i = 0; i < p->n_cams; i++)
+        random_camera(cams + (size_t)i * NC_CAM_FLOATS, p->img_w, p->img_h, seed, (uint32_t)i);
+    uint32_t *pix = add(c, "pix_in", NC_U32, NC_IN, (size_t)p->n_rays);
+    for (int r = 0; r < p->n_rays; r++)
+        pix[r] = nc_rng_u32(seed, (uint32_t)r, 1, NC_RNG_TEST, 5) % total;
+    add(c, "origins", NC_F32, NC_OUT, 3 * (size_t)p->n_rays);
+    tol(c, 1e-6, 1e-6, 1e-12);
+    add(c, "dirs", NC_F32, NC_OUT, 3 * (size_t)p->n_rays);
+    tol(c, 1e-6, 1e-5, 1e-12);
+    add(c, "near", NC_F32, NC_OUT, (size_t)p->n_rays);
+    add(c, "far", NC_F32, NC_OUT, (size_t)p->n_rays);
+    add(c, "pix_out", NC_U32, NC_OUT, (size_t)p->n_rays);
+    return NC_OK;
+}
+static nc_status rays_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_rays_args a = {b[0], c->p.rays.mode == NC_PIX_LIST ? b[1] : NULL, b[2], b[3], b[4], b[5], b[6]};
+    return be->rays(be, &c->p.rays, &a);
+}
+static double rays_flops(const nc_shape *s) { return 30.0 * s->d[0]; }
+static double rays_bytes(const nc_shape *s) { return 4.0 * 10 * s->d[0]; }
+static const nc_op_desc op_rays = {
+    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h", 6,
+    {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 2, 3, 37, 29}}, {{93, 0, 5, 37, 29}},
+     {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}},
+    {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
+
+/* ---- stratified sampling ------------------------------------------------------ */
+static void near_far(nc_op_case *c, int n, uint64_t seed)
+{
+    float *nr = add(c, "near", NC_F32, NC_IN, (size_t)n);
+    float *fr = add(c, "far", NC_F32, NC_IN, (size_t)n);
+    nc_fill_uniform(nr, (size_t)n, seed, 10, 1.0f, 3.0f);
+    nc_fill_uniform(fr, (size_t)n, seed, 11, 1.0f, 5.0f);
+    for (int i = 0; i < n; i++)
+        fr[i] += nr[i];
+}
+
+static nc_status sample_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_sample_params *p = &c->p.sample;
+    *p = (nc_sample_params){s->d[0], s->d[1], s->d[2], s->d[3], seed, 11, 1e10f};
+    size_t S = (size_t)p->n_rays * p->n_samples;
+    near_far(c, p->n_rays, seed);
+    add(c, "t", NC_F32, NC_OUT, S);
+    tol(c, 2e-6, 2e-6, 1e-12);
+    add(c, "delta", NC_F32, NC_OUT, S);
+    tol(c, 4e-6, 1e-5, 1e-10);
+    add(c, "ray_start", NC_I32, NC_OUT, (size_t)p->n_rays);
+    add(c, "ray_count", NC_I32, NC_OUT, (size_t)p->n_rays);
+    return NC_OK;
+}
+static nc_status sample_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_sample_args a = {b[0], b[1], b[2], b[3], b[4], b[5]};
+    return be->sample(be, &c->p.sample, &a);
+}
+static double sample_flops(const nc_shape *s) { return 20.0 * s->d[0] * s->d[1]; }
+static double sample_bytes(const nc_shape *s) { return 8.0 * s->d[0] * s->d[1]; }
+static const nc_op_desc op_sample = {
+    "sample", "n_rays, n_samples, deterministic, lindisp", 6,
+    {{{1, 1, 0, 0}}, {{7, 64, 0, 0}}, {{93, 7, 1, 0}}, {{93, 64, 0, 1}}, {{93, 193, 1, 1}},
+     {{65536, 256, 0, 0}}},
+    {{65536, 64, 0, 0}}, sample_setup, sample_run, sample_flops, sample_bytes};
+
+/* ---- packed layouts (points, compositing) ---------------------------------- */
+/* counts in [0, max] when variable (some rays empty), else max; consecutive starts */
+static size_t packed_layout(nc_op_case *c, int n, int max, int variable, uint64_t seed)
+{
+    int32_t *st = add(c, "ray_start", NC_I32, NC_IN, (size_t)n);
+    int32_t *ct = add(c, "ray_count", NC_I32, NC_IN, (size_t)n);
+    size_t total = 0;
+    for (int r = 0; r < n; r++) {
+        ct[r] = variable ? (int32_t)(nc_rng_u32(seed, (uint32_t)r, 0, NC_RNG_TEST, 20) % (uint32_t)(max + 1)) : max;
+        st[r] = (int32_t)total;
+        total += (size_t)ct[r];
+    }
+    return total;
+}
+
+static nc_status points_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.points.n_rays = s->d[0];
+    int n = s->d[0];
+    float *o = add(c, "origins", NC_F32, NC_IN, 3 * (size_t)n);
+    nc_fill_uniform(o, 3 * (size_t)n, seed, 0, -1.0f, 1.0f);
+    float *d = add(c, "dirs", NC_F32, NC_IN, 3 * (size_t)n);
+    nc_fill_uniform(d, 3 * (size_t)n, seed, 1, 0.2f, 1.0f);
+    size_t S = packed_layout(c, n, s->d[1], 1, seed);
+    nc_fill_uniform(add(c, "t", NC_F32, NC_IN, S), S, seed, 2, 2.0f, 6.0f);
+    add(c, "xyz", NC_F32, NC_OUT, 3 * S);
+    tol(c, 2e-6, 2e-6, 1e-12);
+    add(c, "viewdir", NC_F32, NC_OUT, 3 * S);
+    tol(c, 1e-6, 1e-6, 1e-12);
+    return NC_OK;
+}
+static nc_status points_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_points_args a = {b[0], b[1], b[2], b[3], b[4], b[5], b[6]};
+    return be->points(be, &c->p.points, &a);
+}
+static double points_flops(const nc_shape *s) { return 6.0 * s->d[0] * s->d[1] / 2; }
+static double points_bytes(const nc_shape *s) { return 28.0 * s->d[0] * s->d[1] / 2; }
+static const nc_op_desc op_points = {
+    "points", "n_rays, max samples per ray (counts vary in [0, max])", 4,
+    {{{1, 1}}, {{7, 64}}, {{93, 7}}, {{65536, 256}}},
+    {{65536, 128}}, points_setup, points_run, points_flops, points_bytes};
+
+/* compositing inputs: tensors ray_start ray_count sigma rgb delta t bg */
+static size_t composite_inputs(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_composite_params *p = &c->p.composite;
+    int n = s->d[0], max = s->d[1];
+    *p = (nc_composite_params){n, {1.0f, 0.5f, 0.25f}, s->d[3] ? 1e-4f : 0.0f};
+    size_t S = packed_layout(c, n, max, s->d[2], seed);
+    float *sg = add(c, "sigma", NC_F32, NC_IN, S);
+    nc_fill_uniform(sg, S, seed, 1, -5.0f, 30.0f);
+    for (size_t i = 0; i < S; i++)
+        if (sg[i] < 0.0f)
+            sg[i] = 0.0f; /* about one in seven samples is empty */
+    nc_fill_uniform(add(c, "rgb", NC_F32, NC_IN, 3 * S), 3 * S, seed, 2, 0.0f, 1.0f);
+    float *dl = add(c, "delta", NC_F32, NC_IN, S);
+    nc_fill_uniform(dl, S, seed, 3, 0.5f, 1.5f);
+    for (size_t i = 0; i < S; i++)
+        dl[i] *= 4.0f / (float)max;
+    nc_fill_uniform(add(c, "t", NC_F32, NC_IN, S), S, seed, 4, 2.0f, 6.0f);
+    nc_fill_uniform(add(c, "bg", NC_F32, NC_IN, 3 * (size_t)n), 3 * (size_t)n, seed, 5, 0.0f, 1.0f);
+    return S;
+}
+
+static nc_status comp_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    size_t S = composite_inputs(c, s, seed);
+    size_t n = (size_t)s->d[0];
+    add(c, "out_rgb", NC_F32, NC_OUT, 3 * n);
+    tol(c, 1e-5, 1e-4, 1e-10);
+    add(c, "out_acc", NC_F32, NC_OUT, n);
+    tol(c, 1e-5, 1e-4, 1e-10);
+    add(c, "out_depth", NC_F32, NC_OUT, n);
+    tol(c, 1e-4, 1e-4, 1e-10);
+    add(c, "weights", NC_F32, NC_OUT, S);
+    tol(c, 1e-5, 1e-4, 1e-10);
+    return NC_OK;
+}
+static nc_status comp_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_composite_fwd_args a = {b[0], b[1], b[2], b[3], b[4], b[5], c->shape.d[4] ? b[6] : NULL,
+                               b[7], b[8], b[9], b[10]};
+    return be->composite_fwd(be, &c->p.composite, &a);
+}
+static nc_status comp_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    size_t S = composite_inputs(c, s, seed);
+    size_t n = (size_t)s->d[0];
+    nc_fill_uniform(add(c, "g_rgb", NC_F32, NC_IN, 3 * n), 3 * n, seed, 6, -1.0f, 1.0f);
+    nc_fill_uniform(add(c, "g_acc", NC_F32, NC_IN, n), n, seed, 7, -1.0f, 1.0f);
+    nc_fill_uniform(add(c, "g_depth", NC_F32, NC_IN, n), n, seed, 8, -1.0f, 1.0f);
+    add(c, "d_sigma", NC_F32, NC_OUT, S);
+    tol(c, 2e-5 * 4.0 / s->d[1] * 10, 2e-4, 1e-9);
+    add(c, "d_rgb", NC_F32, NC_OUT, 3 * S);
+    tol(c, 1e-5, 1e-4, 1e-10);
+    return NC_OK;
+}
+static nc_status comp_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_composite_bwd_args a = {b[0], b[1], b[2], b[3], b[4], b[5], c->shape.d[4] ? b[6] : NULL,
+                               b[7], c->shape.d[5] ? NULL : b[8], c->shape.d[5] ? NULL : b[9],
+                               b[10], b[11]};
+    return be->composite_bwd(be, &c->p.composite, &a);
+}
+static double comp_flops(const nc_shape *s) { return 20.0 * s->d[0] * s->d[1]; }
+static double comp_bytes(const nc_shape *s) { return 24.0 * s->d[0] * s->d[1]; }
+
+#define COMP_SHAPES                                                                           \
+    {{{1, 1, 0, 0, 0, 0}}, {{7, 64, 1, 0, 1, 0}}, {{93, 7, 0, 1, 0, 1}}, {{93, 64, 1, 1, 1, 0}}, \
+     {{93, 192, 0, 1, 0, 0}}, {{5, 1024, 0, 0, 1, 0}}, {{65536, 256, 0, 0, 0, 0}}}
+static const nc_op_desc op_composite_fwd = {
+    "composite_fwd", "n_rays, max samples, variable counts, early stop, bg buffer, -", 7,
+    COMP_SHAPES, {{65536, 192, 0, 0, 0, 0}}, comp_fwd_setup, comp_fwd_run, comp_flops, comp_bytes};
+static const nc_op_desc op_composite_bwd = {
+    "composite_bwd", "n_rays, max samples, variable counts, early stop, bg buffer, no acc/depth grads", 7,
+    COMP_SHAPES, {{65536, 192, 0, 0, 0, 0}}, comp_bwd_setup, comp_bwd_run, comp_flops, comp_bytes};
+
+/* ---- resampling ----------------------------------------------------------------- */
+static nc_status resample_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_resample_params *p = &c->p.resample;
+    *p = (nc_resample_params){s->d[0], s->d[1], s->d[2], s->d[3], s->d[4], seed, 3, 1e10f};
+    int n = p->n_rays, Nc = p->n_coarse, Nf = p->n_fine;
+    size_t No = (size_t)(p->merge ? Nc + Nf : Nf);
+    float *tc = add(c, "t_coarse", NC_F32, NC_IN, (size_t)n * Nc);
+    for (int r = 0; r < n; r++)
+        for (int i = 0; i < Nc; i++)
+            tc[(size_t)r * Nc + i] =
+                2.0f + 4.0f * ((float)i + nc_rng_uniform(seed, (uint32_t)r, (uint32_t)i, NC_RNG_TEST, 30)) / (float)Nc;
+    float *w = add(c, "w_coarse", NC_F32, NC_IN, (size_t)n * Nc);
+    nc_fill_uniform(w, (size_t)n * Nc, seed, 31, 0.0f, 1.0f);
+    for (size_t i = 0; i < (size_t)n * Nc; i++)
+        w[i] = w[i] * w[i] * w[i] * w[i] * 0.2f; /* peaky, like real weights */
+    float *u = add(c, "u", NC_F32, NC_IN, (size_t)n * Nf);
+    for (int r = 0; r < n; r++)
+        for (int j = 0; j < Nf; j++)
+            u[(size_t)r * Nf + j] =
+                ((float)j + nc_rng_uniform(seed, (uint32_t)r, (uint32_t)j, NC_RNG_TEST, 32)) / (float)Nf;
+    /* inverting a float CDF: in a bin of pdf q the position carries an error of
+     * about eps / q of the bin width, so the per-element bound is loose where q
+     * is tiny and the NMSE bound carries the weight */
+    add(c, "t_out", NC_F32, NC_OUT, (size_t)n * No);
+    tol(c, 1e-2, 1e-5, 1e-11);
+    add(c, "delta_out", NC_F32, NC_OUT, (size_t)n * No);
+    tol(c, 2e-2, 1e-5, 1e-8);
+    return NC_OK;
+}
+static nc_status resample_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_resample_args a = {b[0], b[1], c->shape.d[5] ? b[2] : NULL, b[3], b[4]};
+    return be->resample(be, &c->p.resample, &a);
+}
+static double resample_flops(const nc_shape *s) { return 10.0 * s->d[0] * (s->d[1] + s->d[2]); }
+static double resample_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (4 * s->d[1] + 2 * s->d[2]); }
+static const nc_op_desc op_resample = {
+    "resample", "n_rays, n_coarse, n_fine, deterministic, merge, u buffer", 7,
+    {{{1, 3, 1, 0, 1, 0}}, {{7, 64, 128, 0, 1, 0}}, {{93, 7, 93, 1, 1, 0}}, {{93, 64, 128, 0, 0, 0}},
+     {{93, 64, 128, 0, 1, 1}}, {{4, 256, 1024, 0, 1, 0}}, {{65536, 64, 128, 0, 1, 0}}},
+    {{16384, 64, 128, 0, 1, 0}}, resample_setup, resample_run, resample_flops, resample_bytes};
+
+/* ---- loss and optimizer ----------------------------------------------------- */
+static nc_status mse_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.mse = (nc_mse_params){s->d[0], s->d[1], 1.0f};
+    size_t n = (size_t)s->d[0];
+    nc_fill_uniform(add(c, "pred", NC_F32, NC_IN, n), n, seed, 0, 0.0f, 1.0f);
+    nc_fill_uniform(add(c, "target", NC_F32, NC_IN, n), n, seed, 1, 0.0f, 1.0f);
+    add(c, "loss", NC_F32, NC_OUT, 1);
+    tol(c, 0.0, 2e-6, 1e-12);
+    nc_fill_uniform(add(c, "grad", NC_F32, s->d[1] ? NC_INOUT : NC_OUT, n), n, seed, 2, -1e-3f, 1e-3f);
+    tol(c, 1e-10, 1e-5, 1e-12);
+    return NC_OK;
+}
+static nc_status mse_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_mse_args a = {b[0], b[1], b[2], b[3]};
+    return be->mse(be, &c->p.mse, &a);
+}
+static double mse_flops(const nc_shape *s) { return 5.0 * s->d[0]; }
+static double mse_bytes(const nc_shape *s) { return 12.0 * s->d[0]; }
+static const nc_op_desc op_mse = {
+    "mse", "n values, accumulate grad", 6,
+    {{{1, 0}}, {{7, 1}}, {{93, 0}}, {{257, 0}}, {{12288, 1}}, {{65536 * 3, 0}}},
+    {{4096 * 3, 0}}, mse_setup, mse_run, mse_flops, mse_bytes};
+
+static nc_status adam_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.adam = (nc_adam_params){s->d[0], 5e-4f, 0.9f, 0.999f, 1e-7f, s->d[1]};
+    size_t n = (size_t)s->d[0];
+    nc_fill_uniform(add(c, "param", NC_F32, NC_INOUT, n), n, seed, 0, -1.0f, 1.0f);
+    tol(c, 1e-7, 1e-6, 1e-12);
+    float *g = add(c, "grad", NC_F32, NC_IN, n);
+    nc_fill_uniform(g, n, seed, 1, -1e-2f, 1e-2f);
+    for (size_t i = 0; i < n; i += 7)
+        g[i] = 0.0f;
+    nc_fill_uniform(add(c, "m", NC_F32, NC_INOUT, n), n, seed, 2, -1e-2f, 1e-2f);
+    tol(c, 1e-9, 1e-6, 1e-12);
+    nc_fill_uniform(add(c, "v", NC_F32, NC_INOUT, n), n, seed, 3, 0.0f, 1e-4f);
+    tol(c, 1e-11, 1e-6, 1e-12);
+    return NC_OK;
+}
+static nc_status adam_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_adam_args a = {b[0], b[1], b[2], b[3]};
+    return be->adam(be, &c->p.adam, &a);
+}
+static double adam_flops(const nc_shape *s) { return 12.0 * s->d[0]; }
+static double adam_bytes(const nc_shape *s) { return 28.0 * s->d[0]; }
+static const nc_op_desc op_adam = {
+    "adam", "n params, step", 5,
+    {{{1, 1}}, {{7, 2}}, {{93, 10}}, {{1000, 1000}}, {{600000, 3}}},
+    {{1200000, 100}}, adam_setup, adam_run, adam_flops, adam_bytes};
+
+const nc_op_desc *const nc_op_descs[] = {
+    &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
+    &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
+    &op_mse, &op_adam, NULL};

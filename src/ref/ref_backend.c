@@ -1,0 +1,366 @@
+/* The reference backend: buffers are host memory, each op converts its float
+ * inputs to double, runs the plain-loop reference of ref_ops.c and rounds the
+ * results back to float. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "nerfcl/backend.h"
+#include "ref_ops.h"
+
+static nc_status rb_alloc(nc_backend *be, size_t bytes, nc_buf **out)
+{
+    nc_buf *b = calloc(1, sizeof *b);
+    if (!b)
+        return nc_set_error(NC_ERR_NOMEM, "reference backend: out of host memory");
+    b->be = be;
+    b->bytes = bytes;
+    b->host = malloc(bytes ? bytes : 1);
+    if (!b->host) {
+        free(b);
+        return nc_set_error(NC_ERR_NOMEM, "reference backend: cannot allocate %zu bytes", bytes);
+    }
+    *out = b;
+    return NC_OK;
+}
+
+static void rb_free(nc_buf *b)
+{
+    if (!b)
+        return;
+    if (!b->is_view)
+        free(b->host);
+    free(b);
+}
+
+static nc_status rb_write(nc_buf *b, size_t off, size_t n, const void *src)
+{
+    if (off + n > b->bytes)
+        return nc_set_error(NC_ERR_INVALID, "buffer write of %zu bytes at %zu past its %zu bytes",
+                            n, off, b->bytes);
+    memcpy((char *)b->host + off, src, n);
+    return NC_OK;
+}
+
+static nc_status rb_read(nc_buf *b, size_t off, size_t n, void *dst)
+{
+    if (off + n > b->bytes)
+        return nc_set_error(NC_ERR_INVALID, "buffer read of %zu bytes at %zu past its %zu bytes",
+                            n, off, b->bytes);
+    memcpy(dst, (char *)b->host + off, n);
+    return NC_OK;
+}
+
+static nc_status rb_view(nc_buf *parent, size_t off, size_t bytes, nc_buf **out)
+{
+    if (off + bytes > parent->bytes)
+        return nc_set_error(NC_ERR_INVALID, "view [%zu, +%zu) past its buffer's %zu bytes", off,
+                            bytes, parent->bytes);
+    nc_buf *b = calloc(1, sizeof *b);
+    if (!b)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    b->be = parent->be;
+    b->bytes = bytes;
+    b->is_view = 1;
+    b->host = (char *)parent->host + off;
+    *out = b;
+    return NC_OK;
+}
+
+static nc_status rb_fill0(nc_buf *b)
+{
+    memset(b->host, 0, b->bytes);
+    return NC_OK;
+}
+
+static nc_status rb_finish(nc_backend *be)
+{
+    (void)be;
+    return NC_OK;
+}
+
+static void rb_destroy(nc_backend *be) { free(be); }
+
+/* float buffer <-> double scratch */
+static double *din(nc_buf *b, size_t n)
+{
+    if (!b)
+        return NULL;
+    double *d = malloc((n ? n : 1) * sizeof *d);
+    const float *f = b->host;
+    for (size_t i = 0; i < n; i++)
+        d[i] = f[i];
+    return d;
+}
+
+static void dout(nc_buf *b, double *d, size_t n)
+{
+    if (!b) {
+        free(d);
+        return;
+    }
+    float *f = b->host;
+    for (size_t i = 0; i < n; i++)
+        f[i] = (float)d[i];
+    free(d);
+}
+
+static size_t packed_total(nc_buf *start, nc_buf *count, int n_rays)
+{
+    const int32_t *s = start->host, *c = count->host;
+    size_t total = 0;
+    for (int r = 0; r < n_rays; r++)
+        if ((size_t)(s[r] + c[r]) > total)
+            total = (size_t)(s[r] + c[r]);
+    return total;
+}
+
+static nc_status rb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf *in, nc_buf *out)
+{
+    (void)be;
+    size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
+    double *x = din(in, ni), *y = calloc(no ? no : 1, sizeof *y);
+    ref_encode_fwd(p, x, y);
+    free(x);
+    dout(out, y, no);
+    return NC_OK;
+}
+
+static nc_status rb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf *in,
+                               nc_buf *dy, nc_buf *dx)
+{
+    (void)be;
+    size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
+    double *x = din(in, ni), *g = din(dy, no), *d = calloc(ni ? ni : 1, sizeof *d);
+    ref_encode_bwd(p, x, g, d);
+    free(x);
+    free(g);
+    dout(dx, d, ni);
+    return NC_OK;
+}
+
+static nc_status rb_linear_fwd(nc_backend *be, const nc_linear_params *p,
+                               const nc_linear_fwd_args *a)
+{
+    (void)be;
+    size_t K = (size_t)(p->k1 + p->k2);
+    double *x1 = din(a->x1, (size_t)p->n * p->k1), *x2 = p->k2 ? din(a->x2, (size_t)p->n * p->k2) : NULL;
+    double *w = din(a->w, (size_t)p->out * K), *b = din(a->b, (size_t)p->out);
+    size_t ny = (size_t)p->n * p->out;
+    double *y = malloc((ny ? ny : 1) * sizeof *y);
+    ref_linear_fwd(p, x1, x2, w, b, y);
+    free(x1);
+    free(x2);
+    free(w);
+    free(b);
+    dout(a->y, y, ny);
+    return NC_OK;
+}
+
+static nc_status rb_linear_bwd(nc_backend *be, const nc_linear_params *p,
+                               const nc_linear_bwd_args *a)
+{
+    (void)be;
+    size_t K = (size_t)(p->k1 + p->k2), ny = (size_t)p->n * p->out;
+    size_t n1 = (size_t)p->n * p->k1, n2 = (size_t)p->n * p->k2;
+    double *x1 = din(a->x1, n1), *x2 = p->k2 ? din(a->x2, n2) : NULL;
+    double *w = din(a->w, (size_t)p->out * K), *y = din(a->y, ny), *dy = din(a->dy, ny);
+    double *dz = malloc((ny ? ny : 1) * sizeof *dz);
+    double *dx1 = a->dx1 ? (a->accum_dx1 ? din(a->dx1, n1) : calloc(n1 + 1, sizeof(double))) : NULL;
+    double *dx2 = a->dx2 && p->k2 ? (a->accum_dx2 ? din(a->dx2, n2) : calloc(n2 + 1, sizeof(double))) : NULL;
+    double *dw = a->accum_dw ? din(a->dw, (size_t)p->out * K) : calloc((size_t)p->out * K + 1, sizeof(double));
+    double *db = a->db ? (a->accum_dw ? din(a->db, (size_t)p->out) : calloc((size_t)p->out + 1, sizeof(double))) : NULL;
+    ref_linear_bwd(p, x1, x2, w, y, dy, dz, dx1, dx2, dw, db, a->accum_dx1, a->accum_dx2,
+                   a->accum_dw);
+    free(x1);
+    free(x2);
+    free(w);
+    free(y);
+    free(dy);
+    dout(a->dz, dz, ny);
+    if (dx1)
+        dout(a->dx1, dx1, n1);
+    if (dx2)
+        dout(a->dx2, dx2, n2);
+    dout(a->dw, dw, (size_t)p->out * K);
+    if (db)
+        dout(a->db, db, (size_t)p->out);
+    return NC_OK;
+}
+
+static nc_status rb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays;
+    double *cams = din(a->cams, (size_t)p->n_cams * NC_CAM_FLOATS);
+    double *o = malloc((3 * R + 1) * sizeof *o), *d = malloc((3 * R + 1) * sizeof *d);
+    double *nr = malloc((R + 1) * sizeof *nr), *fr = malloc((R + 1) * sizeof *fr);
+    ref_rays(p, cams, a->pix_in ? a->pix_in->host : NULL, o, d, nr, fr, a->pix_out->host);
+    free(cams);
+    dout(a->origins, o, 3 * R);
+    dout(a->dirs, d, 3 * R);
+    dout(a->near, nr, R);
+    dout(a->far, fr, R);
+    return NC_OK;
+}
+
+static nc_status rb_sample(nc_backend *be, const nc_sample_params *p, const nc_sample_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, S = R * (size_t)p->n_samples;
+    double *nr = din(a->near, R), *fr = din(a->far, R);
+    double *t = malloc((S + 1) * sizeof *t), *dl = malloc((S + 1) * sizeof *dl);
+    ref_sample(p, nr, fr, t, dl, a->ray_start->host, a->ray_count->host);
+    free(nr);
+    free(fr);
+    dout(a->t, t, S);
+    dout(a->delta, dl, S);
+    return NC_OK;
+}
+
+static nc_status rb_points(nc_backend *be, const nc_points_params *p, const nc_points_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, S = packed_total(a->ray_start, a->ray_count, p->n_rays);
+    double *o = din(a->origins, 3 * R), *d = din(a->dirs, 3 * R), *t = din(a->t, S);
+    double *xyz = malloc((3 * S + 1) * sizeof *xyz), *vd = malloc((3 * S + 1) * sizeof *vd);
+    /* samples outside every ray stay as they were */
+    const float *fx = a->xyz->host, *fv = a->viewdir->host;
+    for (size_t i = 0; i < 3 * S; i++) {
+        xyz[i] = fx[i];
+        vd[i] = fv[i];
+    }
+    ref_points(p, o, d, a->ray_start->host, a->ray_count->host, t, xyz, vd);
+    free(o);
+    free(d);
+    free(t);
+    dout(a->xyz, xyz, 3 * S);
+    dout(a->viewdir, vd, 3 * S);
+    return NC_OK;
+}
+
+static nc_status rb_composite_fwd(nc_backend *be, const nc_composite_params *p,
+                                  const nc_composite_fwd_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, S = packed_total(a->ray_start, a->ray_count, p->n_rays);
+    double *sg = din(a->sigma, S), *c = din(a->rgb, 3 * S), *dl = din(a->delta, S);
+    double *t = din(a->t, S), *bg = din(a->bg, 3 * R);
+    double *orgb = malloc((3 * R + 1) * sizeof(double)), *oacc = malloc((R + 1) * sizeof(double));
+    double *odep = malloc((R + 1) * sizeof(double)), *w = din(a->weights, S);
+    ref_composite_fwd(p, a->ray_start->host, a->ray_count->host, sg, c, dl, t, bg, orgb, oacc,
+                      odep, w);
+    free(sg);
+    free(c);
+    free(dl);
+    free(t);
+    free(bg);
+    dout(a->out_rgb, orgb, 3 * R);
+    dout(a->out_acc, oacc, R);
+    dout(a->out_depth, odep, R);
+    dout(a->weights, w, S);
+    return NC_OK;
+}
+
+static nc_status rb_composite_bwd(nc_backend *be, const nc_composite_params *p,
+                                  const nc_composite_bwd_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, S = packed_total(a->ray_start, a->ray_count, p->n_rays);
+    double *sg = din(a->sigma, S), *c = din(a->rgb, 3 * S), *dl = din(a->delta, S);
+    double *t = din(a->t, S), *bg = din(a->bg, 3 * R);
+    double *gr = din(a->g_rgb, 3 * R), *ga = din(a->g_acc, R), *gd = din(a->g_depth, R);
+    double *ds = din(a->d_sigma, S), *dc = din(a->d_rgb, 3 * S);
+    ref_composite_bwd(p, a->ray_start->host, a->ray_count->host, sg, c, dl, t, bg, gr, ga, gd,
+                      ds, dc);
+    free(sg);
+    free(c);
+    free(dl);
+    free(t);
+    free(bg);
+    free(gr);
+    free(ga);
+    free(gd);
+    dout(a->d_sigma, ds, S);
+    dout(a->d_rgb, dc, 3 * S);
+    return NC_OK;
+}
+
+static nc_status rb_resample(nc_backend *be, const nc_resample_params *p,
+                             const nc_resample_args *a)
+{
+    (void)be;
+    if (p->n_coarse < 3 || p->n_coarse > 1024 || p->n_fine < 1 || p->n_fine > 1024)
+        return nc_set_error(NC_ERR_INVALID, "resample: need 3 <= n_coarse <= 1024 and 1 <= n_fine <= 1024");
+    size_t R = (size_t)p->n_rays, No = (size_t)(p->merge ? p->n_coarse + p->n_fine : p->n_fine);
+    double *tc = din(a->t_coarse, R * p->n_coarse), *wc = din(a->w_coarse, R * p->n_coarse);
+    double *u = din(a->u, R * p->n_fine);
+    double *to = malloc((R * No + 1) * sizeof(double)), *dl = malloc((R * No + 1) * sizeof(double));
+    ref_resample(p, tc, wc, u, to, dl);
+    free(tc);
+    free(wc);
+    free(u);
+    dout(a->t_out, to, R * No);
+    dout(a->delta_out, dl, R * No);
+    return NC_OK;
+}
+
+static nc_status rb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_args *a)
+{
+    (void)be;
+    size_t n = (size_t)p->n;
+    double *pr = din(a->pred, n), *tg = din(a->target, n);
+    double *g = p->accum ? din(a->grad, n) : calloc(n + 1, sizeof(double));
+    double loss;
+    ref_mse(p, pr, tg, &loss, g);
+    free(pr);
+    free(tg);
+    dout(a->grad, g, n);
+    float fl = (float)loss;
+    memcpy(a->loss->host, &fl, sizeof fl);
+    return NC_OK;
+}
+
+static nc_status rb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_args *a)
+{
+    (void)be;
+    size_t n = (size_t)p->n;
+    double *x = din(a->param, n), *g = din(a->grad, n), *m = din(a->m, n), *v = din(a->v, n);
+    ref_adam(p, x, g, m, v);
+    free(g);
+    dout(a->param, x, n);
+    dout(a->m, m, n);
+    dout(a->v, v, n);
+    return NC_OK;
+}
+
+nc_status nc_ref_backend_create(nc_backend **out)
+{
+    nc_backend *be = calloc(1, sizeof *be);
+    if (!be)
+        return nc_set_error(NC_ERR_NOMEM, "reference backend: out of host memory");
+    be->name = "ref";
+    be->buf_alloc = rb_alloc;
+    be->buf_free = rb_free;
+    be->buf_write = rb_write;
+    be->buf_read = rb_read;
+    be->buf_fill0 = rb_fill0;
+    be->buf_view = rb_view;
+    be->view_align = 64;
+    be->finish = rb_finish;
+    be->destroy = rb_destroy;
+    be->encode_fwd = rb_encode_fwd;
+    be->encode_bwd = rb_encode_bwd;
+    be->linear_fwd = rb_linear_fwd;
+    be->linear_bwd = rb_linear_bwd;
+    be->rays = rb_rays;
+    be->sample = rb_sample;
+    be->points = rb_points;
+    be->composite_fwd = rb_composite_fwd;
+    be->composite_bwd = rb_composite_bwd;
+    be->resample = rb_resample;
+    be->mse = rb_mse;
+    be->adam = rb_adam;
+    *out = be;
+    return NC_OK;
+}

@@ -1,0 +1,400 @@
+/* Scalar double-precision reference of every nerfcl op.  See ref_ops.h. */
+#include "ref_ops.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "nerfcl/rng.h"
+
+/* ---- activations ------------------------------------------------------ */
+double ref_act(nc_act a, double x)
+{
+    if (isnan(x))
+        return x;
+    switch (a) {
+    case NC_ACT_NONE: return x;
+    case NC_ACT_RELU: return x < 0.0 ? 0.0 : x;
+    case NC_ACT_SIGMOID: return 1.0 / (1.0 + exp(-x));
+    case NC_ACT_SOFTPLUS: return x > 20.0 ? x : log1p(exp(x));
+    case NC_ACT_EXP: return exp(x > NC_EXP_CLAMP ? (double)NC_EXP_CLAMP : x);
+    }
+    return x;
+}
+
+double ref_act_grad_from_y(nc_act a, double y)
+{
+    if (isnan(y))
+        return y;
+    switch (a) {
+    case NC_ACT_NONE: return 1.0;
+    case NC_ACT_RELU: return y > 0.0 ? 1.0 : 0.0;
+    case NC_ACT_SIGMOID: return y * (1.0 - y);
+    case NC_ACT_SOFTPLUS: return -expm1(-y); /* sigmoid(x) = 1 - exp(-softplus(x)) */
+    case NC_ACT_EXP: return y < exp((double)NC_EXP_CLAMP) ? y : 0.0;
+    }
+    return 1.0;
+}
+
+/* ---- frequency encoding ------------------------------------------------- */
+/* The pi factor is float32's pi, the constant every float implementation
+ * multiplies by; the reference keeps the rest in double. */
+static double freq(const nc_encode_params *p, int l)
+{
+    return ldexp(1.0, l) * (p->use_pi ? (double)3.14159265358979323846f : 1.0);
+}
+
+void ref_encode_fwd(const nc_encode_params *p, const double *in, double *out)
+{
+    int od = nc_encode_out_dim(p);
+    for (int i = 0; i < p->n; i++) {
+        const double *x = in + (size_t)i * p->dim;
+        double *o = out + (size_t)i * od;
+        int c = 0;
+        if (p->include_input)
+            for (int d = 0; d < p->dim; d++)
+                o[c++] = x[d];
+        for (int l = 0; l < p->n_freqs; l++) {
+            for (int d = 0; d < p->dim; d++)
+                o[c++] = sin(freq(p, l) * x[d]);
+            for (int d = 0; d < p->dim; d++)
+                o[c++] = cos(freq(p, l) * x[d]);
+        }
+    }
+}
+
+void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *dout, double *din)
+{
+    int od = nc_encode_out_dim(p);
+    for (int i = 0; i < p->n; i++) {
+        const double *x = in + (size_t)i * p->dim;
+        const double *g = dout + (size_t)i * od;
+        for (int d = 0; d < p->dim; d++) {
+            double acc = 0.0;
+            int base = 0;
+            if (p->include_input) {
+                acc += g[d];
+                base = p->dim;
+            }
+            for (int l = 0; l < p->n_freqs; l++) {
+                double f = freq(p, l);
+                double gs = g[base + 2 * l * p->dim + d];
+                double gc = g[base + (2 * l + 1) * p->dim + d];
+                acc += f * (cos(f * x[d]) * gs - sin(f * x[d]) * gc);
+            }
+            din[(size_t)i * p->dim + d] = acc;
+        }
+    }
+}
+
+/* ---- linear --------------------------------------------------------------- */
+void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
+                    const double *w, const double *b, double *y)
+{
+    int K = p->k1 + p->k2;
+    for (int n = 0; n < p->n; n++)
+        for (int o = 0; o < p->out; o++) {
+            double acc = b ? b[o] : 0.0;
+            for (int k = 0; k < p->k1; k++)
+                acc += x1[(size_t)n * p->k1 + k] * w[(size_t)o * K + k];
+            for (int k = 0; k < p->k2; k++)
+                acc += x2[(size_t)n * p->k2 + k] * w[(size_t)o * K + p->k1 + k];
+            y[(size_t)n * p->out + o] = ref_act(p->act, acc);
+        }
+}
+
+void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x2,
+                    const double *w, const double *y, const double *dy, double *dz, double *dx1,
+                    double *dx2, double *dw, double *db, int accum_dx1, int accum_dx2,
+                    int accum_dw)
+{
+    int K = p->k1 + p->k2;
+    size_t NO = (size_t)p->n * p->out;
+    for (size_t i = 0; i < NO; i++)
+        dz[i] = dy[i] * ref_act_grad_from_y(p->act, y[i]);
+    /* loops ordered n, o, k so every array is walked in memory order */
+    if (dx1 && !accum_dx1)
+        memset(dx1, 0, (size_t)p->n * p->k1 * sizeof *dx1);
+    if (dx2 && !accum_dx2)
+        memset(dx2, 0, (size_t)p->n * p->k2 * sizeof *dx2);
+    if (!accum_dw) {
+        memset(dw, 0, (size_t)p->out * K * sizeof *dw);
+        if (db)
+            memset(db, 0, (size_t)p->out * sizeof *db);
+    }
+    for (int n = 0; n < p->n; n++)
+        for (int o = 0; o < p->out; o++) {
+            double g = dz[(size_t)n * p->out + o];
+            const double *wr = w + (size_t)o * K;
+            double *dwr = dw + (size_t)o * K;
+            for (int k = 0; k < p->k1; k++) {
+                if (dx1)
+                    dx1[(size_t)n * p->k1 + k] += g * wr[k];
+                dwr[k] += g * x1[(size_t)n * p->k1 + k];
+            }
+            for (int k = 0; k < p->k2; k++) {
+                if (dx2)
+                    dx2[(size_t)n * p->k2 + k] += g * wr[p->k1 + k];
+                dwr[p->k1 + k] += g * x2[(size_t)n * p->k2 + k];
+            }
+            if (db)
+                db[o] += g;
+        }
+}
+
+/* ---- rays ---------------------------------------------------------------- */
+void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
+              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out)
+{
+    uint32_t per_cam = (uint32_t)p->img_w * (uint32_t)p->img_h;
+    uint32_t total = per_cam * (uint32_t)p->n_cams;
+    for (int r = 0; r < p->n_rays; r++) {
+        uint32_t id;
+        if (p->mode == NC_PIX_LIST)
+            id = pix_in[r];
+        else if (p->mode == NC_PIX_RANGE)
+            id = p->first + (uint32_t)r;
+        else
+            id = nc_rng_u32(p->seed, (uint32_t)r, 0, NC_RNG_PIXEL, p->step) % total;
+        uint32_t cam = id / per_cam, rem = id % per_cam;
+        uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
+        const double *c = cams + (size_t)cam * NC_CAM_FLOATS;
+        double dc[3] = {((double)px + p->pixel_offset - c[2]) / c[0],
+                        -((double)py + p->pixel_offset - c[3]) / c[1], -1.0};
+        const double *m = c + 4; /* 3x4 row-major */
+        for (int i = 0; i < 3; i++) {
+            dirs[r * 3 + i] = m[i * 4 + 0] * dc[0] + m[i * 4 + 1] * dc[1] + m[i * 4 + 2] * dc[2];
+            origins[r * 3 + i] = m[i * 4 + 3];
+        }
+        near[r] = p->near;
+        far[r] = p->far;
+        pix_out[r] = id;
+    }
+}
+
+/* ---- stratified sampling ------------------------------------------------- */
+static double lerp_depth(int lindisp, double near, double far, double s)
+{
+    if (lindisp)
+        return 1.0 / (1.0 / near * (1.0 - s) + 1.0 / far * s);
+    return near * (1.0 - s) + far * s;
+}
+
+void ref_sample(const nc_sample_params *p, const double *near, const double *far, double *t,
+                double *delta, int32_t *start, int32_t *count)
+{
+    int N = p->n_samples;
+    for (int r = 0; r < p->n_rays; r++) {
+        for (int i = 0; i < N; i++) {
+            double u = p->deterministic
+                           ? 0.5
+                           : nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)i, NC_RNG_STRATIFIED,
+                                            p->step);
+            t[(size_t)r * N + i] = lerp_depth(p->lindisp, near[r], far[r], (i + u) / N);
+        }
+        for (int i = 0; i < N; i++)
+            delta[(size_t)r * N + i] =
+                i + 1 < N ? t[(size_t)r * N + i + 1] - t[(size_t)r * N + i] : p->last_delta;
+        start[r] = r * N;
+        count[r] = N;
+    }
+}
+
+void ref_points(const nc_points_params *p, const double *origins, const double *dirs,
+                const int32_t *start, const int32_t *count, const double *t, double *xyz,
+                double *viewdir)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        const double *o = origins + r * 3, *d = dirs + r * 3;
+        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        for (int s = start[r]; s < start[r] + count[r]; s++)
+            for (int i = 0; i < 3; i++) {
+                xyz[(size_t)s * 3 + i] = o[i] + t[s] * d[i];
+                viewdir[(size_t)s * 3 + i] = d[i] / len;
+            }
+    }
+}
+
+/* ---- compositing ------------------------------------------------------------ */
+static double tau_of(double sigma, double delta)
+{
+    if (isnan(sigma) || isnan(delta))
+        return NAN;
+    if (sigma == 0.0 || delta == 0.0)
+        return 0.0;
+    return sigma * delta;
+}
+
+static const double *bg_of(const nc_composite_params *p, const double *bg, int r, double tmp[3])
+{
+    if (bg)
+        return bg + (size_t)r * 3;
+    for (int i = 0; i < 3; i++)
+        tmp[i] = p->bg[i];
+    return tmp;
+}
+
+void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                       const double *sigma, const double *rgb, const double *delta,
+                       const double *t, const double *bg, double *out_rgb, double *out_acc,
+                       double *out_depth, double *weights)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        double c[3] = {0, 0, 0}, acc = 0, depth = 0, S = 0;
+        int alive = 1;
+        for (int s = start[r]; s < start[r] + count[r]; s++) {
+            double T = exp(-S);
+            if (p->t_eps > 0 && T < p->t_eps)
+                alive = 0;
+            double tau = tau_of(sigma[s], delta[s]);
+            double w = alive ? T * -expm1(-tau) : 0.0;
+            weights[s] = w;
+            for (int i = 0; i < 3; i++)
+                c[i] += w * rgb[(size_t)s * 3 + i];
+            acc += w;
+            depth += w * t[s];
+            S += tau;
+        }
+        double tmp[3];
+        const double *b = bg_of(p, bg, r, tmp);
+        for (int i = 0; i < 3; i++)
+            out_rgb[r * 3 + i] = c[i] + (1.0 - acc) * b[i];
+        out_acc[r] = acc;
+        out_depth[r] = depth;
+    }
+}
+
+void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                       const double *sigma, const double *rgb, const double *delta,
+                       const double *t, const double *bg, const double *g_rgb,
+                       const double *g_acc, const double *g_depth, double *d_sigma,
+                       double *d_rgb)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        double tmp[3];
+        const double *b = bg_of(p, bg, r, tmp);
+        const double *g = g_rgb + r * 3;
+        /* out = sum w (g.c + ga + gd t) - acc g.bg: the value each weight carries */
+        double ga = (g_acc ? g_acc[r] : 0.0) - (g[0] * b[0] + g[1] * b[1] + g[2] * b[2]);
+        double gd = g_depth ? g_depth[r] : 0.0;
+        int s0 = start[r], s1 = start[r] + count[r];
+        /* first pass: total of w_i v_i over live samples */
+        double total = 0.0, S = 0.0;
+        int end = s1;
+        for (int s = s0; s < s1; s++) {
+            double T = exp(-S);
+            if (p->t_eps > 0 && T < p->t_eps) {
+                end = s;
+                break;
+            }
+            double tau = tau_of(sigma[s], delta[s]);
+            double w = T * -expm1(-tau);
+            double v = g[0] * rgb[(size_t)s * 3] + g[1] * rgb[(size_t)s * 3 + 1] +
+                       g[2] * rgb[(size_t)s * 3 + 2] + ga + gd * t[s];
+            total += w * v;
+            S += tau;
+        }
+        double prefix = 0.0;
+        S = 0.0;
+        for (int s = s0; s < s1; s++) {
+            if (s >= end) {
+                d_sigma[s] = 0.0;
+                d_rgb[(size_t)s * 3] = d_rgb[(size_t)s * 3 + 1] = d_rgb[(size_t)s * 3 + 2] = 0.0;
+                continue;
+            }
+            double T = exp(-S);
+            double tau = tau_of(sigma[s], delta[s]);
+            double w = T * -expm1(-tau);
+            double v = g[0] * rgb[(size_t)s * 3] + g[1] * rgb[(size_t)s * 3 + 1] +
+                       g[2] * rgb[(size_t)s * 3 + 2] + ga + gd * t[s];
+            prefix += w * v;
+            S += tau;
+            double dtau = exp(-S) * v - (total - prefix);
+            d_sigma[s] = dtau == 0.0 ? 0.0 : dtau * delta[s];
+            for (int i = 0; i < 3; i++)
+                d_rgb[(size_t)s * 3 + i] = w * g[i];
+        }
+    }
+}
+
+/* ---- inverse-CDF resampling ------------------------------------------------ */
+void ref_resample(const nc_resample_params *p, const double *t_coarse, const double *w_coarse,
+                  const double *u_in, double *t_out, double *delta_out)
+{
+    int Nc = p->n_coarse, Nf = p->n_fine, B = Nc - 2; /* B bins, B+1 edges */
+    int No = p->merge ? Nc + Nf : Nf;
+    double bins[1024], cdf[1024], fine[1024];
+    for (int r = 0; r < p->n_rays; r++) {
+        const double *tc = t_coarse + (size_t)r * Nc, *wc = w_coarse + (size_t)r * Nc;
+        double *to = t_out + (size_t)r * No, *dout = delta_out + (size_t)r * No;
+        for (int i = 0; i <= B; i++)
+            bins[i] = 0.5 * (tc[i] + tc[i + 1]);
+        double sum = 0.0;
+        for (int i = 0; i < B; i++)
+            sum += wc[i + 1] + 1e-5;
+        cdf[0] = 0.0;
+        for (int i = 0; i < B; i++)
+            cdf[i + 1] = cdf[i] + (wc[i + 1] + 1e-5) / sum;
+        int bad = !isfinite(sum);
+        for (int j = 0; j < Nf; j++) {
+            double u;
+            if (u_in)
+                u = u_in[(size_t)r * Nf + j];
+            else if (p->deterministic)
+                u = (j + 0.5) / Nf;
+            else
+                u = (j + nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)j, NC_RNG_RESAMPLE,
+                                        p->step)) / Nf;
+            /* searchsorted(cdf, u, right): idx = number of cdf entries <= u */
+            int idx = 0;
+            while (idx <= B && cdf[idx] <= u)
+                idx++;
+            int below = idx - 1 < 0 ? 0 : idx - 1;
+            int above = idx > B ? B : idx;
+            double denom = cdf[above] - cdf[below];
+            if (denom < 1e-10)
+                denom = 1.0;
+            double f = (u - cdf[below]) / denom;
+            f = f < 0.0 ? 0.0 : (f > 1.0 ? 1.0 : f);
+            fine[j] = bad ? NAN : bins[below] + f * (bins[above] - bins[below]);
+        }
+        if (p->merge) {
+            int a = 0, b = 0;
+            for (int k = 0; k < No; k++) {
+                if (b >= Nf || (a < Nc && tc[a] <= fine[b]))
+                    to[k] = tc[a++];
+                else
+                    to[k] = fine[b++];
+            }
+        } else {
+            for (int k = 0; k < Nf; k++)
+                to[k] = fine[k];
+        }
+        for (int k = 0; k < No; k++)
+            dout[k] = k + 1 < No ? to[k + 1] - to[k] : p->last_delta;
+    }
+}
+
+/* ---- loss and optimizer ---------------------------------------------------- */
+void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
+             double *grad)
+{
+    double acc = 0.0;
+    for (int i = 0; i < p->n; i++) {
+        double d = pred[i] - target[i];
+        acc += d * d;
+        double g = p->scale * 2.0 * d / p->n;
+        grad[i] = p->accum ? grad[i] + g : g;
+    }
+    loss[0] = p->scale * acc / p->n;
+}
+
+void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v)
+{
+    double c1 = 1.0 / (1.0 - pow(p->beta1, p->step));
+    double c2 = 1.0 / (1.0 - pow(p->beta2, p->step));
+    for (int i = 0; i < p->n; i++) {
+        m[i] = p->beta1 * m[i] + (1.0 - p->beta1) * grad[i];
+        v[i] = p->beta2 * v[i] + (1.0 - p->beta2) * grad[i] * grad[i];
+        param[i] -= p->lr * (m[i] * c1) / (sqrt(v[i] * c2) + p->eps);
+    }
+}

@@ -1,0 +1,45 @@
+/* The scalar reference of every op, in double precision, as the plainest
+ * loops.  Written independently of the kernels (kernels/ directory).  The reference backend wraps
+ * these (float buffers in, float buffers out); the gradient tests call them
+ * directly for central finite differences. */
+#ifndef NERFCL_REF_OPS_H
+#define NERFCL_REF_OPS_H
+
+#include "nerfcl/backend.h"
+
+double ref_act(nc_act a, double x);
+double ref_act_grad_from_y(nc_act a, double y); /* d act / dx, from the output */
+
+void ref_encode_fwd(const nc_encode_params *p, const double *in, double *out);
+void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *dout, double *din);
+
+void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
+                    const double *w, const double *b, double *y);
+void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x2,
+                    const double *w, const double *y, const double *dy, double *dz, double *dx1,
+                    double *dx2, double *dw, double *db, int accum_dx1, int accum_dx2,
+                    int accum_dw);
+
+void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
+              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out);
+void ref_sample(const nc_sample_params *p, const double *near, const double *far, double *t,
+                double *delta, int32_t *start, int32_t *count);
+void ref_points(const nc_points_params *p, const double *origins, const double *dirs,
+                const int32_t *start, const int32_t *count, const double *t, double *xyz,
+                double *viewdir);
+void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                       const double *sigma, const double *rgb, const double *delta,
+                       const double *t, const double *bg, double *out_rgb, double *out_acc,
+                       double *out_depth, double *weights);
+void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                       const double *sigma, const double *rgb, const double *delta,
+                       const double *t, const double *bg, const double *g_rgb,
+                       const double *g_acc, const double *g_depth, double *d_sigma,
+                       double *d_rgb);
+void ref_resample(const nc_resample_params *p, const double *t_coarse, const double *w_coarse,
+                  const double *u, double *t_out, double *delta_out);
+void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
+             double *grad);
+void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
+
+#endif
