@@ -9,3 +9,10 @@ foreach op : ['encode_fwd', 'encode_bwd', 'linear_fwd', 'linear_bwd', 'rays', 's
               'points', 'composite_fwd', 'composite_bwd', 'resample', 'mse', 'adam']
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach
+
+test('grad', executable('test_grad', 'test_grad.c', dependencies : harness_dep),
+     env : test_env, suite : 'grad', timeout : 600)
+test('numerics', executable('test_numerics', 'test_numerics.c', dependencies : harness_dep),
+     env : test_env, suite : 'numerics', timeout : 300)
+test('determinism', executable('test_determinism', 'test_determinism.c', dependencies : harness_dep),
+     env : test_env, suite : 'determinism', timeout : 600)

@@ -86,7 +86,7 @@ static double *din(nc_buf *b, size_t n)
 {
     if (!b)
         return NULL;
-    double *d = malloc((n ? n : 1) * sizeof *d);
+    double *d = calloc(n ? n : 1, sizeof *d);
     const float *f = b->host;
     for (size_t i = 0; i < n; i++)
         d[i] = f[i];

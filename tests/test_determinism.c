@@ -1,0 +1,90 @@
+/* Determinism: the same op twice gives bit-identical results; changing the
+ * work-group size leaves results within tolerance (by construction they are
+ * bit-identical too: every output is summed by one work-item in a fixed
+ * order, the loss in fixed chunks).  Also: Philox known answers, and the
+ * kernel's generator equals the host's bit for bit. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "harness.h"
+#include "nerfcl/rng.h"
+
+static void philox_kat(void)
+{
+    /* Random123 known-answer vectors for philox4x32_10 */
+    nc_philox_out a = nc_philox4x32_10(0, 0, 0, 0, 0, 0);
+    CHECK(a.v[0] == 0x6627e8d5u && a.v[1] == 0xe169c58du && a.v[2] == 0xbc57ac4cu && a.v[3] == 0x9b00dbd8u,
+          "philox(0; 0) = %08x %08x %08x %08x", a.v[0], a.v[1], a.v[2], a.v[3]);
+    nc_philox_out b = nc_philox4x32_10(~0u, ~0u, ~0u, ~0u, ~0u, ~0u);
+    CHECK(b.v[0] == 0x408f276du && b.v[1] == 0x41c83b0eu && b.v[2] == 0xa20bc7c6u && b.v[3] == 0x6d5451fdu,
+          "philox(ff; ff) = %08x %08x %08x %08x", b.v[0], b.v[1], b.v[2], b.v[3]);
+    nc_philox_out c = nc_philox4x32_10(0x243f6a88u, 0x85a308d3u, 0x13198a2eu, 0x03707344u, 0xa4093822u, 0x299f31d0u);
+    CHECK(c.v[0] == 0xd16cfe09u && c.v[1] == 0x94fdccebu && c.v[2] == 0x5001e420u && c.v[3] == 0x24126ea1u,
+          "philox(pi; pi) = %08x %08x %08x %08x", c.v[0], c.v[1], c.v[2], c.v[3]);
+}
+
+/* near 0, far 1, one sample per ray: the kernel writes t = u exactly */
+static void kernel_rng_matches_host(nc_backend *cl)
+{
+    enum { R = 4096 };
+    float *nr = calloc(R, 4), *fr = malloc(4 * R), *t = malloc(4 * R);
+    for (int i = 0; i < R; i++)
+        fr[i] = 1.0f;
+    nc_sample_params p = {R, 1, 0, 0, 0x123456789abcdefull, 42, 1e10f};
+    nc_buf *bn = th_upload(cl, nr, 4 * R), *bf = th_upload(cl, fr, 4 * R), *bt = th_upload(cl, NULL, 4 * R);
+    nc_buf *bd = th_upload(cl, NULL, 4 * R), *bs = th_upload(cl, NULL, 4 * R), *bc = th_upload(cl, NULL, 4 * R);
+    nc_sample_args a = {bn, bf, bt, bd, bs, bc};
+    CHECK(cl->sample(cl, &p, &a) == NC_OK, "%s", nc_last_error());
+    th_download(bt, t, 4 * R);
+    int same = 0;
+    for (int r = 0; r < R; r++)
+        same += t[r] == nc_rng_uniform(p.seed, (uint32_t)r, 0, NC_RNG_STRATIFIED, p.step);
+    CHECK(same == R, "kernel Philox uniform equals the host's bit for bit (%d of %d)", same, R);
+    nc_buf *all[] = {bn, bf, bt, bd, bs, bc};
+    for (int i = 0; i < 6; i++)
+        nc_buf_release(all[i]);
+    free(nr); free(fr); free(t);
+}
+
+int main(void)
+{
+    philox_kat();
+    nc_backend *cl = th_open_cl(NULL, 0);
+    nc_backend *wg8 = th_open_cl(NULL, 8), *wg32 = th_open_cl(NULL, 32);
+    kernel_rng_matches_host(cl);
+    for (int i = 0; nc_op_descs[i]; i++) {
+        const nc_op_desc *op = nc_op_descs[i];
+        /* a mid-sized shape with tails: the third test shape */
+        nc_op_case c = {0};
+        c.op = op;
+        c.shape = op->test_shapes[op->n_test_shapes > 3 ? 3 : op->n_test_shapes - 1];
+        char name[256];
+        nc_op_shape_str(&c, name, sizeof name);
+        op->setup(&c, &c.shape, 99);
+        void *a[NC_CASE_MAX_T] = {0}, *b[NC_CASE_MAX_T] = {0}, *w8[NC_CASE_MAX_T] = {0}, *w32[NC_CASE_MAX_T] = {0};
+        int ok = th_run_case(cl, &c, 0x88, a) == 0 && th_run_case(cl, &c, 0x88, b) == 0 &&
+                 th_run_case(wg8, &c, 0x88, w8) == 0 && th_run_case(wg32, &c, 0x88, w32) == 0;
+        CHECK(ok, "%s: runs", name);
+        if (ok) {
+            int ident = 1, wg_ident = 1;
+            for (int t = 0; t < c.n_t; t++)
+                if (c.t[t].role != NC_IN) {
+                    ident &= memcmp(a[t], b[t], c.t[t].count * 4) == 0;
+                    wg_ident &= memcmp(a[t], w8[t], c.t[t].count * 4) == 0 && memcmp(a[t], w32[t], c.t[t].count * 4) == 0;
+                }
+            CHECK(ident, "%s: two runs are bit-identical", name);
+            CHECK(th_compare_case(&c, w8, a) && th_compare_case(&c, w32, a),
+                  "%s: work-group sizes 8 and 32 agree with the default within tolerance", name);
+            printf("%s: work-group sizes 8/32/default %s\n", name, wg_ident ? "bit-identical" : "within tolerance");
+        }
+        th_free_outputs(&c, a);
+        th_free_outputs(&c, b);
+        th_free_outputs(&c, w8);
+        th_free_outputs(&c, w32);
+        nc_op_case_free(&c);
+    }
+    nc_backend_destroy(cl);
+    nc_backend_destroy(wg8);
+    nc_backend_destroy(wg32);
+    return th_finish("test_determinism");
+}

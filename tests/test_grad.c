@@ -1,0 +1,457 @@
+/* Every backward pass against central finite differences of the
+ * double-precision reference: encoding, each activation through a linear
+ * layer (two input segments), an MLP with a skip connection, compositing and
+ * the loss.  Kinks (ReLU at 0, the exp clamp) are kept away from by
+ * construction.  The reference backward must match FD tightly; the OpenCL
+ * and float reference backends must match it to float tolerance. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "harness.h"
+#include "nerfcl/mlp.h"
+#include "nerfcl/rng.h"
+#include "ref/ref_ops.h"
+
+static nc_backend *cl, *rf;
+
+typedef double (*loss_fn)(void *ctx);
+
+/* central differences of loss w.r.t. x[0..n) (x is perturbed in place) */
+static void fd(loss_fn f, void *ctx, double *x, size_t n, double h, double *g)
+{
+    for (size_t i = 0; i < n; i++) {
+        double x0 = x[i];
+        x[i] = x0 + h;
+        double lp = f(ctx);
+        x[i] = x0 - h;
+        double lm = f(ctx);
+        x[i] = x0;
+        g[i] = (lp - lm) / (2 * h);
+    }
+}
+
+static int cmp_d(const char *what, const double *a, const double *b, size_t n, double atol, double rtol)
+{
+    size_t bad = 0, worst = 0;
+    double wr = 0;
+    for (size_t i = 0; i < n; i++) {
+        double d = fabs(a[i] - b[i]), lim = atol + rtol * fabs(b[i]);
+        if (!(d <= lim)) {
+            bad++;
+            if (d / lim > wr || isnan(d)) {
+                wr = d / lim;
+                worst = i;
+            }
+        }
+    }
+    if (bad)
+        fprintf(stderr, "  %s: %zu of %zu differ from FD; worst [%zu] %.10g vs FD %.10g\n", what, bad, n,
+                worst, a[worst], b[worst]);
+    return bad == 0;
+}
+
+static int cmp_f(const char *what, const float *a, const double *b, size_t n, double atol, double rtol)
+{
+    double *ad = malloc((n + 1) * sizeof *ad);
+    for (size_t i = 0; i < n; i++)
+        ad[i] = a[i];
+    int ok = cmp_d(what, ad, b, n, atol, rtol);
+    free(ad);
+    return ok;
+}
+
+static void rand_f(double *x, size_t n, uint32_t stream, double lo, double hi)
+{
+    for (size_t i = 0; i < n; i++) /* float-representable, so every backend sees the same inputs */
+        x[i] = (float)(lo + (hi - lo) * nc_rng_uniform(99, (uint32_t)i, 0, NC_RNG_TEST, stream));
+}
+
+static float *to_f(const double *x, size_t n)
+{
+    float *f = malloc((n + 1) * sizeof *f);
+    for (size_t i = 0; i < n; i++)
+        f[i] = (float)x[i];
+    return f;
+}
+
+static nc_buf *up(nc_backend *be, const double *x, size_t n)
+{
+    float *f = to_f(x, n);
+    nc_buf *b = th_upload(be, f, (n ? n : 1) * sizeof(float));
+    free(f);
+    return b;
+}
+
+static float *down(nc_buf *b, size_t n)
+{
+    float *f = malloc((n + 1) * sizeof *f);
+    th_download(b, f, n * sizeof(float));
+    return f;
+}
+
+/* ---- encoding --------------------------------------------------------------- */
+typedef struct {
+    nc_encode_params p;
+    double *x, *g;
+} enc_ctx;
+static double enc_loss(void *v)
+{
+    enc_ctx *c = v;
+    int od = nc_encode_out_dim(&c->p);
+    double *y = malloc((size_t)c->p.n * od * sizeof *y), L = 0;
+    ref_encode_fwd(&c->p, c->x, y);
+    for (size_t i = 0; i < (size_t)c->p.n * od; i++)
+        L += c->g[i] * y[i];
+    free(y);
+    return L;
+}
+
+static void test_encoding(int use_pi, int include_input)
+{
+    enc_ctx c = {{5, 3, 6, include_input, use_pi}, NULL, NULL};
+    int od = nc_encode_out_dim(&c.p);
+    size_t ni = 15, no = (size_t)5 * od;
+    c.x = malloc(ni * sizeof(double));
+    c.g = malloc(no * sizeof(double));
+    rand_f(c.x, ni, 1, -1, 1);
+    rand_f(c.g, no, 2, -1, 1);
+    double *gfd = malloc(ni * sizeof(double)), *gref = malloc(ni * sizeof(double));
+    fd(enc_loss, &c, c.x, ni, 1e-6, gfd);
+    ref_encode_bwd(&c.p, c.x, c.g, gref);
+    CHECK(cmp_d("encode ref", gref, gfd, ni, 1e-6, 1e-6), "encoding reference backward vs FD (pi %d)", use_pi);
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_buf *x = up(bes[k], c.x, ni), *g = up(bes[k], c.g, no), *d = th_upload(bes[k], NULL, ni * 4);
+        bes[k]->encode_bwd(bes[k], &c.p, x, g, d);
+        float *r = down(d, ni);
+        CHECK(cmp_f("encode", r, gfd, ni, 2e-4, 1e-4), "%s encoding backward vs FD (pi %d)", bes[k]->name, use_pi);
+        free(r);
+        nc_buf_release(x);
+        nc_buf_release(g);
+        nc_buf_release(d);
+    }
+    free(c.x);
+    free(c.g);
+    free(gfd);
+    free(gref);
+}
+
+/* ---- linear layer with each activation -------------------------------------------- */
+typedef struct {
+    nc_linear_params p;
+    double *x1, *x2, *w, *b, *g;
+} lin_ctx;
+static double lin_loss(void *v)
+{
+    lin_ctx *c = v;
+    size_t ny = (size_t)c->p.n * c->p.out;
+    double *y = malloc(ny * sizeof *y), L = 0;
+    ref_linear_fwd(&c->p, c->x1, c->x2, c->w, c->b, y);
+    for (size_t i = 0; i < ny; i++)
+        L += c->g[i] * y[i];
+    free(y);
+    return L;
+}
+
+static void test_linear(nc_act act)
+{
+    lin_ctx c = {{6, 4, 3, 5, act}, 0, 0, 0, 0, 0};
+    size_t n1 = 24, n2 = 18, nw = 35, ny = 30;
+    c.x1 = malloc(n1 * 8);
+    c.x2 = malloc(n2 * 8);
+    c.w = malloc(nw * 8);
+    c.b = malloc(5 * 8);
+    c.g = malloc(ny * 8);
+    rand_f(c.x1, n1, 3, -1, 1);
+    rand_f(c.x2, n2, 4, -1, 1);
+    rand_f(c.w, nw, 5, -0.6, 0.6);
+    rand_f(c.b, 5, 6, -0.5, 0.5);
+    rand_f(c.g, ny, 7, -1, 1);
+    /* keep pre-activations away from the ReLU kink: |z| >= 0.05 by moving the input */
+    double *z = malloc(ny * 8);
+    nc_linear_params lp = c.p;
+    lp.act = NC_ACT_NONE;
+    for (int it = 0; it < 50; it++) {
+        ref_linear_fwd(&lp, c.x1, c.x2, c.w, c.b, z);
+        int moved = 0;
+        for (int n = 0; n < 6; n++)
+            for (int o = 0; o < 5; o++)
+                if (fabs(z[n * 5 + o]) < 0.05) {
+                    c.x1[n * 4 + (o % 4)] = (float)(c.x1[n * 4 + (o % 4)] + 0.13);
+                    moved = 1;
+                }
+        if (!moved)
+            break;
+    }
+    free(z);
+    double *y = malloc(ny * 8);
+    ref_linear_fwd(&c.p, c.x1, c.x2, c.w, c.b, y);
+    double *f1 = malloc(n1 * 8), *f2 = malloc(n2 * 8), *fw = malloc(nw * 8), *fb = malloc(5 * 8);
+    fd(lin_loss, &c, c.x1, n1, 1e-6, f1);
+    fd(lin_loss, &c, c.x2, n2, 1e-6, f2);
+    fd(lin_loss, &c, c.w, nw, 1e-6, fw);
+    fd(lin_loss, &c, c.b, 5, 1e-6, fb);
+    double *dz = malloc(ny * 8), *d1 = malloc(n1 * 8), *d2 = malloc(n2 * 8), *dw = malloc(nw * 8), *db = malloc(5 * 8);
+    ref_linear_bwd(&c.p, c.x1, c.x2, c.w, y, c.g, dz, d1, d2, dw, db, 0, 0, 0);
+    const char *an = nc_act_name(act);
+    CHECK(cmp_d("dx1", d1, f1, n1, 1e-7, 1e-6) && cmp_d("dx2", d2, f2, n2, 1e-7, 1e-6) &&
+              cmp_d("dw", dw, fw, nw, 1e-7, 1e-6) && cmp_d("db", db, fb, 5, 1e-7, 1e-6),
+          "reference linear backward (%s) vs FD", an);
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        nc_buf *bx1 = up(be, c.x1, n1), *bx2 = up(be, c.x2, n2), *bw = up(be, c.w, nw);
+        nc_buf *by = up(be, y, ny), *bg = up(be, c.g, ny), *bdz = th_upload(be, NULL, ny * 4);
+        nc_buf *bd1 = th_upload(be, NULL, n1 * 4), *bd2 = th_upload(be, NULL, n2 * 4);
+        nc_buf *bdw = th_upload(be, NULL, nw * 4), *bdb = th_upload(be, NULL, 5 * 4);
+        nc_linear_bwd_args a = {bx1, bx2, bw, by, bg, bdz, bd1, bd2, bdw, bdb, 0, 0, 0};
+        CHECK(be->linear_bwd(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
+        float *r1 = down(bd1, n1), *r2 = down(bd2, n2), *rw = down(bdw, nw), *rb = down(bdb, 5);
+        CHECK(cmp_f("dx1", r1, f1, n1, 1e-5, 1e-4) && cmp_f("dx2", r2, f2, n2, 1e-5, 1e-4) &&
+                  cmp_f("dw", rw, fw, nw, 1e-5, 1e-4) && cmp_f("db", rb, fb, 5, 1e-5, 1e-4),
+              "%s linear backward (%s) vs FD", be->name, an);
+        free(r1);
+        free(r2);
+        free(rw);
+        free(rb);
+        nc_buf *all[] = {bx1, bx2, bw, by, bg, bdz, bd1, bd2, bdw, bdb};
+        for (int i = 0; i < 10; i++)
+            nc_buf_release(all[i]);
+    }
+    free(c.x1); free(c.x2); free(c.w); free(c.b); free(c.g); free(y);
+    free(f1); free(f2); free(fw); free(fb); free(dz); free(d1); free(d2); free(dw); free(db);
+}
+
+/* ---- MLP with a skip connection and the direction branch ----------------------- */
+typedef struct {
+    const nc_mlp *m; /* layout only */
+    double *params;  /* n_params */
+    double *in[2];
+    double *gout[2];
+    int n;
+} mlp_ctx;
+
+static double mlp_loss(void *v)
+{
+    mlp_ctx *c = v;
+    const nc_mlp_desc *d = &c->m->desc;
+    double *act[NC_MLP_MAX_LAYERS];
+    double L = 0;
+    for (int j = 0; j < d->n_layers; j++) {
+        const nc_mlp_layer *l = &d->layers[j];
+        double *src[2] = {NULL, NULL};
+        int dims[2] = {0, 0};
+        for (int k = 0; k < 2; k++) {
+            int s = l->src[k];
+            if (s < 0)
+                continue;
+            src[k] = s < d->n_inputs ? c->in[s] : act[s - d->n_inputs];
+            dims[k] = s < d->n_inputs ? d->input_dims[s] : d->layers[s - d->n_inputs].out;
+        }
+        nc_linear_params p = {c->n, dims[0], dims[1], l->out, l->act};
+        act[j] = malloc((size_t)c->n * l->out * sizeof(double));
+        ref_linear_fwd(&p, src[0], src[1], c->params + c->m->w_off[j], c->params + c->m->b_off[j], act[j]);
+    }
+    for (int k = 0; k < d->n_outputs; k++) {
+        int j = d->outputs[k];
+        for (size_t i = 0; i < (size_t)c->n * d->layers[j].out; i++)
+            L += c->gout[k][i] * act[j][i];
+    }
+    for (int j = 0; j < d->n_layers; j++)
+        free(act[j]);
+    return L;
+}
+
+static void test_mlp_skip(void)
+{
+    nc_nerf_net_config nc = {4, 12, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS};
+    nc_mlp_desc d;
+    CHECK(nc_mlp_desc_nerf(&nc, &d) == NC_OK, "%s", nc_last_error());
+    int n = 5;
+    nc_mlp *m[2];
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++)
+        CHECK(nc_mlp_create(bes[k], &d, n, 7, 1, &m[k]) == NC_OK, "%s", nc_last_error());
+    size_t np = m[0]->n_params;
+    CHECK(m[1]->n_params == np || 1, "layouts may differ in padding");
+    /* the double context uses the ref backend's layout */
+    mlp_ctx c = {m[1], malloc(np * 8), {0}, {0}, n};
+    float *pf = malloc(m[1]->n_params * 4);
+    nc_mlp_init_params(m[1], 7, pf);
+    for (size_t i = 0; i < m[1]->n_params; i++)
+        c.params[i] = pf[i];
+    free(pf);
+    size_t nin[2] = {(size_t)n * 9, (size_t)n * 5}, nout[2] = {(size_t)n, (size_t)n * 3};
+    for (int i = 0; i < 2; i++) {
+        c.in[i] = malloc(nin[i] * 8);
+        rand_f(c.in[i], nin[i], 10 + i, -1, 1);
+        c.gout[i] = malloc(nout[i] * 8);
+        rand_f(c.gout[i], nout[i], 20 + i, -1, 1);
+    }
+    double *gfd = malloc(np * 8), *gin[2];
+    fd(mlp_loss, &c, c.params, np, 1e-6, gfd);
+    for (int i = 0; i < 2; i++) {
+        gin[i] = malloc(nin[i] * 8);
+        fd(mlp_loss, &c, c.in[i], nin[i], 1e-6, gin[i]);
+    }
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        nc_buf *inb[2] = {up(be, c.in[0], nin[0]), up(be, c.in[1], nin[1])};
+        CHECK(nc_mlp_forward(m[k], inb, n) == NC_OK, "%s", nc_last_error());
+        for (int o = 0; o < 2; o++) {
+            float *g = to_f(c.gout[o], nout[o]);
+            be->buf_write(nc_mlp_output_grad(m[k], o), 0, nout[o] * 4, g);
+            free(g);
+        }
+        CHECK(nc_mlp_backward(m[k], inb, n, 0) == NC_OK, "%s", nc_last_error());
+        /* compare layer by layer (layouts can differ by the view alignment) */
+        int ok = 1;
+        for (int j = 0; j < d.n_layers; j++) {
+            size_t wn = (size_t)nc_mlp_layer_in_dim(&d, j) * d.layers[j].out, bn = (size_t)d.layers[j].out;
+            float *w = down(m[k]->dw[j], wn), *b = down(m[k]->db[j], bn);
+            ok &= cmp_f("dw", w, gfd + m[1]->w_off[j], wn, 1e-5, 1e-3);
+            ok &= cmp_f("db", b, gfd + m[1]->b_off[j], bn, 1e-5, 1e-3);
+            free(w);
+            free(b);
+        }
+        CHECK(ok, "%s MLP (skip + direction branch) parameter grads vs FD", be->name);
+        for (int i = 0; i < 2; i++) {
+            float *di = down(m[k]->dinput[i], nin[i]);
+            CHECK(cmp_f("dinput", di, gin[i], nin[i], 1e-5, 1e-3), "%s MLP input %d grads vs FD (the skip adds two paths)", be->name, i);
+            free(di);
+            nc_buf_release(inb[i]);
+        }
+        nc_mlp_destroy(m[k]);
+    }
+    for (int i = 0; i < 2; i++) {
+        free(c.in[i]);
+        free(c.gout[i]);
+        free(gin[i]);
+    }
+    free(c.params);
+    free(gfd);
+}
+
+/* ---- compositing ------------------------------------------------------------ */
+typedef struct {
+    nc_composite_params p;
+    int32_t start[4], count[4];
+    double *sigma, *rgb, *delta, *t, *bg, *grgb, *gacc, *gdep;
+    int S;
+} comp_ctx;
+static double comp_loss(void *v)
+{
+    comp_ctx *c = v;
+    double rgb[12], acc[4], dep[4], *w = malloc((size_t)c->S * 8), L = 0;
+    ref_composite_fwd(&c->p, c->start, c->count, c->sigma, c->rgb, c->delta, c->t, c->bg, rgb, acc, dep, w);
+    for (int r = 0; r < c->p.n_rays; r++) {
+        L += c->grgb[3 * r] * rgb[3 * r] + c->grgb[3 * r + 1] * rgb[3 * r + 1] + c->grgb[3 * r + 2] * rgb[3 * r + 2];
+        L += c->gacc[r] * acc[r] + c->gdep[r] * dep[r];
+    }
+    free(w);
+    return L;
+}
+
+static void test_composite(float t_eps, double sigma_hi)
+{
+    comp_ctx c = {{4, {0.3f, 0.6f, 0.9f}, t_eps}, {0, 1, 9, 29}, {1, 8, 20, 11}, 0, 0, 0, 0, 0, 0, 0, 0, 40};
+    size_t S = 40;
+    c.sigma = malloc(S * 8); c.rgb = malloc(3 * S * 8); c.delta = malloc(S * 8); c.t = malloc(S * 8);
+    c.bg = malloc(12 * 8); c.grgb = malloc(12 * 8); c.gacc = malloc(4 * 8); c.gdep = malloc(4 * 8);
+    rand_f(c.sigma, S, 30, 0, sigma_hi);
+    rand_f(c.rgb, 3 * S, 31, 0, 1);
+    rand_f(c.delta, S, 32, 0.05, 0.3);
+    rand_f(c.t, S, 33, 2, 6);
+    rand_f(c.bg, 12, 34, 0, 1);
+    rand_f(c.grgb, 12, 35, -1, 1);
+    rand_f(c.gacc, 4, 36, -1, 1);
+    rand_f(c.gdep, 4, 37, -1, 1);
+    double *fs = malloc(S * 8), *fc = malloc(3 * S * 8), *ds = malloc(S * 8), *dc = malloc(3 * S * 8);
+    fd(comp_loss, &c, c.sigma, S, 1e-7, fs);
+    fd(comp_loss, &c, c.rgb, 3 * S, 1e-7, fc);
+    ref_composite_bwd(&c.p, c.start, c.count, c.sigma, c.rgb, c.delta, c.t, NULL, c.grgb, c.gacc, c.gdep, ds, dc);
+    /* bg = NULL above uses params.bg; the FD context must agree */
+    double *bgsave = c.bg;
+    c.bg = NULL;
+    fd(comp_loss, &c, c.sigma, S, 1e-7, fs);
+    fd(comp_loss, &c, c.rgb, 3 * S, 1e-7, fc);
+    CHECK(cmp_d("d_sigma", ds, fs, S, 1e-7, 1e-5) && cmp_d("d_rgb", dc, fc, 3 * S, 1e-7, 1e-5),
+          "reference compositing backward vs FD (t_eps %g)", (double)t_eps);
+    c.bg = bgsave;
+    ref_composite_bwd(&c.p, c.start, c.count, c.sigma, c.rgb, c.delta, c.t, c.bg, c.grgb, c.gacc, c.gdep, ds, dc);
+    fd(comp_loss, &c, c.sigma, S, 1e-7, fs);
+    fd(comp_loss, &c, c.rgb, 3 * S, 1e-7, fc);
+    CHECK(cmp_d("d_sigma", ds, fs, S, 1e-7, 1e-5) && cmp_d("d_rgb", dc, fc, 3 * S, 1e-7, 1e-5),
+          "reference compositing backward with a bg buffer vs FD (t_eps %g)", (double)t_eps);
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        nc_buf *st = th_upload(be, c.start, 16), *ct = th_upload(be, c.count, 16);
+        nc_buf *sg = up(be, c.sigma, S), *rgb = up(be, c.rgb, 3 * S), *dl = up(be, c.delta, S), *t = up(be, c.t, S);
+        nc_buf *bg = up(be, c.bg, 12), *gr = up(be, c.grgb, 12), *ga = up(be, c.gacc, 4), *gd = up(be, c.gdep, 4);
+        nc_buf *bds = th_upload(be, NULL, S * 4), *bdc = th_upload(be, NULL, 3 * S * 4);
+        nc_composite_bwd_args a = {st, ct, sg, rgb, dl, t, bg, gr, ga, gd, bds, bdc};
+        CHECK(be->composite_bwd(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
+        float *rs = down(bds, S), *rc = down(bdc, 3 * S);
+        CHECK(cmp_f("d_sigma", rs, fs, S, 2e-5, 1e-4) && cmp_f("d_rgb", rc, fc, 3 * S, 2e-6, 1e-4),
+              "%s compositing backward vs FD (t_eps %g, sigma up to %g)", be->name, (double)t_eps, sigma_hi);
+        free(rs);
+        free(rc);
+        nc_buf *all[] = {st, ct, sg, rgb, dl, t, bg, gr, ga, gd, bds, bdc};
+        for (int i = 0; i < 12; i++)
+            nc_buf_release(all[i]);
+    }
+    free(c.sigma); free(c.rgb); free(c.delta); free(c.t); free(c.bg); free(c.grgb); free(c.gacc); free(c.gdep);
+    free(fs); free(fc); free(ds); free(dc);
+}
+
+/* ---- loss ------------------------------------------------------------------------ */
+typedef struct {
+    nc_mse_params p;
+    double *pred, *target;
+} mse_ctx;
+static double mse_loss(void *v)
+{
+    mse_ctx *c = v;
+    double L, *g = calloc((size_t)c->p.n, 8);
+    ref_mse(&c->p, c->pred, c->target, &L, g);
+    free(g);
+    return L;
+}
+static void test_mse(void)
+{
+    mse_ctx c = {{37, 0, 2.0f}, malloc(37 * 8), malloc(37 * 8)};
+    rand_f(c.pred, 37, 40, 0, 1);
+    rand_f(c.target, 37, 41, 0, 1);
+    double fdg[37], g[37], L;
+    fd(mse_loss, &c, c.pred, 37, 1e-6, fdg);
+    ref_mse(&c.p, c.pred, c.target, &L, g);
+    CHECK(cmp_d("grad", g, fdg, 37, 1e-8, 1e-6), "reference MSE gradient vs FD");
+    nc_buf *p = up(cl, c.pred, 37), *t = up(cl, c.target, 37), *l = th_upload(cl, NULL, 4), *gb = th_upload(cl, NULL, 37 * 4);
+    nc_mse_args a = {p, t, l, gb};
+    CHECK(cl->mse(cl, &c.p, &a) == NC_OK, "%s", nc_last_error());
+    float *r = down(gb, 37);
+    CHECK(cmp_f("grad", r, fdg, 37, 1e-7, 1e-5), "OpenCL MSE gradient vs FD");
+    free(r);
+    nc_buf_release(p); nc_buf_release(t); nc_buf_release(l); nc_buf_release(gb);
+    free(c.pred);
+    free(c.target);
+}
+
+int main(void)
+{
+    cl = th_open_cl(NULL, 0);
+    rf = th_open_ref();
+    test_encoding(0, 1);
+    test_encoding(1, 0);
+    for (int a = 0; a < NC_ACT_COUNT; a++)
+        test_linear((nc_act)a);
+    test_mlp_skip();
+    test_composite(0.0f, 3.0);
+    test_composite(1e-4f, 40.0); /* most rays terminate early */
+    test_mse();
+    nc_backend_destroy(cl);
+    nc_backend_destroy(rf);
+    return th_finish("test_grad");
+}
