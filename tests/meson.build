@@ -16,3 +16,8 @@ test('numerics', executable('test_numerics', 'test_numerics.c', dependencies : h
      env : test_env, suite : 'numerics', timeout : 300)
 test('determinism', executable('test_determinism', 'test_determinism.c', dependencies : harness_dep),
      env : test_env, suite : 'determinism', timeout : 600)
+test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
+     env : test_env, suite : 'mlp', timeout : 300)
+test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
+     args : [meson.current_build_dir()], suite : 'io')
+test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')

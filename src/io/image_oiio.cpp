@@ -9,12 +9,26 @@
 
 using namespace OIIO;
 
+/* OIIO messages can span lines; errors here are one line. */
+static std::string one_line(std::string s)
+{
+    for (auto &ch : s)
+        if (ch == '\n' || ch == '\r')
+            ch = ' ';
+    while (!s.empty() && s.back() == ' ')
+        s.pop_back();
+    return s;
+}
+
 extern "C" nc_status nc_image_read(const char *path, nc_image *out)
 {
     out->data = nullptr;
-    auto in = ImageInput::open(path);
+    /* values exactly as stored: no premultiplication of unassociated alpha */
+    ImageSpec config;
+    config.attribute("oiio:UnassociatedAlpha", 1);
+    auto in = ImageInput::open(path, &config);
     if (!in) {
-        std::string e = OIIO::geterror();
+        std::string e = one_line(OIIO::geterror());
         return nc_set_error(NC_ERR_IO, "%s: cannot open image (%s)", path,
                             e.empty() ? "unreadable or missing" : e.c_str());
     }
@@ -32,7 +46,7 @@ extern "C" nc_status nc_image_read(const char *path, nc_image *out)
         return nc_set_error(NC_ERR_NOMEM, "%s: cannot allocate %zu floats", path, n);
     }
     if (!in->read_image(0, 0, 0, spec.nchannels, TypeDesc::FLOAT, data)) {
-        std::string e = in->geterror();
+        std::string e = one_line(in->geterror());
         in->close();
         std::free(data);
         return nc_set_error(NC_ERR_PARSE, "%s: cannot decode image (%s)", path, e.c_str());
@@ -51,8 +65,9 @@ extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const
     if (!o)
         return nc_set_error(NC_ERR_IO, "%s: no image writer for this file name", path);
     ImageSpec spec(w, h, c, TypeDesc::UINT8);
+    spec.attribute("oiio:UnassociatedAlpha", 1);
     if (!o->open(path, spec)) {
-        std::string e = o->geterror();
+        std::string e = one_line(o->geterror());
         return nc_set_error(NC_ERR_IO, "%s: cannot write (%s)", path, e.c_str());
     }
     size_t n = (size_t)w * h * c;
@@ -62,7 +77,7 @@ extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const
         clamped[i] = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
     }
     bool ok = o->write_image(TypeDesc::FLOAT, clamped.get());
-    std::string e = ok ? "" : o->geterror();
+    std::string e = ok ? "" : one_line(o->geterror());
     ok = o->close() && ok;
     if (!ok)
         return nc_set_error(NC_ERR_IO, "%s: write failed (%s)", path, e.c_str());
