@@ -2,10 +2,7 @@
  * include/nerfcl/rng.h and src/ref/ref_ops.c in meaning, not copied from them.
  * Tunables arrive as -D macros; defaults here. */
 #ifndef NC_TM
-#define NC_TM 4
-#endif
-#ifndef NC_TN
-#define NC_TN 4
+#define NC_TM 8
 #endif
 #define NC_EXP_CLAMP 15.0f
 

@@ -13,6 +13,8 @@ typedef struct {
     nc_cl_ctx *cl;
     size_t wg_override;
     nc_buf *scratch; /* partial sums of the loss */
+    nc_buf *wt;      /* transposed weights of the last linear_fwd */
+    nc_buf *part;    /* per-chunk partial weight gradients */
 } clb;
 
 #define CLB(be) ((clb *)(be)->impl)
@@ -119,6 +121,10 @@ static void cb_destroy(nc_backend *be)
     clb *b = CLB(be);
     if (b->scratch)
         cb_free(b->scratch);
+    if (b->wt)
+        cb_free(b->wt);
+    if (b->part)
+        cb_free(b->part);
     nc_cl_ctx_destroy(b->cl);
     free(b);
     free(be);
@@ -180,10 +186,9 @@ static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_ui
     clb *b = CLB(be);
     size_t kmax = 0;
     clGetKernelWorkGroupInfo(k, b->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
-    size_t local[2], global[2];
+    size_t local[3] = {1, 1, 1}, global[3];
     if (dims == 1) {
         local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg1d;
-        local[1] = 1;
     } else {
         local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
         local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
@@ -199,9 +204,23 @@ static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_ui
             return NC_OK;
         global[d] = (items[d] + local[d] - 1) / local[d] * local[d];
     }
-    cl_int e = clEnqueueNDRangeKernel(b->cl->queue, k, dims, NULL, global, local, 0, NULL, NULL);
+    cl_event ev = NULL;
+    cl_int e = clEnqueueNDRangeKernel(b->cl->queue, k, dims, NULL, global, local, 0, NULL,
+                                      b->cl->profile ? &ev : NULL);
     if (e != CL_SUCCESS)
         return nc_set_error(NC_ERR_CL, "kernel %s: clEnqueueNDRangeKernel: %s", name, nc_cl_errstr(e));
+    if (ev) {
+        cl_ulong t0 = 0, t1 = 0;
+        clWaitForEvents(1, &ev);
+        clGetEventProfilingInfo(ev, CL_PROFILING_COMMAND_START, sizeof t0, &t0, NULL);
+        clGetEventProfilingInfo(ev, CL_PROFILING_COMMAND_END, sizeof t1, &t1, NULL);
+        clReleaseEvent(ev);
+        for (int i = 0; i < b->cl->n_kernels; i++)
+            if (b->cl->kernels[i].kernel == k) {
+                b->cl->kernels[i].calls++;
+                b->cl->kernels[i].seconds += (double)(t1 - t0) * 1e-9;
+            }
+    }
     return NC_OK;
 }
 
@@ -237,14 +256,32 @@ static nc_status cb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf
     return NC_OK;
 }
 
+/* grow-only scratch buffer (the in-order queue makes reuse safe) */
+static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes)
+{
+    if (*slot && (*slot)->bytes >= bytes)
+        return NC_OK;
+    if (*slot)
+        cb_free(*slot);
+    *slot = NULL;
+    return cb_alloc(be, bytes, slot);
+}
+
 static nc_status cb_linear_fwd(nc_backend *be, const nc_linear_params *p,
                                const nc_linear_fwd_args *a)
 {
-    KERNEL("linear", "linear_fwd");
     nc_cl_tunables *t = &CLB(be)->cl->tun;
+    int K = p->k1 + p->k2;
+    NC_CHECK(scratch(be, &CLB(be)->wt, (size_t)K * p->out * sizeof(float)));
+    {
+        KERNEL("linear", "linear_transpose");
+        NC_CHECK(kargs(k, kname_, "iibb", p->out, K, a->w, CLB(be)->wt));
+        RUN1((size_t)K * p->out);
+    }
+    KERNEL("linear", "linear_fwd");
     NC_CHECK(kargs(k, kname_, "iiiiibbbbb", p->n, p->k1, p->k2, p->out, (int)p->act, a->x1,
-                   p->k2 ? a->x2 : NULL, a->w, a->b, a->y));
-    size_t it[2] = {cdiv((size_t)p->out, (size_t)t->TN), cdiv((size_t)p->n, (size_t)t->TM)};
+                   p->k2 ? a->x2 : NULL, CLB(be)->wt, a->b, a->y));
+    size_t it[2] = {cdiv((size_t)p->out, (size_t)t->VW), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
 }
 
@@ -254,18 +291,49 @@ static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
     KERNEL("linear", "linear_dx");
     nc_cl_tunables *t = &CLB(be)->cl->tun;
     NC_CHECK(kargs(k, kname_, "iiiiiibbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, dz, w, dx));
-    size_t it[2] = {cdiv((size_t)ks, (size_t)t->TN), cdiv((size_t)p->n, (size_t)t->TM)};
+    size_t it[2] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
+}
+
+/* rows of the batch per weight-gradient chunk */
+static int dw_chunk(nc_backend *be) { return CLB(be)->cl->tun.kchunk; }
+
+static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int off, int n_chunks,
+                             int accum, nc_buf *dst)
+{
+    KERNEL("linear", "linear_reduce");
+    NC_CHECK(kargs(k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, CLB(be)->part, dst));
+    RUN1(count);
+    return NC_OK;
 }
 
 static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *x,
                          nc_buf *dw, int ks, int koff, int accum)
 {
-    KERNEL("linear", "linear_dw");
     nc_cl_tunables *t = &CLB(be)->cl->tun;
-    NC_CHECK(kargs(k, kname_, "iiiiiibbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, dz, x, dw));
-    size_t it[2] = {cdiv((size_t)ks, (size_t)t->TN), cdiv((size_t)p->out, (size_t)t->TM)};
-    return run_kernel(be, k, kname_, 2, it);
+    int chunk = dw_chunk(be), n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
+    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * ks * sizeof(float)));
+    {
+        KERNEL("linear", "linear_dw_partial");
+        NC_CHECK(kargs(k, kname_, "iiiibbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part));
+        size_t it[3] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
+        NC_CHECK(run_kernel(be, k, kname_, 3, it));
+    }
+    return reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, dw);
+}
+
+static nc_status bias_grad(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *db,
+                           int accum)
+{
+    int chunk = dw_chunk(be), n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
+    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * sizeof(float)));
+    {
+        KERNEL("linear", "linear_db_partial");
+        NC_CHECK(kargs(k, kname_, "iiibb", p->n, p->out, chunk, dz, CLB(be)->part));
+        size_t it[2] = {(size_t)p->out, (size_t)n_chunks};
+        NC_CHECK(run_kernel(be, k, kname_, 2, it));
+    }
+    return reduce_into(be, p->out, p->out, p->out, 0, n_chunks, accum, db);
 }
 
 static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
@@ -284,11 +352,8 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
         NC_CHECK(gemm_dw(be, p, a->dz, a->x1, a->dw, p->k1, 0, a->accum_dw));
     if (p->k2)
         NC_CHECK(gemm_dw(be, p, a->dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw));
-    if (a->db) {
-        KERNEL("linear", "linear_db");
-        NC_CHECK(kargs(k, kname_, "iiibb", p->n, p->out, a->accum_dw, a->dz, a->db));
-        RUN1(p->out);
-    }
+    if (a->db)
+        NC_CHECK(bias_grad(be, p, a->dz, a->db, a->accum_dw));
     return NC_OK;
 }
 

@@ -154,14 +154,14 @@ static void default_tunables(nc_cl_ctx *c)
 {
     if (c->type & CL_DEVICE_TYPE_GPU) {
         c->tun.TM = 4;
-        c->tun.TN = 4;
+        c->tun.VW = 8;
         c->tun.wg1d = 64;
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 4;
     } else {
         /* PoCL: work-items of a group become the vectorized loop */
-        c->tun.TM = 4;
-        c->tun.TN = 4;
+        c->tun.TM = 8;
+        c->tun.VW = 16;
         c->tun.wg1d = 16;
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 1;
@@ -190,7 +190,8 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
         free(c);
         return nc_set_error(NC_ERR_CL, "clCreateContext on '%s': %s", c->device_name, nc_cl_errstr(err));
     }
-    c->queue = clCreateCommandQueue(c->context, c->device, 0, &err);
+    c->profile = getenv("NERFCL_PROFILE") && *getenv("NERFCL_PROFILE") == '1';
+    c->queue = clCreateCommandQueue(c->context, c->device, c->profile ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
     if (err != CL_SUCCESS) {
         clReleaseContext(c->context);
         free(c);
@@ -198,9 +199,16 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
                             nc_cl_errstr(err));
     }
     default_tunables(c);
+    c->tun.kchunk = 1024;
+    if (getenv("NERFCL_KCHUNK"))
+        c->tun.kchunk = atoi(getenv("NERFCL_KCHUNK")) > 0 ? atoi(getenv("NERFCL_KCHUNK")) : 1024;
     const char *e = getenv("NERFCL_TUNE");
-    if (e) /* "TM,TN": override the GEMM register block (bench/tuning) */
-        sscanf(e, "%d,%d", &c->tun.TM, &c->tun.TN);
+    if (e) /* "TM,VW[,WG0,WG1]": override the GEMM tunables (bench/tuning) */
+        sscanf(e, "%d,%d,%zu,%zu", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1]);
+    if (c->tun.VW != 8 && c->tun.VW != 16)
+        c->tun.VW = 16;
+    if (c->tun.TM < 1 || c->tun.TM > 16)
+        c->tun.TM = 8;
     snprintf(c->extra_build, sizeof c->extra_build, "%s", extra_build ? extra_build : "");
     *out = c;
     return NC_OK;
@@ -210,6 +218,11 @@ void nc_cl_ctx_destroy(nc_cl_ctx *c)
 {
     if (!c)
         return;
+    if (c->profile)
+        for (int i = 0; i < c->n_kernels; i++)
+            if (c->kernels[i].calls)
+                fprintf(stderr, "profile: %-20s %8ld calls %12.3f ms\n", c->kernels[i].name,
+                        c->kernels[i].calls, c->kernels[i].seconds * 1e3);
     for (int i = 0; i < c->n_kernels; i++)
         clReleaseKernel(c->kernels[i].kernel);
     for (int i = 0; i < c->n_programs; i++)
@@ -255,7 +268,7 @@ static char *load_source(const char *name)
 static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
 {
     char opts[512];
-    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_TN=%d %s", c->tun.TM, c->tun.TN,
+    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_VW=%d %s", c->tun.TM, c->tun.VW,
              c->extra_build);
     for (int i = 0; i < c->n_programs; i++)
         if (strcmp(c->programs[i].file, file) == 0 && strcmp(c->programs[i].options, opts) == 0) {

@@ -14,9 +14,10 @@
 #define NC_CL_MAX_KERNELS 64
 
 typedef struct {
-    int TM, TN;     /* register block of the GEMM kernels */
+    int TM, VW;     /* GEMM register block: TM rows x VW columns (VW = 8 or 16) */
     size_t wg1d;    /* work-group size of 1D kernels */
     size_t wg2d[2]; /* work-group size of the GEMM kernels */
+    int kchunk;     /* batch rows per weight-gradient partial sum */
 } nc_cl_tunables;
 
 typedef struct {
@@ -38,7 +39,10 @@ typedef struct {
         cl_program program;
         char name[64];
         cl_kernel kernel;
+        long calls;     /* NERFCL_PROFILE=1: per-kernel device time */
+        double seconds;
     } kernels[NC_CL_MAX_KERNELS];
+    int profile;
     int n_kernels;
 } nc_cl_ctx;
 
