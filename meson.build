@@ -28,6 +28,7 @@ core_src = files(
   'src/cl/cl_ctx.c',
   'src/cl/cl_backend.c',
   'src/model/mlp.c',
+  'src/model/nerf.c',
   'src/io/image_oiio.cpp',
 )
 

@@ -31,6 +31,7 @@ inline float nc_rng_uniform(uint2 key, uint ray, uint sample, uint purpose, uint
 #define NC_RNG_STRATIFIED 1u
 #define NC_RNG_RESAMPLE 2u
 #define NC_RNG_PIXEL 3u
+#define NC_RNG_BKGD 5u
 
 /* Activations; NaN passes through untouched. */
 inline float nc_act(int a, float x)

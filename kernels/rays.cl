@@ -85,3 +85,23 @@ __kernel void sample_points(int n_rays, __global const float *origins,
         vstore3(vd, s, viewdir);
     }
 }
+
+/* Target colour of each ray's pixel, composited onto its background when the
+ * images carry alpha; one work-item per ray. */
+__kernel void gather_target(int n_rays, int channels, int random_bg, float bg0, float bg1,
+                            float bg2, uint2 key, uint step, __global const float *images,
+                            __global const uint *pix, __global float *target,
+                            __global float *bg_out)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    __global const float *px = images + (size_t)pix[r] * channels;
+    float bgc[3] = {bg0, bg1, bg2};
+    float a = channels == 4 ? px[3] : 1.0f;
+    for (int c = 0; c < 3; c++) {
+        float bg = random_bg ? nc_rng_uniform(key, (uint)r, (uint)c, NC_RNG_BKGD, step) : bgc[c];
+        target[r * 3 + c] = channels == 4 ? px[c] * a + bg * (1.0f - a) : px[c];
+        bg_out[r * 3 + c] = bg;
+    }
+}

@@ -6,7 +6,8 @@ test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
 foreach op : ['encode_fwd', 'encode_bwd', 'linear_fwd', 'linear_bwd', 'rays', 'sample',
-              'points', 'composite_fwd', 'composite_bwd', 'resample', 'mse', 'adam']
+              'points', 'composite_fwd', 'composite_bwd', 'resample', 'gather', 'mse',
+              'adam']
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach
 
@@ -21,3 +22,5 @@ test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
 test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
      args : [meson.current_build_dir()], suite : 'io')
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
+test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
+     env : test_env, suite : 'nerf', timeout : 900)

@@ -155,6 +155,22 @@ typedef struct {
     nc_buf *t_coarse, *w_coarse, *u, *t_out, *delta_out;
 } nc_resample_args;
 
+/* ---- target colours ---------------------------------------------------------
+ * target[r] = rgb of pixel pix[r] of images ([pixels][channels], 3 or 4
+ * channels), alpha-composited onto the ray's background when there is alpha:
+ * rgb * a + bg * (1 - a).  bg is params.bg, or per ray and channel
+ * Philox(seed, ray, c, BKGD, step) when random_bg; bg_out gets the one used
+ * (composite it under the prediction too). */
+typedef struct {
+    int n_rays, channels, random_bg;
+    float bg[3];
+    uint64_t seed;
+    uint32_t step;
+} nc_gather_params;
+typedef struct {
+    nc_buf *images, *pix, *target, *bg_out;
+} nc_gather_args;
+
 /* ---- 7. photometric loss ---------------------------------------------------
  * loss[0] = scale * mean((pred - target)^2) over n values;
  * grad = scale * 2 (pred - target) / n (accumulated into grad when accum).
@@ -210,6 +226,7 @@ struct nc_backend {
     nc_status (*composite_bwd)(nc_backend *, const nc_composite_params *,
                                const nc_composite_bwd_args *);
     nc_status (*resample)(nc_backend *, const nc_resample_params *, const nc_resample_args *);
+    nc_status (*gather)(nc_backend *, const nc_gather_params *, const nc_gather_args *);
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
 };

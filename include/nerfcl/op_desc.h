@@ -44,6 +44,7 @@ typedef struct nc_op_case {
         nc_points_params points;
         nc_composite_params composite;
         nc_resample_params resample;
+        nc_gather_params gather;
         nc_mse_params mse;
         nc_adam_params adam;
     } p;

@@ -424,6 +424,16 @@ static nc_status cb_resample(nc_backend *be, const nc_resample_params *p,
     return NC_OK;
 }
 
+static nc_status cb_gather(nc_backend *be, const nc_gather_params *p, const nc_gather_args *a)
+{
+    KERNEL("rays", "gather_target");
+    NC_CHECK(kargs(k, kname_, "iiifffkubbbb", p->n_rays, p->channels, p->random_bg,
+                   (double)p->bg[0], (double)p->bg[1], (double)p->bg[2], p->seed, p->step,
+                   a->images, a->pix, a->target, a->bg_out));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
 #define MSE_CHUNK 256
 
 static nc_status cb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_args *a)
@@ -505,6 +515,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->composite_fwd = cb_composite_fwd;
     be->composite_bwd = cb_composite_bwd;
     be->resample = cb_resample;
+    be->gather = cb_gather;
     be->mse = cb_mse;
     be->adam = cb_adam;
     *out = be;

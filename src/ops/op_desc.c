@@ -498,6 +498,33 @@ static const nc_op_desc op_resample = {
      {{93, 64, 128, 0, 1, 1}}, {{4, 256, 1024, 0, 1, 0}}, {{65536, 64, 128, 0, 1, 0}}},
     {{16384, 64, 128, 0, 1, 0}}, resample_setup, resample_run, resample_flops, resample_bytes};
 
+/* ---- target colours ------------------------------------------------------------ */
+static nc_status gather_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.gather = (nc_gather_params){s->d[0], s->d[1], s->d[2], {1.0f, 1.0f, 1.0f}, seed, 9};
+    size_t npix = (size_t)s->d[3], R = (size_t)s->d[0];
+    nc_fill_uniform(add(c, "images", NC_F32, NC_IN, npix * s->d[1]), npix * s->d[1], seed, 0, 0.0f, 1.0f);
+    uint32_t *pix = add(c, "pix", NC_U32, NC_IN, R);
+    for (size_t r = 0; r < R; r++)
+        pix[r] = nc_rng_u32(seed, (uint32_t)r, 2, NC_RNG_TEST, 3) % (uint32_t)npix;
+    add(c, "target", NC_F32, NC_OUT, 3 * R);
+    tol(c, 1e-7, 1e-6, 1e-14);
+    add(c, "bg_out", NC_F32, NC_OUT, 3 * R);
+    tol(c, 0, 0, 0);
+    return NC_OK;
+}
+static nc_status gather_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_gather_args a = {b[0], b[1], b[2], b[3]};
+    return be->gather(be, &c->p.gather, &a);
+}
+static double gather_flops(const nc_shape *s) { return 9.0 * s->d[0]; }
+static double gather_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (1 + s->d[1] + 6); }
+static const nc_op_desc op_gather = {
+    "gather", "n_rays, channels, random bg, pixels", 5,
+    {{{1, 3, 0, 10}}, {{7, 4, 1, 100}}, {{93, 4, 0, 1000}}, {{93, 3, 1, 17}}, {{65536, 4, 1, 4000000}}},
+    {{4096, 4, 1, 4000000}}, gather_setup, gather_run, gather_flops, gather_bytes};
+
 /* ---- loss and optimizer ----------------------------------------------------- */
 static nc_status mse_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
@@ -554,4 +581,4 @@ static const nc_op_desc op_adam = {
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_mse, &op_adam, NULL};
+    &op_gather, &op_mse, &op_adam, NULL};

@@ -305,6 +305,29 @@ static nc_status rb_resample(nc_backend *be, const nc_resample_params *p,
     return NC_OK;
 }
 
+static size_t max_pix(nc_buf *pix, int n)
+{
+    const uint32_t *q = pix->host;
+    size_t m = 0;
+    for (int i = 0; i < n; i++)
+        if (q[i] + 1u > m)
+            m = q[i] + 1u;
+    return m;
+}
+
+static nc_status rb_gather(nc_backend *be, const nc_gather_params *p, const nc_gather_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, np = max_pix(a->pix, p->n_rays) * (size_t)p->channels;
+    double *img = din(a->images, np);
+    double *t = malloc((3 * R + 1) * sizeof(double)), *bg = malloc((3 * R + 1) * sizeof(double));
+    ref_gather(p, img, a->pix->host, t, bg);
+    free(img);
+    dout(a->target, t, 3 * R);
+    dout(a->bg_out, bg, 3 * R);
+    return NC_OK;
+}
+
 static nc_status rb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_args *a)
 {
     (void)be;
@@ -359,6 +382,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->composite_fwd = rb_composite_fwd;
     be->composite_bwd = rb_composite_bwd;
     be->resample = rb_resample;
+    be->gather = rb_gather;
     be->mse = rb_mse;
     be->adam = rb_adam;
     *out = be;

@@ -374,6 +374,22 @@ void ref_resample(const nc_resample_params *p, const double *t_coarse, const dou
     }
 }
 
+/* ---- target colours ---------------------------------------------------------- */
+void ref_gather(const nc_gather_params *p, const double *images, const uint32_t *pix,
+                double *target, double *bg_out)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        const double *px = images + (size_t)pix[r] * p->channels;
+        double a = p->channels == 4 ? px[3] : 1.0;
+        for (int c = 0; c < 3; c++) {
+            double bg = p->random_bg ? nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)c, NC_RNG_BKGD, p->step)
+                                     : p->bg[c];
+            target[r * 3 + c] = p->channels == 4 ? px[c] * a + bg * (1.0 - a) : px[c];
+            bg_out[r * 3 + c] = bg;
+        }
+    }
+}
+
 /* ---- loss and optimizer ---------------------------------------------------- */
 void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
              double *grad)

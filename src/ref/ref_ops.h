@@ -38,6 +38,8 @@ void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const
                        double *d_rgb);
 void ref_resample(const nc_resample_params *p, const double *t_coarse, const double *w_coarse,
                   const double *u, double *t_out, double *delta_out);
+void ref_gather(const nc_gather_params *p, const double *images, const uint32_t *pix,
+                double *target, double *bg_out);
 void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
              double *grad);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);

@@ -1,0 +1,72 @@
+/* The NeRF pipeline on a backend: rays -> stratified samples -> coarse net ->
+ * compositing -> inverse-CDF resampling -> fine net -> compositing -> loss ->
+ * backward -> Adam, all enqueued on the backend with one blocking read (the
+ * loss) per step.  Runs on the reference backend too, for whole-pipeline
+ * comparisons. */
+#ifndef NERFCL_NERF_H
+#define NERFCL_NERF_H
+
+#include "nerfcl/backend.h"
+#include "nerfcl/mlp.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct {
+    int n_rays;              /* rays per batch (and per render chunk) */
+    int n_coarse, n_fine;    /* samples per ray: stratified, inverse-CDF (0: no fine net) */
+    int pos_freqs, dir_freqs;/* frequency bands (10 and 4 in the paper) */
+    int include_input;       /* raw input prepended (released code: 1) */
+    nc_nerf_net_config net;  /* pos_dim/dir_dim are derived */
+    float near, far;
+    float bg[3];
+    int random_bg;           /* random background per ray in training (images with alpha) */
+    int deterministic;       /* no jitter: stratified midpoints, resampling midpoints */
+    float t_eps;             /* early termination in compositing (0: off, as the paper) */
+    float last_delta;        /* 1e10 in the paper */
+    float pixel_offset;      /* 0.5 = pixel centres */
+    float beta1, beta2, adam_eps;
+    uint64_t seed;
+} nc_nerf_config;
+
+/* The paper's defaults (Blender scenes): 4096 rays, 64 + 128 samples, PE 10/4,
+ * 8x256 skip at 5, view dependence, near 2, far 6, white background. */
+void nc_nerf_config_paper(nc_nerf_config *c);
+
+typedef struct nc_nerf {
+    nc_nerf_config cfg;
+    nc_backend *be;
+    nc_mlp *coarse, *fine;
+    nc_buf *m_c, *v_c, *m_f, *v_f; /* Adam moments */
+    /* training data */
+    nc_buf *cams, *images;
+    int n_cams, img_w, img_h, channels;
+    /* per batch */
+    nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg;
+    nc_buf *t_c, *delta_c, *start_c, *count_c, *t_f, *delta_f, *start_f, *count_f;
+    nc_buf *xyz, *viewdir, *enc_pos_c, *enc_dir_c, *enc_pos_f, *enc_dir_f;
+    nc_buf *rgb_c, *acc_c, *depth_c, *w_c, *rgb_f, *acc_f, *depth_f, *w_f;
+    nc_buf *g_rgb_c, *g_rgb_f, *loss, *loss_f;
+    nc_buf *render_cam;
+} nc_nerf;
+
+nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out);
+void nc_nerf_destroy(nc_nerf *n);
+/* Upload the training views: cams [n_cams][NC_CAM_FLOATS], images
+ * [n_cams][h][w][channels] in [0,1] (3 or 4 channels). */
+nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int h, int channels,
+                           const float *images);
+/* One iteration: a batch of random rays over all views (Philox, step), both
+ * nets, the loss of each, Adam with learning rate lr (Adam step = step + 1).
+ * mse_c/mse_f receive the losses (the one blocking read). */
+nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c, double *mse_f);
+/* Render a w x h view of camera cam (NC_CAM_FLOATS) in chunks of n_rays:
+ * rgb [h][w][3], and depth/acc [h][w] when not NULL; deterministic sampling. */
+nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
+                         float *acc);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,306 @@
+/* The NeRF pipeline; see include/nerfcl/nerf.h. */
+#include "nerfcl/nerf.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+void nc_nerf_config_paper(nc_nerf_config *c)
+{
+    memset(c, 0, sizeof *c);
+    c->n_rays = 4096;
+    c->n_coarse = 64;
+    c->n_fine = 128;
+    c->pos_freqs = 10;
+    c->dir_freqs = 4;
+    c->include_input = 1;
+    c->net = (nc_nerf_net_config){8, 256, 5, 0, 0, 1, 128, NC_ACT_RELU};
+    c->near = 2.0f;
+    c->far = 6.0f;
+    c->bg[0] = c->bg[1] = c->bg[2] = 1.0f;
+    c->last_delta = 1e10f;
+    c->pixel_offset = 0.5f;
+    c->beta1 = 0.9f;
+    c->beta2 = 0.999f;
+    c->adam_eps = 1e-7f;
+    c->seed = 0;
+}
+
+static nc_encode_params enc_pos(const nc_nerf *n, int rows)
+{
+    nc_encode_params p = {rows, 3, n->cfg.pos_freqs, n->cfg.include_input, 0};
+    return p;
+}
+static nc_encode_params enc_dir(const nc_nerf *n, int rows)
+{
+    nc_encode_params p = {rows, 3, n->cfg.dir_freqs, n->cfg.include_input, 0};
+    return p;
+}
+
+void nc_nerf_destroy(nc_nerf *n)
+{
+    if (!n)
+        return;
+    nc_mlp_destroy(n->coarse);
+    nc_mlp_destroy(n->fine);
+    nc_buf *all[] = {n->m_c, n->v_c, n->m_f, n->v_f, n->cams, n->images, n->origins, n->dirs,
+                     n->near, n->far, n->pix, n->target, n->bg, n->t_c, n->delta_c, n->start_c,
+                     n->count_c, n->t_f, n->delta_f, n->start_f, n->count_f, n->xyz, n->viewdir,
+                     n->enc_pos_c, n->enc_dir_c, n->enc_pos_f, n->enc_dir_f, n->rgb_c, n->acc_c,
+                     n->depth_c, n->w_c, n->rgb_f, n->acc_f, n->depth_f, n->w_f, n->g_rgb_c,
+                     n->g_rgb_f, n->loss, n->loss_f, n->render_cam};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
+        nc_buf_release(all[i]);
+    free(n);
+}
+
+nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
+{
+    if (c->n_rays < 1 || c->n_coarse < 3 || c->n_fine < 0)
+        return nc_set_error(NC_ERR_INVALID, "nerf: need n_rays >= 1, n_coarse >= 3, n_fine >= 0");
+    nc_nerf *n = calloc(1, sizeof *n);
+    if (!n)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    n->cfg = *c;
+    n->be = be;
+    nc_nerf_net_config net = c->net;
+    net.pos_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->pos_freqs, c->include_input, 0});
+    net.dir_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->dir_freqs, c->include_input, 0});
+    n->cfg.net = net;
+    nc_mlp_desc d;
+    nc_status s;
+    size_t R = (size_t)c->n_rays, Sc = R * c->n_coarse, Sf = R * (c->n_coarse + c->n_fine);
+    size_t Smax = c->n_fine ? Sf : Sc;
+#define TRY(x) do { if ((s = (x)) != NC_OK) goto fail; } while (0)
+#define BUF(field, bytes) TRY(be->buf_alloc(be, (bytes), &n->field))
+    TRY(nc_mlp_desc_nerf(&net, &d));
+    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, 0, &n->coarse));
+    if (c->n_fine)
+        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, 0, &n->fine));
+    size_t pb = n->coarse->n_params * sizeof(float);
+    BUF(m_c, pb);
+    BUF(v_c, pb);
+    TRY(be->buf_fill0(n->m_c));
+    TRY(be->buf_fill0(n->v_c));
+    if (c->n_fine) {
+        BUF(m_f, pb);
+        BUF(v_f, pb);
+        TRY(be->buf_fill0(n->m_f));
+        TRY(be->buf_fill0(n->v_f));
+    }
+    BUF(origins, 12 * R);
+    BUF(dirs, 12 * R);
+    BUF(near, 4 * R);
+    BUF(far, 4 * R);
+    BUF(pix, 4 * R);
+    BUF(target, 12 * R);
+    BUF(bg, 12 * R);
+    BUF(t_c, 4 * Sc);
+    BUF(delta_c, 4 * Sc);
+    BUF(start_c, 4 * R);
+    BUF(count_c, 4 * R);
+    BUF(xyz, 12 * Smax);
+    BUF(viewdir, 12 * Smax);
+    BUF(enc_pos_c, 4 * Sc * net.pos_dim);
+    BUF(enc_dir_c, 4 * Sc * net.dir_dim);
+    BUF(rgb_c, 12 * R);
+    BUF(acc_c, 4 * R);
+    BUF(depth_c, 4 * R);
+    BUF(w_c, 4 * Sc);
+    BUF(g_rgb_c, 12 * R);
+    BUF(loss, 4);
+    BUF(loss_f, 4);
+    BUF(render_cam, 4 * NC_CAM_FLOATS);
+    if (c->n_fine) {
+        BUF(t_f, 4 * Sf);
+        BUF(delta_f, 4 * Sf);
+        BUF(start_f, 4 * R);
+        BUF(count_f, 4 * R);
+        BUF(enc_pos_f, 4 * Sf * net.pos_dim);
+        BUF(enc_dir_f, 4 * Sf * net.dir_dim);
+        BUF(rgb_f, 12 * R);
+        BUF(acc_f, 4 * R);
+        BUF(depth_f, 4 * R);
+        BUF(w_f, 4 * Sf);
+        BUF(g_rgb_f, 12 * R);
+        /* the fine layout is fixed: every ray n_coarse + n_fine samples */
+        int32_t *st = malloc(4 * R), *ct = malloc(4 * R);
+        int per = c->n_coarse + c->n_fine;
+        for (size_t r = 0; r < R; r++) {
+            st[r] = (int32_t)(r * per);
+            ct[r] = per;
+        }
+        s = be->buf_write(n->start_f, 0, 4 * R, st);
+        if (s == NC_OK)
+            s = be->buf_write(n->count_f, 0, 4 * R, ct);
+        free(st);
+        free(ct);
+        if (s != NC_OK)
+            goto fail;
+    }
+#undef BUF
+#undef TRY
+    *out = n;
+    return NC_OK;
+fail:
+    nc_nerf_destroy(n);
+    return s;
+}
+
+nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int h, int channels,
+                           const float *images)
+{
+    nc_backend *be = n->be;
+    if (channels != 3 && channels != 4)
+        return nc_set_error(NC_ERR_INVALID, "nerf: images need 3 or 4 channels, not %d", channels);
+    nc_buf_release(n->cams);
+    nc_buf_release(n->images);
+    n->cams = n->images = NULL;
+    size_t ib = (size_t)n_cams * w * h * channels * sizeof(float);
+    NC_CHECK(be->buf_alloc(be, (size_t)n_cams * NC_CAM_FLOATS * sizeof(float), &n->cams));
+    NC_CHECK(be->buf_write(n->cams, 0, (size_t)n_cams * NC_CAM_FLOATS * sizeof(float), cams));
+    NC_CHECK(be->buf_alloc(be, ib, &n->images));
+    NC_CHECK(be->buf_write(n->images, 0, ib, images));
+    n->n_cams = n_cams;
+    n->img_w = w;
+    n->img_h = h;
+    n->channels = channels;
+    return NC_OK;
+}
+
+/* One net's forward over the packed samples (t, layout) of the current rays;
+ * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
+static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t, nc_buf *delta,
+                             nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
+                             nc_buf *rgb, nc_buf *acc, nc_buf *depth, nc_buf *w)
+{
+    nc_backend *be = n->be;
+    int S = rays * per;
+    nc_points_params pp = {rays};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
+    NC_CHECK(be->points(be, &pp, &pa));
+    nc_encode_params e1 = enc_pos(n, S), e2 = enc_dir(n, S);
+    NC_CHECK(be->encode_fwd(be, &e1, n->xyz, ep));
+    if (n->cfg.net.view_dep)
+        NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, ed));
+    nc_buf *in[2] = {ep, ed};
+    NC_CHECK(nc_mlp_forward(m, in, S));
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
+    nc_composite_fwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
+                                rgb, acc, depth, w};
+    return be->composite_fwd(be, &cp, &ca);
+}
+
+static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t, nc_buf *delta,
+                              nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
+                              nc_buf *g_rgb)
+{
+    nc_backend *be = n->be;
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
+    nc_composite_bwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
+                                g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
+    NC_CHECK(be->composite_bwd(be, &cp, &ca));
+    nc_buf *in[2] = {ep, ed};
+    return nc_mlp_backward(m, in, rays * per, 0);
+}
+
+/* rays and samples of the current batch up to the coarse composite */
+static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
+{
+    nc_backend *be = n->be;
+    nc_sample_params sp = {rays, n->cfg.n_coarse, det, 0, n->cfg.seed, step, n->cfg.last_delta};
+    nc_sample_args sa = {n->near, n->far, n->t_c, n->delta_c, n->start_c, n->count_c};
+    NC_CHECK(be->sample(be, &sp, &sa));
+    return net_forward(n, n->coarse, rays, n->cfg.n_coarse, n->t_c, n->delta_c, n->start_c,
+                       n->count_c, n->enc_pos_c, n->enc_dir_c, bg, n->rgb_c, n->acc_c, n->depth_c,
+                       n->w_c);
+}
+
+static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
+{
+    nc_backend *be = n->be;
+    nc_resample_params rp = {rays, n->cfg.n_coarse, n->cfg.n_fine, det, 1, n->cfg.seed, step,
+                             n->cfg.last_delta};
+    nc_resample_args ra = {n->t_c, n->w_c, NULL, n->t_f, n->delta_f};
+    NC_CHECK(be->resample(be, &rp, &ra));
+    return net_forward(n, n->fine, rays, n->cfg.n_coarse + n->cfg.n_fine, n->t_f, n->delta_f,
+                       n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, bg, n->rgb_f, n->acc_f,
+                       n->depth_f, n->w_f);
+}
+
+nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c, double *mse_f)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_config *c = &n->cfg;
+    int R = c->n_rays;
+    if (!n->images)
+        return nc_set_error(NC_ERR_INVALID, "nerf: no training data");
+    nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, step, c->seed,
+                         c->near, c->far, c->pixel_offset};
+    nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
+    NC_CHECK(be->rays(be, &rp, &ra));
+    nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4, {c->bg[0], c->bg[1], c->bg[2]},
+                           c->seed, step};
+    nc_gather_args ga = {n->images, n->pix, n->target, n->bg};
+    NC_CHECK(be->gather(be, &gp, &ga));
+    NC_CHECK(coarse_pass(n, R, step, c->deterministic, n->bg));
+    if (c->n_fine)
+        NC_CHECK(fine_pass(n, R, step, c->deterministic, n->bg));
+    nc_mse_params mp = {3 * R, 0, 1.0f};
+    nc_mse_args mc = {n->rgb_c, n->target, n->loss, n->g_rgb_c};
+    NC_CHECK(be->mse(be, &mp, &mc));
+    if (c->n_fine) {
+        nc_mse_args mf = {n->rgb_f, n->target, n->loss_f, n->g_rgb_f};
+        NC_CHECK(be->mse(be, &mp, &mf));
+        NC_CHECK(net_backward(n, n->fine, R, c->n_coarse + c->n_fine, n->t_f, n->delta_f, n->start_f,
+                              n->count_f, n->enc_pos_f, n->enc_dir_f, n->bg, n->g_rgb_f));
+    }
+    NC_CHECK(net_backward(n, n->coarse, R, c->n_coarse, n->t_c, n->delta_c, n->start_c, n->count_c,
+                          n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c));
+    nc_adam_params ap = {(int)n->coarse->n_params, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
+    nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->m_c, n->v_c};
+    NC_CHECK(be->adam(be, &ap, &ac));
+    if (c->n_fine) {
+        nc_adam_args af = {n->fine->params, n->fine->grads, n->m_f, n->v_f};
+        NC_CHECK(be->adam(be, &ap, &af));
+    }
+    /* the one blocking read of the step */
+    float lc = 0.0f, lf = 0.0f;
+    NC_CHECK(be->buf_read(n->loss, 0, 4, &lc));
+    if (c->n_fine)
+        NC_CHECK(be->buf_read(n->loss_f, 0, 4, &lf));
+    if (mse_c)
+        *mse_c = lc;
+    if (mse_f)
+        *mse_f = c->n_fine ? lf : lc;
+    return NC_OK;
+}
+
+nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
+                         float *acc)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_config *c = &n->cfg;
+    NC_CHECK(be->buf_write(n->render_cam, 0, 4 * NC_CAM_FLOATS, cam));
+    size_t total = (size_t)w * h;
+    for (size_t first = 0; first < total; first += (size_t)c->n_rays) {
+        int rays = (int)(total - first < (size_t)c->n_rays ? total - first : (size_t)c->n_rays);
+        nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
+                             c->far, c->pixel_offset};
+        nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
+        NC_CHECK(be->rays(be, &rp, &ra));
+        NC_CHECK(coarse_pass(n, rays, 0, 1, NULL));
+        nc_buf *o_rgb = n->rgb_c, *o_depth = n->depth_c, *o_acc = n->acc_c;
+        if (c->n_fine) {
+            NC_CHECK(fine_pass(n, rays, 0, 1, NULL));
+            o_rgb = n->rgb_f;
+            o_depth = n->depth_f;
+            o_acc = n->acc_f;
+        }
+        NC_CHECK(be->buf_read(o_rgb, 0, 12 * (size_t)rays, rgb + 3 * first));
+        if (depth)
+            NC_CHECK(be->buf_read(o_depth, 0, 4 * (size_t)rays, depth + first));
+        if (acc)
+            NC_CHECK(be->buf_read(o_acc, 0, 4 * (size_t)rays, acc + first));
+    }
+    return NC_OK;
+}
