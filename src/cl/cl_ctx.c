@@ -5,6 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <cjson/cJSON.h>
+
 #include "cl_sources.h"
 
 const char *nc_cl_errstr(cl_int e)
@@ -160,12 +162,53 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg2d[1] = 4;
     } else {
         /* PoCL: work-items of a group become the vectorized loop */
-        c->tun.TM = 8;
+        c->tun.TM = 16; /* bench/run tune: best of 8..16 on Zen 5 with PoCL 3.1 */
         c->tun.VW = 16;
         c->tun.wg1d = 16;
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 1;
     }
+}
+
+/* Per-device tunables written by bench/run tune: $NERFCL_TUNE_FILE, else
+ * ~/.cache/nerfcl/tune.json: {"<device name>": {"TM": 16, "VW": 16, "wg": [16, 1],
+ * "kchunk": 1024}}.  A missing file or device keeps the built-in defaults. */
+static void load_tune_file(nc_cl_ctx *c)
+{
+    char path[1024];
+    const char *f = getenv("NERFCL_TUNE_FILE");
+    if (f && *f)
+        snprintf(path, sizeof path, "%s", f);
+    else if (getenv("HOME"))
+        snprintf(path, sizeof path, "%s/.cache/nerfcl/tune.json", getenv("HOME"));
+    else
+        return;
+    FILE *fp = fopen(path, "rb");
+    if (!fp)
+        return;
+    char buf[65536];
+    size_t n = fread(buf, 1, sizeof buf - 1, fp);
+    fclose(fp);
+    buf[n] = 0;
+    cJSON *root = cJSON_Parse(buf);
+    cJSON *d = root ? cJSON_GetObjectItemCaseSensitive(root, c->device_name) : NULL;
+    if (cJSON_IsObject(d)) {
+        cJSON *v;
+        if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "TM")))
+            c->tun.TM = v->valueint;
+        if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "VW")))
+            c->tun.VW = v->valueint;
+        if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "kchunk")))
+            c->tun.kchunk = v->valueint;
+        v = cJSON_GetObjectItemCaseSensitive(d, "wg");
+        if (cJSON_IsArray(v) && cJSON_GetArraySize(v) == 2) {
+            c->tun.wg2d[0] = (size_t)cJSON_GetArrayItem(v, 0)->valueint;
+            c->tun.wg2d[1] = (size_t)cJSON_GetArrayItem(v, 1)->valueint;
+        }
+    } else if (!root) {
+        fprintf(stderr, "nerfcl: %s: malformed tuning file, using built-in defaults\n", path);
+    }
+    cJSON_Delete(root);
 }
 
 nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out)
@@ -198,8 +241,9 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
         return nc_set_error(NC_ERR_CL, "clCreateCommandQueue on '%s': %s", c->device_name,
                             nc_cl_errstr(err));
     }
-    default_tunables(c);
     c->tun.kchunk = 1024;
+    default_tunables(c);
+    load_tune_file(c);
     if (getenv("NERFCL_KCHUNK"))
         c->tun.kchunk = atoi(getenv("NERFCL_KCHUNK")) > 0 ? atoi(getenv("NERFCL_KCHUNK")) : 1024;
     const char *e = getenv("NERFCL_TUNE");
@@ -209,6 +253,10 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
         c->tun.VW = 16;
     if (c->tun.TM < 1 || c->tun.TM > 16)
         c->tun.TM = 8;
+    if (c->tun.wg2d[0] < 1 || c->tun.wg2d[1] < 1)
+        c->tun.wg2d[0] = 16, c->tun.wg2d[1] = 1;
+    if (c->tun.kchunk < 1)
+        c->tun.kchunk = 1024;
     snprintf(c->extra_build, sizeof c->extra_build, "%s", extra_build ? extra_build : "");
     *out = c;
     return NC_OK;
