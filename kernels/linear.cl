@@ -152,9 +152,22 @@ __kernel void linear_dz(int total, int act, __global const float *y, __global co
         dz[i] = dy[i] * nc_act_grad(act, y[i]);
 }
 
-/* dim 0: blocks of NC_VW columns of dx; dim 1: blocks of NC_TM rows */
-__kernel void linear_dx(int n, int ks, int koff, int K, int nout, int accum,
-                        __global const float *dz, __global const float *w, __global float *dx)
+/* v * act'(y[c0..]) elementwise: the producer's dz (fused epilogue) */
+inline vt masked_grad(vt v, int eact, __global const float *y, int c0, int ncols)
+{
+    vt_u u, yy;
+    u.v = v;
+    yy.v = c0 + NC_VW <= ncols ? VLOAD(0, y + c0) : load_masked(y, c0, ncols);
+    for (int i = 0; i < NC_VW; i++)
+        u.s[i] *= nc_act_grad(eact, yy.s[i]);
+    return u.v;
+}
+
+/* dim 0: blocks of NC_VW columns of dx; dim 1: blocks of NC_TM rows.
+ * ey != NULL: dx gets (dz . w) * act'(ey) with activation eact. */
+__kernel void linear_dx(int n, int ks, int koff, int K, int nout, int accum, int eact,
+                        __global const float *dz, __global const float *w,
+                        __global const float *ey, __global float *dx)
 {
     int c0 = get_global_id(0) * NC_VW, n0 = get_global_id(1) * NC_TM;
     if (c0 >= ks || n0 >= n)
@@ -170,8 +183,10 @@ __kernel void linear_dx(int n, int ks, int koff, int K, int nout, int accum,
     GEMM_LOOP(nout, AD, BW, ks)
 #undef AD
 #undef BW
-    for (int m = 0; m < NC_TM && n0 + m < n; m++)
-        store_row(dx + (size_t)(n0 + m) * ks, c0, ks, acc[m], accum);
+    for (int m = 0; m < NC_TM && n0 + m < n; m++) {
+        vt v = ey ? masked_grad(acc[m], eact, ey + (size_t)(n0 + m) * ks, c0, ks) : acc[m];
+        store_row(dx + (size_t)(n0 + m) * ks, c0, ks, v, accum);
+    }
 }
 
 /* Weight gradients split over the batch: chunk c (dim 2) of chunk rows

@@ -193,7 +193,7 @@ static void test_linear(nc_act act)
     fd(lin_loss, &c, c.w, nw, 1e-6, fw);
     fd(lin_loss, &c, c.b, 5, 1e-6, fb);
     double *dz = malloc(ny * 8), *d1 = malloc(n1 * 8), *d2 = malloc(n2 * 8), *dw = malloc(nw * 8), *db = malloc(5 * 8);
-    ref_linear_bwd(&c.p, c.x1, c.x2, c.w, y, c.g, dz, d1, d2, dw, db, 0, 0, 0);
+    ref_linear_bwd(&c.p, c.x1, c.x2, c.w, y, c.g, dz, d1, d2, dw, db, 0, 0, 0, NULL);
     const char *an = nc_act_name(act);
     CHECK(cmp_d("dx1", d1, f1, n1, 1e-7, 1e-6) && cmp_d("dx2", d2, f2, n2, 1e-7, 1e-6) &&
               cmp_d("dw", dw, fw, nw, 1e-7, 1e-6) && cmp_d("db", db, fb, 5, 1e-7, 1e-6),
@@ -205,7 +205,7 @@ static void test_linear(nc_act act)
         nc_buf *by = up(be, y, ny), *bg = up(be, c.g, ny), *bdz = th_upload(be, NULL, ny * 4);
         nc_buf *bd1 = th_upload(be, NULL, n1 * 4), *bd2 = th_upload(be, NULL, n2 * 4);
         nc_buf *bdw = th_upload(be, NULL, nw * 4), *bdb = th_upload(be, NULL, 5 * 4);
-        nc_linear_bwd_args a = {bx1, bx2, bw, by, bg, bdz, bd1, bd2, bdw, bdb, 0, 0, 0};
+        nc_linear_bwd_args a = {.x1 = bx1, .x2 = bx2, .w = bw, .y = by, .dy = bg, .dz = bdz, .dx1 = bd1, .dx2 = bd2, .dw = bdw, .db = bdb};
         CHECK(be->linear_bwd(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
         float *r1 = down(bd1, n1), *r2 = down(bd2, n2), *rw = down(bdw, nw), *rb = down(bdb, 5);
         CHECK(cmp_f("dx1", r1, f1, n1, 1e-5, 1e-4) && cmp_f("dx2", r2, f2, n2, 1e-5, 1e-4) &&

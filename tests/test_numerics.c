@@ -290,7 +290,7 @@ static void extremes_activations(int k)
         nc_buf *bdx = th_upload(be, NULL, 4 * N), *bdw = th_upload(be, NULL, 4), *bdb = th_upload(be, NULL, 4);
         nc_linear_fwd_args fa = {bx, NULL, bw, bb, by};
         be->linear_fwd(be, &p, &fa);
-        nc_linear_bwd_args ba = {bx, NULL, bw, by, bdy, bdz, bdx, NULL, bdw, bdb, 0, 0, 0};
+        nc_linear_bwd_args ba = {.x1 = bx, .w = bw, .y = by, .dy = bdy, .dz = bdz, .dx1 = bdx, .dw = bdw, .db = bdb};
         be->linear_bwd(be, &p, &ba);
         th_download(by, y, 4 * N);
         th_download(bdz, dz, 4 * N);

@@ -62,11 +62,18 @@ typedef struct {
 typedef struct {
     nc_buf *x1, *x2, *w, *b, *y;
 } nc_linear_fwd_args;
-/* dz = dy * act'(y) (dz may alias dy); dx1/dx2 (either may be NULL) and dw/db
- * are written, or added to when the matching accum flag is set. */
+/* dz = dy * act'(y) (dz may alias dy; with dy_is_dz the caller's dy already is
+ * dz and is used as it is); dx1/dx2 (either may be NULL) and dw/db are
+ * written, or added to when the matching accum flag is set.
+ * Fused epilogue: when dx_y[k] is given, dx_k receives (dz . w) * act'(dx_y[k])
+ * with activation dx_act[k], i.e. the producer's dz, so the producer's own
+ * backward can take it with dy_is_dz (no separate elementwise pass). */
 typedef struct {
     nc_buf *x1, *x2, *w, *y, *dy, *dz, *dx1, *dx2, *dw, *db;
     int accum_dx1, accum_dx2, accum_dw;
+    int dy_is_dz;
+    nc_buf *dx_y[2];
+    nc_act dx_act[2];
 } nc_linear_bwd_args;
 
 /* ---- 3. rays from pinhole cameras ------------------------------------------

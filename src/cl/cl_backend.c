@@ -286,11 +286,12 @@ static nc_status cb_linear_fwd(nc_backend *be, const nc_linear_params *p,
 }
 
 static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *w,
-                         nc_buf *dx, int ks, int koff, int accum)
+                         nc_buf *dx, int ks, int koff, int accum, nc_buf *ey, nc_act eact)
 {
     KERNEL("linear", "linear_dx");
     nc_cl_tunables *t = &CLB(be)->cl->tun;
-    NC_CHECK(kargs(k, kname_, "iiiiiibbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, dz, w, dx));
+    NC_CHECK(kargs(k, kname_, "iiiiiiibbbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, (int)eact,
+                   dz, w, ey, dx));
     size_t it[2] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
 }
@@ -339,21 +340,23 @@ static nc_status bias_grad(nc_backend *be, const nc_linear_params *p, nc_buf *dz
 static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
                                const nc_linear_bwd_args *a)
 {
-    {
+    nc_buf *dz = a->dy;
+    if (!a->dy_is_dz) {
         KERNEL("linear", "linear_dz");
         NC_CHECK(kargs(k, kname_, "iibbb", p->n * p->out, (int)p->act, a->y, a->dy, a->dz));
         RUN1((size_t)p->n * p->out);
+        dz = a->dz;
     }
     if (a->dx1 && p->k1)
-        NC_CHECK(gemm_dx(be, p, a->dz, a->w, a->dx1, p->k1, 0, a->accum_dx1));
+        NC_CHECK(gemm_dx(be, p, dz, a->w, a->dx1, p->k1, 0, a->accum_dx1, a->dx_y[0], a->dx_act[0]));
     if (a->dx2 && p->k2)
-        NC_CHECK(gemm_dx(be, p, a->dz, a->w, a->dx2, p->k2, p->k1, a->accum_dx2));
+        NC_CHECK(gemm_dx(be, p, dz, a->w, a->dx2, p->k2, p->k1, a->accum_dx2, a->dx_y[1], a->dx_act[1]));
     if (p->k1)
-        NC_CHECK(gemm_dw(be, p, a->dz, a->x1, a->dw, p->k1, 0, a->accum_dw));
+        NC_CHECK(gemm_dw(be, p, dz, a->x1, a->dw, p->k1, 0, a->accum_dw));
     if (p->k2)
-        NC_CHECK(gemm_dw(be, p, a->dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw));
+        NC_CHECK(gemm_dw(be, p, dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw));
     if (a->db)
-        NC_CHECK(bias_grad(be, p, a->dz, a->db, a->accum_dw));
+        NC_CHECK(bias_grad(be, p, dz, a->db, a->accum_dw));
     return NC_OK;
 }
 

@@ -330,8 +330,11 @@ nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
 {
     const nc_mlp_desc *d = &m->desc;
     int written[NC_MLP_MAX_INPUTS + NC_MLP_MAX_LAYERS] = {0}; /* by source id */
-    for (int k = 0; k < d->n_outputs; k++)
+    int is_out[NC_MLP_MAX_LAYERS] = {0};
+    for (int k = 0; k < d->n_outputs; k++) {
         written[d->n_inputs + d->outputs[k]] = 1;
+        is_out[d->outputs[k]] = 1;
+    }
     for (int j = d->n_layers - 1; j >= 0; j--) {
         nc_linear_params p = layer_params(m, j, n);
         int s0 = d->layers[j].src[0], s1 = d->layers[j].src[1];
@@ -352,9 +355,22 @@ nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
         }
         if (s1 >= 0 && s1 == s0 && dx[1])
             acc[1] = 1; /* both halves into one buffer: the second adds */
+        /* A hidden layer's gradient arrives already multiplied by its
+         * activation's derivative (the consumers' fused dx epilogue), so its
+         * own backward skips the elementwise pass; an output layer's comes
+         * from the caller and is masked here. */
         nc_linear_bwd_args a = {src_buf(m, inputs, s0), src_buf(m, inputs, s1), m->w[j],
                                 m->act[j], m->dact[j], m->dact[j], dx[0], dx[1],
-                                m->dw[j], m->db[j], acc[0], acc[1], accum};
+                                m->dw[j], m->db[j], acc[0], acc[1], accum,
+                                !is_out[j], {NULL, NULL}, {NC_ACT_NONE, NC_ACT_NONE}};
+        for (int k = 0; k < 2; k++) {
+            int s = d->layers[j].src[k];
+            if (dx[k] && s >= d->n_inputs && !is_out[s - d->n_inputs] &&
+                d->layers[s - d->n_inputs].act != NC_ACT_NONE) {
+                a.dx_y[k] = m->act[s - d->n_inputs];
+                a.dx_act[k] = d->layers[s - d->n_inputs].act;
+            }
+        }
         NC_CHECK(m->be->linear_bwd(m->be, &p, &a));
     }
     return NC_OK;

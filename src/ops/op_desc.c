@@ -158,7 +158,7 @@ static nc_status lin_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_linear_params *p = &c->p.linear;
     *p = (nc_linear_params){s->d[0], s->d[1], s->d[2], s->d[3], (nc_act)s->d[4]};
-    int accum = s->d[5];
+    int accum = s->d[5] & 1;
     int K = p->k1 + p->k2;
     size_t ny = (size_t)p->n * p->out;
     float *x1, *x2, *w, *b;
@@ -180,7 +180,7 @@ static nc_status lin_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     /* float sums of n products: absolute error grows with the batch */
     double big = 2e-7 * p->n + 1e-5;
     nc_role r = accum ? NC_INOUT : NC_OUT;
-    add(c, "dz", NC_F32, NC_OUT, ny);
+    add(c, "dz", NC_F32, (s->d[5] & 4) ? NC_IN : NC_OUT, ny);
     tol(c, 1e-6, 1e-5, 1e-10);
     nc_fill_uniform(add(c, "dx1", NC_F32, r, (size_t)p->n * p->k1), (size_t)p->n * p->k1, seed, 5, -1, 1);
     tol(c, 1e-5, 1e-4, 1e-9);
@@ -190,6 +190,13 @@ static nc_status lin_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     tol(c, big, 1e-4, 1e-9);
     nc_fill_uniform(add(c, "db", NC_F32, r, (size_t)p->out), (size_t)p->out, seed, 8, -1, 1);
     tol(c, big, 1e-4, 1e-9);
+    /* fused epilogue inputs: the producers' outputs (relu for x1, sigmoid for x2) */
+    float *e1 = add(c, "ey1", NC_F32, NC_IN, (size_t)p->n * p->k1);
+    for (size_t i = 0; i < (size_t)p->n * p->k1; i++)
+        e1[i] = x1[i] < 0 ? 0.0f : x1[i];
+    float *e2 = add(c, "ey2", NC_F32, NC_IN, (size_t)p->n * p->k2);
+    for (size_t i = 0; i < (size_t)p->n * p->k2; i++)
+        e2[i] = 1.0f / (1.0f + expf(-x2[i]));
     return NC_OK;
 }
 
@@ -201,11 +208,15 @@ static nc_status lin_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 
 static nc_status lin_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
-    int acc = c->shape.d[5];
+    int acc = c->shape.d[5] & 1, epi = c->shape.d[5] & 2, dyz = c->shape.d[5] & 4;
     int k2 = c->p.linear.k2;
-    /* tensors: x1 x2 w b y dy dz dx1 dx2 dw db */
+    /* tensors: x1 x2 w b y dy dz dx1 dx2 dw db ey1 ey2 */
     nc_linear_bwd_args a = {b[0], k2 ? b[1] : NULL, b[2], b[4], b[5], b[6], b[7],
-                            k2 ? b[8] : NULL, b[9], b[10], acc, acc, acc};
+                            k2 ? b[8] : NULL, b[9], b[10], acc, acc, acc, dyz ? 1 : 0,
+                            {epi ? b[11] : NULL, epi && k2 ? b[12] : NULL},
+                            {NC_ACT_RELU, NC_ACT_SIGMOID}};
+    if (dyz)
+        a.dz = NULL; /* dy is used as dz; nothing is written there */
     return be->linear_bwd(be, &c->p.linear, &a);
 }
 
@@ -220,14 +231,15 @@ static double lin_bytes(const nc_shape *s)
     {{{1, 3, 0, 1, NC_ACT_RELU, 0}}, {{7, 5, 0, 3, NC_ACT_NONE, 0}},                             \
      {{93, 63, 0, 256, NC_ACT_RELU, 0}}, {{93, 63, 256, 256, NC_ACT_RELU, 1}},                    \
      {{93, 256, 27, 128, NC_ACT_RELU, 0}}, {{7, 93, 0, 7, NC_ACT_SIGMOID, 1}},                    \
-     {{93, 17, 0, 9, NC_ACT_SOFTPLUS, 0}}, {{93, 17, 0, 9, NC_ACT_EXP, 0}},                       \
-     {{1000, 64, 0, 64, NC_ACT_RELU, 0}}, {{65536, 63, 0, 256, NC_ACT_RELU, 0}}}
+     {{93, 17, 0, 9, NC_ACT_SOFTPLUS, 2}}, {{93, 17, 0, 9, NC_ACT_EXP, 4}},                       \
+     {{1000, 64, 0, 64, NC_ACT_RELU, 0}}, {{65536, 63, 0, 256, NC_ACT_RELU, 0}},                  \
+     {{93, 63, 27, 37, NC_ACT_RELU, 3}}, {{7, 40, 24, 16, NC_ACT_SIGMOID, 6}}}
 
 static const nc_op_desc op_linear_fwd = {
-    "linear_fwd", "n, k1, k2, out, act, -", 10, LIN_SHAPES,
+    "linear_fwd", "n, k1, k2, out, act, -", 12, LIN_SHAPES,
     {{65536, 256, 0, 256, NC_ACT_RELU, 0}}, lin_fwd_setup, lin_fwd_run, lin_flops, lin_bytes};
 static const nc_op_desc op_linear_bwd = {
-    "linear_bwd", "n, k1, k2, out, act, accum", 10, LIN_SHAPES,
+    "linear_bwd", "n, k1, k2, out, act, flags (1 accum, 2 fused dx epilogue, 4 dy is dz)", 12, LIN_SHAPES,
     {{65536, 256, 0, 256, NC_ACT_RELU, 0}}, lin_bwd_setup, lin_bwd_run, lin_bwd_flops, lin_bytes};
 
 /* ---- rays ------------------------------------------------------------------- */

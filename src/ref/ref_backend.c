@@ -170,14 +170,24 @@ static nc_status rb_linear_bwd(nc_backend *be, const nc_linear_params *p,
     double *dx2 = a->dx2 && p->k2 ? (a->accum_dx2 ? din(a->dx2, n2) : calloc(n2 + 1, sizeof(double))) : NULL;
     double *dw = a->accum_dw ? din(a->dw, (size_t)p->out * K) : calloc((size_t)p->out * K + 1, sizeof(double));
     double *db = a->db ? (a->accum_dw ? din(a->db, (size_t)p->out) : calloc((size_t)p->out + 1, sizeof(double))) : NULL;
+    ref_linear_bwd_opts opt = {a->dy_is_dz, {NULL, NULL}, {a->dx_act[0], a->dx_act[1]}};
+    double *ey1 = a->dx_y[0] && dx1 ? din(a->dx_y[0], n1) : NULL;
+    double *ey2 = a->dx_y[1] && dx2 ? din(a->dx_y[1], n2) : NULL;
+    opt.dx_y[0] = ey1;
+    opt.dx_y[1] = ey2;
     ref_linear_bwd(p, x1, x2, w, y, dy, dz, dx1, dx2, dw, db, a->accum_dx1, a->accum_dx2,
-                   a->accum_dw);
+                   a->accum_dw, &opt);
+    free(ey1);
+    free(ey2);
     free(x1);
     free(x2);
     free(w);
     free(y);
     free(dy);
-    dout(a->dz, dz, ny);
+    if (a->dy_is_dz)
+        free(dz); /* dz is dy: nothing to write */
+    else
+        dout(a->dz, dz, ny);
     if (dx1)
         dout(a->dx1, dx1, n1);
     if (dx2)

@@ -2,6 +2,7 @@
 #include "ref_ops.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "nerfcl/rng.h"
@@ -105,12 +106,25 @@ void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x
 void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x2,
                     const double *w, const double *y, const double *dy, double *dz, double *dx1,
                     double *dx2, double *dw, double *db, int accum_dx1, int accum_dx2,
-                    int accum_dw)
+                    int accum_dw, const ref_linear_bwd_opts *opt)
 {
     int K = p->k1 + p->k2;
     size_t NO = (size_t)p->n * p->out;
     for (size_t i = 0; i < NO; i++)
-        dz[i] = dy[i] * ref_act_grad_from_y(p->act, y[i]);
+        dz[i] = opt && opt->dy_is_dz ? dy[i] : dy[i] * ref_act_grad_from_y(p->act, y[i]);
+    /* with an epilogue the product is formed apart, then masked and added */
+    double *t1 = NULL, *t2 = NULL, *save1 = dx1, *save2 = dx2;
+    int acc1 = accum_dx1, acc2 = accum_dx2;
+    if (opt && opt->dx_y[0] && dx1) {
+        t1 = calloc((size_t)p->n * p->k1 + 1, sizeof *t1);
+        dx1 = t1;
+        accum_dx1 = 0;
+    }
+    if (opt && opt->dx_y[1] && dx2) {
+        t2 = calloc((size_t)p->n * p->k2 + 1, sizeof *t2);
+        dx2 = t2;
+        accum_dx2 = 0;
+    }
     /* loops ordered n, o, k so every array is walked in memory order */
     if (dx1 && !accum_dx1)
         memset(dx1, 0, (size_t)p->n * p->k1 * sizeof *dx1);
@@ -139,6 +153,20 @@ void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x
             if (db)
                 db[o] += g;
         }
+    if (t1) {
+        for (size_t i = 0; i < (size_t)p->n * p->k1; i++) {
+            double v = t1[i] * ref_act_grad_from_y(opt->dx_act[0], opt->dx_y[0][i]);
+            save1[i] = acc1 ? save1[i] + v : v;
+        }
+        free(t1);
+    }
+    if (t2) {
+        for (size_t i = 0; i < (size_t)p->n * p->k2; i++) {
+            double v = t2[i] * ref_act_grad_from_y(opt->dx_act[1], opt->dx_y[1][i]);
+            save2[i] = acc2 ? save2[i] + v : v;
+        }
+        free(t2);
+    }
 }
 
 /* ---- rays ---------------------------------------------------------------- */

@@ -15,10 +15,15 @@ void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *d
 
 void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
                     const double *w, const double *b, double *y);
+typedef struct {
+    int dy_is_dz;
+    const double *dx_y[2]; /* NULL: no epilogue */
+    nc_act dx_act[2];
+} ref_linear_bwd_opts;
 void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x2,
                     const double *w, const double *y, const double *dy, double *dz, double *dx1,
                     double *dx2, double *dw, double *db, int accum_dx1, int accum_dx2,
-                    int accum_dw);
+                    int accum_dw, const ref_linear_bwd_opts *opt /* may be NULL */);
 
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out);
