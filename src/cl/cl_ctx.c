@@ -164,7 +164,7 @@ static void default_tunables(nc_cl_ctx *c)
         /* PoCL: work-items of a group become the vectorized loop */
         c->tun.TM = 16; /* bench/run tune: best of 8..16 on Zen 5 with PoCL 3.1 */
         c->tun.VW = 16;
-        c->tun.wg1d = 16;
+        c->tun.wg1d = 256; /* large: PoCL pays a fixed cost per work-group */
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 1;
     }
