@@ -30,6 +30,8 @@ core_src = files(
   'src/model/mlp.c',
   'src/model/nerf.c',
   'src/io/image_oiio.cpp',
+  'src/io/scene.c',
+  'src/io/checkpoint.c',
 )
 
 nerfcl_lib = static_library('nerfcl', core_src, kernels_c,
@@ -39,7 +41,8 @@ nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
   dependencies : [opencl_dep, oiio_dep, cjson_dep, m_dep, thread_dep])
 
-nerfcl_exe = executable('nerfcl', 'src/cli/main.c', dependencies : nerfcl_dep, install : true)
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/run_config.c',
+  dependencies : nerfcl_dep, install : true)
 
 subdir('tests')
 subdir('bench')

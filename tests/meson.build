@@ -24,3 +24,6 @@ test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
+test('train', find_program('test_train.sh'),
+     args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
+     env : test_env, suite : 'train', timeout : 900)

@@ -14,7 +14,10 @@ extern "C" {
 #endif
 
 typedef struct {
-    int n_rays;              /* rays per batch (and per render chunk) */
+    int n_rays;              /* rays per training batch */
+    int chunk;               /* rays per pass through the nets (0: n_rays); a batch is
+                                split into passes whose gradients add up, and renders
+                                go chunk rays at a time */
     int n_coarse, n_fine;    /* samples per ray: stratified, inverse-CDF (0: no fine net) */
     int pos_freqs, dir_freqs;/* frequency bands (10 and 4 in the paper) */
     int include_input;       /* raw input prepended (released code: 1) */
@@ -47,7 +50,10 @@ typedef struct nc_nerf {
     nc_buf *t_c, *delta_c, *start_c, *count_c, *t_f, *delta_f, *start_f, *count_f;
     nc_buf *xyz, *viewdir, *enc_pos_c, *enc_dir_c, *enc_pos_f, *enc_dir_f;
     nc_buf *rgb_c, *acc_c, *depth_c, *w_c, *rgb_f, *acc_f, *depth_f, *w_f;
-    nc_buf *g_rgb_c, *g_rgb_f, *loss, *loss_f;
+    nc_buf *g_rgb_c, *g_rgb_f, *loss, *loss_f; /* losses: one slot per pass */
+#define NC_NERF_MAX_PASSES 64
+    nc_buf *loss_slot[NC_NERF_MAX_PASSES], *loss_f_slot[NC_NERF_MAX_PASSES];
+    int n_passes;
     nc_buf *render_cam;
 } nc_nerf;
 

@@ -7,11 +7,16 @@
 
 #define NERFCL_VERSION "0.1.0"
 
+int nc_cmd_train(int argc, char **argv);
+int nc_cmd_render(int argc, char **argv);
+
 static void usage(FILE *f)
 {
     fprintf(f,
             "usage: nerfcl <command> [options]\n"
             "commands:\n"
+            "  train DATA --out RUN      fit a scene (Blender format); see 'nerfcl train --help'\n"
+            "  render RUN [--split test] render a split's cameras from a run, with PSNR\n"
             "  devices [--device SPEC]   list OpenCL platforms and devices; with --device, show\n"
             "                            which one SPEC selects (index P[:D] or a name substring)\n"
             "  version                   print the version\n"
@@ -52,6 +57,10 @@ int main(int argc, char **argv)
         return 2;
     }
     const char *cmd = argv[1];
+    if (strcmp(cmd, "train") == 0)
+        return nc_cmd_train(argc - 2, argv + 2);
+    if (strcmp(cmd, "render") == 0)
+        return nc_cmd_render(argc - 2, argv + 2);
     if (strcmp(cmd, "devices") == 0)
         return cmd_devices(argc - 2, argv + 2);
     if (strcmp(cmd, "version") == 0 || strcmp(cmd, "--version") == 0) {

@@ -230,7 +230,9 @@ nc_status nc_mlp_create(nc_backend *be, const nc_mlp_desc *d, int max_batch, uin
     m->be = be;
     m->max_batch = max_batch;
     m->want_input_grads = want_input_grads;
-    size_t al = be->view_align / sizeof(float), off = 0;
+    /* a fixed 1 KiB alignment keeps the blob layout (and so checkpoints) the
+     * same on every backend; a device that needs more gets its own layout */
+    size_t al = (be->view_align > 1024 ? be->view_align : 1024) / sizeof(float), off = 0;
     for (int j = 0; j < d->n_layers; j++) {
         m->w_off[j] = off;
         off = align_up(off + (size_t)nc_mlp_layer_in_dim(d, j) * d->layers[j].out, al);

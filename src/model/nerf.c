@@ -8,6 +8,7 @@ void nc_nerf_config_paper(nc_nerf_config *c)
 {
     memset(c, 0, sizeof *c);
     c->n_rays = 4096;
+    c->chunk = 1024; /* passes of 1024 rays keep the fine net in about 5 GB */
     c->n_coarse = 64;
     c->n_fine = 128;
     c->pos_freqs = 10;
@@ -40,6 +41,10 @@ void nc_nerf_destroy(nc_nerf *n)
 {
     if (!n)
         return;
+    for (int i = 0; i < NC_NERF_MAX_PASSES; i++) {
+        nc_buf_release(n->loss_slot[i]);
+        nc_buf_release(n->loss_f_slot[i]);
+    }
     nc_mlp_destroy(n->coarse);
     nc_mlp_destroy(n->fine);
     nc_buf *all[] = {n->m_c, n->v_c, n->m_f, n->v_f, n->cams, n->images, n->origins, n->dirs,
@@ -57,10 +62,16 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
 {
     if (c->n_rays < 1 || c->n_coarse < 3 || c->n_fine < 0)
         return nc_set_error(NC_ERR_INVALID, "nerf: need n_rays >= 1, n_coarse >= 3, n_fine >= 0");
+    int chunk = c->chunk > 0 && c->chunk < c->n_rays ? c->chunk : c->n_rays;
+    if ((c->n_rays + chunk - 1) / chunk > NC_NERF_MAX_PASSES)
+        return nc_set_error(NC_ERR_INVALID, "nerf: %d rays in chunks of %d is more than %d passes",
+                            c->n_rays, chunk, NC_NERF_MAX_PASSES);
     nc_nerf *n = calloc(1, sizeof *n);
     if (!n)
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
     n->cfg = *c;
+    n->cfg.chunk = chunk;
+    n->n_passes = (c->n_rays + chunk - 1) / chunk;
     n->be = be;
     nc_nerf_net_config net = c->net;
     net.pos_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->pos_freqs, c->include_input, 0});
@@ -68,7 +79,7 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     n->cfg.net = net;
     nc_mlp_desc d;
     nc_status s;
-    size_t R = (size_t)c->n_rays, Sc = R * c->n_coarse, Sf = R * (c->n_coarse + c->n_fine);
+    size_t R = (size_t)chunk, Sc = R * c->n_coarse, Sf = R * (c->n_coarse + c->n_fine);
     size_t Smax = c->n_fine ? Sf : Sc;
 #define TRY(x) do { if ((s = (x)) != NC_OK) goto fail; } while (0)
 #define BUF(field, bytes) TRY(be->buf_alloc(be, (bytes), &n->field))
@@ -107,8 +118,15 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     BUF(depth_c, 4 * R);
     BUF(w_c, 4 * Sc);
     BUF(g_rgb_c, 12 * R);
-    BUF(loss, 4);
-    BUF(loss_f, 4);
+    {
+        size_t slot = be->view_align;
+        BUF(loss, slot * n->n_passes);
+        BUF(loss_f, slot * n->n_passes);
+        for (int i = 0; i < n->n_passes; i++) {
+            TRY(be->buf_view(n->loss, slot * i, 4, &n->loss_slot[i]));
+            TRY(be->buf_view(n->loss_f, slot * i, 4, &n->loss_f_slot[i]));
+        }
+    }
     BUF(render_cam, 4 * NC_CAM_FLOATS);
     if (c->n_fine) {
         BUF(t_f, 4 * Sf);
@@ -192,7 +210,7 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t
 
 static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t, nc_buf *delta,
                               nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
-                              nc_buf *g_rgb)
+                              nc_buf *g_rgb, int accum)
 {
     nc_backend *be = n->be;
     nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
@@ -200,7 +218,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *
                                 g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
     nc_buf *in[2] = {ep, ed};
-    return nc_mlp_backward(m, in, rays * per, 0);
+    return nc_mlp_backward(m, in, rays * per, accum);
 }
 
 /* rays and samples of the current batch up to the coarse composite */
@@ -231,31 +249,38 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
 {
     nc_backend *be = n->be;
     const nc_nerf_config *c = &n->cfg;
-    int R = c->n_rays;
     if (!n->images)
         return nc_set_error(NC_ERR_INVALID, "nerf: no training data");
-    nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, step, c->seed,
-                         c->near, c->far, c->pixel_offset};
-    nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
-    NC_CHECK(be->rays(be, &rp, &ra));
-    nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4, {c->bg[0], c->bg[1], c->bg[2]},
-                           c->seed, step};
-    nc_gather_args ga = {n->images, n->pix, n->target, n->bg};
-    NC_CHECK(be->gather(be, &gp, &ga));
-    NC_CHECK(coarse_pass(n, R, step, c->deterministic, n->bg));
-    if (c->n_fine)
-        NC_CHECK(fine_pass(n, R, step, c->deterministic, n->bg));
-    nc_mse_params mp = {3 * R, 0, 1.0f};
-    nc_mse_args mc = {n->rgb_c, n->target, n->loss, n->g_rgb_c};
-    NC_CHECK(be->mse(be, &mp, &mc));
-    if (c->n_fine) {
-        nc_mse_args mf = {n->rgb_f, n->target, n->loss_f, n->g_rgb_f};
-        NC_CHECK(be->mse(be, &mp, &mf));
-        NC_CHECK(net_backward(n, n->fine, R, c->n_coarse + c->n_fine, n->t_f, n->delta_f, n->start_f,
-                              n->count_f, n->enc_pos_f, n->enc_dir_f, n->bg, n->g_rgb_f));
+    /* each pass draws its own rays: the generator's step counter is
+     * step * passes + pass (a given config replays exactly) */
+    for (int pass = 0; pass < n->n_passes; pass++) {
+        int R = c->n_rays - pass * c->chunk < c->chunk ? c->n_rays - pass * c->chunk : c->chunk;
+        uint32_t rs = step * (uint32_t)n->n_passes + (uint32_t)pass;
+        nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, rs, c->seed,
+                             c->near, c->far, c->pixel_offset};
+        nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
+        NC_CHECK(be->rays(be, &rp, &ra));
+        nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4,
+                               {c->bg[0], c->bg[1], c->bg[2]}, c->seed, rs};
+        nc_gather_args ga = {n->images, n->pix, n->target, n->bg};
+        NC_CHECK(be->gather(be, &gp, &ga));
+        NC_CHECK(coarse_pass(n, R, rs, c->deterministic, n->bg));
+        if (c->n_fine)
+            NC_CHECK(fine_pass(n, R, rs, c->deterministic, n->bg));
+        /* the batch's mean: each pass weighs R / n_rays */
+        nc_mse_params mp = {3 * R, 0, (float)R / (float)c->n_rays};
+        nc_mse_args mc = {n->rgb_c, n->target, n->loss_slot[pass], n->g_rgb_c};
+        NC_CHECK(be->mse(be, &mp, &mc));
+        if (c->n_fine) {
+            nc_mse_args mf = {n->rgb_f, n->target, n->loss_f_slot[pass], n->g_rgb_f};
+            NC_CHECK(be->mse(be, &mp, &mf));
+            NC_CHECK(net_backward(n, n->fine, R, c->n_coarse + c->n_fine, n->t_f, n->delta_f,
+                                  n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, n->bg,
+                                  n->g_rgb_f, pass > 0));
+        }
+        NC_CHECK(net_backward(n, n->coarse, R, c->n_coarse, n->t_c, n->delta_c, n->start_c,
+                              n->count_c, n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c, pass > 0));
     }
-    NC_CHECK(net_backward(n, n->coarse, R, c->n_coarse, n->t_c, n->delta_c, n->start_c, n->count_c,
-                          n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c));
     nc_adam_params ap = {(int)n->coarse->n_params, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
     nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->m_c, n->v_c};
     NC_CHECK(be->adam(be, &ap, &ac));
@@ -263,11 +288,17 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         nc_adam_args af = {n->fine->params, n->fine->grads, n->m_f, n->v_f};
         NC_CHECK(be->adam(be, &ap, &af));
     }
-    /* the one blocking read of the step */
-    float lc = 0.0f, lf = 0.0f;
-    NC_CHECK(be->buf_read(n->loss, 0, 4, &lc));
-    if (c->n_fine)
-        NC_CHECK(be->buf_read(n->loss_f, 0, 4, &lf));
+    /* the step's blocking reads: the losses */
+    double lc = 0.0, lf = 0.0;
+    for (int pass = 0; pass < n->n_passes; pass++) {
+        float v = 0.0f;
+        NC_CHECK(be->buf_read(n->loss_slot[pass], 0, 4, &v));
+        lc += v;
+        if (c->n_fine) {
+            NC_CHECK(be->buf_read(n->loss_f_slot[pass], 0, 4, &v));
+            lf += v;
+        }
+    }
     if (mse_c)
         *mse_c = lc;
     if (mse_f)
@@ -282,8 +313,8 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
     const nc_nerf_config *c = &n->cfg;
     NC_CHECK(be->buf_write(n->render_cam, 0, 4 * NC_CAM_FLOATS, cam));
     size_t total = (size_t)w * h;
-    for (size_t first = 0; first < total; first += (size_t)c->n_rays) {
-        int rays = (int)(total - first < (size_t)c->n_rays ? total - first : (size_t)c->n_rays);
+    for (size_t first = 0; first < total; first += (size_t)c->chunk) {
+        int rays = (int)(total - first < (size_t)c->chunk ? total - first : (size_t)c->chunk);
         nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
                              c->far, c->pixel_offset};
         nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix};

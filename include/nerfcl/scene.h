@@ -1,0 +1,31 @@
+/* Scenes in the Blender / NeRF-synthetic format: transforms_{split}.json (or
+ * a single transforms.json) with camera_angle_x or fl_x/fl_y/cx/cy/w/h,
+ * frames with file_path (extension optional) and a camera-to-world
+ * transform_matrix (OpenGL convention).  Images through OpenImageIO. */
+#ifndef NERFCL_SCENE_H
+#define NERFCL_SCENE_H
+
+#include "nerfcl/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct {
+    int n_views, w, h, channels; /* channels 3 or 4 (alpha kept: composited per ray) */
+    float *cams;                 /* [n_views][NC_CAM_FLOATS] */
+    float *images;               /* [n_views][h][w][channels] in [0,1] */
+    char **names;                /* file path of each view */
+    float near, far;
+} nc_scene;
+
+/* Load split ("train", "val", "test") of the scene in dir; downscale >= 1
+ * averages downscale x downscale pixel blocks (area filter).  Errors name
+ * the file and the problem. */
+nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *out);
+void nc_scene_free(nc_scene *s);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,25 @@
+/* A training run's effective configuration: the model/pipeline config plus
+ * the schedule, saved as RUN/config.json and in every checkpoint. */
+#ifndef NERFCL_RUN_CONFIG_H
+#define NERFCL_RUN_CONFIG_H
+
+#include "nerfcl/nerf.h"
+
+typedef struct {
+    char preset[32];
+    char data[1024];
+    nc_nerf_config nerf;
+    int iters;        /* total steps (the lr schedule spans them) */
+    double minutes;   /* wall-clock budget; 0: none */
+    float lr0, lr1;   /* exponential decay from lr0 to lr1 over iters */
+    int downscale;
+    int eval_every, ckpt_every, log_every;
+} nc_run_config;
+
+/* "paper" or "small"; 0 on success */
+int nc_run_preset(const char *name, nc_run_config *rc);
+char *nc_run_config_to_json(const nc_run_config *rc);
+/* Fields present in json override rc; `what` names the source in errors. */
+nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_config *rc);
+
+#endif

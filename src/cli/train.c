@@ -1,0 +1,483 @@
+/* nerfcl train / render: fit a scene from its photos, render it from the
+ * cameras of a split and measure PSNR. */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "nerfcl/checkpoint.h"
+#include "nerfcl/image.h"
+#include "nerfcl/nerf.h"
+#include "nerfcl/scene.h"
+#include "run_config.h"
+
+int nc_cmd_train(int argc, char **argv);
+int nc_cmd_render(int argc, char **argv);
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static int fail(const char *what)
+{
+    fprintf(stderr, "nerfcl: %s\n", what ? what : nc_last_error());
+    return 2;
+}
+
+static int mkdir_p(const char *path)
+{
+    char tmp[2048];
+    snprintf(tmp, sizeof tmp, "%s", path);
+    for (char *p = tmp + 1; *p; p++)
+        if (*p == '/') {
+            *p = 0;
+            mkdir(tmp, 0755);
+            *p = '/';
+        }
+    return mkdir(tmp, 0755) == 0 || errno == EEXIST ? 0 : -1;
+}
+
+static char *slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *t = malloc((size_t)n + 1);
+    if (fread(t, 1, (size_t)n, f) != (size_t)n) {
+        free(t);
+        fclose(f);
+        return NULL;
+    }
+    t[n] = 0;
+    fclose(f);
+    return t;
+}
+
+static nc_status write_text_atomic(const char *path, const char *text)
+{
+    char tmp[2100];
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    FILE *f = fopen(tmp, "wb");
+    if (!f)
+        return nc_set_error(NC_ERR_IO, "%s: cannot create", tmp);
+    int ok = fputs(text, f) >= 0 && fflush(f) == 0 && fsync(fileno(f)) == 0;
+    ok = fclose(f) == 0 && ok;
+    if (!ok || rename(tmp, path) != 0) {
+        unlink(tmp);
+        return nc_set_error(NC_ERR_IO, "%s: write failed", path);
+    }
+    return NC_OK;
+}
+
+/* the nets' parameters and Adam moments <-> a checkpoint */
+static nc_status save_ckpt(const char *run, nc_nerf *n, const nc_run_config *rc, long step)
+{
+    nc_backend *be = n->be;
+    nc_ckpt c = {0};
+    nc_mlp *nets[2] = {n->coarse, n->fine};
+    nc_buf *m[2] = {n->m_c, n->m_f}, *v[2] = {n->v_c, n->v_f};
+    const char *names[2] = {"coarse", "fine"};
+    nc_status s = NC_OK;
+    for (int k = 0; k < 2 && s == NC_OK; k++) {
+        if (!nets[k])
+            continue;
+        nc_buf *src[3] = {nets[k]->params, m[k], v[k]};
+        const char *part[3] = {"params", "adam_m", "adam_v"};
+        for (int p = 0; p < 3 && s == NC_OK; p++) {
+            nc_ckpt_tensor *t = &c.t[c.n++];
+            snprintf(t->name, sizeof t->name, "%s.%s", names[k], part[p]);
+            t->count = nets[k]->n_params;
+            t->data = malloc(t->count * 4);
+            s = be->buf_read(src[p], 0, t->count * 4, t->data);
+        }
+    }
+    c.step = step;
+    c.config_json = nc_run_config_to_json(rc);
+    char path[2048];
+    snprintf(path, sizeof path, "%s/ckpt.safetensors", run);
+    if (s == NC_OK)
+        s = nc_ckpt_write(path, &c);
+    nc_ckpt_free(&c);
+    return s;
+}
+
+static nc_status load_ckpt(const char *path, nc_nerf *n, long *step)
+{
+    nc_ckpt c;
+    NC_CHECK(nc_ckpt_read(path, &c));
+    nc_mlp *nets[2] = {n->coarse, n->fine};
+    nc_buf *m[2] = {n->m_c, n->m_f}, *v[2] = {n->v_c, n->v_f};
+    const char *names[2] = {"coarse", "fine"};
+    nc_status s = NC_OK;
+    for (int k = 0; k < 2 && s == NC_OK; k++) {
+        if (!nets[k])
+            continue;
+        nc_buf *dst[3] = {nets[k]->params, m[k], v[k]};
+        const char *part[3] = {"params", "adam_m", "adam_v"};
+        for (int p = 0; p < 3 && s == NC_OK; p++) {
+            char nm[64];
+            snprintf(nm, sizeof nm, "%s.%s", names[k], part[p]);
+            const nc_ckpt_tensor *t = nc_ckpt_find(&c, nm);
+            if (!t || t->count != nets[k]->n_params)
+                s = nc_set_error(NC_ERR_PARSE, "%s: tensor %s missing or of the wrong size for this model", path, nm);
+            else
+                s = n->be->buf_write(dst[p], 0, t->count * 4, t->data);
+        }
+    }
+    *step = c.step;
+    nc_ckpt_free(&c);
+    return s;
+}
+
+static double psnr_of(const float *a, const float *b, size_t n)
+{
+    double e = 0;
+    for (size_t i = 0; i < n; i++)
+        e += ((double)a[i] - b[i]) * ((double)a[i] - b[i]);
+    return nc_psnr_from_mse(e / n);
+}
+
+/* ground truth of view i as RGB composited on bg */
+static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
+{
+    size_t np = (size_t)s->w * s->h;
+    const float *src = s->images + (size_t)i * np * s->channels;
+    for (size_t p = 0; p < np; p++)
+        for (int c = 0; c < 3; c++) {
+            float a = s->channels == 4 ? src[p * 4 + 3] : 1.0f;
+            out[p * 3 + c] = src[p * s->channels + c] * a + bg[c] * (1.0f - a);
+        }
+}
+
+static void usage_train(FILE *f)
+{
+    fprintf(f,
+            "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
+            "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
+            "                    [--seed S] [--steps N] [--device D|ref]\n"
+            "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
+            "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
+            "--minutes a wall-clock budget; --resume continues a run exactly where it stopped.\n"
+            "presets: paper  the paper's model (8x256, 64+128 samples, 4096 rays); days on a CPU\n"
+            "         small  the paper model scaled down (6x128, 32+64 samples, 1024 rays)\n"
+            "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n");
+}
+
+int nc_cmd_train(int argc, char **argv)
+{
+    const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
+    const char *sets[64];
+    int n_sets = 0, iters = -1, downscale = -1, steps = -1;
+    double minutes = -1;
+    long long seed = -1;
+    for (int i = 0; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+#define OPT(name) (strcmp(a, name) == 0 && v && (i++, 1))
+        if (OPT("--out"))
+            out = v;
+        else if (OPT("--preset"))
+            preset = v;
+        else if (OPT("--config"))
+            config = v;
+        else if (OPT("--set") && n_sets < 64)
+            sets[n_sets++] = v;
+        else if (OPT("--iters"))
+            iters = atoi(v);
+        else if (OPT("--steps"))
+            steps = atoi(v);
+        else if (OPT("--minutes"))
+            minutes = atof(v);
+        else if (OPT("--downscale"))
+            downscale = atoi(v);
+        else if (OPT("--seed"))
+            seed = atoll(v);
+        else if (OPT("--device"))
+            device = v;
+        else if (OPT("--resume"))
+            resume = v;
+        else if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+            usage_train(stdout);
+            return 0;
+        } else if (a[0] != '-' && !data)
+            data = a;
+        else {
+            fprintf(stderr, "nerfcl train: unknown or incomplete option '%s'\n", a);
+            usage_train(stderr);
+            return 2;
+        }
+#undef OPT
+    }
+    nc_run_config rc;
+    long step0 = 0;
+    char ckpt_path[2048] = "";
+    if (resume) {
+        out = resume;
+        char cpath[2048];
+        snprintf(cpath, sizeof cpath, "%s/config.json", resume);
+        char *txt = slurp(cpath);
+        if (!txt)
+            return fail("--resume: cannot read RUN/config.json");
+        nc_run_preset("small", &rc);
+        nc_status s = nc_run_config_from_json(txt, cpath, &rc);
+        free(txt);
+        if (s != NC_OK)
+            return fail(NULL);
+        data = rc.data;
+        snprintf(ckpt_path, sizeof ckpt_path, "%s/ckpt.safetensors", resume);
+    } else {
+        if (!data || !out) {
+            usage_train(stderr);
+            return 2;
+        }
+        if (nc_run_preset(preset, &rc) != 0) {
+            fprintf(stderr, "nerfcl train: unknown preset '%s' (paper, small)\n", preset);
+            return 2;
+        }
+        snprintf(rc.data, sizeof rc.data, "%s", data);
+        if (config) {
+            char *txt = slurp(config);
+            if (!txt) {
+                fprintf(stderr, "nerfcl: %s: cannot read config file\n", config);
+                return 2;
+            }
+            nc_status s = nc_run_config_from_json(txt, config, &rc);
+            free(txt);
+            if (s != NC_OK)
+                return fail(NULL);
+        }
+        for (int i = 0; i < n_sets; i++) {
+            char js[1200];
+            const char *eq = strchr(sets[i], '=');
+            if (!eq) {
+                fprintf(stderr, "nerfcl train: --set needs KEY=VALUE, got '%s'\n", sets[i]);
+                return 2;
+            }
+            char *end;
+            strtod(eq + 1, &end);
+            int numeric = *end == 0 && end != eq + 1;
+            snprintf(js, sizeof js, numeric ? "{\"%.*s\": %s}" : "{\"%.*s\": \"%s\"}", (int)(eq - sets[i]), sets[i], eq + 1);
+            if (nc_run_config_from_json(js, "--set", &rc) != NC_OK)
+                return fail(NULL);
+        }
+        if (iters > 0)
+            rc.iters = iters;
+        if (downscale > 0)
+            rc.downscale = downscale;
+        if (seed >= 0)
+            rc.nerf.seed = (uint64_t)seed;
+    }
+    if (minutes >= 0)
+        rc.minutes = minutes;
+    if (mkdir_p(out) != 0) {
+        fprintf(stderr, "nerfcl: %s: cannot create the run directory\n", out);
+        return 2;
+    }
+    nc_scene train, val;
+    if (nc_scene_load(data, "train", rc.downscale, &train) != NC_OK)
+        return fail(NULL);
+    int have_val = nc_scene_load(data, "val", rc.downscale, &val) == NC_OK;
+    printf("scene %s: %d training views %dx%d (%s), near %.2f far %.2f%s\n", data, train.n_views, train.w,
+           train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
+           have_val ? "" : "; no val split");
+    nc_backend *be;
+    if (nc_backend_open(device, &be) != NC_OK) {
+        nc_scene_free(&train);
+        return fail(NULL);
+    }
+    printf("device: %s\n", be->name);
+    nc_nerf *n;
+    if (nc_nerf_create(be, &rc.nerf, &n) != NC_OK || nc_nerf_set_data(n, train.cams, train.n_views, train.w,
+                                                                     train.h, train.channels, train.images) != NC_OK)
+        return fail(NULL);
+    if (resume) {
+        if (load_ckpt(ckpt_path, n, &step0) != NC_OK)
+            return fail(NULL);
+        printf("resumed %s at step %ld\n", ckpt_path, step0);
+    } else {
+        char cpath[2048], *js = nc_run_config_to_json(&rc);
+        snprintf(cpath, sizeof cpath, "%s/config.json", out);
+        nc_status s = write_text_atomic(cpath, js);
+        free(js);
+        if (s != NC_OK)
+            return fail(NULL);
+    }
+    int tty = isatty(fileno(stdout));
+    double t0 = now(), last_log = 0, budget = rc.minutes > 0 ? rc.minutes * 60.0 : 0;
+    float *render = have_val ? malloc(sizeof(float) * val.w * val.h * 3) : NULL;
+    float *gt = have_val ? malloc(sizeof(float) * val.w * val.h * 3) : NULL;
+    if (have_val)
+        gt_rgb(&val, 0, rc.nerf.bg, gt);
+    double val_psnr = NAN;
+    long step = step0;
+    int rc_exit = 0;
+    long stop = steps > 0 && step0 + steps < rc.iters ? step0 + steps : rc.iters;
+    for (; step < stop; step++) {
+        double el = now() - t0;
+        if (budget > 0 && el >= budget)
+            break;
+        float lr = rc.lr0 * powf(rc.lr1 / rc.lr0, (float)step / (float)rc.iters);
+        double mc, mf;
+        if (nc_nerf_train_step(n, (uint32_t)step, lr, &mc, &mf) != NC_OK) {
+            fprintf(stderr, "\nnerfcl: step %ld: %s\n", step, nc_last_error());
+            rc_exit = 2;
+            break;
+        }
+        if (!isfinite(mc) || !isfinite(mf)) {
+            fprintf(stderr, "\nnerfcl: the loss became %s at step %ld; stopping (last checkpoint %s/ckpt.safetensors kept)\n",
+                    isnan(mf) || isnan(mc) ? "NaN" : "infinite", step, out);
+            rc_exit = 3;
+            break;
+        }
+        int done = step + 1;
+        if (rc.eval_every > 0 && have_val && done % rc.eval_every == 0) {
+            if (nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
+                val_psnr = psnr_of(render, gt, (size_t)val.w * val.h * 3);
+        }
+        if (rc.ckpt_every > 0 && done % rc.ckpt_every == 0 && save_ckpt(out, n, &rc, done) != NC_OK)
+            fprintf(stderr, "\nnerfcl: checkpoint: %s (training goes on)\n", nc_last_error());
+        el = now() - t0;
+        if (el - last_log >= (tty ? 0.5 : 5.0) || done == stop) {
+            last_log = el;
+            double its = (done - step0) / el;
+            double eta = budget > 0 ? budget - el : (rc.iters - done) / (its > 0 ? its : 1);
+            char bar[21];
+            int fill = (int)(20.0 * (budget > 0 ? el / budget : (double)done / rc.iters));
+            for (int b = 0; b < 20; b++)
+                bar[b] = b < fill ? '#' : '.';
+            bar[20] = 0;
+            printf("%s[%s] it %d/%d  %.2f it/s  %.0f rays/s  loss %.5f  psnr %.2f  val %.2f dB  %.0fs  eta %.0fs%s",
+                   tty ? "\r" : "", bar, done, rc.iters, its, its * rc.nerf.n_rays, mf, nc_psnr_from_mse(mf),
+                   val_psnr, el, eta > 0 ? eta : 0, tty ? "   " : "\n");
+            fflush(stdout);
+        }
+    }
+    if (tty)
+        printf("\n");
+    if (rc_exit != 3) {
+        if (save_ckpt(out, n, &rc, step) != NC_OK) {
+            fprintf(stderr, "nerfcl: %s\n", nc_last_error());
+            rc_exit = 2;
+        } else {
+            printf("checkpoint %s/ckpt.safetensors at step %ld (%.0f s)\n", out, step, now() - t0);
+        }
+    }
+    free(render);
+    free(gt);
+    if (have_val)
+        nc_scene_free(&val);
+    nc_scene_free(&train);
+    nc_nerf_destroy(n);
+    nc_backend_destroy(be);
+    return rc_exit;
+}
+
+int nc_cmd_render(int argc, char **argv)
+{
+    const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
+    int limit = 0;
+    for (int i = 0; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+#define OPT(name) (strcmp(a, name) == 0 && v && (i++, 1))
+        if (OPT("--data"))
+            data = v;
+        else if (OPT("--split"))
+            split = v;
+        else if (OPT("--out"))
+            out = v;
+        else if (OPT("--device"))
+            device = v;
+        else if (OPT("--limit"))
+            limit = atoi(v);
+        else if (a[0] != '-' && !run)
+            run = a;
+        else {
+            fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--split test|val|train] [--out DIR] [--limit N] [--device D]\n");
+            return 2;
+        }
+#undef OPT
+    }
+    if (!run) {
+        fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--split test|val|train] [--out DIR] [--limit N] [--device D]\n");
+        return 2;
+    }
+    char cpath[2048], kpath[2048], odir[2048];
+    snprintf(cpath, sizeof cpath, "%s/config.json", run);
+    snprintf(kpath, sizeof kpath, "%s/ckpt.safetensors", run);
+    snprintf(odir, sizeof odir, "%s", out ? out : "");
+    if (!out)
+        snprintf(odir, sizeof odir, "%s/render_%s", run, split);
+    char *txt = slurp(cpath);
+    if (!txt) {
+        fprintf(stderr, "nerfcl: %s: cannot read (is %s a training run?)\n", cpath, run);
+        return 2;
+    }
+    nc_run_config rc;
+    nc_run_preset("small", &rc);
+    nc_status s = nc_run_config_from_json(txt, cpath, &rc);
+    free(txt);
+    if (s != NC_OK)
+        return fail(NULL);
+    nc_scene sc;
+    if (nc_scene_load(data ? data : rc.data, split, rc.downscale, &sc) != NC_OK)
+        return fail(NULL);
+    nc_backend *be;
+    if (nc_backend_open(device, &be) != NC_OK)
+        return fail(NULL);
+    nc_nerf *n;
+    long step;
+    if (nc_nerf_create(be, &rc.nerf, &n) != NC_OK || load_ckpt(kpath, n, &step) != NC_OK)
+        return fail(NULL);
+    if (mkdir_p(odir) != 0) {
+        fprintf(stderr, "nerfcl: %s: cannot create\n", odir);
+        return 2;
+    }
+    size_t np = (size_t)sc.w * sc.h;
+    float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4);
+    int nv = limit > 0 && limit < sc.n_views ? limit : sc.n_views;
+    double sum = 0, t0 = now();
+    char metrics[65536];
+    int mlen = snprintf(metrics, sizeof metrics, "{\"step\": %ld, \"split\": \"%s\", \"views\": [", step, split);
+    for (int i = 0; i < nv; i++) {
+        if (nc_nerf_render(n, sc.cams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, img, NULL, NULL) != NC_OK)
+            return fail(NULL);
+        gt_rgb(&sc, i, rc.nerf.bg, gt);
+        double p = psnr_of(img, gt, np * 3);
+        sum += p;
+        const char *base = strrchr(sc.names[i], '/');
+        base = base ? base + 1 : sc.names[i];
+        char path[2300], tmp[2400];
+        snprintf(path, sizeof path, "%s/%s", odir, base);
+        if (!strstr(base, ".png"))
+            strncat(path, ".png", sizeof path - strlen(path) - 1);
+        snprintf(tmp, sizeof tmp, "%s.tmp.png", path);
+        if (nc_image_write(tmp, sc.w, sc.h, 3, img) != NC_OK || rename(tmp, path) != 0)
+            return fail(NULL);
+        printf("%s  psnr %.2f dB\n", path, p);
+        if (mlen < (int)sizeof metrics - 200)
+            mlen += snprintf(metrics + mlen, sizeof metrics - mlen, "%s{\"file\": \"%s\", \"psnr\": %.4f}", i ? ", " : "", base, p);
+    }
+    double secs = now() - t0;
+    snprintf(metrics + mlen, sizeof metrics - mlen, "], \"mean_psnr\": %.4f, \"seconds_per_frame\": %.4f}\n", sum / nv, secs / nv);
+    char mpath[2100];
+    snprintf(mpath, sizeof mpath, "%s/metrics.json", odir);
+    write_text_atomic(mpath, metrics);
+    printf("%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame\n", nv, split, step, sum / nv, secs / nv, sc.w, sc.h);
+    free(img);
+    free(gt);
+    nc_scene_free(&sc);
+    nc_nerf_destroy(n);
+    nc_backend_destroy(be);
+    return 0;
+}

@@ -1,0 +1,209 @@
+/* Blender / NeRF-synthetic scene loader; see include/nerfcl/scene.h. */
+#include "nerfcl/scene.h"
+
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "nerfcl/backend.h"
+#include "nerfcl/image.h"
+
+static char *read_text(const char *path, nc_status *st)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        *st = nc_set_error(NC_ERR_IO, "%s: cannot open", path);
+        return NULL;
+    }
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    if (n < 0 || n > (64l << 20)) {
+        fclose(f);
+        *st = nc_set_error(NC_ERR_PARSE, "%s: unreasonable size", path);
+        return NULL;
+    }
+    char *t = malloc((size_t)n + 1);
+    if (!t || fread(t, 1, (size_t)n, f) != (size_t)n) {
+        fclose(f);
+        free(t);
+        *st = nc_set_error(NC_ERR_IO, "%s: cannot read", path);
+        return NULL;
+    }
+    fclose(f);
+    t[n] = 0;
+    return t;
+}
+
+static int exists(const char *p)
+{
+    struct stat sb;
+    return stat(p, &sb) == 0;
+}
+
+void nc_scene_free(nc_scene *s)
+{
+    if (s->names)
+        for (int i = 0; i < s->n_views; i++)
+            free(s->names[i]);
+    free(s->names);
+    free(s->cams);
+    free(s->images);
+    memset(s, 0, sizeof *s);
+}
+
+static double num(cJSON *o, const char *k, double def)
+{
+    cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+    return cJSON_IsNumber(v) ? v->valuedouble : def;
+}
+
+nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *s)
+{
+    memset(s, 0, sizeof *s);
+    if (downscale < 1)
+        return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
+    char jpath[2048];
+    snprintf(jpath, sizeof jpath, "%s/transforms_%s.json", dir, split);
+    if (!exists(jpath))
+        snprintf(jpath, sizeof jpath, "%s/transforms.json", dir);
+    if (!exists(jpath))
+        return nc_set_error(NC_ERR_IO, "%s/transforms_%s.json: missing (and no transforms.json)", dir, split);
+    nc_status st = NC_OK;
+    char *txt = read_text(jpath, &st);
+    if (!txt)
+        return st;
+    cJSON *root = cJSON_Parse(txt);
+    free(txt);
+    if (!root)
+        return nc_set_error(NC_ERR_PARSE, "%s: malformed JSON near '%.24s'", jpath,
+                            cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+    cJSON *frames = cJSON_GetObjectItemCaseSensitive(root, "frames");
+    int n = cJSON_IsArray(frames) ? cJSON_GetArraySize(frames) : 0;
+    if (n == 0) {
+        cJSON_Delete(root);
+        return nc_set_error(NC_ERR_PARSE, "%s: no frames (empty split)", jpath);
+    }
+    double cam_x = num(root, "camera_angle_x", NAN);
+    s->n_views = n;
+    s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
+    s->names = calloc((size_t)n, sizeof(char *));
+    s->near = 2.0f;
+    s->far = 6.0f;
+    for (int i = 0; i < n; i++) {
+        cJSON *fr = cJSON_GetArrayItem(frames, i);
+        cJSON *fp = cJSON_GetObjectItemCaseSensitive(fr, "file_path");
+        cJSON *tm = cJSON_GetObjectItemCaseSensitive(fr, "transform_matrix");
+        if (!cJSON_IsString(fp) || !cJSON_IsArray(tm) || cJSON_GetArraySize(tm) < 3) {
+            st = nc_set_error(NC_ERR_PARSE, "%s: frame %d needs file_path and a 4x4 transform_matrix", jpath, i);
+            goto fail;
+        }
+        /* image path: relative to dir, extension optional */
+        char ip[2200];
+        const char *rel = fp->valuestring;
+        if (rel[0] == '.' && rel[1] == '/')
+            rel += 2;
+        snprintf(ip, sizeof ip, "%s/%s", dir, rel);
+        if (!exists(ip) && strlen(ip) + 5 < sizeof ip) {
+            size_t L = strlen(ip);
+            memcpy(ip + L, ".png", 5); /* file_path without its extension */
+            if (!exists(ip))
+                ip[L] = 0;
+        }
+        s->names[i] = strdup(ip);
+        nc_image img;
+        if ((st = nc_image_read(ip, &img)) != NC_OK)
+            goto fail;
+        if (img.c != 3 && img.c != 4) {
+            nc_image_free(&img);
+            st = nc_set_error(NC_ERR_PARSE, "%s: %d channels (need RGB or RGBA)", ip, img.c);
+            goto fail;
+        }
+        int W = (int)num(fr, "w", num(root, "w", img.w)), H = (int)num(fr, "h", num(root, "h", img.h));
+        if (W != img.w || H != img.h) {
+            nc_image_free(&img);
+            st = nc_set_error(NC_ERR_PARSE, "%s: image is %dx%d but the camera says %dx%d", ip, img.w, img.h, W, H);
+            goto fail;
+        }
+        if (img.w % downscale || img.h % downscale) {
+            nc_image_free(&img);
+            st = nc_set_error(NC_ERR_INVALID, "%s: %dx%d is not divisible by --downscale %d", ip, img.w, img.h, downscale);
+            goto fail;
+        }
+        int w = img.w / downscale, h = img.h / downscale;
+        if (i == 0) {
+            s->w = w;
+            s->h = h;
+            s->channels = img.c;
+            s->images = malloc(sizeof(float) * (size_t)n * w * h * img.c);
+        } else if (w != s->w || h != s->h || img.c != s->channels) {
+            nc_image_free(&img);
+            st = nc_set_error(NC_ERR_PARSE, "%s: %dx%dx%d differs from the split's first image (%dx%dx%d)", ip,
+                              img.w, img.h, img.c, s->w * downscale, s->h * downscale, s->channels);
+            goto fail;
+        }
+        float *dst = s->images + (size_t)i * w * h * img.c;
+        for (int y = 0; y < h; y++)
+            for (int x = 0; x < w; x++)
+                for (int c = 0; c < img.c; c++) {
+                    double acc = 0;
+                    for (int dy = 0; dy < downscale; dy++)
+                        for (int dx = 0; dx < downscale; dx++)
+                            acc += img.data[((size_t)(y * downscale + dy) * img.w + x * downscale + dx) * img.c + c];
+                    dst[((size_t)y * w + x) * img.c + c] = (float)(acc / (downscale * downscale));
+                }
+        nc_image_free(&img);
+        /* intrinsics */
+        double fx = num(fr, "fl_x", num(root, "fl_x", NAN)), fy = num(fr, "fl_y", num(root, "fl_y", NAN));
+        if (isnan(fx)) {
+            double ax = num(fr, "camera_angle_x", cam_x);
+            if (isnan(ax) || !(ax > 0 && ax < 3.1)) {
+                st = nc_set_error(NC_ERR_PARSE, "%s: no usable camera_angle_x or fl_x", jpath);
+                goto fail;
+            }
+            fx = 0.5 * W / tan(0.5 * ax);
+        }
+        if (isnan(fy))
+            fy = fx;
+        double cx = num(fr, "cx", num(root, "cx", 0.5 * W)), cy = num(fr, "cy", num(root, "cy", 0.5 * H));
+        float *cm = s->cams + (size_t)i * NC_CAM_FLOATS;
+        cm[0] = (float)(fx / downscale);
+        cm[1] = (float)(fy / downscale);
+        cm[2] = (float)(cx / downscale);
+        cm[3] = (float)(cy / downscale);
+        double R[3][3];
+        for (int r = 0; r < 3; r++) {
+            cJSON *row = cJSON_GetArrayItem(tm, r);
+            for (int c = 0; c < 4; c++) {
+                cJSON *v = cJSON_IsArray(row) ? cJSON_GetArrayItem(row, c) : NULL;
+                if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
+                    st = nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix[%d][%d] is not a finite number",
+                                      jpath, i, fp->valuestring, r, c);
+                    goto fail;
+                }
+                cm[4 + 4 * r + c] = (float)v->valuedouble;
+                if (c < 3)
+                    R[r][c] = v->valuedouble;
+            }
+        }
+        /* rigid: R^T R = I within 1e-3 */
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++) {
+                double d = R[0][a] * R[0][b] + R[1][a] * R[1][b] + R[2][a] * R[2][b] - (a == b);
+                if (fabs(d) > 1e-3) {
+                    st = nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix is not a rigid motion",
+                                      jpath, i, fp->valuestring);
+                    goto fail;
+                }
+            }
+    }
+    cJSON_Delete(root);
+    return NC_OK;
+fail:
+    cJSON_Delete(root);
+    nc_scene_free(s);
+    return st;
+}

@@ -1,0 +1,47 @@
+#!/bin/sh
+# nerfcl train / render end to end on a tiny copy of data/objects:
+# an interrupted-and-resumed run equals an uninterrupted one bit for bit,
+# render writes its images and metrics, and bad inputs give one line, exit 2.
+nerfcl="$1"; data="$2"; tmp="$3/train-test"
+rm -rf "$tmp"; mkdir -p "$tmp"
+pass=0; fail=0
+check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
+tiny="--preset small --downscale 8 --set n_rays=128 --set n_coarse=16 --set n_fine=16 --set width=32 --set view_width=16 --set eval_every=2"
+"$nerfcl" train "$data" --out "$tmp/a" $tiny --iters 4 > "$tmp/a.log" 2>&1; rc=$?
+check "train runs (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/ckpt.safetensors ] && [ -f $tmp/a/config.json ]"
+"$nerfcl" train "$data" --out "$tmp/b" $tiny --iters 4 --steps 2 > "$tmp/b.log" 2>&1
+"$nerfcl" train --resume "$tmp/b" > "$tmp/b2.log" 2>&1; rc=$?
+check "resume runs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 2' $tmp/b2.log"
+check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.safetensors $tmp/b/ckpt.safetensors"
+"$nerfcl" render "$tmp/a" --limit 2 > "$tmp/r.log" 2>&1; rc=$?
+check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
+"$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
+check "the reference backend trains too (exit $rc)" "[ $rc -eq 0 ]"
+# bad inputs: one line naming the file, exit 2
+bad() { # name, expected-substring, command...
+    name=$1; want=$2; shift 2
+    err=$("$@" 2>&1 >/dev/null); rc=$?
+    check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
+}
+mkdir -p "$tmp/s1"
+bad "missing scene" "transforms_train.json" "$nerfcl" train "$tmp/nothing" --out "$tmp/x"
+printf '{"camera_angle_x": 0.7, "frames": [' > "$tmp/s1/transforms_train.json"
+bad "malformed JSON" "s1/transforms_train.json: malformed" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+printf '{"camera_angle_x": 0.7, "frames": []}' > "$tmp/s1/transforms_train.json"
+bad "empty split" "no frames" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+cp "$data/train/r_0.png" "$tmp/s1/a.png"
+m='[[1,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]'
+printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./missing", "transform_matrix": %s}]}' "$m" > "$tmp/s1/transforms_train.json"
+bad "missing image" "s1/missing" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+printf '{"camera_angle_x": 0.7, "w": 100, "h": 100, "frames": [{"file_path": "./a", "transform_matrix": %s}]}' "$m" > "$tmp/s1/transforms_train.json"
+bad "wrong image size" "a.png: image is 200x200 but the camera says 100x100" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}' > "$tmp/s1/transforms_train.json"
+bad "non-rigid pose" "not a rigid motion" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": [[1,0,0,"x"],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}' > "$tmp/s1/transforms_train.json"
+bad "non-numeric pose" "not a finite number" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+bad "unknown config field" "ill-typed field" "$nerfcl" train "$data" --out "$tmp/x" --set bogus=1
+printf 'garbage' > "$tmp/a/ckpt.safetensors"
+bad "truncated checkpoint" "ckpt.safetensors" "$nerfcl" render "$tmp/a"
+bad "no OpenCL device" "no OpenCL" env OCL_ICD_VENDORS=/nonexistent-icd-dir "$nerfcl" train "$data" --out "$tmp/x" --downscale 8
+echo "test_train: $pass passed, $fail failed"
+[ $fail -eq 0 ]
