@@ -11,19 +11,8 @@
 
 #include "nerfcl/mlp.h"
 #include "nerfcl/op_desc.h"
+#include "bench_util.h"
 
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static int cmpd(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 /* median seconds of reps runs of op on be (after one warm-up) */
 static double time_op(nc_backend *be, nc_op_case *c, int reps)
@@ -40,15 +29,15 @@ static double time_op(nc_backend *be, nc_op_case *c, int reps)
     double *ts = malloc(sizeof(double) * (reps + 1));
     for (int r = -1; r < reps; r++) {
         /* INOUT tensors are refreshed by rewriting inputs only when they matter for timing: they do not */
-        double t0 = now();
+        double t0 = bench_now();
         if (c->op->run(be, c, bufs) != NC_OK || be->finish(be) != NC_OK) {
             fprintf(stderr, "bench: %s: %s\n", c->op->name, nc_last_error());
             exit(1);
         }
         if (r >= 0)
-            ts[r] = now() - t0;
+            ts[r] = bench_now() - t0;
     }
-    qsort(ts, (size_t)reps, sizeof(double), cmpd);
+    qsort(ts, (size_t)reps, sizeof(double), bench_cmpd);
     double med = ts[reps / 2];
     free(ts);
     for (int i = 0; i < c->n_t; i++)
@@ -80,20 +69,20 @@ static mlp_time time_mlp(nc_backend *be, const nc_mlp_desc *d, int n, int reps)
         be->buf_fill0(nc_mlp_output_grad(m, k));
     double *tf = malloc(sizeof(double) * reps), *tb = malloc(sizeof(double) * reps);
     for (int r = -1; r < reps; r++) {
-        double t0 = now();
+        double t0 = bench_now();
         nc_mlp_forward(m, in, n);
         be->finish(be);
-        double t1 = now();
+        double t1 = bench_now();
         nc_mlp_backward(m, in, n, 0);
         be->finish(be);
-        double t2 = now();
+        double t2 = bench_now();
         if (r >= 0) {
             tf[r] = t1 - t0;
             tb[r] = t2 - t0;
         }
     }
-    qsort(tf, (size_t)reps, sizeof(double), cmpd);
-    qsort(tb, (size_t)reps, sizeof(double), cmpd);
+    qsort(tf, (size_t)reps, sizeof(double), bench_cmpd);
+    qsort(tb, (size_t)reps, sizeof(double), bench_cmpd);
     mlp_time t = {tf[reps / 2], tb[reps / 2], nc_mlp_flops_fwd(d, n)};
     free(tf);
     free(tb);

@@ -9,19 +9,8 @@
 
 #include "nerfcl/nerf.h"
 #include "nerfcl/op_desc.h"
+#include "bench_util.h"
 
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static int cmpd(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 static void die(void)
 {
@@ -67,20 +56,20 @@ static void bench_mlp(nc_backend *be, const char *key, const nc_nerf_net_config 
         be->buf_fill0(nc_mlp_output_grad(m, k));
     double *tf = malloc(sizeof(double) * reps), *tb = malloc(sizeof(double) * reps);
     for (int r = -1; r < reps; r++) {
-        double t0 = now();
+        double t0 = bench_now();
         if (nc_mlp_forward(m, in, n) != NC_OK || be->finish(be) != NC_OK)
             die();
-        double t1 = now();
+        double t1 = bench_now();
         if (nc_mlp_backward(m, in, n, 0) != NC_OK || be->finish(be) != NC_OK)
             die();
-        double t2 = now();
+        double t2 = bench_now();
         if (r >= 0) {
             tf[r] = t1 - t0;
             tb[r] = t2 - t0;
         }
     }
-    qsort(tf, (size_t)reps, sizeof(double), cmpd);
-    qsort(tb, (size_t)reps, sizeof(double), cmpd);
+    qsort(tf, (size_t)reps, sizeof(double), bench_cmpd);
+    qsort(tb, (size_t)reps, sizeof(double), bench_cmpd);
     double ff = nc_mlp_flops_fwd(&d, n), fb = ff + mlp_bwd_flops(&d, n);
     printf("%s  \"%s_fwd_gflops\": %.2f, \"%s_fwdbwd_gflops\": %.2f, \"%s_fwd_s\": %.5f, \"%s_fwdbwd_s\": %.5f",
            first ? "" : ",\n", key, ff / tf[reps / 2] * 1e-9, key, fb / tb[reps / 2] * 1e-9, key, tf[reps / 2], key,
@@ -137,13 +126,13 @@ int main(int argc, char **argv)
         die();
     double *ti = malloc(sizeof(double) * reps);
     for (int r = -1; r < reps; r++) {
-        double lc, lf, t0 = now();
+        double lc, lf, t0 = bench_now();
         if (nc_nerf_train_step(n, (uint32_t)(r + 1), 5e-4f, &lc, &lf) != NC_OK)
             die();
         if (r >= 0)
-            ti[r] = now() - t0;
+            ti[r] = bench_now() - t0;
     }
-    qsort(ti, (size_t)reps, sizeof(double), cmpd);
+    qsort(ti, (size_t)reps, sizeof(double), bench_cmpd);
     printf(",\n  \"paper_iter_rays\": %d,\n  \"paper_iter_s\": %.5f\n}\n", rays, ti[reps / 2]);
     free(ti);
     free(cams);

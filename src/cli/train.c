@@ -79,27 +79,44 @@ static nc_status write_text_atomic(const char *path, const char *text)
     return NC_OK;
 }
 
-/* the nets' parameters and Adam moments <-> a checkpoint */
-static nc_status save_ckpt(const char *run, nc_nerf *n, const nc_run_config *rc, long step)
+/* The checkpoint's tensors: each net's parameter blob and Adam moments. */
+typedef struct {
+    int n;
+    char name[6][64];
+    nc_buf *buf[6];
+    size_t count[6];
+} ckpt_slots;
+
+static void slots_of(nc_nerf *n, ckpt_slots *s)
 {
-    nc_backend *be = n->be;
-    nc_ckpt c = {0};
     nc_mlp *nets[2] = {n->coarse, n->fine};
     nc_buf *m[2] = {n->m_c, n->m_f}, *v[2] = {n->v_c, n->v_f};
-    const char *names[2] = {"coarse", "fine"};
-    nc_status s = NC_OK;
-    for (int k = 0; k < 2 && s == NC_OK; k++) {
+    const char *names[2] = {"coarse", "fine"}, *part[3] = {"params", "adam_m", "adam_v"};
+    s->n = 0;
+    for (int k = 0; k < 2; k++) {
         if (!nets[k])
             continue;
         nc_buf *src[3] = {nets[k]->params, m[k], v[k]};
-        const char *part[3] = {"params", "adam_m", "adam_v"};
-        for (int p = 0; p < 3 && s == NC_OK; p++) {
-            nc_ckpt_tensor *t = &c.t[c.n++];
-            snprintf(t->name, sizeof t->name, "%s.%s", names[k], part[p]);
-            t->count = nets[k]->n_params;
-            t->data = malloc(t->count * 4);
-            s = be->buf_read(src[p], 0, t->count * 4, t->data);
+        for (int p = 0; p < 3; p++) {
+            snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], part[p]);
+            s->buf[s->n] = src[p];
+            s->count[s->n++] = nets[k]->n_params;
         }
+    }
+}
+
+static nc_status save_ckpt(const char *run, nc_nerf *n, const nc_run_config *rc, long step)
+{
+    ckpt_slots sl;
+    slots_of(n, &sl);
+    nc_ckpt c = {0};
+    nc_status s = NC_OK;
+    for (int i = 0; i < sl.n && s == NC_OK; i++) {
+        nc_ckpt_tensor *t = &c.t[c.n++];
+        snprintf(t->name, sizeof t->name, "%s", sl.name[i]);
+        t->count = sl.count[i];
+        t->data = malloc(t->count * 4);
+        s = n->be->buf_read(sl.buf[i], 0, t->count * 4, t->data);
     }
     c.step = step;
     c.config_json = nc_run_config_to_json(rc);
@@ -115,24 +132,16 @@ static nc_status load_ckpt(const char *path, nc_nerf *n, long *step)
 {
     nc_ckpt c;
     NC_CHECK(nc_ckpt_read(path, &c));
-    nc_mlp *nets[2] = {n->coarse, n->fine};
-    nc_buf *m[2] = {n->m_c, n->m_f}, *v[2] = {n->v_c, n->v_f};
-    const char *names[2] = {"coarse", "fine"};
+    ckpt_slots sl;
+    slots_of(n, &sl);
     nc_status s = NC_OK;
-    for (int k = 0; k < 2 && s == NC_OK; k++) {
-        if (!nets[k])
-            continue;
-        nc_buf *dst[3] = {nets[k]->params, m[k], v[k]};
-        const char *part[3] = {"params", "adam_m", "adam_v"};
-        for (int p = 0; p < 3 && s == NC_OK; p++) {
-            char nm[64];
-            snprintf(nm, sizeof nm, "%s.%s", names[k], part[p]);
-            const nc_ckpt_tensor *t = nc_ckpt_find(&c, nm);
-            if (!t || t->count != nets[k]->n_params)
-                s = nc_set_error(NC_ERR_PARSE, "%s: tensor %s missing or of the wrong size for this model", path, nm);
-            else
-                s = n->be->buf_write(dst[p], 0, t->count * 4, t->data);
-        }
+    for (int i = 0; i < sl.n && s == NC_OK; i++) {
+        const nc_ckpt_tensor *t = nc_ckpt_find(&c, sl.name[i]);
+        if (!t || t->count != sl.count[i])
+            s = nc_set_error(NC_ERR_PARSE, "%s: tensor %s missing or of the wrong size for this model", path,
+                             sl.name[i]);
+        else
+            s = n->be->buf_write(sl.buf[i], 0, t->count * 4, t->data);
     }
     *step = c.step;
     nc_ckpt_free(&c);
@@ -364,6 +373,8 @@ int nc_cmd_train(int argc, char **argv)
     }
     if (tty)
         printf("\n");
+    if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
+        printf("held-out view %s: psnr %.2f dB\n", val.names[0], psnr_of(render, gt, (size_t)val.w * val.h * 3));
     if (rc_exit != 3) {
         if (save_ckpt(out, n, &rc, step) != NC_OK) {
             fprintf(stderr, "nerfcl: %s\n", nc_last_error());
