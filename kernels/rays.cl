@@ -2,7 +2,7 @@
 
 /* One work-item per ray.  cams: 16 floats each (fx fy cx cy, 3x4 c2w row-major). */
 __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
-                       uint step, uint2 key, float near, float far, float pixel_offset,
+                       uint step, uint2 key, float near, float far, float pixel_offset, float crop,
                        __global const float *cams, __global const uint *pix_in,
                        __global float *origins, __global float *dirs, __global float *near_out,
                        __global float *far_out, __global uint *pix_out)
@@ -16,8 +16,16 @@ __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, u
         id = pix_in[r];
     else if (mode == 1)
         id = first + (uint)r;
-    else
-        id = nc_rng_u32(key, (uint)r, 0u, NC_RNG_PIXEL, step) % (per_cam * (uint)n_cams);
+    else {
+        uint4 o = nc_philox((uint4)((uint)r, 0u, NC_RNG_PIXEL, step), key);
+        uint cw = (uint)img_w, ch = (uint)img_h;
+        if (crop > 0.0f && crop < 1.0f) {
+            cw = max((uint)((float)img_w * crop), 1u);
+            ch = max((uint)((float)img_h * crop), 1u);
+        }
+        uint x = ((uint)img_w - cw) / 2 + o.y % cw, y = ((uint)img_h - ch) / 2 + o.z % ch;
+        id = (o.x % (uint)n_cams) * per_cam + y * (uint)img_w + x;
+    }
     uint cam = id / per_cam, rem = id % per_cam;
     uint py = rem / (uint)img_w, px = rem % (uint)img_w;
     __global const float *c = cams + (size_t)cam * 16;

@@ -80,7 +80,10 @@ typedef struct {
  * A camera is NC_CAM_FLOATS floats: fx fy cx cy, then the 3x4 camera-to-world
  * matrix (row-major, OpenGL convention: camera looks down -Z, +Y up).
  * Pixel id = cam * w * h + y * w + x.  Ray r's pixel: pix[r] (LIST), first + r
- * (RANGE), or a Philox draw (RANDOM).  dirs are unnormalized (z = -1 in camera). */
+ * (RANGE), or a Philox draw (RANDOM: the words of Philox(seed, r, 0, PIXEL,
+ * step) pick the camera, x and y, within the centred crop of fraction crop
+ * of each side when 0 < crop < 1, the released code's precrop warm-up).
+ * dirs are unnormalized (z = -1 in camera). */
 #define NC_CAM_FLOATS 16
 typedef enum { NC_PIX_LIST = 0, NC_PIX_RANGE = 1, NC_PIX_RANDOM = 2 } nc_pix_mode;
 typedef struct {
@@ -89,6 +92,7 @@ typedef struct {
     uint32_t first, step;
     uint64_t seed;
     float near, far, pixel_offset; /* 0.5 = through pixel centres */
+    float crop;                    /* RANDOM mode: centred crop fraction (0: whole image) */
 } nc_rays_params;
 typedef struct {
     nc_buf *cams, *pix_in, *origins, *dirs, *near, *far, *pix_out;

@@ -31,6 +31,8 @@ typedef struct {
     float pixel_offset;      /* 0.5 = pixel centres */
     float beta1, beta2, adam_eps;
     uint64_t seed;
+    int precrop_iters;       /* the first steps draw rays from the centred crop only */
+    float precrop_frac;
 } nc_nerf_config;
 
 /* The paper's defaults (Blender scenes): 4096 rays, 64 + 128 samples, PE 10/4,

@@ -363,9 +363,9 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
 static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
 {
     KERNEL("rays", "rays_gen");
-    NC_CHECK(kargs(k, kname_, "iiiiiuukfffbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
+    NC_CHECK(kargs(k, kname_, "iiiiiuukffffbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
                    (int)p->mode, p->first, p->step, p->seed, (double)p->near, (double)p->far,
-                   (double)p->pixel_offset, a->cams, a->pix_in, a->origins, a->dirs, a->near,
+                   (double)p->pixel_offset, (double)p->crop, a->cams, a->pix_in, a->origins, a->dirs, a->near,
                    a->far, a->pix_out));
     RUN1(p->n_rays);
     return NC_OK;

@@ -24,7 +24,10 @@ int nc_run_preset(const char *name, nc_run_config *rc)
         rc->nerf.chunk = 1024;
         rc->nerf.n_coarse = 32;
         rc->nerf.n_fine = 64;
-        rc->nerf.net = (nc_nerf_net_config){6, 128, 3, 0, 0, 1, 64, NC_ACT_RELU};
+        /* softplus density: never dead at init, where relu(sigma) is 0 for
+         * every sample whenever the head's bias starts negative */
+        rc->nerf.net = (nc_nerf_net_config){6, 128, 3, 0, 0, 1, 64, NC_ACT_SOFTPLUS};
+        rc->nerf.precrop_iters = 200;
         rc->iters = 20000;
         rc->eval_every = 500;
         rc->ckpt_every = 200;
@@ -70,6 +73,8 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "deterministic", c->deterministic);
     cJSON_AddNumberToObject(o, "t_eps", c->t_eps);
     cJSON_AddNumberToObject(o, "seed", (double)c->seed);
+    cJSON_AddNumberToObject(o, "precrop_iters", c->precrop_iters);
+    cJSON_AddNumberToObject(o, "precrop_frac", c->precrop_frac);
     char *s = cJSON_Print(o);
     cJSON_Delete(o);
     return s;
@@ -124,6 +129,8 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("deterministic", c->deterministic = (int)v)
         NUM("t_eps", c->t_eps = (float)v)
         NUM("seed", c->seed = (uint64_t)v)
+        NUM("precrop_iters", c->precrop_iters = (int)v)
+        NUM("precrop_frac", c->precrop_frac = (float)v)
 #undef NUM
         if (strcmp(k, "preset") == 0 && cJSON_IsString(it)) {
             snprintf(rc->preset, sizeof rc->preset, "%s", it->valuestring);

@@ -277,7 +277,7 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_rays_params *p = &c->p.rays;
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], (nc_pix_mode)s->d[1], 3, 7, seed,
-                          2.0f, 6.0f, 0.5f};
+                          2.0f, 6.0f, 0.5f, (float)s->d[5] / 100.0f};
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays + p->first > total)
         p->first = 0;
@@ -306,9 +306,9 @@ static nc_status rays_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double rays_flops(const nc_shape *s) { return 30.0 * s->d[0]; }
 static double rays_bytes(const nc_shape *s) { return 4.0 * 10 * s->d[0]; }
 static const nc_op_desc op_rays = {
-    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h", 6,
+    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random)", 7,
     {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 2, 3, 37, 29}}, {{93, 0, 5, 37, 29}},
-     {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}},
+     {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}, {{4096, 2, 7, 37, 29, 50}}},
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */

@@ -174,15 +174,25 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out)
 {
     uint32_t per_cam = (uint32_t)p->img_w * (uint32_t)p->img_h;
-    uint32_t total = per_cam * (uint32_t)p->n_cams;
     for (int r = 0; r < p->n_rays; r++) {
         uint32_t id;
         if (p->mode == NC_PIX_LIST)
             id = pix_in[r];
         else if (p->mode == NC_PIX_RANGE)
             id = p->first + (uint32_t)r;
-        else
-            id = nc_rng_u32(p->seed, (uint32_t)r, 0, NC_RNG_PIXEL, p->step) % total;
+        else {
+            nc_philox_out o = nc_philox4x32_10((uint32_t)r, 0, NC_RNG_PIXEL, p->step, (uint32_t)p->seed,
+                                               (uint32_t)(p->seed >> 32));
+            uint32_t cw = (uint32_t)p->img_w, ch = (uint32_t)p->img_h;
+            if (p->crop > 0.0f && p->crop < 1.0f) {
+                cw = (uint32_t)(p->img_w * p->crop);
+                ch = (uint32_t)(p->img_h * p->crop);
+                cw = cw ? cw : 1;
+                ch = ch ? ch : 1;
+            }
+            uint32_t x = ((uint32_t)p->img_w - cw) / 2 + o.v[1] % cw, y = ((uint32_t)p->img_h - ch) / 2 + o.v[2] % ch;
+            id = (o.v[0] % (uint32_t)p->n_cams) * per_cam + y * (uint32_t)p->img_w + x;
+        }
         uint32_t cam = id / per_cam, rem = id % per_cam;
         uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
         const double *c = cams + (size_t)cam * NC_CAM_FLOATS;
