@@ -17,6 +17,16 @@ check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.s
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
 check "the reference backend trains too (exit $rc)" "[ $rc -eq 0 ]"
+# no collapse to a constant colour: 500 steps of the small preset on the
+# default scene (50x50, about 95 s here) must lift the held-out PSNR well
+# above the flat-image level (9-10 dB; measured 14.5) and render a picture
+# that varies (pixel std measured 0.17; a flat render is below 0.08)
+"$nerfcl" train "$data" --out "$tmp/learn" --preset small --downscale 4 --iters 500 > "$tmp/learn.log" 2>&1; rc=$?
+p=$(sed -n 's/^held-out view .*: psnr \([0-9.]*\) dB$/\1/p' "$tmp/learn.log")
+check "500 steps learn the scene (held-out psnr ${p:-none} dB, exit $rc)" "[ $rc -eq 0 ] && awk -v p=\"${p:-0}\" 'BEGIN { exit !(p >= 13.0) }'"
+"$nerfcl" render "$tmp/learn" --split val --limit 1 > "$tmp/learn_r.log" 2>&1
+sd=$(sed -n 's/.*psnr [0-9.]* dB  std \([0-9.]*\)$/\1/p' "$tmp/learn_r.log")
+check "the render is not a constant image (pixel std ${sd:-none})" "awk -v s=\"${sd:-0}\" 'BEGIN { exit !(s >= 0.1) }'"
 # bad inputs: one line naming the file, exit 2
 bad() { # name, expected-substring, command...
     name=$1; want=$2; shift 2

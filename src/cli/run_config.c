@@ -19,23 +19,29 @@ int nc_run_preset(const char *name, nc_run_config *rc)
         rc->eval_every = 5000;
         rc->ckpt_every = 1000;
     } else if (strcmp(name, "small") == 0) {
-        /* the paper model scaled down to fit this class of machine */
-        rc->nerf.n_rays = 1024;
-        rc->nerf.chunk = 1024;
+        /* the paper model scaled down to fit a 2-core CPU: same structure
+         * (skip, direction branch, coarse + fine), 4x64, 32 + 32 samples,
+         * 512 rays, lr 1e-3 -> 1e-4.  Measured on data/objects at 100x100:
+         * about 4.5 it/s and 19-20 dB held-out after 3 minutes, where a 6x128
+         * net with 32 + 64 samples was still at 10 dB. */
+        rc->nerf.n_rays = 512;
+        rc->nerf.chunk = 512;
         rc->nerf.n_coarse = 32;
-        rc->nerf.n_fine = 64;
+        rc->nerf.n_fine = 32;
         /* softplus density: never dead at init, where relu(sigma) is 0 for
          * every sample whenever the head's bias starts negative */
-        rc->nerf.net = (nc_nerf_net_config){6, 128, 3, 0, 0, 1, 64, NC_ACT_SOFTPLUS};
-        rc->nerf.precrop_iters = 200;
+        rc->nerf.net = (nc_nerf_net_config){4, 64, 2, 0, 0, 1, 32, NC_ACT_SOFTPLUS};
+        rc->nerf.precrop_iters = 100;
+        rc->lr0 = 1e-3f;
+        rc->lr1 = 1e-4f;
         rc->iters = 20000;
         rc->eval_every = 500;
-        rc->ckpt_every = 200;
+        rc->ckpt_every = 500;
     } else {
         return -1;
     }
     snprintf(rc->preset, sizeof rc->preset, "%s", name);
-    rc->nerf.random_bg = 1;
+    rc->nerf.random_bg = 0; /* white, as the paper's Blender runs; --set random_bg=1 for random */
     return 0;
 }
 

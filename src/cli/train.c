@@ -178,7 +178,7 @@ static void usage_train(FILE *f)
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped.\n"
             "presets: paper  the paper's model (8x256, 64+128 samples, 4096 rays); days on a CPU\n"
-            "         small  the paper model scaled down (6x128, 32+64 samples, 1024 rays)\n"
+            "         small  the paper model scaled down for a CPU (4x64, 32+32 samples, 512 rays)\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n");
 }
 
@@ -475,7 +475,13 @@ int nc_cmd_render(int argc, char **argv)
         snprintf(tmp, sizeof tmp, "%s.tmp.png", path);
         if (nc_image_write(tmp, sc.w, sc.h, 3, img) != NC_OK || rename(tmp, path) != 0)
             return fail(NULL);
-        printf("%s  psnr %.2f dB\n", path, p);
+        double mean = 0, var = 0;
+        for (size_t q = 0; q < np * 3; q++)
+            mean += img[q];
+        mean /= (double)(np * 3);
+        for (size_t q = 0; q < np * 3; q++)
+            var += (img[q] - mean) * (img[q] - mean);
+        printf("%s  psnr %.2f dB  std %.4f\n", path, p, sqrt(var / (double)(np * 3)));
         if (mlen < (int)sizeof metrics - 200)
             mlen += snprintf(metrics + mlen, sizeof metrics - mlen, "%s{\"file\": \"%s\", \"psnr\": %.4f}", i ? ", " : "", base, p);
     }
