@@ -32,6 +32,7 @@ core_src = files(
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
   'src/io/checkpoint.c',
+  'src/io/metrics.c',
 )
 
 nerfcl_lib = static_library('nerfcl', core_src, kernels_c,

@@ -27,3 +27,4 @@ test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'train', timeout : 900)
+test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')

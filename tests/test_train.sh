@@ -15,6 +15,8 @@ check "resume runs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 2' 
 check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.safetensors $tmp/b/ckpt.safetensors"
 "$nerfcl" render "$tmp/a" --limit 2 > "$tmp/r.log" 2>&1; rc=$?
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
+"$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
+check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
 check "the reference backend trains too (exit $rc)" "[ $rc -eq 0 ]"
 # no collapse to a constant colour: 500 steps of the small preset on the

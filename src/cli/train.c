@@ -11,12 +11,14 @@
 
 #include "nerfcl/checkpoint.h"
 #include "nerfcl/image.h"
+#include "nerfcl/metrics.h"
 #include "nerfcl/nerf.h"
 #include "nerfcl/scene.h"
 #include "run_config.h"
 
 int nc_cmd_train(int argc, char **argv);
 int nc_cmd_render(int argc, char **argv);
+int nc_cmd_eval(int argc, char **argv);
 
 static double now(void)
 {
@@ -393,7 +395,15 @@ int nc_cmd_train(int argc, char **argv)
     return rc_exit;
 }
 
-int nc_cmd_render(int argc, char **argv)
+int nc_cmd_eval(int argc, char **argv);
+static int render_or_eval(int argc, char **argv, int eval);
+
+int nc_cmd_render(int argc, char **argv) { return render_or_eval(argc, argv, 0); }
+int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
+
+/* render: the split's views as PNGs with PSNR; eval: also SSIM, RUN/eval.json
+ * and render | ground truth | error side by side for a look */
+static int render_or_eval(int argc, char **argv, int eval)
 {
     const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
     int limit = 0;
@@ -428,7 +438,7 @@ int nc_cmd_render(int argc, char **argv)
     snprintf(kpath, sizeof kpath, "%s/ckpt.safetensors", run);
     snprintf(odir, sizeof odir, "%s", out ? out : "");
     if (!out)
-        snprintf(odir, sizeof odir, "%s/render_%s", run, split);
+        snprintf(odir, sizeof odir, "%s/%s_%s", run, eval ? "eval" : "render", split);
     char *txt = slurp(cpath);
     if (!txt) {
         fprintf(stderr, "nerfcl: %s: cannot read (is %s a training run?)\n", cpath, run);
@@ -455,17 +465,21 @@ int nc_cmd_render(int argc, char **argv)
         return 2;
     }
     size_t np = (size_t)sc.w * sc.h;
-    float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4);
+    float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4), *side = malloc(np * 9 * 4);
     int nv = limit > 0 && limit < sc.n_views ? limit : sc.n_views;
-    double sum = 0, t0 = now();
+    double sum = 0, ssum = 0, t0 = now(), trender = 0;
     char metrics[65536];
-    int mlen = snprintf(metrics, sizeof metrics, "{\"step\": %ld, \"split\": \"%s\", \"views\": [", step, split);
+    int mlen = snprintf(metrics, sizeof metrics, "{\"step\": %ld, \"split\": \"%s\", \"%s\": [", step, split,
+                        eval ? "images" : "views");
     for (int i = 0; i < nv; i++) {
+        double tr = now();
         if (nc_nerf_render(n, sc.cams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, img, NULL, NULL) != NC_OK)
             return fail(NULL);
+        trender += now() - tr;
         gt_rgb(&sc, i, rc.nerf.bg, gt);
-        double p = psnr_of(img, gt, np * 3);
+        double p = psnr_of(img, gt, np * 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0;
         sum += p;
+        ssum += ss;
         const char *base = strrchr(sc.names[i], '/');
         base = base ? base + 1 : sc.names[i];
         char path[2300], tmp[2400];
@@ -473,7 +487,17 @@ int nc_cmd_render(int argc, char **argv)
         if (!strstr(base, ".png"))
             strncat(path, ".png", sizeof path - strlen(path) - 1);
         snprintf(tmp, sizeof tmp, "%s.tmp.png", path);
-        if (nc_image_write(tmp, sc.w, sc.h, 3, img) != NC_OK || rename(tmp, path) != 0)
+        if (eval) { /* render | ground truth | 4x absolute error */
+            for (int y = 0; y < sc.h; y++)
+                for (int x = 0; x < sc.w; x++)
+                    for (int c = 0; c < 3; c++) {
+                        size_t q = ((size_t)y * sc.w + x) * 3 + c, r = ((size_t)y * sc.w * 3 + x) * 3 + c;
+                        side[r] = img[q];
+                        side[r + (size_t)sc.w * 3] = gt[q];
+                        side[r + (size_t)sc.w * 6] = 4.0f * fabsf(img[q] - gt[q]);
+                    }
+        }
+        if (nc_image_write(tmp, eval ? 3 * sc.w : sc.w, sc.h, 3, eval ? side : img) != NC_OK || rename(tmp, path) != 0)
             return fail(NULL);
         double mean = 0, var = 0;
         for (size_t q = 0; q < np * 3; q++)
@@ -481,18 +505,42 @@ int nc_cmd_render(int argc, char **argv)
         mean /= (double)(np * 3);
         for (size_t q = 0; q < np * 3; q++)
             var += (img[q] - mean) * (img[q] - mean);
-        printf("%s  psnr %.2f dB  std %.4f\n", path, p, sqrt(var / (double)(np * 3)));
+        if (eval)
+            printf("%s  psnr %.2f dB  ssim %.4f\n", path, p, ss);
+        else
+            printf("%s  psnr %.2f dB  std %.4f\n", path, p, sqrt(var / (double)(np * 3)));
         if (mlen < (int)sizeof metrics - 200)
-            mlen += snprintf(metrics + mlen, sizeof metrics - mlen, "%s{\"file\": \"%s\", \"psnr\": %.4f}", i ? ", " : "", base, p);
+            mlen += eval ? snprintf(metrics + mlen, sizeof metrics - mlen, "%s{\"file\": \"%s\", \"psnr\": %.4f, \"ssim\": %.5f}",
+                                    i ? ", " : "", base, p, ss)
+                         : snprintf(metrics + mlen, sizeof metrics - mlen, "%s{\"file\": \"%s\", \"psnr\": %.4f}",
+                                    i ? ", " : "", base, p);
     }
     double secs = now() - t0;
-    snprintf(metrics + mlen, sizeof metrics - mlen, "], \"mean_psnr\": %.4f, \"seconds_per_frame\": %.4f}\n", sum / nv, secs / nv);
+    (void)secs;
+    double rays_s = (double)np * nv / trender;
     char mpath[2100];
-    snprintf(mpath, sizeof mpath, "%s/metrics.json", odir);
-    write_text_atomic(mpath, metrics);
-    printf("%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame\n", nv, split, step, sum / nv, secs / nv, sc.w, sc.h);
+    if (eval) {
+        snprintf(metrics + mlen, sizeof metrics - mlen,
+                 "], \"psnr\": %.4f, \"ssim\": %.5f, \"seconds_per_frame\": %.4f, \"rays_per_second\": %.1f}\n",
+                 sum / nv, ssum / nv, trender / nv, rays_s);
+        snprintf(mpath, sizeof mpath, "%s/eval.json", run);
+    } else {
+        snprintf(metrics + mlen, sizeof metrics - mlen,
+                 "], \"mean_psnr\": %.4f, \"seconds_per_frame\": %.4f, \"rays_per_second\": %.1f}\n",
+                 sum / nv, trender / nv, rays_s);
+        snprintf(mpath, sizeof mpath, "%s/metrics.json", odir);
+    }
+    if (write_text_atomic(mpath, metrics) != NC_OK)
+        return fail(NULL);
+    if (eval)
+        printf("%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
+               step, sum / nv, ssum / nv, mpath, trender / nv, sc.w, sc.h, rays_s);
+    else
+        printf("%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame, %.0f rays/s\n", nv, split, step,
+               sum / nv, trender / nv, sc.w, sc.h, rays_s);
     free(img);
     free(gt);
+    free(side);
     nc_scene_free(&sc);
     nc_nerf_destroy(n);
     nc_backend_destroy(be);
