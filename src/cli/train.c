@@ -323,6 +323,13 @@ int nc_cmd_train(int argc, char **argv)
         if (s != NC_OK)
             return fail(NULL);
     }
+    char mpath[2100];
+    snprintf(mpath, sizeof mpath, "%s/metrics.csv", out);
+    FILE *mcsv = fopen(mpath, resume ? "a" : "w");
+    if (!mcsv)
+        return fail("cannot write RUN/metrics.csv");
+    if (!resume)
+        fprintf(mcsv, "step,time_s,loss,train_psnr,val_psnr,lr\n");
     int tty = isatty(fileno(stdout));
     double t0 = now(), last_log = 0, budget = rc.minutes > 0 ? rc.minutes * 60.0 : 0;
     float *render = have_val ? malloc(sizeof(float) * val.w * val.h * 3) : NULL;
@@ -330,6 +337,7 @@ int nc_cmd_train(int argc, char **argv)
     if (have_val)
         gt_rgb(&val, 0, rc.nerf.bg, gt);
     double val_psnr = NAN;
+    char bar_val[32];
     long step = step0;
     int rc_exit = 0;
     long stop = steps > 0 && step0 + steps < rc.iters ? step0 + steps : rc.iters;
@@ -351,10 +359,16 @@ int nc_cmd_train(int argc, char **argv)
             break;
         }
         int done = step + 1;
+        int evald = 0;
         if (rc.eval_every > 0 && have_val && done % rc.eval_every == 0) {
-            if (nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
+            if (nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK) {
                 val_psnr = psnr_of(render, gt, (size_t)val.w * val.h * 3);
+                evald = 1;
+            }
         }
+        if (done % (rc.log_every > 0 ? rc.log_every : 10) == 0 || evald)
+            fprintf(mcsv, "%d,%.3f,%.6g,%.4f,%s,%.6g\n", done, now() - t0, mf, nc_psnr_from_mse(mf),
+                    evald ? (snprintf(bar_val, sizeof bar_val, "%.4f", val_psnr), bar_val) : "", (double)lr);
         if (rc.ckpt_every > 0 && done % rc.ckpt_every == 0 && save_ckpt(out, n, &rc, done) != NC_OK)
             fprintf(stderr, "\nnerfcl: checkpoint: %s (training goes on)\n", nc_last_error());
         el = now() - t0;
@@ -375,6 +389,7 @@ int nc_cmd_train(int argc, char **argv)
     }
     if (tty)
         printf("\n");
+    fclose(mcsv);
     if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
         printf("held-out view %s: psnr %.2f dB\n", val.names[0], psnr_of(render, gt, (size_t)val.w * val.h * 3));
     if (rc_exit != 3) {
