@@ -1,6 +1,6 @@
 /* Per-op bench: every op descriptor (the same ones the tests use) at its
- * training-sized shape, on the OpenCL device and on the scalar reference,
- * plus the MLP forward and forward+backward.  Median of --reps runs after a
+ * training-sized shape, on the OpenCL device and on the scalar reference
+ * (the MLP as a whole is in bench_throughput.c).  Median of --reps runs after a
  * warm-up; ratios are measured in this one run.
  * usage: bench_ops [--reps N] [--no-ref] [--json FILE] [--only OP] */
 #include <math.h>
@@ -9,7 +9,6 @@
 #include <string.h>
 #include <time.h>
 
-#include "nerfcl/mlp.h"
 #include "nerfcl/op_desc.h"
 #include "bench_util.h"
 
@@ -43,53 +42,6 @@ static double time_op(nc_backend *be, nc_op_case *c, int reps)
     for (int i = 0; i < c->n_t; i++)
         be->buf_free(bufs[i]);
     return med;
-}
-
-typedef struct {
-    double fwd_s, fwdbwd_s, flops_fwd;
-} mlp_time;
-
-static mlp_time time_mlp(nc_backend *be, const nc_mlp_desc *d, int n, int reps)
-{
-    nc_mlp *m;
-    if (nc_mlp_create(be, d, n, 1, 0, &m) != NC_OK) {
-        fprintf(stderr, "bench: %s\n", nc_last_error());
-        exit(1);
-    }
-    nc_buf *in[NC_MLP_MAX_INPUTS] = {0};
-    for (int i = 0; i < d->n_inputs; i++) {
-        size_t cnt = (size_t)n * d->input_dims[i];
-        float *h = malloc(cnt * 4);
-        nc_fill_uniform(h, cnt, 1, (uint32_t)i, -1, 1);
-        be->buf_alloc(be, cnt * 4, &in[i]);
-        be->buf_write(in[i], 0, cnt * 4, h);
-        free(h);
-    }
-    for (int k = 0; k < d->n_outputs; k++)
-        be->buf_fill0(nc_mlp_output_grad(m, k));
-    double *tf = malloc(sizeof(double) * reps), *tb = malloc(sizeof(double) * reps);
-    for (int r = -1; r < reps; r++) {
-        double t0 = bench_now();
-        nc_mlp_forward(m, in, n);
-        be->finish(be);
-        double t1 = bench_now();
-        nc_mlp_backward(m, in, n, 0);
-        be->finish(be);
-        double t2 = bench_now();
-        if (r >= 0) {
-            tf[r] = t1 - t0;
-            tb[r] = t2 - t0;
-        }
-    }
-    qsort(tf, (size_t)reps, sizeof(double), bench_cmpd);
-    qsort(tb, (size_t)reps, sizeof(double), bench_cmpd);
-    mlp_time t = {tf[reps / 2], tb[reps / 2], nc_mlp_flops_fwd(d, n)};
-    free(tf);
-    free(tb);
-    for (int i = 0; i < d->n_inputs; i++)
-        nc_buf_release(in[i]);
-    nc_mlp_destroy(m);
-    return t;
 }
 
 int main(int argc, char **argv)
@@ -149,26 +101,6 @@ int main(int argc, char **argv)
             first = 0;
         }
         nc_op_case_free(&c);
-    }
-    if (jf)
-        fprintf(jf, "\n], \"mlp\": [\n");
-    if (!only || !strcmp(only, "mlp")) {
-        nc_nerf_net_config paper = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU};
-        nc_nerf_net_config narrow = {3, 64, 0, 63, 27, 1, 64, NC_ACT_RELU};
-        nc_nerf_net_config *cfg[2] = {&paper, &narrow};
-        const char *names[2] = {"paper 8x256 skip5", "narrow 3x64"};
-        int n = 65536;
-        printf("\n%-20s %8s %12s %10s %14s %10s\n", "mlp", "batch", "fwd ms", "GFLOP/s", "fwd+bwd ms", "GFLOP/s");
-        for (int k = 0; k < 2; k++) {
-            nc_mlp_desc dsc;
-            nc_mlp_desc_nerf(cfg[k], &dsc);
-            mlp_time t = time_mlp(cl, &dsc, n, reps);
-            double gf = t.flops_fwd / t.fwd_s * 1e-9, gfb = 3 * t.flops_fwd / t.fwdbwd_s * 1e-9;
-            printf("%-20s %8d %12.2f %10.2f %14.2f %10.2f\n", names[k], n, t.fwd_s * 1e3, gf, t.fwdbwd_s * 1e3, gfb);
-            if (jf)
-                fprintf(jf, "%s  {\"net\": \"%s\", \"batch\": %d, \"fwd_s\": %.6g, \"fwd_gflops\": %.4g, \"fwdbwd_s\": %.6g, \"fwdbwd_gflops\": %.4g}",
-                        k ? ",\n" : "", names[k], n, t.fwd_s, gf, t.fwdbwd_s, gfb);
-        }
     }
     if (jf) {
         fprintf(jf, "\n]}\n");
