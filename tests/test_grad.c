@@ -273,8 +273,7 @@ static void test_mlp_skip(void)
     nc_backend *bes[2] = {cl, rf};
     for (int k = 0; k < 2; k++)
         CHECK(nc_mlp_create(bes[k], &d, n, 7, 1, &m[k]) == NC_OK, "%s", nc_last_error());
-    size_t np = m[0]->n_params;
-    CHECK(m[1]->n_params == np || 1, "layouts may differ in padding");
+    size_t np = m[1]->n_params;
     /* the double context uses the ref backend's layout */
     mlp_ctx c = {m[1], malloc(np * 8), {0}, {0}, n};
     float *pf = malloc(m[1]->n_params * 4);

@@ -81,9 +81,9 @@ int main(void)
         CHECK(fabs(lc[0][s] - lc[1][s]) <= 1e-5 * lc[1][s] + 1e-7, "step %d coarse loss %.8g vs reference %.8g", s, lc[0][s], lc[1][s]);
         CHECK(fabs(lf[0][s] - lf[1][s]) <= 1e-4 * lf[1][s] + 1e-7, "step %d fine loss %.8g vs reference %.8g", s, lf[0][s], lf[1][s]);
     }
-    /* layouts are the same when both backends have the same view alignment; compare per layer */
-    int same_layout = n[0]->coarse->n_params == n[1]->coarse->n_params;
-    CHECK(same_layout || 1, "layouts");
+    /* the parameter blob has one layout on every backend (1 KiB alignment),
+     * so checkpoints move between them */
+    CHECK(n[0]->coarse->n_params == n[1]->coarse->n_params, "same parameter layout on both backends");
     const nc_mlp_desc *d = &n[1]->coarse->desc;
     int okg = 1, okp = 1;
     for (int j = 0; j < d->n_layers; j++) {

@@ -242,7 +242,7 @@ struct nc_backend {
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
 };
 
-/* Convenience wrappers (check shapes once, then dispatch). */
+/* Buffer helpers that dispatch to the buffer's backend. */
 nc_status nc_buf_new(nc_backend *be, size_t bytes, nc_buf **out);
 void nc_buf_release(nc_buf *b);
 
