@@ -15,6 +15,8 @@ check "resume runs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 2' 
 check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.safetensors $tmp/b/ckpt.safetensors"
 "$nerfcl" render "$tmp/a" --limit 2 > "$tmp/r.log" 2>&1; rc=$?
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
+"$nerfcl" render "$tmp/a" --cameras orbit --frames 2 > "$tmp/o.log" 2>&1; rc=$?
+check "orbit render writes its frames (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_orbit/orbit_0001.png ]"
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
@@ -51,6 +53,7 @@ printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matri
 bad "non-rigid pose" "not a rigid motion" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
 printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": [[1,0,0,"x"],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}' > "$tmp/s1/transforms_train.json"
 bad "non-numeric pose" "not a finite number" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+bad "bad --bkgd" "white, black or random" "$nerfcl" train "$data" --out "$tmp/x" --bkgd green
 bad "unknown config field" "ill-typed field" "$nerfcl" train "$data" --out "$tmp/x" --set bogus=1
 printf 'garbage' > "$tmp/a/ckpt.safetensors"
 bad "truncated checkpoint" "ckpt.safetensors" "$nerfcl" render "$tmp/a"

@@ -175,7 +175,7 @@ static void usage_train(FILE *f)
     fprintf(f,
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
-            "                    [--seed S] [--steps N] [--device D|ref]\n"
+            "                    [--seed S] [--steps N] [--bkgd white|black|random] [--device D|ref]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped.\n"
@@ -187,6 +187,7 @@ static void usage_train(FILE *f)
 int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
+    const char *bkgd = NULL;
     const char *sets[64];
     int n_sets = 0, iters = -1, downscale = -1, steps = -1;
     double minutes = -1;
@@ -217,6 +218,8 @@ int nc_cmd_train(int argc, char **argv)
             device = v;
         else if (OPT("--resume"))
             resume = v;
+        else if (OPT("--bkgd"))
+            bkgd = v;
         else if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             usage_train(stdout);
             return 0;
@@ -287,6 +290,18 @@ int nc_cmd_train(int argc, char **argv)
             rc.downscale = downscale;
         if (seed >= 0)
             rc.nerf.seed = (uint64_t)seed;
+        if (bkgd) {
+            if (!strcmp(bkgd, "white") || !strcmp(bkgd, "black")) {
+                float v = bkgd[0] == 'w' ? 1.0f : 0.0f;
+                rc.nerf.bg[0] = rc.nerf.bg[1] = rc.nerf.bg[2] = v;
+                rc.nerf.random_bg = 0;
+            } else if (!strcmp(bkgd, "random")) {
+                rc.nerf.random_bg = 1;
+            } else {
+                fprintf(stderr, "nerfcl train: --bkgd must be white, black or random, not '%s'\n", bkgd);
+                return 2;
+            }
+        }
     }
     if (minutes >= 0)
         rc.minutes = minutes;
@@ -413,6 +428,52 @@ int nc_cmd_train(int argc, char **argv)
 int nc_cmd_eval(int argc, char **argv);
 static int render_or_eval(int argc, char **argv, int eval);
 
+/* Replace the views by an orbit of `frames` cameras around the origin at the
+ * training cameras' mean radius and elevation, up = +z (Blender), with the
+ * first view's intrinsics. */
+static int make_orbit(nc_scene *s, int frames)
+{
+    if (frames < 1)
+        return -1;
+    double rad = 0, el = 0;
+    for (int i = 0; i < s->n_views; i++) {
+        const float *c = s->cams + (size_t)i * NC_CAM_FLOATS;
+        double x = c[7], y = c[11], z = c[15], r = sqrt(x * x + y * y + z * z);
+        rad += r;
+        el += asin(z / (r > 0 ? r : 1));
+    }
+    rad /= s->n_views;
+    el /= s->n_views;
+    float intr[4];
+    memcpy(intr, s->cams, sizeof intr);
+    for (int i = 0; i < s->n_views; i++)
+        free(s->names[i]);
+    free(s->names);
+    free(s->cams);
+    s->n_views = frames;
+    s->cams = calloc((size_t)frames * NC_CAM_FLOATS, sizeof(float));
+    s->names = calloc((size_t)frames, sizeof(char *));
+    for (int f = 0; f < frames; f++) {
+        double th = 2 * 3.14159265358979323846 * f / frames;
+        double back[3] = {cos(el) * cos(th), cos(el) * sin(th), sin(el)}; /* camera +z points away from the origin */
+        double right[3] = {-sin(th), cos(th), 0};
+        double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
+                        back[0] * right[1] - back[1] * right[0]};
+        float *c = s->cams + (size_t)f * NC_CAM_FLOATS;
+        memcpy(c, intr, sizeof intr);
+        for (int k = 0; k < 3; k++) {
+            c[4 + 4 * k] = (float)right[k];
+            c[5 + 4 * k] = (float)up[k];
+            c[6 + 4 * k] = (float)back[k];
+            c[7 + 4 * k] = (float)(rad * back[k]);
+        }
+        char nm[32];
+        snprintf(nm, sizeof nm, "orbit_%04d.png", f);
+        s->names[f] = strdup(nm);
+    }
+    return 0;
+}
+
 int nc_cmd_render(int argc, char **argv) { return render_or_eval(argc, argv, 0); }
 int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
 
@@ -421,7 +482,7 @@ int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
 static int render_or_eval(int argc, char **argv, int eval)
 {
     const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
-    int limit = 0;
+    int limit = 0, frames = 60;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -436,10 +497,14 @@ static int render_or_eval(int argc, char **argv, int eval)
             device = v;
         else if (OPT("--limit"))
             limit = atoi(v);
+        else if (OPT("--cameras"))
+            split = v;
+        else if (OPT("--frames"))
+            frames = atoi(v);
         else if (a[0] != '-' && !run)
             run = a;
         else {
-            fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--split test|val|train] [--out DIR] [--limit N] [--device D]\n");
+            fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--cameras test|val|train|orbit] [--frames N] [--out DIR] [--limit N] [--device D]\n");
             return 2;
         }
 #undef OPT
@@ -466,8 +531,15 @@ static int render_or_eval(int argc, char **argv, int eval)
     if (s != NC_OK)
         return fail(NULL);
     nc_scene sc;
-    if (nc_scene_load(data ? data : rc.data, split, rc.downscale, &sc) != NC_OK)
+    int orbit = !strcmp(split, "orbit");
+    if (orbit && eval) {
+        fprintf(stderr, "nerfcl eval: an orbit has no ground truth; use --split test|val|train\n");
+        return 2;
+    }
+    if (nc_scene_load(data ? data : rc.data, orbit ? "train" : split, rc.downscale, &sc) != NC_OK)
         return fail(NULL);
+    if (orbit && make_orbit(&sc, frames) != 0)
+        return fail("--frames must be >= 1");
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK)
         return fail(NULL);
@@ -491,7 +563,10 @@ static int render_or_eval(int argc, char **argv, int eval)
         if (nc_nerf_render(n, sc.cams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, img, NULL, NULL) != NC_OK)
             return fail(NULL);
         trender += now() - tr;
-        gt_rgb(&sc, i, rc.nerf.bg, gt);
+        if (orbit) /* no ground truth: PSNR against itself is meaningless */
+            memcpy(gt, img, np * 3 * 4);
+        else
+            gt_rgb(&sc, i, rc.nerf.bg, gt);
         double p = psnr_of(img, gt, np * 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0;
         sum += p;
         ssum += ss;
@@ -520,7 +595,9 @@ static int render_or_eval(int argc, char **argv, int eval)
         mean /= (double)(np * 3);
         for (size_t q = 0; q < np * 3; q++)
             var += (img[q] - mean) * (img[q] - mean);
-        if (eval)
+        if (orbit)
+            printf("%s\n", path);
+        else if (eval)
             printf("%s  psnr %.2f dB  ssim %.4f\n", path, p, ss);
         else
             printf("%s  psnr %.2f dB  std %.4f\n", path, p, sqrt(var / (double)(np * 3)));
@@ -545,9 +622,15 @@ static int render_or_eval(int argc, char **argv, int eval)
                  sum / nv, trender / nv, rays_s);
         snprintf(mpath, sizeof mpath, "%s/metrics.json", odir);
     }
-    if (write_text_atomic(mpath, metrics) != NC_OK)
+    if (!orbit && write_text_atomic(mpath, metrics) != NC_OK)
         return fail(NULL);
-    if (eval)
+    if (orbit) {
+        printf("%d orbit frames at step %ld: %.2f s per %dx%d frame, %.0f rays/s\n", nv, step, trender / nv, sc.w, sc.h, rays_s);
+        char cmd[4600];
+        snprintf(cmd, sizeof cmd, "command -v ffmpeg >/dev/null 2>&1 && ffmpeg -y -loglevel error -framerate 30 -i '%s/orbit_%%04d.png' -pix_fmt yuv420p '%s/orbit.mp4'", odir, odir);
+        if (system(cmd) == 0)
+            printf("video %s/orbit.mp4\n", odir);
+    } else if (eval)
         printf("%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                step, sum / nv, ssum / nv, mpath, trender / nv, sc.w, sc.h, rays_s);
     else
