@@ -243,7 +243,6 @@ struct nc_backend {
 };
 
 /* Buffer helpers that dispatch to the buffer's backend. */
-nc_status nc_buf_new(nc_backend *be, size_t bytes, nc_buf **out);
 void nc_buf_release(nc_buf *b);
 
 /* Backends. */

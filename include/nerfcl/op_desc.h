@@ -64,7 +64,6 @@ typedef struct nc_op_desc {
 } nc_op_desc;
 
 extern const nc_op_desc *const nc_op_descs[]; /* NULL-terminated */
-const nc_op_desc *nc_op_find(const char *name);
 void nc_op_case_free(nc_op_case *c);
 /* Human-readable shape, e.g. "n=93 k1=63 k2=0 out=256 act=relu". */
 void nc_op_shape_str(const nc_op_case *c, char *buf, size_t n);

@@ -296,9 +296,6 @@ static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
     return run_kernel(be, k, kname_, 2, it);
 }
 
-/* rows of the batch per weight-gradient chunk */
-static int dw_chunk(nc_backend *be) { return CLB(be)->cl->tun.kchunk; }
-
 static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int off, int n_chunks,
                              int accum, nc_buf *dst)
 {
@@ -312,7 +309,7 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
                          nc_buf *dw, int ks, int koff, int accum)
 {
     nc_cl_tunables *t = &CLB(be)->cl->tun;
-    int chunk = dw_chunk(be), n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
+    int chunk = CLB(be)->cl->tun.kchunk, n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
     NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * ks * sizeof(float)));
     {
         KERNEL("linear", "linear_dw_partial");
@@ -326,7 +323,7 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
 static nc_status bias_grad(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *db,
                            int accum)
 {
-    int chunk = dw_chunk(be), n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
+    int chunk = CLB(be)->cl->tun.kchunk, n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
     NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * sizeof(float)));
     {
         KERNEL("linear", "linear_db_partial");

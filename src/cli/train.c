@@ -150,13 +150,6 @@ static nc_status load_ckpt(const char *path, nc_nerf *n, long *step)
     return s;
 }
 
-static double psnr_of(const float *a, const float *b, size_t n)
-{
-    double e = 0;
-    for (size_t i = 0; i < n; i++)
-        e += ((double)a[i] - b[i]) * ((double)a[i] - b[i]);
-    return nc_psnr_from_mse(e / n);
-}
 
 /* ground truth of view i as RGB composited on bg */
 static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
@@ -377,7 +370,7 @@ int nc_cmd_train(int argc, char **argv)
         int evald = 0;
         if (rc.eval_every > 0 && have_val && done % rc.eval_every == 0) {
             if (nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK) {
-                val_psnr = psnr_of(render, gt, (size_t)val.w * val.h * 3);
+                val_psnr = nc_psnr(render, gt, val.w, val.h, 3);
                 evald = 1;
             }
         }
@@ -406,7 +399,7 @@ int nc_cmd_train(int argc, char **argv)
         printf("\n");
     fclose(mcsv);
     if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
-        printf("held-out view %s: psnr %.2f dB\n", val.names[0], psnr_of(render, gt, (size_t)val.w * val.h * 3));
+        printf("held-out view %s: psnr %.2f dB\n", val.names[0], nc_psnr(render, gt, val.w, val.h, 3));
     if (rc_exit != 3) {
         if (save_ckpt(out, n, &rc, step) != NC_OK) {
             fprintf(stderr, "nerfcl: %s\n", nc_last_error());
@@ -567,7 +560,7 @@ static int render_or_eval(int argc, char **argv, int eval)
             memcpy(gt, img, np * 3 * 4);
         else
             gt_rgb(&sc, i, rc.nerf.bg, gt);
-        double p = psnr_of(img, gt, np * 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0;
+        double p = nc_psnr(img, gt, sc.w, sc.h, 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0;
         sum += p;
         ssum += ss;
         const char *base = strrchr(sc.names[i], '/');

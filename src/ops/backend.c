@@ -26,11 +26,6 @@ int nc_encode_out_dim(const nc_encode_params *p)
 
 double nc_psnr_from_mse(double mse) { return -10.0 * log10(mse); }
 
-nc_status nc_buf_new(nc_backend *be, size_t bytes, nc_buf **out)
-{
-    return be->buf_alloc(be, bytes, out);
-}
-
 void nc_buf_release(nc_buf *b)
 {
     if (b)

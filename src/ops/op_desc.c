@@ -45,14 +45,6 @@ void nc_op_case_free(nc_op_case *c)
     c->n_t = 0;
 }
 
-const nc_op_desc *nc_op_find(const char *name)
-{
-    for (int i = 0; nc_op_descs[i]; i++)
-        if (strcmp(nc_op_descs[i]->name, name) == 0)
-            return nc_op_descs[i];
-    return NULL;
-}
-
 void nc_op_shape_str(const nc_op_case *c, char *buf, size_t n)
 {
     const int *d = c->shape.d;
