@@ -33,6 +33,7 @@ core_src = files(
   'src/io/scene.c',
   'src/io/checkpoint.c',
   'src/io/metrics.c',
+  'src/io/plot.c',
 )
 
 nerfcl_lib = static_library('nerfcl', core_src, kernels_c,

@@ -3,10 +3,13 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "harness.h"
 #include "nerfcl/image.h"
+#include "nerfcl/plot.h"
+#include "nerfcl/scene.h"
 
 int main(int argc, char **argv)
 {
@@ -33,6 +36,82 @@ int main(int argc, char **argv)
     fclose(f);
     CHECK(nc_image_read(bad, &img) != NC_OK && strstr(nc_last_error(), bad) && !strchr(nc_last_error(), '\n'),
           "truncated PNG gives one line naming the file: %s", nc_last_error());
+    /* 16-bit: a gray ramp keeps 16-bit precision */
+    enum { W2 = 8, H2 = 6 };
+    float g[W2 * H2 * 2];
+    for (int i = 0; i < W2 * H2; i++) {
+        g[2 * i] = (float)(i * 1001 % 65536) / 65535.0f;
+        g[2 * i + 1] = (float)(i % 5) / 4.0f;
+    }
+    char sdir[1024], p16[1100], js[1100];
+    snprintf(sdir, sizeof sdir, "%s/io_scene", dir);
+    mkdir(sdir, 0755);
+    snprintf(p16, sizeof p16, "%s/g16.png", sdir);
+    CHECK(nc_image_write_typed(p16, W2, H2, 1, g, NC_PIX_U16) == NC_OK, "%s", nc_last_error());
+    float g1[W2 * H2];
+    for (int i = 0; i < W2 * H2; i++)
+        g1[i] = g[2 * i];
+    CHECK(nc_image_write_typed(p16, W2, H2, 1, g1, NC_PIX_U16) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_image_read(p16, &img) == NC_OK, "%s", nc_last_error());
+    ok = img.w == W2 && img.h == H2 && img.c == 1;
+    for (int i = 0; ok && i < W2 * H2; i++)
+        ok &= fabsf(img.data[i] - g1[i]) < 0.5f / 65535.0f + 1e-7f;
+    CHECK(ok, "16-bit gray PNG round trip within half a 16-bit step");
+    nc_image_free(&img);
+    /* a transforms.json scene of 16-bit gray images: RGB with the gray
+     * replicated; bounds from three cameras at radius 4 facing the origin */
+    snprintf(js, sizeof js, "%s/transforms.json", sdir);
+    f = fopen(js, "w");
+    fputs("{\"camera_angle_x\": 0.69, \"frames\": ["
+          "{\"file_path\": \"g16\", \"transform_matrix\": [[1,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]},"
+          "{\"file_path\": \"g16.png\", \"transform_matrix\": [[0,0,1,4],[1,0,0,0],[0,1,0,0],[0,0,0,1]]},"
+          "{\"file_path\": \"./g16\", \"transform_matrix\": [[0,1,0,0],[0,0,1,4],[1,0,0,0],[0,0,0,1]]}]}",
+          f);
+    fclose(f);
+    nc_scene sc;
+    CHECK(nc_scene_load(sdir, "train", 1, &sc) == NC_OK, "%s", nc_last_error());
+    if (sc.images) {
+        ok = sc.channels == 3 && sc.n_views == 3 && sc.w == W2;
+        for (int i = 0; ok && i < W2 * H2; i++)
+            ok &= sc.images[3 * i] == g1[i] && sc.images[3 * i + 1] == g1[i] && sc.images[3 * i + 2] == g1[i];
+        CHECK(ok, "gray images load as RGB, values replicated");
+        CHECK(fabsf(sc.near - 2.0f) < 1e-5f && fabsf(sc.far - 6.0f) < 1e-5f && strstr(sc.bounds_from, "camera"),
+              "bounds from the cameras: near %g far %g (want 2, 6) from %s", (double)sc.near, (double)sc.far,
+              sc.bounds_from);
+        nc_scene_free(&sc);
+    }
+    /* gray + alpha becomes RGBA */
+    CHECK(nc_image_write_typed(p16, W2, H2, 2, g, NC_PIX_U16) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_scene_load(sdir, "train", 2, &sc) == NC_OK, "%s", nc_last_error());
+    if (sc.images) {
+        double want = (g[0] + g[2] + g[2 * W2] + g[2 * W2 + 2]) / 4.0, wa = (g[1] + g[3] + g[2 * W2 + 1] + g[2 * W2 + 3]) / 4.0;
+        CHECK(sc.channels == 4 && sc.w == W2 / 2 && fabs(sc.images[0] - want) < 1e-4 && fabs(sc.images[2] - want) < 1e-4 &&
+                  fabs(sc.images[3] - wa) < 1e-4,
+              "gray+alpha loads as RGBA, area-downscaled (%d channels, %g vs %g, alpha %g vs %g)", sc.channels,
+              (double)sc.images[0], want, (double)sc.images[3], wa);
+        nc_scene_free(&sc);
+    }
+    /* plot: the series is drawn where its points map, gaps stay empty */
+    {
+        double xs[4] = {0, 1, 2, 3}, ys[4] = {0, 1, NAN, 3};
+        nc_plot_series ser = {xs, ys, 4, {1, 0, 0}, 1, "test"};
+        nc_plot_params pp = {200, 150, "step", "psnr"};
+        char pp_path[1100];
+        snprintf(pp_path, sizeof pp_path, "%s/io_plot.png", dir);
+        CHECK(nc_plot_png(pp_path, &pp, &ser, 1) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_image_read(pp_path, &img) == NC_OK && img.w == 200 && img.h == 150 && img.c == 3, "plot is 200x150 RGB");
+        int red = 0;
+        for (int q = 0; img.data && q < img.w * img.h; q++)
+            red += img.data[3 * q] > 0.9f && img.data[3 * q + 1] < 0.1f && img.data[3 * q + 2] < 0.1f;
+        /* three 5x5 markers plus the legend swatch (19x3) */
+        CHECK(red == 3 * 25 + 19 * 3, "plot draws 3 markers and a legend swatch: %d red pixels", red);
+        nc_image_free(&img);
+        CHECK(nc_plot_png(pp_path, &(nc_plot_params){10, 10, 0, 0}, &ser, 1) != NC_OK, "tiny plot refused");
+        unlink(pp_path);
+    }
+    unlink(p16);
+    unlink(js);
+    rmdir(sdir);
     unlink(png);
     unlink(bad);
     return th_finish("test_io");

@@ -17,6 +17,19 @@ check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.s
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
 "$nerfcl" render "$tmp/a" --cameras orbit --frames 2 > "$tmp/o.log" 2>&1; rc=$?
 check "orbit render writes its frames (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_orbit/orbit_0001.png ]"
+"$nerfcl" render "$tmp/a" --cameras spiral --frames 2 --depth --opacity > "$tmp/sp.log" 2>&1; rc=$?
+check "spiral render with depth (PNG + EXR) and opacity maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/a/render_spiral/spiral_0001.png ] && [ -s $tmp/a/render_spiral/spiral_0001_depth.png ] && [ -s $tmp/a/render_spiral/spiral_0001_depth.exr ] && [ -s $tmp/a/render_spiral/spiral_0001_opacity.png ]"
+check "the run has its training curve" "[ -s $tmp/a/curve.png ] && [ \$(wc -l < $tmp/a/metrics.csv) -ge 2 ]"
+# NaN in training: a NaN gradient (debug switch) poisons the weights; the run
+# stops with one line, exit 3, and keeps the last good checkpoint, whether the
+# NaN shows first in the loss (step 5) or in a checkpoint's weights (step 6)
+for at in 4 5; do
+    rm -rf "$tmp/nan$at"
+    err=$(NERFCL_DEBUG_NAN_STEP=$at "$nerfcl" train "$data" --out "$tmp/nan$at" $tiny --iters 10 --set ckpt_every=2 2>&1 >/dev/null); rc=$?
+    check "NaN at step $at stops training with one line (exit $rc: $err)" "[ $rc -eq 3 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q 'non-finite\\|NaN'"
+    "$nerfcl" train --resume "$tmp/nan$at" > "$tmp/nan$at.log" 2>&1; rc=$?
+    check "after the NaN stop, the step-4 checkpoint resumes to the end (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 4' $tmp/nan$at.log && grep -q 'at step 10' $tmp/nan$at.log"
+done
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
@@ -49,6 +62,10 @@ printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./missing", "transform
 bad "missing image" "s1/missing" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
 printf '{"camera_angle_x": 0.7, "w": 100, "h": 100, "frames": [{"file_path": "./a", "transform_matrix": %s}]}' "$m" > "$tmp/s1/transforms_train.json"
 bad "wrong image size" "a.png: image is 200x200 but the camera says 100x100" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+printf '\211PNG\r\n\032\n garbage' > "$tmp/s1/a.png"
+printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": %s}]}' "$m" > "$tmp/s1/transforms_train.json"
+bad "unreadable image" "s1/a.png: cannot open image" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
+cp "$data/train/r_0.png" "$tmp/s1/a.png"
 printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}' > "$tmp/s1/transforms_train.json"
 bad "non-rigid pose" "not a rigid motion" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
 printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matrix": [[1,0,0,"x"],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}' > "$tmp/s1/transforms_train.json"

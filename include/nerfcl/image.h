@@ -17,6 +17,10 @@ typedef struct {
 nc_status nc_image_read(const char *path, nc_image *out);
 /* 8-bit PNG (or any format OIIO infers from the name), values clamped to [0,1]. */
 nc_status nc_image_write(const char *path, int w, int h, int c, const float *data);
+/* Pixel type of a written file: 8 or 16 bit (clamped to [0,1]) or 32-bit float
+ * (written as is: depth maps in EXR). */
+typedef enum { NC_PIX_U8 = 8, NC_PIX_U16 = 16, NC_PIX_F32 = 32 } nc_pix_type;
+nc_status nc_image_write_typed(const char *path, int w, int h, int c, const float *data, nc_pix_type type);
 void nc_image_free(nc_image *img);
 
 #ifdef __cplusplus

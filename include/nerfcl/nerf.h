@@ -57,6 +57,8 @@ typedef struct nc_nerf {
     nc_buf *loss_slot[NC_NERF_MAX_PASSES], *loss_f_slot[NC_NERF_MAX_PASSES];
     int n_passes;
     nc_buf *render_cam;
+    long debug_nan_step;           /* testing: a NaN gradient at this step (-1: never;
+                                      nerfcl train reads NERFCL_DEBUG_NAN_STEP) */
 } nc_nerf;
 
 nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out);

@@ -16,8 +16,15 @@ typedef struct {
     float *cams;                 /* [n_views][NC_CAM_FLOATS] */
     float *images;               /* [n_views][h][w][channels] in [0,1] */
     char **names;                /* file path of each view */
-    float near, far;
+    float near, far;             /* from the file's "near"/"far", the Blender format
+                                    (2, 6) for transforms_{split}.json, else the cameras */
+    char bounds_from[32];        /* which of those, for the log */
 } nc_scene;
+
+/* Bounds from camera positions alone: around the point nearest to all
+ * optical axes, near = half the nearest camera's distance, far = 1.5x the
+ * farthest's (2 and 6 on the Blender scenes). */
+void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far);
 
 /* Load split ("train", "val", "test") of the scene in dir; downscale >= 1
  * averages downscale x downscale pixel blocks (area filter).  Errors name

@@ -16,7 +16,8 @@ typedef enum {
     NC_ERR_NOMEM = 5,       /* host or device allocation failed */
     NC_ERR_IO = 6,          /* file missing, unreadable, unwritable */
     NC_ERR_PARSE = 7,       /* malformed file contents */
-    NC_ERR_UNSUPPORTED = 8  /* backend does not support this op/config */
+    NC_ERR_UNSUPPORTED = 8, /* backend does not support this op/config */
+    NC_ERR_NUMERIC = 9      /* training produced NaN/inf (loss or weights) */
 } nc_status;
 
 const char *nc_status_str(nc_status s);

@@ -13,6 +13,7 @@ int nc_run_preset(const char *name, nc_run_config *rc)
     rc->lr1 = 5e-5f;
     rc->downscale = 1;
     rc->log_every = 10;
+    rc->nerf.near = rc->nerf.far = 0.0f; /* from the scene (--set near=... to override) */
     if (strcmp(name, "paper") == 0) {
         /* the paper's model and defaults; 200k+ steps to converge */
         rc->iters = 200000;

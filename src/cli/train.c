@@ -11,6 +11,7 @@
 
 #include "nerfcl/checkpoint.h"
 #include "nerfcl/image.h"
+#include "nerfcl/plot.h"
 #include "nerfcl/metrics.h"
 #include "nerfcl/nerf.h"
 #include "nerfcl/scene.h"
@@ -119,6 +120,10 @@ static nc_status save_ckpt(const char *run, nc_nerf *n, const nc_run_config *rc,
         t->count = sl.count[i];
         t->data = malloc(t->count * 4);
         s = n->be->buf_read(sl.buf[i], 0, t->count * 4, t->data);
+        for (size_t q = 0; s == NC_OK && q < t->count; q++)
+            if (!isfinite(t->data[q]))
+                s = nc_set_error(NC_ERR_NUMERIC, "%s became non-finite (element %zu is %g)", t->name, q,
+                                 (double)t->data[q]);
     }
     c.step = step;
     c.config_json = nc_run_config_to_json(rc);
@@ -161,6 +166,66 @@ static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
             float a = s->channels == 4 ? src[p * 4 + 3] : 1.0f;
             out[p * 3 + c] = src[p * s->channels + c] * a + bg[c] * (1.0f - a);
         }
+}
+
+/* near/far of the config, or the scene's where the config leaves them 0 */
+static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
+{
+    const char *from = "the config";
+    if (c->near <= 0) {
+        c->near = s->near;
+        from = s->bounds_from;
+    }
+    if (c->far <= 0) {
+        c->far = s->far;
+        from = s->bounds_from;
+    }
+    return from;
+}
+
+/* RUN/curve.png from the whole RUN/metrics.csv (resumed runs included):
+ * train PSNR per logged step, held-out PSNR as dots */
+static void plot_curve(const char *run)
+{
+    char path[2100];
+    snprintf(path, sizeof path, "%s/metrics.csv", run);
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return;
+    size_t cap = 0, n = 0;
+    double *x = NULL, *tp = NULL, *vp = NULL;
+    char line[512];
+    while (fgets(line, sizeof line, f)) {
+        long st;
+        double t, loss, p;
+        char vbuf[64] = "";
+        if (sscanf(line, "%ld,%lf,%lf,%lf,%63[^,],", &st, &t, &loss, &p, vbuf) < 4)
+            continue;
+        if (n == cap) {
+            cap = cap ? 2 * cap : 1024;
+            double *nx = realloc(x, sizeof(double) * cap), *nt = realloc(tp, sizeof(double) * cap),
+                   *nv = realloc(vp, sizeof(double) * cap);
+            x = nx ? nx : x;
+            tp = nt ? nt : tp;
+            vp = nv ? nv : vp;
+            if (!nx || !nt || !nv)
+                break;
+        }
+        x[n] = (double)st;
+        tp[n] = p;
+        vp[n] = vbuf[0] ? atof(vbuf) : NAN;
+        n++;
+    }
+    fclose(f);
+    nc_plot_series s[2] = {{x, tp, (int)n, {0.12f, 0.47f, 0.71f}, 0, "train PSNR"},
+                           {x, vp, (int)n, {1.0f, 0.5f, 0.05f}, 1, "held-out PSNR"}};
+    nc_plot_params pp = {640, 400, "step", "PSNR (dB)"};
+    snprintf(path, sizeof path, "%s/curve.png", run);
+    if (nc_plot_png(path, &pp, s, 2) != NC_OK)
+        fprintf(stderr, "nerfcl: %s (training is not affected)\n", nc_last_error());
+    free(x);
+    free(tp);
+    free(vp);
 }
 
 static void usage_train(FILE *f)
@@ -306,9 +371,10 @@ int nc_cmd_train(int argc, char **argv)
     if (nc_scene_load(data, "train", rc.downscale, &train) != NC_OK)
         return fail(NULL);
     int have_val = nc_scene_load(data, "val", rc.downscale, &val) == NC_OK;
-    printf("scene %s: %d training views %dx%d (%s), near %.2f far %.2f%s\n", data, train.n_views, train.w,
-           train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
-           have_val ? "" : "; no val split");
+    const char *bounds = scene_bounds(&rc.nerf, &train);
+    printf("scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, train.n_views,
+           train.w, train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
+           bounds, have_val ? "" : "; no val split");
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK) {
         nc_scene_free(&train);
@@ -319,6 +385,8 @@ int nc_cmd_train(int argc, char **argv)
     if (nc_nerf_create(be, &rc.nerf, &n) != NC_OK || nc_nerf_set_data(n, train.cams, train.n_views, train.w,
                                                                      train.h, train.channels, train.images) != NC_OK)
         return fail(NULL);
+    if (getenv("NERFCL_DEBUG_NAN_STEP"))
+        n->debug_nan_step = atol(getenv("NERFCL_DEBUG_NAN_STEP"));
     if (resume) {
         if (load_ckpt(ckpt_path, n, &step0) != NC_OK)
             return fail(NULL);
@@ -356,13 +424,13 @@ int nc_cmd_train(int argc, char **argv)
         float lr = rc.lr0 * powf(rc.lr1 / rc.lr0, (float)step / (float)rc.iters);
         double mc, mf;
         if (nc_nerf_train_step(n, (uint32_t)step, lr, &mc, &mf) != NC_OK) {
-            fprintf(stderr, "\nnerfcl: step %ld: %s\n", step, nc_last_error());
+            fprintf(stderr, "%snerfcl: step %ld: %s\n", tty ? "\n" : "", step + 1, nc_last_error());
             rc_exit = 2;
             break;
         }
         if (!isfinite(mc) || !isfinite(mf)) {
-            fprintf(stderr, "\nnerfcl: the loss became %s at step %ld; stopping (last checkpoint %s/ckpt.safetensors kept)\n",
-                    isnan(mf) || isnan(mc) ? "NaN" : "infinite", step, out);
+            fprintf(stderr, "%snerfcl: the loss became %s at step %ld; stopping (last checkpoint %s/ckpt.safetensors kept)\n",
+                    tty ? "\n" : "", isnan(mf) || isnan(mc) ? "NaN" : "infinite", step + 1, out);
             rc_exit = 3;
             break;
         }
@@ -377,8 +445,17 @@ int nc_cmd_train(int argc, char **argv)
         if (done % (rc.log_every > 0 ? rc.log_every : 10) == 0 || evald)
             fprintf(mcsv, "%d,%.3f,%.6g,%.4f,%s,%.6g\n", done, now() - t0, mf, nc_psnr_from_mse(mf),
                     evald ? (snprintf(bar_val, sizeof bar_val, "%.4f", val_psnr), bar_val) : "", (double)lr);
-        if (rc.ckpt_every > 0 && done % rc.ckpt_every == 0 && save_ckpt(out, n, &rc, done) != NC_OK)
-            fprintf(stderr, "\nnerfcl: checkpoint: %s (training goes on)\n", nc_last_error());
+        if (rc.ckpt_every > 0 && done % rc.ckpt_every == 0) {
+            nc_status cs = save_ckpt(out, n, &rc, done);
+            if (cs == NC_ERR_NUMERIC) {
+                fprintf(stderr, "%snerfcl: step %d: %s; stopping (last checkpoint %s/ckpt.safetensors kept)\n", tty ? "\n" : "", done,
+                        nc_last_error(), out);
+                rc_exit = 3;
+                break;
+            }
+            if (cs != NC_OK)
+                fprintf(stderr, "%snerfcl: checkpoint: %s (training goes on)\n", tty ? "\n" : "", nc_last_error());
+        }
         el = now() - t0;
         if (el - last_log >= (tty ? 0.5 : 5.0) || done == stop) {
             last_log = el;
@@ -398,10 +475,16 @@ int nc_cmd_train(int argc, char **argv)
     if (tty)
         printf("\n");
     fclose(mcsv);
+    plot_curve(out);
     if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
         printf("held-out view %s: psnr %.2f dB\n", val.names[0], nc_psnr(render, gt, val.w, val.h, 3));
     if (rc_exit != 3) {
-        if (save_ckpt(out, n, &rc, step) != NC_OK) {
+        nc_status cs = save_ckpt(out, n, &rc, step);
+        if (cs == NC_ERR_NUMERIC) {
+            fprintf(stderr, "nerfcl: step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)\n", step,
+                    nc_last_error(), out);
+            rc_exit = 3;
+        } else if (cs != NC_OK) {
             fprintf(stderr, "nerfcl: %s\n", nc_last_error());
             rc_exit = 2;
         } else {
@@ -421,9 +504,60 @@ int nc_cmd_train(int argc, char **argv)
 int nc_cmd_eval(int argc, char **argv);
 static int render_or_eval(int argc, char **argv, int eval);
 
-/* Replace the views by an orbit of `frames` cameras around the origin at the
- * training cameras' mean radius and elevation, up = +z (Blender), with the
- * first view's intrinsics. */
+/* Replace the scene's views by `frames` generated cameras (same intrinsics
+ * as the first view), named prefix_NNNN.png. */
+static float *replace_views(nc_scene *s, int frames, const char *prefix)
+{
+    float intr[4];
+    memcpy(intr, s->cams, sizeof intr);
+    for (int i = 0; i < s->n_views; i++)
+        free(s->names[i]);
+    free(s->names);
+    free(s->cams);
+    s->n_views = frames;
+    s->cams = calloc((size_t)frames * NC_CAM_FLOATS, sizeof(float));
+    s->names = calloc((size_t)frames, sizeof(char *));
+    for (int f = 0; f < frames; f++) {
+        char nm[64];
+        snprintf(nm, sizeof nm, "%s_%04d.png", prefix, f);
+        s->names[f] = strdup(nm);
+        memcpy(s->cams + (size_t)f * NC_CAM_FLOATS, intr, sizeof intr);
+    }
+    return s->cams;
+}
+
+static void normalize3(double v[3])
+{
+    double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    for (int k = 0; k < 3; k++)
+        v[k] /= n > 0 ? n : 1;
+}
+
+static void cross3(const double a[3], const double b[3], double o[3])
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+/* camera-to-world from its back axis (camera +z), an up hint and position */
+static void look_pose(float *c, const double back_in[3], const double up_hint[3], const double pos[3])
+{
+    double back[3] = {back_in[0], back_in[1], back_in[2]}, right[3], up[3];
+    normalize3(back);
+    cross3(up_hint, back, right);
+    normalize3(right);
+    cross3(back, right, up);
+    for (int k = 0; k < 3; k++) {
+        c[4 + 4 * k] = (float)right[k];
+        c[5 + 4 * k] = (float)up[k];
+        c[6 + 4 * k] = (float)back[k];
+        c[7 + 4 * k] = (float)pos[k];
+    }
+}
+
+/* An orbit around the origin at the training cameras' mean radius and
+ * elevation, up = +z (the Blender convention). */
 static int make_orbit(nc_scene *s, int frames)
 {
     if (frames < 1)
@@ -437,45 +571,138 @@ static int make_orbit(nc_scene *s, int frames)
     }
     rad /= s->n_views;
     el /= s->n_views;
-    float intr[4];
-    memcpy(intr, s->cams, sizeof intr);
-    for (int i = 0; i < s->n_views; i++)
-        free(s->names[i]);
-    free(s->names);
-    free(s->cams);
-    s->n_views = frames;
-    s->cams = calloc((size_t)frames * NC_CAM_FLOATS, sizeof(float));
-    s->names = calloc((size_t)frames, sizeof(char *));
+    float *cams = replace_views(s, frames, "orbit");
     for (int f = 0; f < frames; f++) {
         double th = 2 * 3.14159265358979323846 * f / frames;
-        double back[3] = {cos(el) * cos(th), cos(el) * sin(th), sin(el)}; /* camera +z points away from the origin */
-        double right[3] = {-sin(th), cos(th), 0};
-        double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
-                        back[0] * right[1] - back[1] * right[0]};
-        float *c = s->cams + (size_t)f * NC_CAM_FLOATS;
-        memcpy(c, intr, sizeof intr);
-        for (int k = 0; k < 3; k++) {
-            c[4 + 4 * k] = (float)right[k];
-            c[5 + 4 * k] = (float)up[k];
-            c[6 + 4 * k] = (float)back[k];
-            c[7 + 4 * k] = (float)(rad * back[k]);
-        }
-        char nm[32];
-        snprintf(nm, sizeof nm, "orbit_%04d.png", f);
-        s->names[f] = strdup(nm);
+        double back[3] = {cos(el) * cos(th), cos(el) * sin(th), sin(el)}, zup[3] = {0, 0, 1};
+        double pos[3] = {rad * back[0], rad * back[1], rad * back[2]};
+        look_pose(cams + (size_t)f * NC_CAM_FLOATS, back, zup, pos);
     }
     return 0;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* The LLFF spiral for forward-facing captures: two turns around the average
+ * camera, radii the 90th percentile of the cameras' offsets from it (in its
+ * frame), looking at the focus depth 1 / (0.25 / (0.9 near) + 0.75 / (5 far))
+ * in front of it, as the reference code does. */
+static int make_spiral(nc_scene *s, int frames, float near, float far)
+{
+    if (frames < 1)
+        return -1;
+    int n = s->n_views;
+    double ctr[3] = {0}, back[3] = {0}, up[3] = {0};
+    for (int i = 0; i < n; i++) {
+        const float *m = s->cams + (size_t)i * NC_CAM_FLOATS + 4;
+        for (int k = 0; k < 3; k++) {
+            ctr[k] += m[4 * k + 3] / n;
+            back[k] += m[4 * k + 2];
+            up[k] += m[4 * k + 1];
+        }
+    }
+    float avg[NC_CAM_FLOATS];
+    look_pose(avg, back, up, ctr);
+    double *off = malloc(sizeof(double) * 3 * (size_t)n), rads[3];
+    for (int a = 0; a < 3; a++) {
+        for (int i = 0; i < n; i++) {
+            const float *m = s->cams + (size_t)i * NC_CAM_FLOATS + 4;
+            double o = 0;
+            for (int k = 0; k < 3; k++)
+                o += (m[4 * k + 3] - ctr[k]) * avg[4 + 4 * k + a];
+            off[i] = fabs(o);
+        }
+        qsort(off, (size_t)n, sizeof(double), cmp_double);
+        rads[a] = off[(int)(0.9 * (n - 1) + 0.5)];
+    }
+    free(off);
+    double focal = 1.0 / (0.25 / (0.9 * near) + 0.75 / (5.0 * far));
+    double target[3];
+    for (int k = 0; k < 3; k++)
+        target[k] = ctr[k] - focal * avg[6 + 4 * k];
+    float *cams = replace_views(s, frames, "spiral");
+    for (int f = 0; f < frames; f++) {
+        double th = 2 * 2 * 3.14159265358979323846 * f / frames;
+        double loc[3] = {cos(th) * rads[0], -sin(th) * rads[1], -sin(0.5 * th) * rads[2]}, pos[3], bk[3];
+        for (int k = 0; k < 3; k++) {
+            pos[k] = ctr[k] + loc[0] * avg[4 + 4 * k] + loc[1] * avg[5 + 4 * k] + loc[2] * avg[6 + 4 * k];
+            bk[k] = pos[k] - target[k];
+        }
+        look_pose(cams + (size_t)f * NC_CAM_FLOATS, bk, up, pos);
+    }
+    return 0;
+}
+
+/* Google's polynomial fit of the Turbo colormap, x in [0,1] */
+static void turbo(double x, float *rgb)
+{
+    x = x < 0 ? 0 : x > 1 ? 1 : x;
+    rgb[0] = (float)(0.13572138 + x * (4.61539260 + x * (-42.66032258 + x * (132.13108234 + x * (-152.94239396 + x * 59.28637943)))));
+    rgb[1] = (float)(0.09140261 + x * (2.19418839 + x * (4.84296658 + x * (-14.18503333 + x * (4.27729857 + x * 2.82956604)))));
+    rgb[2] = (float)(0.10667330 + x * (12.64194608 + x * (-60.58204836 + x * (110.36276771 + x * (-89.90310912 + x * 27.34824973)))));
+}
+
+/* path.png -> path_SUFFIX.EXT, written through a temp file and a rename */
+static nc_status write_aux(const char *path, const char *suffix, const char *ext, int w, int h, int c,
+                           const float *px, nc_pix_type type)
+{
+    char p[2400], tmp[2500];
+    snprintf(p, sizeof p, "%s", path);
+    char *dot = strrchr(p, '.');
+    if (dot)
+        *dot = 0;
+    size_t L = strlen(p);
+    snprintf(p + L, sizeof p - L, "_%s.%s", suffix, ext);
+    snprintf(tmp, sizeof tmp, "%s.tmp.%s", p, ext);
+    nc_status s = nc_image_write_typed(tmp, w, h, c, px, type);
+    if (s == NC_OK && rename(tmp, p) != 0)
+        s = nc_set_error(NC_ERR_IO, "%s: cannot rename into place", p);
+    return s;
+}
+
+/* depth: expected termination depth of the rays that hit (sum w t / sum w)
+ * as float EXR, and colormapped PNG (near red .. far blue, faded by the
+ * opacity); opacity: the accumulated alpha as a gray PNG */
+static nc_status write_depth_acc(const char *path, int w, int h, const float *depth, const float *acc,
+                                 float near, float far, int want_depth, int want_acc, float *scratch)
+{
+    size_t np = (size_t)w * h;
+    if (want_depth) {
+        for (size_t q = 0; q < np; q++)
+            scratch[q] = acc[q] > 1e-6f ? depth[q] / acc[q] : 0.0f;
+        NC_CHECK(write_aux(path, "depth", "exr", w, h, 1, scratch, NC_PIX_F32));
+        for (size_t q = np; q-- > 0;) {
+            float rgb[3], a = acc[q] < 0 ? 0 : acc[q] > 1 ? 1 : acc[q];
+            turbo(1.0 - (scratch[q] - near) / (far - near), rgb);
+            for (int k = 0; k < 3; k++)
+                scratch[3 * q + k] = rgb[k] * a;
+        }
+        NC_CHECK(write_aux(path, "depth", "png", w, h, 3, scratch, NC_PIX_U8));
+    }
+    if (want_acc)
+        NC_CHECK(write_aux(path, "opacity", "png", w, h, 1, acc, NC_PIX_U8));
+    return NC_OK;
+}
+
 int nc_cmd_render(int argc, char **argv) { return render_or_eval(argc, argv, 0); }
 int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
+
+static void usage_render(FILE *f)
+{
+    fprintf(f, "usage: nerfcl render|eval RUN [--data DIR] [--cameras test|val|train|orbit|spiral] [--frames N]\n"
+               "                          [--depth] [--opacity] [--out DIR] [--limit N] [--device D]\n");
+}
 
 /* render: the split's views as PNGs with PSNR; eval: also SSIM, RUN/eval.json
  * and render | ground truth | error side by side for a look */
 static int render_or_eval(int argc, char **argv, int eval)
 {
     const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
-    int limit = 0, frames = 60;
+    int limit = 0, frames = 60, want_depth = 0, want_acc = 0;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -494,16 +721,20 @@ static int render_or_eval(int argc, char **argv, int eval)
             split = v;
         else if (OPT("--frames"))
             frames = atoi(v);
+        else if (!strcmp(a, "--depth"))
+            want_depth = 1;
+        else if (!strcmp(a, "--opacity"))
+            want_acc = 1;
         else if (a[0] != '-' && !run)
             run = a;
         else {
-            fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--cameras test|val|train|orbit] [--frames N] [--out DIR] [--limit N] [--device D]\n");
+            usage_render(stderr);
             return 2;
         }
 #undef OPT
     }
     if (!run) {
-        fprintf(stderr, "usage: nerfcl render RUN [--data DIR] [--split test|val|train] [--out DIR] [--limit N] [--device D]\n");
+        usage_render(stderr);
         return 2;
     }
     char cpath[2048], kpath[2048], odir[2048];
@@ -524,14 +755,15 @@ static int render_or_eval(int argc, char **argv, int eval)
     if (s != NC_OK)
         return fail(NULL);
     nc_scene sc;
-    int orbit = !strcmp(split, "orbit");
+    int orbit = !strcmp(split, "orbit") || !strcmp(split, "spiral"); /* a generated path */
     if (orbit && eval) {
-        fprintf(stderr, "nerfcl eval: an orbit has no ground truth; use --split test|val|train\n");
+        fprintf(stderr, "nerfcl eval: the %s path has no ground truth; use --split test|val|train\n", split);
         return 2;
     }
     if (nc_scene_load(data ? data : rc.data, orbit ? "train" : split, rc.downscale, &sc) != NC_OK)
         return fail(NULL);
-    if (orbit && make_orbit(&sc, frames) != 0)
+    scene_bounds(&rc.nerf, &sc);
+    if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)
         return fail("--frames must be >= 1");
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK)
@@ -546,6 +778,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     }
     size_t np = (size_t)sc.w * sc.h;
     float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4), *side = malloc(np * 9 * 4);
+    float *dep = malloc(np * 4), *acc = malloc(np * 4);
     int nv = limit > 0 && limit < sc.n_views ? limit : sc.n_views;
     double sum = 0, ssum = 0, t0 = now(), trender = 0;
     char metrics[65536];
@@ -553,7 +786,7 @@ static int render_or_eval(int argc, char **argv, int eval)
                         eval ? "images" : "views");
     for (int i = 0; i < nv; i++) {
         double tr = now();
-        if (nc_nerf_render(n, sc.cams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, img, NULL, NULL) != NC_OK)
+        if (nc_nerf_render(n, sc.cams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, img, dep, acc) != NC_OK)
             return fail(NULL);
         trender += now() - tr;
         if (orbit) /* no ground truth: PSNR against itself is meaningless */
@@ -580,6 +813,9 @@ static int render_or_eval(int argc, char **argv, int eval)
                         side[r + (size_t)sc.w * 6] = 4.0f * fabsf(img[q] - gt[q]);
                     }
         }
+        if ((want_depth || want_acc) &&
+            write_depth_acc(path, sc.w, sc.h, dep, acc, rc.nerf.near, rc.nerf.far, want_depth, want_acc, side) != NC_OK)
+            return fail(NULL);
         if (nc_image_write(tmp, eval ? 3 * sc.w : sc.w, sc.h, 3, eval ? side : img) != NC_OK || rename(tmp, path) != 0)
             return fail(NULL);
         double mean = 0, var = 0;
@@ -618,11 +854,11 @@ static int render_or_eval(int argc, char **argv, int eval)
     if (!orbit && write_text_atomic(mpath, metrics) != NC_OK)
         return fail(NULL);
     if (orbit) {
-        printf("%d orbit frames at step %ld: %.2f s per %dx%d frame, %.0f rays/s\n", nv, step, trender / nv, sc.w, sc.h, rays_s);
+        printf("%d %s frames at step %ld: %.2f s per %dx%d frame, %.0f rays/s\n", nv, split, step, trender / nv, sc.w, sc.h, rays_s);
         char cmd[4600];
-        snprintf(cmd, sizeof cmd, "command -v ffmpeg >/dev/null 2>&1 && ffmpeg -y -loglevel error -framerate 30 -i '%s/orbit_%%04d.png' -pix_fmt yuv420p '%s/orbit.mp4'", odir, odir);
+        snprintf(cmd, sizeof cmd, "command -v ffmpeg >/dev/null 2>&1 && ffmpeg -y -loglevel error -framerate 30 -i '%s/%s_%%04d.png' -pix_fmt yuv420p '%s/%s.mp4'", odir, split, odir, split);
         if (system(cmd) == 0)
-            printf("video %s/orbit.mp4\n", odir);
+            printf("video %s/%s.mp4\n", odir, split);
     } else if (eval)
         printf("%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                step, sum / nv, ssum / nv, mpath, trender / nv, sc.w, sc.h, rays_s);
@@ -632,6 +868,8 @@ static int render_or_eval(int argc, char **argv, int eval)
     free(img);
     free(gt);
     free(side);
+    free(dep);
+    free(acc);
     nc_scene_free(&sc);
     nc_nerf_destroy(n);
     nc_backend_destroy(be);

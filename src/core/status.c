@@ -18,6 +18,7 @@ const char *nc_status_str(nc_status s)
     case NC_ERR_IO: return "I/O error";
     case NC_ERR_PARSE: return "parse error";
     case NC_ERR_UNSUPPORTED: return "unsupported";
+    case NC_ERR_NUMERIC: return "non-finite values in training";
     }
     return "unknown status";
 }

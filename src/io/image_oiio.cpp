@@ -1,6 +1,10 @@
 // Thin C++ shim over OpenImageIO with the C API of include/nerfcl/image.h.
 #include <OpenImageIO/imageio.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cstdio>
 #include <cstdlib>
 #include <memory>
 #include <string>
@@ -20,7 +24,43 @@ static std::string one_line(std::string s)
     return s;
 }
 
+/* Some decoders (libpng's default handler) print to stderr besides
+ * reporting through OIIO; the error line of the standards is ours, so the
+ * decoder's own output is silenced while a file is read. */
+namespace {
+struct quiet_stderr {
+    int saved = -1;
+    quiet_stderr()
+    {
+        std::fflush(stderr);
+        int nul = ::open("/dev/null", O_WRONLY);
+        if (nul < 0)
+            return;
+        saved = ::dup(2);
+        if (saved >= 0)
+            ::dup2(nul, 2);
+        ::close(nul);
+    }
+    ~quiet_stderr()
+    {
+        if (saved < 0)
+            return;
+        std::fflush(stderr);
+        ::dup2(saved, 2);
+        ::close(saved);
+    }
+};
+} // namespace
+
+static nc_status read_image(const char *path, nc_image *out);
+
 extern "C" nc_status nc_image_read(const char *path, nc_image *out)
+{
+    quiet_stderr q;
+    return read_image(path, out);
+}
+
+static nc_status read_image(const char *path, nc_image *out)
 {
     out->data = nullptr;
     /* values exactly as stored: no premultiplication of unassociated alpha */
@@ -61,10 +101,16 @@ extern "C" nc_status nc_image_read(const char *path, nc_image *out)
 
 extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const float *data)
 {
+    return nc_image_write_typed(path, w, h, c, data, NC_PIX_U8);
+}
+
+extern "C" nc_status nc_image_write_typed(const char *path, int w, int h, int c, const float *data,
+                                          nc_pix_type type)
+{
     auto o = ImageOutput::create(path);
     if (!o)
         return nc_set_error(NC_ERR_IO, "%s: no image writer for this file name", path);
-    ImageSpec spec(w, h, c, TypeDesc::UINT8);
+    ImageSpec spec(w, h, c, type == NC_PIX_F32 ? TypeDesc::FLOAT : type == NC_PIX_U16 ? TypeDesc::UINT16 : TypeDesc::UINT8);
     spec.attribute("oiio:UnassociatedAlpha", 1);
     if (!o->open(path, spec)) {
         std::string e = one_line(o->geterror());
@@ -74,7 +120,7 @@ extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const
     std::unique_ptr<float[]> clamped(new float[n]);
     for (size_t i = 0; i < n; i++) {
         float v = data[i];
-        clamped[i] = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
+        clamped[i] = type == NC_PIX_F32 ? v : v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
     }
     bool ok = o->write_image(TypeDesc::FLOAT, clamped.get());
     std::string e = ok ? "" : one_line(o->geterror());

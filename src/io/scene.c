@@ -61,6 +61,63 @@ static double num(cJSON *o, const char *k, double def)
     return cJSON_IsNumber(v) ? v->valuedouble : def;
 }
 
+/* Solve the 3x3 system A x = b (Cramer); 0 when A is near singular. */
+static int solve3(double A[3][3], const double b[3], double x[3])
+{
+    double d = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+               A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+    double scale = A[0][0] + A[1][1] + A[2][2];
+    if (!(fabs(d) > 1e-6 * scale * scale * scale))
+        return 0;
+    for (int k = 0; k < 3; k++) {
+        double M[3][3];
+        memcpy(M, A, sizeof M);
+        for (int r = 0; r < 3; r++)
+            M[r][k] = b[r];
+        x[k] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+                M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / d;
+    }
+    return 1;
+}
+
+void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far)
+{
+    /* the point nearest to every optical axis (least squares), or the cameras'
+     * centroid when the axes are parallel */
+    double A[3][3] = {{0}}, b[3] = {0}, c[3] = {0};
+    for (int i = 0; i < n; i++) {
+        const float *m = cams + (size_t)i * NC_CAM_FLOATS + 4;
+        double o[3] = {m[3], m[7], m[11]}, d[3] = {-m[2], -m[6], -m[10]};
+        double dn = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        for (int r = 0; r < 3; r++) {
+            c[r] += o[r] / n;
+            d[r] /= dn > 0 ? dn : 1;
+        }
+        for (int r = 0; r < 3; r++)
+            for (int k = 0; k < 3; k++) {
+                double P = (r == k) - d[r] * d[k];
+                A[r][k] += P;
+                b[r] += P * o[k];
+            }
+    }
+    double x[3];
+    if (!solve3(A, b, x))
+        memcpy(x, c, sizeof x);
+    double dmin = INFINITY, dmax = 0;
+    for (int i = 0; i < n; i++) {
+        const float *m = cams + (size_t)i * NC_CAM_FLOATS + 4;
+        double dx = m[3] - x[0], dy = m[7] - x[1], dz = m[11] - x[2], dd = sqrt(dx * dx + dy * dy + dz * dz);
+        dmin = dd < dmin ? dd : dmin;
+        dmax = dd > dmax ? dd : dmax;
+    }
+    if (!(dmax > 0))
+        dmin = dmax = 1;
+    /* the object fills at most half the distance to the nearest camera; the
+     * Blender scenes (cameras at 4.03) give 2.0 and 6.0, their format's values */
+    *near = (float)(0.5 * dmin);
+    *far = (float)(1.5 * dmax);
+}
+
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *s)
 {
     memset(s, 0, sizeof *s);
@@ -91,8 +148,7 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
     s->n_views = n;
     s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
     s->names = calloc((size_t)n, sizeof(char *));
-    s->near = 2.0f;
-    s->far = 6.0f;
+    int blender = strstr(jpath, "/transforms.json") == NULL; /* the split files: Blender's bounds */
     for (int i = 0; i < n; i++) {
         cJSON *fr = cJSON_GetArrayItem(frames, i);
         cJSON *fp = cJSON_GetObjectItemCaseSensitive(fr, "file_path");
@@ -117,11 +173,8 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
         nc_image img;
         if ((st = nc_image_read(ip, &img)) != NC_OK)
             goto fail;
-        if (img.c != 3 && img.c != 4) {
-            nc_image_free(&img);
-            st = nc_set_error(NC_ERR_PARSE, "%s: %d channels (need RGB or RGBA)", ip, img.c);
-            goto fail;
-        }
+        /* gray and gray+alpha become RGB and RGBA */
+        int cout = img.c == 1 || img.c == 3 ? 3 : 4;
         int W = (int)num(fr, "w", num(root, "w", img.w)), H = (int)num(fr, "h", num(root, "h", img.h));
         if (W != img.w || H != img.h) {
             nc_image_free(&img);
@@ -137,23 +190,24 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
         if (i == 0) {
             s->w = w;
             s->h = h;
-            s->channels = img.c;
-            s->images = malloc(sizeof(float) * (size_t)n * w * h * img.c);
-        } else if (w != s->w || h != s->h || img.c != s->channels) {
+            s->channels = cout;
+            s->images = malloc(sizeof(float) * (size_t)n * w * h * cout);
+        } else if (w != s->w || h != s->h || cout != s->channels) {
             nc_image_free(&img);
             st = nc_set_error(NC_ERR_PARSE, "%s: %dx%dx%d differs from the split's first image (%dx%dx%d)", ip,
-                              img.w, img.h, img.c, s->w * downscale, s->h * downscale, s->channels);
+                              img.w, img.h, cout, s->w * downscale, s->h * downscale, s->channels);
             goto fail;
         }
-        float *dst = s->images + (size_t)i * w * h * img.c;
+        float *dst = s->images + (size_t)i * w * h * cout;
         for (int y = 0; y < h; y++)
             for (int x = 0; x < w; x++)
-                for (int c = 0; c < img.c; c++) {
+                for (int c = 0; c < cout; c++) {
+                    int src = img.c >= 3 ? c : (c < 3 ? 0 : 1); /* gray replicated, its alpha kept */
                     double acc = 0;
                     for (int dy = 0; dy < downscale; dy++)
                         for (int dx = 0; dx < downscale; dx++)
-                            acc += img.data[((size_t)(y * downscale + dy) * img.w + x * downscale + dx) * img.c + c];
-                    dst[((size_t)y * w + x) * img.c + c] = (float)(acc / (downscale * downscale));
+                            acc += img.data[((size_t)(y * downscale + dy) * img.w + x * downscale + dx) * img.c + src];
+                    dst[((size_t)y * w + x) * cout + c] = (float)(acc / (downscale * downscale));
                 }
         nc_image_free(&img);
         /* intrinsics */
@@ -199,6 +253,23 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
                     goto fail;
                 }
             }
+    }
+    if (isfinite(num(root, "near", NAN)) && isfinite(num(root, "far", NAN))) {
+        s->near = (float)num(root, "near", 0);
+        s->far = (float)num(root, "far", 0);
+        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the file's near/far");
+    } else if (blender) {
+        s->near = 2.0f;
+        s->far = 6.0f;
+        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the Blender format");
+    } else {
+        nc_scene_bounds_from_cameras(s->cams, s->n_views, &s->near, &s->far);
+        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the camera positions");
+    }
+    if (!(s->near > 0 && s->far > s->near && isfinite(s->far))) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: unusable scene bounds near %g far %g", jpath, (double)s->near,
+                          (double)s->far);
+        goto fail;
     }
     cJSON_Delete(root);
     return NC_OK;

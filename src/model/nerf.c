@@ -1,6 +1,8 @@
 /* The NeRF pipeline; see include/nerfcl/nerf.h. */
 #include "nerfcl/nerf.h"
 
+#include <math.h>
+
 #include <stdlib.h>
 #include <string.h>
 
@@ -74,6 +76,7 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     n->cfg = *c;
     n->cfg.chunk = chunk;
     n->n_passes = (c->n_rays + chunk - 1) / chunk;
+    n->debug_nan_step = -1;
     n->be = be;
     nc_nerf_net_config net = c->net;
     net.pos_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->pos_freqs, c->include_input, 0});
@@ -283,6 +286,10 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         }
         NC_CHECK(net_backward(n, n->coarse, R, c->n_coarse, n->t_c, n->delta_c, n->start_c,
                               n->count_c, n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c, pass > 0));
+    }
+    if ((long)step == n->debug_nan_step) {
+        const float nan = NAN;
+        NC_CHECK(be->buf_write(n->coarse->grads, 0, sizeof nan, &nan));
     }
     nc_adam_params ap = {(int)n->coarse->n_params, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
     nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->m_c, n->v_c};
