@@ -51,3 +51,36 @@ __kernel void encode_bwd(int n, int dim, int n_freqs, int include_input, int use
     }
     din[gid] = acc;
 }
+
+/* Real spherical harmonics of the normalized direction, degrees 0..degree-1
+ * (degree <= 4), closed forms with the Condon-Shortley phase, index
+ * l*l + l + m; one work-item per direction. */
+__kernel void encode_sh(int n, int degree, __global const float *in, __global float *out)
+{
+    int i = get_global_id(0);
+    if (i >= n)
+        return;
+    float3 d = vload3(i, in);
+    d = d * rsqrt(dot(d, d));
+    float x = d.x, y = d.y, z = d.z, x2 = x * x, y2 = y * y, z2 = z * z;
+    float o[16];
+    o[0] = 0.28209479177387814f;
+    o[1] = -0.48860251190291987f * y;
+    o[2] = 0.48860251190291987f * z;
+    o[3] = -0.48860251190291987f * x;
+    o[4] = 1.0925484305920792f * x * y;
+    o[5] = -1.0925484305920792f * y * z;
+    o[6] = 0.94617469575755997f * z2 - 0.31539156525251999f;
+    o[7] = -1.0925484305920792f * x * z;
+    o[8] = 0.54627421529603959f * (x2 - y2);
+    o[9] = 0.59004358992664352f * y * (y2 - 3.0f * x2);
+    o[10] = 2.8906114426405538f * x * y * z;
+    o[11] = 0.45704579946446572f * y * (1.0f - 5.0f * z2);
+    o[12] = 0.3731763325901154f * z * (5.0f * z2 - 3.0f);
+    o[13] = 0.45704579946446572f * x * (1.0f - 5.0f * z2);
+    o[14] = 1.4453057213202769f * z * (x2 - y2);
+    o[15] = 0.59004358992664352f * x * (3.0f * y2 - x2);
+    int od = degree * degree;
+    for (int k = 0; k < od; k++)
+        out[(size_t)i * od + k] = o[k];
+}

@@ -107,9 +107,95 @@ static double enc_loss(void *v)
     return L;
 }
 
+/* ---- hash encoding: dL/dtable of L = sum g . out (linear in the table) ---- */
+typedef struct {
+    nc_hash_params p;
+    double *x, *t, *g;
+} hash_ctx;
+static double hash_loss(void *v)
+{
+    hash_ctx *c = v;
+    size_t no = (size_t)c->p.n * c->p.levels * c->p.feats;
+    double *y = malloc(no * sizeof *y), L = 0;
+    ref_hash_fwd(&c->p, c->x, c->t, y);
+    for (size_t i = 0; i < no; i++)
+        L += c->g[i] * y[i];
+    free(y);
+    return L;
+}
+
+static void test_hash(void)
+{
+    hash_ctx c;
+    memset(&c, 0, sizeof c);
+    c.p = (nc_hash_params){.n = 5, .levels = 3, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2};
+    nc_hash_init_res(&c.p, 2, 1.5); /* 2, 3, 4: dense, dense, hashed (125 > 64) */
+    size_t nx = 15, nt = nc_hash_table_floats(&c.p), no = (size_t)c.p.n * c.p.levels * c.p.feats;
+    c.x = malloc(nx * sizeof(double));
+    c.t = malloc(nt * sizeof(double));
+    c.g = malloc(no * sizeof(double));
+    rand_f(c.x, nx, 11, -1.1, 1.1);
+    rand_f(c.t, nt, 12, -1, 1);
+    rand_f(c.g, no, 13, -1, 1);
+    double *gfd = malloc(nt * sizeof(double)), *gref = malloc(nt * sizeof(double));
+    fd(hash_loss, &c, c.t, nt, 1e-3, gfd);
+    ref_hash_bwd(&c.p, c.x, c.g, gref);
+    CHECK(cmp_d("hash ref", gref, gfd, nt, 1e-9, 1e-7), "hash encoding reference backward vs FD");
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_buf *x = up(bes[k], c.x, nx), *g = up(bes[k], c.g, no), *d = th_upload(bes[k], NULL, nt * 4);
+        nc_hash_bwd_args a = {x, g, d};
+        bes[k]->hash_bwd(bes[k], &c.p, &a);
+        float *r = down(d, nt);
+        CHECK(cmp_f("hash", r, gfd, nt, 2e-6, 1e-5), "%s hash encoding backward vs FD", bes[k]->name);
+        free(r);
+        nc_buf_release(x);
+        nc_buf_release(g);
+        nc_buf_release(d);
+    }
+    free(c.x);
+    free(c.t);
+    free(c.g);
+    free(gfd);
+    free(gref);
+}
+
+/* the OpenCL hash backward is bit-identical run to run (integer sums), on a
+ * batch where thousands of points share each coarse slot; a NaN anywhere
+ * makes the whole gradient NaN */
+static void test_hash_deterministic(void)
+{
+    nc_hash_params p = {.n = 65536, .levels = 16, .feats = 2, .log2_size = 16, .box_min = {-1, -1, -1}, .box_size = 2};
+    nc_hash_init_res(&p, 16, 1.4);
+    size_t nx = 3 * (size_t)p.n, nt = nc_hash_table_floats(&p), no = (size_t)p.n * 32;
+    float *x = malloc(nx * 4), *g = malloc(no * 4), *r1 = malloc(nt * 4), *r2 = malloc(nt * 4);
+    nc_fill_uniform(x, nx, 5, 0, -1, 1);
+    nc_fill_uniform(g, no, 5, 1, -1e-3f, 1e-3f);
+    nc_buf *bx = th_upload(cl, x, nx * 4), *bg = th_upload(cl, g, no * 4), *bd = th_upload(cl, NULL, nt * 4);
+    nc_hash_bwd_args a = {bx, bg, bd};
+    CHECK(cl->hash_bwd(cl, &p, &a) == NC_OK && cl->buf_read(bd, 0, nt * 4, r1) == NC_OK, "%s", nc_last_error());
+    CHECK(cl->hash_bwd(cl, &p, &a) == NC_OK && cl->buf_read(bd, 0, nt * 4, r2) == NC_OK, "%s", nc_last_error());
+    CHECK(memcmp(r1, r2, nt * 4) == 0, "hash backward: two runs are bit-identical");
+    g[12345] = NAN;
+    cl->buf_write(bg, 0, no * 4, g);
+    cl->hash_bwd(cl, &p, &a);
+    cl->buf_read(bd, 0, nt * 4, r1);
+    size_t nans = 0;
+    for (size_t e = 0; e < nt; e++)
+        nans += isnan(r1[e]) != 0;
+    CHECK(nans == nt, "hash backward: one NaN gradient makes all %zu entries NaN (%zu are)", nt, nans);
+    nc_buf_release(bx);
+    nc_buf_release(bg);
+    nc_buf_release(bd);
+    free(x);
+    free(g);
+    free(r1);
+    free(r2);
+}
+
 static void test_encoding(int use_pi, int include_input)
 {
-    enc_ctx c = {{5, 3, 6, include_input, use_pi}, NULL, NULL};
+    enc_ctx c = {{5, 3, 6, include_input, use_pi, NC_ENC_FREQ}, NULL, NULL};
     int od = nc_encode_out_dim(&c.p);
     size_t ni = 15, no = (size_t)5 * od;
     c.x = malloc(ni * sizeof(double));
@@ -444,6 +530,8 @@ int main(void)
     rf = th_open_ref();
     test_encoding(0, 1);
     test_encoding(1, 0);
+    test_hash();
+    test_hash_deterministic();
     for (int a = 0; a < NC_ACT_COUNT; a++)
         test_linear((nc_act)a);
     test_mlp_skip();

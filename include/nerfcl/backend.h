@@ -44,13 +44,48 @@ typedef enum {
 const char *nc_act_name(nc_act a);
 int nc_act_from_name(const char *name); /* -1 if unknown */
 
-/* ---- 1. frequency encoding -------------------------------------------------
- * in [n][dim] -> out [n][out_dim], out = [x?, sin(f0 x), cos(f0 x), sin(f1 x), ...]
- * with f_l = 2^l (times pi when use_pi), each block dim wide (released-code order). */
+/* ---- 1. frequency / spherical-harmonics encoding ---------------------------
+ * NC_ENC_FREQ: in [n][dim] -> out [n][out_dim], out = [x?, sin(f0 x), cos(f0 x),
+ * sin(f1 x), ...] with f_l = 2^l (times pi when use_pi), each block dim wide
+ * (released-code order).
+ * NC_ENC_SH: directions in [n][3] (normalized here) -> the real spherical
+ * harmonics of degrees 0..n_freqs-1 (n_freqs^2 values, 1 <= n_freqs <= 4), with
+ * the Condon-Shortley phase, index l*l + l + m (tiny-cuda-nn's values and
+ * order).  Directions are inputs, so SH has no backward (encode_bwd refuses). */
+typedef enum { NC_ENC_FREQ = 0, NC_ENC_SH = 1 } nc_enc_kind;
 typedef struct {
     int n, dim, n_freqs, include_input, use_pi;
+    nc_enc_kind kind;
 } nc_encode_params;
 int nc_encode_out_dim(const nc_encode_params *p);
+
+/* ---- 1b. multiresolution hash encoding (instant-ngp) --------------------------
+ * x [n][3] world -> u = clamp((x - box_min) / box_size, 0, 1); level l has
+ * resolution N_l = res[l] (nc_hash_init_res: floor(base_res * growth^l)) and
+ * trilinearly interpolates the feats features of the 8 corners of u's cell
+ * at N_l: corner c in [0, N_l]^3 is dense (c.x + s c.y + s^2 c.z, s = N_l + 1)
+ * where s^3 <= T, else hashed ((c.x ^ c.y * 2654435761 ^ c.z * 805459861) mod T),
+ * T = 2^log2_size.  table [levels][T][feats]; out [n][levels * feats], level
+ * major.  Backward: dtable (+)= the transposed interpolation, summed in 64-bit
+ * fixed point (2^-40 units, two 32-bit integer atomics per add): integer sums
+ * do not depend on order, so the result is deterministic on any device.  A
+ * non-finite (or out of fixed-point range, |v| >= 2^22) contribution makes the
+ * whole dtable NaN, so the trainer's check sees it. */
+#define NC_HASH_MAX_LEVELS 16
+typedef struct {
+    int n, levels, feats, log2_size;
+    int res[NC_HASH_MAX_LEVELS];
+    float box_min[3], box_size;
+    int accum;
+} nc_hash_params;
+void nc_hash_init_res(nc_hash_params *p, int base_res, double growth);
+size_t nc_hash_table_floats(const nc_hash_params *p);
+typedef struct {
+    nc_buf *x, *table, *out;
+} nc_hash_fwd_args;
+typedef struct {
+    nc_buf *x, *dout, *dtable;
+} nc_hash_bwd_args;
 
 /* ---- 2. linear layer fused with bias and activation -----------------------
  * y[n][out] = act(x1[n][:k1] . w[o][:k1] + x2[n][:k2] . w[o][k1:] + b[o]).
@@ -240,6 +275,8 @@ struct nc_backend {
     nc_status (*gather)(nc_backend *, const nc_gather_params *, const nc_gather_args *);
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
+    nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
+    nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
 };
 
 /* Buffer helpers that dispatch to the buffer's backend. */

@@ -47,6 +47,7 @@ typedef struct nc_op_case {
         nc_gather_params gather;
         nc_mse_params mse;
         nc_adam_params adam;
+        nc_hash_params hash;
     } p;
 } nc_op_case;
 

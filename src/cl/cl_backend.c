@@ -15,6 +15,7 @@ typedef struct {
     nc_buf *scratch; /* partial sums of the loss */
     nc_buf *wt;      /* transposed weights of the last linear_fwd */
     nc_buf *part;    /* per-chunk partial weight gradients */
+    nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
 } clb;
 
 #define CLB(be) ((clb *)(be)->impl)
@@ -125,6 +126,8 @@ static void cb_destroy(nc_backend *be)
         cb_free(b->wt);
     if (b->part)
         cb_free(b->part);
+    if (b->fx)
+        cb_free(b->fx);
     nc_cl_ctx_destroy(b->cl);
     free(b);
     free(be);
@@ -239,6 +242,14 @@ static size_t cdiv(size_t a, size_t b) { return (a + b - 1) / b; }
 
 static nc_status cb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf *in, nc_buf *out)
 {
+    if (p->kind == NC_ENC_SH) {
+        if (p->dim != 3 || p->n_freqs < 1 || p->n_freqs > 4)
+            return nc_set_error(NC_ERR_INVALID, "encode_fwd: SH needs 3-d directions and degree 1..4");
+        KERNEL("encode", "encode_sh");
+        NC_CHECK(kargs(k, kname_, "iibb", p->n, p->n_freqs, in, out));
+        RUN1((size_t)p->n);
+        return NC_OK;
+    }
     KERNEL("encode", "encode_fwd");
     NC_CHECK(kargs(k, kname_, "iiiiibb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
                    in, out));
@@ -249,10 +260,91 @@ static nc_status cb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf
 static nc_status cb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf *in,
                                nc_buf *dy, nc_buf *dx)
 {
+    if (p->kind != NC_ENC_FREQ)
+        return nc_set_error(NC_ERR_UNSUPPORTED, "encode_bwd: only the frequency encoding has a backward");
     KERNEL("encode", "encode_bwd");
     NC_CHECK(kargs(k, kname_, "iiiiibbb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
                    in, dy, dx));
     RUN1((size_t)p->n * p->dim);
+    return NC_OK;
+}
+
+static nc_status hash_check(const nc_hash_params *p)
+{
+    if (p->levels < 1 || p->levels > NC_HASH_MAX_LEVELS || p->feats < 1 || p->feats > 8 || p->log2_size < 1 ||
+        p->log2_size > 24 || !(p->box_size > 0))
+        return nc_set_error(NC_ERR_INVALID, "hash encoding: levels 1..%d, feats 1..8, log2_size 1..24, box_size > 0",
+                            NC_HASH_MAX_LEVELS);
+    for (int l = 0; l < p->levels; l++)
+        if (p->res[l] < 1)
+            return nc_set_error(NC_ERR_INVALID, "hash encoding: level %d has resolution %d", l, p->res[l]);
+    return NC_OK;
+}
+
+/* the hash kernels' shared leading arguments (n, levels, feats, log2_size, res, box) */
+static nc_status hash_args(cl_kernel k, const char *name, const nc_hash_params *p)
+{
+    cl_int16 r;
+    for (int l = 0; l < 16; l++)
+        r.s[l] = l < p->levels ? p->res[l] : 0;
+    cl_int e = clSetKernelArg(k, 4, sizeof r, &r);
+    if (e != CL_SUCCESS)
+        return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg 4): %s", name, nc_cl_errstr(e));
+    int v[4] = {p->n, p->levels, p->feats, p->log2_size};
+    for (cl_uint i = 0; i < 4; i++)
+        if ((e = clSetKernelArg(k, i, sizeof(cl_int), &v[i])) != CL_SUCCESS)
+            return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg %u): %s", name, i, nc_cl_errstr(e));
+    float f[4] = {p->box_min[0], p->box_min[1], p->box_min[2], p->box_size};
+    for (cl_uint i = 0; i < 4; i++)
+        if ((e = clSetKernelArg(k, 5 + i, sizeof(cl_float), &f[i])) != CL_SUCCESS)
+            return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg %u): %s", name, 5 + i, nc_cl_errstr(e));
+    return NC_OK;
+}
+
+static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
+{
+    NC_CHECK(hash_check(p));
+    KERNEL("hash", "hash_fwd");
+    NC_CHECK(hash_args(k, kname_, p));
+    cl_mem m[3] = {MEM(a->x), MEM(a->table), MEM(a->out)};
+    for (cl_uint i = 0; i < 3; i++)
+        if (clSetKernelArg(k, 9 + i, sizeof(cl_mem), &m[i]) != CL_SUCCESS)
+            return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_fwd, arg %u)", 9 + i);
+    RUN1((size_t)p->n * p->levels);
+    return NC_OK;
+}
+
+static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes);
+
+static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_hash_bwd_args *a)
+{
+    NC_CHECK(hash_check(p));
+    size_t nt = nc_hash_table_floats(p);
+    if (nt > (size_t)INT32_MAX / 2 - 1)
+        return nc_set_error(NC_ERR_INVALID, "hash encoding: table of %zu floats is too large", nt);
+    /* 2 words per table float, then the NaN flag (word 2 nt) */
+    NC_CHECK(scratch(be, &CLB(be)->fx, (2 * nt + 1) * sizeof(cl_uint)));
+    nc_buf *fx = CLB(be)->fx;
+    int flag_at = (int)(2 * nt);
+    {
+        KERNEL("hash", "hash_zero");
+        NC_CHECK(kargs(k, kname_, "ib", flag_at + 1, fx));
+        RUN1((size_t)flag_at + 1);
+    }
+    {
+        KERNEL("hash", "hash_bwd_scatter");
+        NC_CHECK(hash_args(k, kname_, p));
+        cl_mem m[3] = {MEM(a->x), MEM(a->dout), MEM(fx)};
+        for (cl_uint i = 0; i < 3; i++)
+            if (clSetKernelArg(k, 9 + i, sizeof(cl_mem), &m[i]) != CL_SUCCESS)
+                return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_bwd_scatter, arg %u)", 9 + i);
+        if (clSetKernelArg(k, 12, sizeof(cl_int), &flag_at) != CL_SUCCESS)
+            return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_bwd_scatter, arg 12)");
+        RUN1((size_t)p->n * p->levels);
+    }
+    KERNEL("hash", "hash_bwd_finish");
+    NC_CHECK(kargs(k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));
+    RUN1(nt);
     return NC_OK;
 }
 
@@ -518,6 +610,8 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->gather = cb_gather;
     be->mse = cb_mse;
     be->adam = cb_adam;
+    be->hash_fwd = cb_hash_fwd;
+    be->hash_bwd = cb_hash_bwd;
     *out = be;
     return NC_OK;
 }

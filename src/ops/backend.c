@@ -21,7 +21,20 @@ int nc_act_from_name(const char *name)
 
 int nc_encode_out_dim(const nc_encode_params *p)
 {
+    if (p->kind == NC_ENC_SH)
+        return p->n_freqs * p->n_freqs;
     return p->dim * (p->include_input ? 1 : 0) + 2 * p->dim * p->n_freqs;
+}
+
+void nc_hash_init_res(nc_hash_params *p, int base_res, double growth)
+{
+    for (int l = 0; l < NC_HASH_MAX_LEVELS; l++)
+        p->res[l] = l < p->levels ? (int)floor(base_res * pow(growth, l)) : 0;
+}
+
+size_t nc_hash_table_floats(const nc_hash_params *p)
+{
+    return (size_t)p->levels * ((size_t)1 << p->log2_size) * (size_t)p->feats;
 }
 
 double nc_psnr_from_mse(double mse) { return -10.0 * log10(mse); }

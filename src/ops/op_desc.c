@@ -64,9 +64,14 @@ static double *to_double(const float *f, size_t n)
 static nc_status enc_setup_common(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
 {
     nc_encode_params *p = &c->p.encode;
-    *p = (nc_encode_params){s->d[0], s->d[1], s->d[2], s->d[3], s->d[4]};
+    *p = (nc_encode_params){s->d[0], s->d[1], s->d[2], s->d[3], s->d[4], (nc_enc_kind)s->d[5]};
     size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
     nc_fill_uniform(add(c, "x", NC_F32, NC_IN, ni), ni, seed, 0, -1.5f, 1.5f);
+    if (p->kind == NC_ENC_SH) { /* unit-length rounding (rsqrt, 2 ulp) times values up to 1.2 */
+        add(c, "out", NC_F32, NC_OUT, no);
+        tol(c, 1e-5, 1e-5, 1e-10);
+        return NC_OK;
+    }
     /* float32 rounding of the argument 2^l*pi*x (|x| < 1.5): half an ulp of
      * about 2^l * 4.7, i.e. 2.8e-7 * 2^l; without pi the argument is exact */
     double fwd_err = 2e-7, bwd_err = 0.0;
@@ -110,9 +115,10 @@ static double enc_bytes(const nc_shape *s)
 }
 
 static const nc_op_desc op_encode_fwd = {
-    "encode_fwd", "n, dim, n_freqs, include_input, use_pi", 7,
+    "encode_fwd", "n, dim, n_freqs (SH: degree), include_input, use_pi, kind (0 freq, 1 SH)", 11,
     {{{1, 3, 10, 1, 0}}, {{7, 3, 4, 1, 0}}, {{93, 3, 10, 1, 0}}, {{93, 3, 10, 0, 1}},
-     {{93, 2, 1, 1, 0}}, {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}},
+     {{93, 2, 1, 1, 0}}, {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}, {{1, 3, 4, 0, 0, 1}},
+     {{7, 3, 1, 0, 0, 1}}, {{93, 3, 2, 0, 0, 1}}, {{65536, 3, 4, 0, 0, 1}}},
     {{262144, 3, 10, 1, 0}}, enc_fwd_setup, enc_fwd_run, enc_flops, enc_bytes};
 static const nc_op_desc op_encode_bwd = {
     "encode_bwd", "n, dim, n_freqs, include_input, use_pi", 6,
@@ -582,7 +588,77 @@ static const nc_op_desc op_adam = {
     {{{1, 1}}, {{7, 2}}, {{93, 10}}, {{1000, 1000}}, {{600000, 3}}},
     {{1200000, 100}}, adam_setup, adam_run, adam_flops, adam_bytes};
 
+/* ---- hash encoding -------------------------------------------------------------- */
+/* growth 1.5 per level from base_res: the early levels are dense, the later
+ * ones hashed (both paths in every multi-level shape) */
+static nc_status hash_setup_common(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
+{
+    nc_hash_params *p = &c->p.hash;
+    memset(p, 0, sizeof *p);
+    p->n = s->d[0];
+    p->levels = s->d[1];
+    p->feats = s->d[2];
+    p->log2_size = s->d[3];
+    nc_hash_init_res(p, s->d[4], 1.5);
+    p->box_min[0] = -1.5f;
+    p->box_min[1] = -1.0f;
+    p->box_min[2] = -1.25f;
+    p->box_size = 3.0f;
+    p->accum = bwd && s->d[5];
+    size_t nx = 3 * (size_t)p->n, nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats;
+    float *x = add(c, "x", NC_F32, NC_IN, nx);
+    nc_fill_uniform(x, nx, seed, 0, -1.7f, 1.7f); /* some points outside the box: clamped */
+    for (size_t i = 0; i < nx && i < 6; i++) /* the box's corners exactly */
+        x[i] = p->box_min[i % 3] + (i < 3 ? 0.0f : p->box_size);
+    /* float rounding of the cell position (about 1.2e-7 relative, times the
+     * finest resolution) times the largest corner difference of the table (2) */
+    double pos_err = 2.4e-7 * (p->res[p->levels - 1] + 1.0), fwd_atol = 2.0 * pos_err + 2e-6;
+    /* NMSE: a half-ulp position error (6e-8 res) on the finest level */
+    double nmse = 1e-9 + (6e-8 * p->res[p->levels - 1]) * (6e-8 * p->res[p->levels - 1]);
+    if (!bwd) {
+        nc_fill_uniform(add(c, "table", NC_F32, NC_IN, nt), nt, seed, 1, -1.0f, 1.0f);
+        add(c, "out", NC_F32, NC_OUT, no);
+        tol(c, fwd_atol, 1e-5, nmse);
+    } else {
+        nc_fill_uniform(add(c, "dout", NC_F32, NC_IN, no), no, seed, 2, -1.0f, 1.0f);
+        nc_fill_uniform(add(c, "dtable", NC_F32, NC_INOUT, nt), nt, seed, 3, -1.0f, 1.0f);
+        /* the same position error moves weight between corners, a few
+         * points per slot on the fine levels */
+        tol(c, 8.0 * pos_err + 1e-5, 1e-5, nmse);
+    }
+    return NC_OK;
+}
+static nc_status hash_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return hash_setup_common(c, s, seed, 0);
+}
+static nc_status hash_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return hash_setup_common(c, s, seed, 1);
+}
+static nc_status hash_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_hash_fwd_args a = {b[0], b[1], b[2]};
+    return be->hash_fwd(be, &c->p.hash, &a);
+}
+static nc_status hash_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_hash_bwd_args a = {b[0], b[1], b[2]};
+    return be->hash_bwd(be, &c->p.hash, &a);
+}
+static double hash_flops(const nc_shape *s) { return (double)s->d[0] * s->d[1] * (8.0 * 2 * s->d[2] + 40); }
+static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1] * s->d[2] * 9.0); }
+#define HASH_SHAPES                                                                                    \
+    {{{1, 1, 2, 10, 4, 0}}, {{7, 4, 2, 12, 8, 1}}, {{93, 8, 4, 14, 16, 1}}, {{93, 2, 8, 8, 3, 0}},      \
+     {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}}}
+static const nc_op_desc op_hash_fwd = {
+    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -", 7, HASH_SHAPES,
+    {{262144, 16, 2, 19, 16, 0}}, hash_fwd_setup, hash_fwd_run, hash_flops, hash_bytes};
+static const nc_op_desc op_hash_bwd = {
+    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum", 7, HASH_SHAPES,
+    {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
+
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, NULL};
+    &op_gather, &op_mse, &op_adam, &op_hash_fwd, &op_hash_bwd, NULL};

@@ -130,6 +130,8 @@ static nc_status rb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf
                                nc_buf *dy, nc_buf *dx)
 {
     (void)be;
+    if (p->kind != NC_ENC_FREQ)
+        return nc_set_error(NC_ERR_UNSUPPORTED, "encode_bwd: only the frequency encoding has a backward");
     size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
     double *x = din(in, ni), *g = din(dy, no), *d = calloc(ni ? ni : 1, sizeof *d);
     ref_encode_bwd(p, x, g, d);
@@ -367,6 +369,30 @@ static nc_status rb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     return NC_OK;
 }
 
+static nc_status rb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
+{
+    (void)be;
+    size_t nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats;
+    double *x = din(a->x, 3 * (size_t)p->n), *t = din(a->table, nt), *o = calloc(no ? no : 1, sizeof *o);
+    ref_hash_fwd(p, x, t, o);
+    free(x);
+    free(t);
+    dout(a->out, o, no);
+    return NC_OK;
+}
+
+static nc_status rb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_hash_bwd_args *a)
+{
+    (void)be;
+    size_t nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats;
+    double *x = din(a->x, 3 * (size_t)p->n), *g = din(a->dout, no), *d = din(a->dtable, nt);
+    ref_hash_bwd(p, x, g, d);
+    free(x);
+    free(g);
+    dout(a->dtable, d, nt);
+    return NC_OK;
+}
+
 nc_status nc_ref_backend_create(nc_backend **out)
 {
     nc_backend *be = calloc(1, sizeof *be);
@@ -395,6 +421,8 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->gather = rb_gather;
     be->mse = rb_mse;
     be->adam = rb_adam;
+    be->hash_fwd = rb_hash_fwd;
+    be->hash_bwd = rb_hash_bwd;
     *out = be;
     return NC_OK;
 }

@@ -44,9 +44,49 @@ static double freq(const nc_encode_params *p, int l)
     return ldexp(1.0, l) * (p->use_pi ? (double)3.14159265358979323846f : 1.0);
 }
 
+/* Real spherical harmonics from their definition: associated Legendre
+ * functions by the standard recurrences (Condon-Shortley phase included),
+ * K_l^m = sqrt((2l+1)/(4 pi) (l-|m|)!/(l+|m|)!), sqrt(2) K cos(m phi) P_l^m
+ * for m > 0, sqrt(2) K sin(|m| phi) P_l^|m| for m < 0, K P_l^0 for m = 0. */
+static void ref_sh(int degree, const double *d, double *o)
+{
+    double n = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    double x = d[0] / n, y = d[1] / n, z = d[2] / n;
+    double phi = atan2(y, x), st = sqrt(fmax(0.0, 1.0 - z * z));
+    for (int l = 0; l < degree; l++)
+        for (int m = -l; m <= l; m++) {
+            int am = abs(m);
+            /* P_am^am, then up to P_l^am */
+            double pmm = 1.0;
+            for (int k = 1; k <= am; k++)
+                pmm *= -(2.0 * k - 1.0) * st;
+            double plm = pmm;
+            if (l > am) {
+                double p1 = z * (2.0 * am + 1.0) * pmm, p0 = pmm;
+                for (int ll = am + 2; ll <= l; ll++) {
+                    double p2 = ((2.0 * ll - 1.0) * z * p1 - (ll + am - 1.0) * p0) / (ll - am);
+                    p0 = p1;
+                    p1 = p2;
+                }
+                plm = p1;
+            }
+            double ratio = 1.0; /* (l-am)!/(l+am)! */
+            for (int k = l - am + 1; k <= l + am; k++)
+                ratio /= k;
+            double K = sqrt((2.0 * l + 1.0) / (4.0 * 3.14159265358979323846) * ratio);
+            double v = m == 0 ? K * plm : m > 0 ? sqrt(2.0) * K * cos(m * phi) * plm : sqrt(2.0) * K * sin(am * phi) * plm;
+            o[l * l + l + m] = v;
+        }
+}
+
 void ref_encode_fwd(const nc_encode_params *p, const double *in, double *out)
 {
     int od = nc_encode_out_dim(p);
+    if (p->kind == NC_ENC_SH) {
+        for (int i = 0; i < p->n; i++)
+            ref_sh(p->n_freqs, in + (size_t)i * 3, out + (size_t)i * od);
+        return;
+    }
     for (int i = 0; i < p->n; i++) {
         const double *x = in + (size_t)i * p->dim;
         double *o = out + (size_t)i * od;
@@ -85,6 +125,85 @@ void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *d
             din[(size_t)i * p->dim + d] = acc;
         }
     }
+}
+
+/* ---- hash encoding ------------------------------------------------------------ */
+/* the table slot of corner (cx, cy, cz) at level l */
+static size_t ref_hash_slot(const nc_hash_params *p, int l, long cx, long cy, long cz)
+{
+    unsigned long long T = 1ull << p->log2_size, s = (unsigned long long)p->res[l] + 1;
+    unsigned long long idx;
+    if (s * s * s <= T)
+        idx = (unsigned long long)cx + s * ((unsigned long long)cy + s * (unsigned long long)cz);
+    else /* the primes of instant-ngp, in 32-bit unsigned arithmetic */
+        idx = ((uint32_t)cx ^ (uint32_t)((uint32_t)cy * 2654435761u) ^ (uint32_t)((uint32_t)cz * 805459861u)) & (T - 1);
+    return ((size_t)l * T + idx) * (size_t)p->feats;
+}
+
+/* the 8 corners' slots and trilinear weights of point x at level l */
+static void ref_hash_corners(const nc_hash_params *p, int l, const double *x, size_t slot[8], double w[8])
+{
+    long c[3];
+    double f[3];
+    for (int k = 0; k < 3; k++) {
+        double u = (x[k] - p->box_min[k]) / p->box_size;
+        u = u < 0 ? 0 : u > 1 ? 1 : u;
+        double pos = u * p->res[l];
+        c[k] = (long)floor(pos);
+        if (c[k] >= p->res[l]) /* u = 1: the last cell, at its far face */
+            c[k] = p->res[l] - 1;
+        f[k] = pos - (double)c[k];
+    }
+    for (int j = 0; j < 8; j++) {
+        int bx = j & 1, by = j >> 1 & 1, bz = j >> 2 & 1;
+        slot[j] = ref_hash_slot(p, l, c[0] + bx, c[1] + by, c[2] + bz);
+        w[j] = (bx ? f[0] : 1 - f[0]) * (by ? f[1] : 1 - f[1]) * (bz ? f[2] : 1 - f[2]);
+    }
+}
+
+void ref_hash_fwd(const nc_hash_params *p, const double *x, const double *table, double *out)
+{
+    int od = p->levels * p->feats;
+    for (int i = 0; i < p->n; i++)
+        for (int l = 0; l < p->levels; l++) {
+            size_t slot[8];
+            double w[8];
+            ref_hash_corners(p, l, x + 3 * (size_t)i, slot, w);
+            for (int f = 0; f < p->feats; f++) {
+                double acc = 0;
+                for (int j = 0; j < 8; j++)
+                    acc += w[j] * table[slot[j] + f];
+                out[(size_t)i * od + l * p->feats + f] = acc;
+            }
+        }
+}
+
+/* dtable (+)= the transposed interpolation; any contribution that is not
+ * finite or not below 2^22 in magnitude makes all of dtable NaN (the
+ * kernels' fixed-point policy) */
+void ref_hash_bwd(const nc_hash_params *p, const double *x, const double *dout, double *dtable)
+{
+    size_t nt = nc_hash_table_floats(p);
+    int od = p->levels * p->feats, bad = 0;
+    if (!p->accum)
+        for (size_t e = 0; e < nt; e++)
+            dtable[e] = 0;
+    for (int i = 0; i < p->n; i++)
+        for (int l = 0; l < p->levels; l++) {
+            size_t slot[8];
+            double w[8];
+            ref_hash_corners(p, l, x + 3 * (size_t)i, slot, w);
+            for (int f = 0; f < p->feats; f++)
+                for (int j = 0; j < 8; j++) {
+                    double v = w[j] * dout[(size_t)i * od + l * p->feats + f];
+                    if (!(fabs(v) < 4194304.0))
+                        bad = 1;
+                    dtable[slot[j] + f] += v;
+                }
+        }
+    if (bad)
+        for (size_t e = 0; e < nt; e++)
+            dtable[e] = NAN;
 }
 
 /* ---- linear --------------------------------------------------------------- */

@@ -12,6 +12,8 @@ double ref_act_grad_from_y(nc_act a, double y); /* d act / dx, from the output *
 
 void ref_encode_fwd(const nc_encode_params *p, const double *in, double *out);
 void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *dout, double *din);
+void ref_hash_fwd(const nc_hash_params *p, const double *x, const double *table, double *out);
+void ref_hash_bwd(const nc_hash_params *p, const double *x, const double *dout, double *dtable);
 
 void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
                     const double *w, const double *b, double *y);
