@@ -15,6 +15,7 @@ thread_dep = dependency('threads')
 # Kernels are compiled by the OpenCL driver without -cl-fast-relaxed-math;
 # the host reference must not use fast math either.
 add_project_arguments('-D_POSIX_C_SOURCE=200809L', '-fno-fast-math', language : 'c')
+add_project_arguments('-DNERFCL_PRESET_DIR="' + (meson.project_source_root() / 'data' / 'presets') + '"', language : 'c')
 
 inc = include_directories('include')
 subdir('kernels')

@@ -100,8 +100,8 @@ int main(int argc, char **argv)
     if (nc_backend_open(NULL, &be) != NC_OK)
         die();
     printf("{\n  \"device\": \"%s\",\n", be->name);
-    nc_nerf_net_config paper = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU};
-    nc_nerf_net_config narrow = {3, 64, 0, 63, 27, 1, 64, NC_ACT_RELU};
+    nc_nerf_net_config paper = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU, 0, 0};
+    nc_nerf_net_config narrow = {3, 64, 0, 63, 27, 1, 64, NC_ACT_RELU, 0, 0};
     bench_mlp(be, "mlp256", &paper, 65536, reps, 1);
     bench_mlp(be, "mlp64", &narrow, 65536, reps, 0);
     /* one paper-config iteration: 100 views of 64x64 RGBA */

@@ -49,7 +49,7 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
     int gid = get_global_id(0);
     if (gid >= n * levels)
         return;
-    int i = gid / levels, l = gid % levels;
+    int l = gid / n, i = gid % n; /* level-major: neighbouring samples share cells (cache) */
     int res_a[16];
     vstore16(res_v, 0, res_a);
     int res = res_a[l];
@@ -86,7 +86,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
     int gid = get_global_id(0);
     if (gid >= n * levels)
         return;
-    int i = gid / levels, l = gid % levels;
+    int l = gid / n, i = gid % n; /* level-major: neighbouring samples share cells (cache) */
     int res_a[16];
     vstore16(res_v, 0, res_a);
     int res = res_a[l];
@@ -103,7 +103,9 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
                 atomic_or(bad, 1u);
                 continue;
             }
-            nc_fx_add(acc + 2 * (s + q), convert_long_rte(v * NC_FX_SCALE));
+            long fx = convert_long_rte(v * NC_FX_SCALE);
+            if (fx != 0) /* most samples in empty space round to 0: no atomics */
+                nc_fx_add(acc + 2 * (s + q), fx);
         }
     }
 }

@@ -351,7 +351,7 @@ static double mlp_loss(void *v)
 
 static void test_mlp_skip(void)
 {
-    nc_nerf_net_config nc = {4, 12, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS};
+    nc_nerf_net_config nc = {4, 12, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS, 0, 0};
     nc_mlp_desc d;
     CHECK(nc_mlp_desc_nerf(&nc, &d) == NC_OK, "%s", nc_last_error());
     int n = 5;

@@ -19,7 +19,7 @@ static size_t raw_params(const nc_mlp_desc *d)
 
 static void paper_structure(void)
 {
-    nc_nerf_net_config c = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU};
+    nc_nerf_net_config c = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU, 0, 0};
     nc_mlp_desc d;
     CHECK(nc_mlp_desc_nerf(&c, &d) == NC_OK, "%s", nc_last_error());
     CHECK(d.n_layers == 12, "paper net has 8 trunk + sigma + feature + view + rgb layers (%d)", d.n_layers);
@@ -28,14 +28,14 @@ static void paper_structure(void)
     CHECK(nc_mlp_layer_in_dim(&d, 10) == 256 + 27 && d.layers[10].out == 128, "view layer reads [feature, dir]");
     CHECK(d.layers[8].out == 1 && d.layers[11].out == 3 && d.layers[11].act == NC_ACT_SIGMOID, "sigma and rgb heads");
     CHECK(raw_params(&d) == 595844, "paper network has 595844 parameters (%zu)", raw_params(&d));
-    nc_nerf_net_config nv = {4, 64, 0, 39, 0, 0, 0, NC_ACT_SOFTPLUS};
+    nc_nerf_net_config nv = {4, 64, 0, 39, 0, 0, 0, NC_ACT_SOFTPLUS, 0, 0};
     CHECK(nc_mlp_desc_nerf(&nv, &d) == NC_OK && d.n_inputs == 1 && d.n_layers == 6,
           "a narrow network without view dependence is a configuration too");
 }
 
 static void compare_paper(nc_backend *cl, nc_backend *rf)
 {
-    nc_nerf_net_config c = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU};
+    nc_nerf_net_config c = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU, 0, 0};
     nc_mlp_desc d;
     nc_mlp_desc_nerf(&c, &d);
     int n = 93;
@@ -88,7 +88,7 @@ static void compare_paper(nc_backend *cl, nc_backend *rf)
 
 static void init_bounds(nc_backend *rf)
 {
-    nc_nerf_net_config c = {3, 32, 0, 10, 0, 0, 0, NC_ACT_RELU};
+    nc_nerf_net_config c = {3, 32, 0, 10, 0, 0, 0, NC_ACT_RELU, 0, 0};
     nc_mlp_desc d;
     nc_mlp_desc_nerf(&c, &d);
     for (int scheme = 0; scheme < 2; scheme++) {

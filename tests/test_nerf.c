@@ -44,6 +44,75 @@ static float *read_all(nc_buf *b, size_t n)
     return h;
 }
 
+/* The fast model's path (hash grid, SH directions, the tiny MLP with a
+ * 2-layer colour branch, trunc-exp density, one net, early termination,
+ * Adam eps 1e-15): one step on both backends, then a render */
+static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
+{
+    nc_nerf_config cfg;
+    nc_nerf_config_paper(&cfg);
+    cfg.n_rays = 48;
+    cfg.n_coarse = 24;
+    cfg.n_fine = 0;
+    cfg.pos_enc = NC_POS_HASH;
+    cfg.hash_levels = 6;
+    cfg.hash_feats = 2;
+    cfg.hash_log2_size = 10;
+    cfg.hash_base_res = 4;
+    cfg.hash_max_res = 48; /* levels 4..48: dense and hashed */
+    for (int k = 0; k < 3; k++)
+        cfg.box_min[k] = -1.5f;
+    cfg.box_size = 3.0f;
+    cfg.hash_init = 0.5f; /* large, so the grid carries signal at step 0 */
+    cfg.dir_enc = NC_ENC_SH;
+    cfg.dir_freqs = 4;
+    cfg.net = (nc_nerf_net_config){1, 16, 0, 0, 0, 1, 16, NC_ACT_EXP, 7, 2};
+    cfg.t_eps = 1e-4f;
+    cfg.last_delta = 0.05f;
+    cfg.beta2 = 0.99f;
+    cfg.adam_eps = 1e-15f;
+    cfg.seed = 5;
+    nc_nerf *n[2];
+    double loss[2];
+    float *gg[2], *gt[2], *gm[2];
+    size_t nt = 0, np = 0;
+    for (int k = 0; k < 2; k++) {
+        CHECK(nc_nerf_create(bes[k], &cfg, &n[k]) == NC_OK, "fast: %s", nc_last_error());
+        if (!n[k])
+            return;
+        CHECK(nc_nerf_set_data(n[k], cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_nerf_train_step(n[k], 0, 1e-2f, NULL, &loss[k]) == NC_OK, "fast: %s", nc_last_error());
+        nt = nc_hash_table_floats(&n[k]->hash);
+        np = n[k]->coarse->n_params;
+        gg[k] = read_all(n[k]->grid_c.grad, nt);
+        gt[k] = read_all(n[k]->grid_c.table, nt);
+        gm[k] = read_all(n[k]->coarse->grads, np);
+    }
+    CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "fast: loss %.8g vs reference %.8g", loss[0], loss[1]);
+    size_t nz = 0;
+    for (size_t e = 0; e < nt; e++)
+        nz += gg[1][e] != 0.0f;
+    CHECK(nz > nt / 20, "fast: the grid gets gradient (%zu of %zu entries)", nz, nt);
+    CHECK(th_compare_f32("grid grad", gg[0], gg[1], nt, 1e-9, 1e-3, 1e-6), "fast: hash grid gradient vs reference");
+    CHECK(th_compare_f32("mlp grad", gm[0], gm[1], np, 1e-9, 1e-3, 1e-6), "fast: MLP gradient vs reference");
+    /* Adam's first step is lr * sign(g) (eps 1e-15): up to 2 lr apart where
+     * g is float noise around 0 */
+    CHECK(th_compare_f32("grid", gt[0], gt[1], nt, 2e-2 + 1e-6, 0, 1e-3), "fast: grid after Adam vs reference");
+    float *rgb[2];
+    for (int k = 0; k < 2; k++) {
+        rgb[k] = malloc(sizeof(float) * w * h * 3);
+        CHECK(nc_nerf_render(n[k], cams, w, h, rgb[k], NULL, NULL) == NC_OK, "%s", nc_last_error());
+    }
+    CHECK(th_compare_f32("fast render", rgb[0], rgb[1], (size_t)w * h * 3, 1e-3, 1e-3, 1e-7), "fast: rendered view vs reference");
+    for (int k = 0; k < 2; k++) {
+        free(rgb[k]);
+        free(gg[k]);
+        free(gt[k]);
+        free(gm[k]);
+        nc_nerf_destroy(n[k]);
+    }
+}
+
 int main(void)
 {
     nc_backend *bes[2] = {th_open_cl(NULL, 0), th_open_ref()};
@@ -118,6 +187,7 @@ int main(void)
     }
     CHECK(th_compare_f32("render rgb", rgb[0], rgb[1], W * H * 3, 1e-4, 1e-3, 1e-8), "rendered view: OpenCL vs reference");
     CHECK(th_compare_f32("render depth", dep[0], dep[1], W * H, 1e-3, 1e-3, 1e-8), "rendered depth: OpenCL vs reference");
+    test_fast(bes, cams, NCAM, W, H, img);
     for (int k = 0; k < 2; k++) {
         free(rgb[k]); free(dep[k]); free(grad_c[k]); free(grad_f[k]); free(par_c[k]); free(par_f[k]);
         nc_nerf_destroy(n[k]);

@@ -320,7 +320,7 @@ static void golden_misc(int k)
 {
     nc_backend *be = bes[k];
     /* encoding of x = 0.5 with 2 bands: [x, sin x, cos x, sin 2x, cos 2x] */
-    nc_encode_params ep = {1, 1, 2, 1, 0};
+    nc_encode_params ep = {1, 1, 2, 1, 0, NC_ENC_FREQ};
     float x = 0.5f, e[5];
     nc_buf *bx = th_upload(be, &x, 4), *be5 = th_upload(be, NULL, 20);
     be->encode_fwd(be, &ep, bx, be5);

@@ -12,7 +12,7 @@
 extern "C" {
 #endif
 
-#define NC_CKPT_MAX_TENSORS 8
+#define NC_CKPT_MAX_TENSORS 16
 
 typedef struct {
     char name[64];

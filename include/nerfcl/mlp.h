@@ -42,6 +42,8 @@ typedef struct {
 typedef struct {
     int depth, width, skip, pos_dim, dir_dim, view_dep, view_width;
     nc_act sigma_act;
+    int feat_dim;   /* the feature layer's width (0: width, the paper) */
+    int view_depth; /* ReLU layers of view_width in the colour branch (0: 1, the paper) */
 } nc_nerf_net_config;
 nc_status nc_mlp_desc_nerf(const nc_nerf_net_config *c, nc_mlp_desc *out);
 /* Validate (sources exist and come earlier, sizes positive). */

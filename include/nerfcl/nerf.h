@@ -33,7 +33,18 @@ typedef struct {
     uint64_t seed;
     int precrop_iters;       /* the first steps draw rays from the centred crop only */
     float precrop_frac;
+    /* position encoding: NC_ENC_FREQ (pos_freqs bands) or the hash grid
+     * (pos_enc = 2): hash_levels x hash_feats features, 2^hash_log2_size
+     * slots per level, resolutions from hash_base_res to hash_max_res
+     * (geometric) over the cube box_min + [0, box_size]^3 */
+    int pos_enc;
+    int hash_levels, hash_feats, hash_log2_size, hash_base_res, hash_max_res;
+    float box_min[3], box_size;
+    float hash_init;         /* table entries start uniform in +-hash_init */
+    /* direction encoding: NC_ENC_FREQ (dir_freqs bands) or NC_ENC_SH (degree dir_freqs) */
+    int dir_enc;
 } nc_nerf_config;
+#define NC_POS_HASH 2
 
 /* The paper's defaults (Blender scenes): 4096 rays, 64 + 128 samples, PE 10/4,
  * 8x256 skip at 5, view dependence, near 2, far 6, white background. */
@@ -57,6 +68,11 @@ typedef struct nc_nerf {
     nc_buf *loss_slot[NC_NERF_MAX_PASSES], *loss_f_slot[NC_NERF_MAX_PASSES];
     int n_passes;
     nc_buf *render_cam;
+    /* hash grids (pos_enc = NC_POS_HASH): table, its gradient, Adam moments */
+    struct nc_nerf_grid {
+        nc_buf *table, *grad, *m, *v;
+    } grid_c, grid_f;
+    nc_hash_params hash;     /* the grids' shape (n set per call) */
     long debug_nan_step;           /* testing: a NaN gradient at this step (-1: never;
                                       nerfcl train reads NERFCL_DEBUG_NAN_STEP) */
 } nc_nerf;

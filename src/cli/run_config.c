@@ -3,9 +3,10 @@
 
 #include <cjson/cJSON.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
-int nc_run_preset(const char *name, nc_run_config *rc)
+void nc_run_defaults(nc_run_config *rc)
 {
     memset(rc, 0, sizeof *rc);
     nc_nerf_config_paper(&rc->nerf);
@@ -13,37 +14,56 @@ int nc_run_preset(const char *name, nc_run_config *rc)
     rc->lr1 = 5e-5f;
     rc->downscale = 1;
     rc->log_every = 10;
+    rc->iters = 200000;
+    rc->eval_every = 5000;
+    rc->ckpt_every = 1000;
     rc->nerf.near = rc->nerf.far = 0.0f; /* from the scene (--set near=... to override) */
-    if (strcmp(name, "paper") == 0) {
-        /* the paper's model and defaults; 200k+ steps to converge */
-        rc->iters = 200000;
-        rc->eval_every = 5000;
-        rc->ckpt_every = 1000;
-    } else if (strcmp(name, "small") == 0) {
-        /* the paper model scaled down to fit a 2-core CPU: same structure
-         * (skip, direction branch, coarse + fine), 4x64, 32 + 32 samples,
-         * 512 rays, lr 1e-3 -> 1e-4.  Measured on data/objects at 100x100:
-         * about 4.5 it/s and 19-20 dB held-out after 3 minutes, where a 6x128
-         * net with 32 + 64 samples was still at 10 dB. */
-        rc->nerf.n_rays = 512;
-        rc->nerf.chunk = 512;
-        rc->nerf.n_coarse = 32;
-        rc->nerf.n_fine = 32;
-        /* softplus density: never dead at init, where relu(sigma) is 0 for
-         * every sample whenever the head's bias starts negative */
-        rc->nerf.net = (nc_nerf_net_config){4, 64, 2, 0, 0, 1, 32, NC_ACT_SOFTPLUS};
-        rc->nerf.precrop_iters = 100;
-        rc->lr0 = 1e-3f;
-        rc->lr1 = 1e-4f;
-        rc->iters = 20000;
-        rc->eval_every = 500;
-        rc->ckpt_every = 500;
-    } else {
-        return -1;
-    }
-    snprintf(rc->preset, sizeof rc->preset, "%s", name);
     rc->nerf.random_bg = 0; /* white, as the paper's Blender runs; --set random_bg=1 for random */
-    return 0;
+    rc->nerf.hash_init = 1e-4f;
+    snprintf(rc->preset, sizeof rc->preset, "paper");
+}
+
+const char *nc_preset_dir(void)
+{
+    const char *d = getenv("NERFCL_PRESETS");
+    return d && *d ? d : NERFCL_PRESET_DIR;
+}
+
+static char *read_file(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *t = n >= 0 && n < (1 << 20) ? malloc((size_t)n + 1) : NULL;
+    if (t && fread(t, 1, (size_t)n, f) != (size_t)n) {
+        free(t);
+        t = NULL;
+    }
+    if (t)
+        t[n] = 0;
+    fclose(f);
+    return t;
+}
+
+nc_status nc_run_preset(const char *name, nc_run_config *rc)
+{
+    nc_run_defaults(rc);
+    char path[1400];
+    if (strchr(name, '/') || strstr(name, ".json"))
+        snprintf(path, sizeof path, "%s", name);
+    else
+        snprintf(path, sizeof path, "%s/%s.json", nc_preset_dir(), name);
+    char *txt = read_file(path);
+    if (!txt)
+        return nc_set_error(NC_ERR_IO, "%s: cannot read preset '%s' (presets: nerfcl train --help)", path, name);
+    nc_status s = nc_run_config_from_json(txt, path, rc);
+    free(txt);
+    if (s == NC_OK && !strchr(name, '/') && !strstr(name, ".json"))
+        snprintf(rc->preset, sizeof rc->preset, "%s", name);
+    return s;
 }
 
 char *nc_run_config_to_json(const nc_run_config *rc)
@@ -82,6 +102,26 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "seed", (double)c->seed);
     cJSON_AddNumberToObject(o, "precrop_iters", c->precrop_iters);
     cJSON_AddNumberToObject(o, "precrop_frac", c->precrop_frac);
+    cJSON_AddNumberToObject(o, "feat_dim", c->net.feat_dim);
+    cJSON_AddNumberToObject(o, "view_depth", c->net.view_depth);
+    cJSON_AddNumberToObject(o, "last_delta", c->last_delta);
+    cJSON_AddNumberToObject(o, "beta1", c->beta1);
+    cJSON_AddNumberToObject(o, "beta2", c->beta2);
+    cJSON_AddNumberToObject(o, "adam_eps", c->adam_eps);
+    cJSON_AddStringToObject(o, "pos_enc", c->pos_enc == NC_POS_HASH ? "hash" : "freq");
+    cJSON_AddStringToObject(o, "dir_enc", c->dir_enc == NC_ENC_SH ? "sh" : "freq");
+    if (c->pos_enc == NC_POS_HASH) {
+        cJSON_AddNumberToObject(o, "hash_levels", c->hash_levels);
+        cJSON_AddNumberToObject(o, "hash_feats", c->hash_feats);
+        cJSON_AddNumberToObject(o, "hash_log2_size", c->hash_log2_size);
+        cJSON_AddNumberToObject(o, "hash_base_res", c->hash_base_res);
+        cJSON_AddNumberToObject(o, "hash_max_res", c->hash_max_res);
+        cJSON_AddNumberToObject(o, "hash_init", c->hash_init);
+        cJSON_AddItemToObject(o, "box_min", cJSON_CreateFloatArray(c->box_min, 3));
+        cJSON_AddNumberToObject(o, "box_size", c->box_size);
+    }
+    if (rc->description[0])
+        cJSON_AddStringToObject(o, "description", rc->description);
     char *s = cJSON_Print(o);
     cJSON_Delete(o);
     return s;
@@ -138,7 +178,39 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("seed", c->seed = (uint64_t)v)
         NUM("precrop_iters", c->precrop_iters = (int)v)
         NUM("precrop_frac", c->precrop_frac = (float)v)
+        NUM("feat_dim", c->net.feat_dim = (int)v)
+        NUM("view_depth", c->net.view_depth = (int)v)
+        NUM("last_delta", c->last_delta = (float)v)
+        NUM("beta1", c->beta1 = (float)v)
+        NUM("beta2", c->beta2 = (float)v)
+        NUM("adam_eps", c->adam_eps = (float)v)
+        NUM("hash_levels", c->hash_levels = (int)v)
+        NUM("hash_feats", c->hash_feats = (int)v)
+        NUM("hash_log2_size", c->hash_log2_size = (int)v)
+        NUM("hash_base_res", c->hash_base_res = (int)v)
+        NUM("hash_max_res", c->hash_max_res = (int)v)
+        NUM("hash_init", c->hash_init = (float)v)
+        NUM("box_size", c->box_size = (float)v)
 #undef NUM
+        if (strcmp(k, "pos_enc") == 0 && cJSON_IsString(it) &&
+            (!strcmp(it->valuestring, "hash") || !strcmp(it->valuestring, "freq"))) {
+            c->pos_enc = !strcmp(it->valuestring, "hash") ? NC_POS_HASH : NC_ENC_FREQ;
+            continue;
+        }
+        if (strcmp(k, "dir_enc") == 0 && cJSON_IsString(it) &&
+            (!strcmp(it->valuestring, "sh") || !strcmp(it->valuestring, "freq"))) {
+            c->dir_enc = !strcmp(it->valuestring, "sh") ? NC_ENC_SH : NC_ENC_FREQ;
+            continue;
+        }
+        if (strcmp(k, "box_min") == 0 && cJSON_IsArray(it) && cJSON_GetArraySize(it) == 3) {
+            for (int i = 0; i < 3; i++)
+                c->box_min[i] = (float)cJSON_GetArrayItem(it, i)->valuedouble;
+            continue;
+        }
+        if (strcmp(k, "description") == 0 && cJSON_IsString(it)) {
+            snprintf(rc->description, sizeof rc->description, "%s", it->valuestring);
+            continue;
+        }
         if (strcmp(k, "preset") == 0 && cJSON_IsString(it)) {
             snprintf(rc->preset, sizeof rc->preset, "%s", it->valuestring);
             continue;

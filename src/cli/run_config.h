@@ -14,10 +14,16 @@ typedef struct {
     float lr0, lr1;   /* exponential decay from lr0 to lr1 over iters */
     int downscale;
     int eval_every, ckpt_every, log_every;
+    char description[160]; /* a preset's one line on what it trades */
 } nc_run_config;
 
-/* "paper" or "small"; 0 on success */
-int nc_run_preset(const char *name, nc_run_config *rc);
+/* The built-in base (the paper's model and schedule, bounds from the scene). */
+void nc_run_defaults(nc_run_config *rc);
+/* The base overridden by the preset file data/presets/NAME.json (directory:
+ * $NERFCL_PRESETS, else the source tree's), or by NAME itself when it is a
+ * path to a .json file. */
+nc_status nc_run_preset(const char *name, nc_run_config *rc);
+const char *nc_preset_dir(void);
 char *nc_run_config_to_json(const nc_run_config *rc);
 /* Fields present in json override rc; `what` names the source in errors. */
 nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_config *rc);

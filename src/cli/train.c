@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -82,12 +83,12 @@ static nc_status write_text_atomic(const char *path, const char *text)
     return NC_OK;
 }
 
-/* The checkpoint's tensors: each net's parameter blob and Adam moments. */
+/* The checkpoint's tensors: each net's parameter blob and Adam moments (and hash grid). */
 typedef struct {
     int n;
-    char name[6][64];
-    nc_buf *buf[6];
-    size_t count[6];
+    char name[12][64];
+    nc_buf *buf[12];
+    size_t count[12];
 } ckpt_slots;
 
 static void slots_of(nc_nerf *n, ckpt_slots *s)
@@ -104,6 +105,16 @@ static void slots_of(nc_nerf *n, ckpt_slots *s)
             snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], part[p]);
             s->buf[s->n] = src[p];
             s->count[s->n++] = nets[k]->n_params;
+        }
+        const struct nc_nerf_grid *g = k ? &n->grid_f : &n->grid_c;
+        if (!g->table)
+            continue;
+        nc_buf *gs[3] = {g->table, g->m, g->v};
+        const char *gp[3] = {"grid", "grid_adam_m", "grid_adam_v"};
+        for (int p = 0; p < 3; p++) {
+            snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], gp[p]);
+            s->buf[s->n] = gs[p];
+            s->count[s->n++] = nc_hash_table_floats(&n->hash);
         }
     }
 }
@@ -237,9 +248,31 @@ static void usage_train(FILE *f)
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped.\n"
-            "presets: paper  the paper's model (8x256, 64+128 samples, 4096 rays); days on a CPU\n"
-            "         small  the paper model scaled down for a CPU (4x64, 32+32 samples, 512 rays)\n"
-            "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n");
+            "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
+            "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
+    const char *names[] = {"paper", "small", "fast", "preview"};
+    for (int i = 0; i < 4; i++) {
+        nc_run_config rc;
+        if (nc_run_preset(names[i], &rc) == NC_OK)
+            fprintf(f, "  %-8s %s\n", names[i], rc.description);
+    }
+    DIR *d = opendir(nc_preset_dir());
+    struct dirent *e;
+    while (d && (e = readdir(d))) {
+        size_t L = strlen(e->d_name);
+        if (L < 6 || strcmp(e->d_name + L - 5, ".json"))
+            continue;
+        char nm[256];
+        snprintf(nm, sizeof nm, "%.*s", (int)(L - 5), e->d_name);
+        int known = 0;
+        for (int i = 0; i < 4; i++)
+            known |= !strcmp(nm, names[i]);
+        nc_run_config rc;
+        if (!known && nc_run_preset(nm, &rc) == NC_OK)
+            fprintf(f, "  %-8s %s\n", nm, rc.description);
+    }
+    if (d)
+        closedir(d);
 }
 
 int nc_cmd_train(int argc, char **argv)
@@ -300,7 +333,7 @@ int nc_cmd_train(int argc, char **argv)
         char *txt = slurp(cpath);
         if (!txt)
             return fail("--resume: cannot read RUN/config.json");
-        nc_run_preset("small", &rc);
+        nc_run_defaults(&rc);
         nc_status s = nc_run_config_from_json(txt, cpath, &rc);
         free(txt);
         if (s != NC_OK)
@@ -312,10 +345,8 @@ int nc_cmd_train(int argc, char **argv)
             usage_train(stderr);
             return 2;
         }
-        if (nc_run_preset(preset, &rc) != 0) {
-            fprintf(stderr, "nerfcl train: unknown preset '%s' (paper, small)\n", preset);
-            return 2;
-        }
+        if (nc_run_preset(preset, &rc) != NC_OK)
+            return fail(NULL);
         snprintf(rc.data, sizeof rc.data, "%s", data);
         if (config) {
             char *txt = slurp(config);
@@ -749,7 +780,7 @@ static int render_or_eval(int argc, char **argv, int eval)
         return 2;
     }
     nc_run_config rc;
-    nc_run_preset("small", &rc);
+    nc_run_defaults(&rc);
     nc_status s = nc_run_config_from_json(txt, cpath, &rc);
     free(txt);
     if (s != NC_OK)

@@ -81,7 +81,7 @@ nc_status nc_mlp_desc_nerf(const nc_nerf_net_config *c, nc_mlp_desc *d)
     memset(d, 0, sizeof *d);
     if (c->depth < 1 || c->width < 1 || c->pos_dim < 1 || (c->view_dep && (c->dir_dim < 1 || c->view_width < 1)))
         return nc_set_error(NC_ERR_INVALID, "nerf net: depth, width and input sizes must be positive");
-    if (c->depth + 4 > NC_MLP_MAX_LAYERS)
+    if (c->depth + 4 + (c->view_depth > 1 ? c->view_depth - 1 : 0) > NC_MLP_MAX_LAYERS)
         return nc_set_error(NC_ERR_INVALID, "nerf net: depth %d too large", c->depth);
     d->n_inputs = c->view_dep ? 2 : 1;
     d->input_dims[0] = c->pos_dim;
@@ -107,10 +107,14 @@ nc_status nc_mlp_desc_nerf(const nc_nerf_net_config *c, nc_mlp_desc *d)
     d->layers[L] = (nc_mlp_layer){{trunk, -1}, 1, c->sigma_act};
     d->outputs[0] = L++;
     if (c->view_dep) {
-        d->layers[L] = (nc_mlp_layer){{trunk, -1}, c->width, NC_ACT_NONE};
+        d->layers[L] = (nc_mlp_layer){{trunk, -1}, c->feat_dim > 0 ? c->feat_dim : c->width, NC_ACT_NONE};
         int feat = ni + L++;
         d->layers[L] = (nc_mlp_layer){{feat, 1}, c->view_width, NC_ACT_RELU};
         int view = ni + L++;
+        for (int k = 1; k < c->view_depth; k++) {
+            d->layers[L] = (nc_mlp_layer){{view, -1}, c->view_width, NC_ACT_RELU};
+            view = ni + L++;
+        }
         d->layers[L] = (nc_mlp_layer){{view, -1}, 3, NC_ACT_SIGMOID};
     } else {
         d->layers[L] = (nc_mlp_layer){{trunk, -1}, 3, NC_ACT_SIGMOID};

@@ -3,6 +3,8 @@
 
 #include <math.h>
 
+#include "nerfcl/rng.h"
+
 #include <stdlib.h>
 #include <string.h>
 
@@ -16,7 +18,7 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->pos_freqs = 10;
     c->dir_freqs = 4;
     c->include_input = 1;
-    c->net = (nc_nerf_net_config){8, 256, 5, 0, 0, 1, 128, NC_ACT_RELU};
+    c->net = (nc_nerf_net_config){8, 256, 5, 0, 0, 1, 128, NC_ACT_RELU, 0, 0};
     c->near = 2.0f;
     c->far = 6.0f;
     c->bg[0] = c->bg[1] = c->bg[2] = 1.0f;
@@ -32,13 +34,48 @@ void nc_nerf_config_paper(nc_nerf_config *c)
 
 static nc_encode_params enc_pos(const nc_nerf *n, int rows)
 {
-    nc_encode_params p = {rows, 3, n->cfg.pos_freqs, n->cfg.include_input, 0};
+    nc_encode_params p = {rows, 3, n->cfg.pos_freqs, n->cfg.include_input, 0, NC_ENC_FREQ};
     return p;
 }
 static nc_encode_params enc_dir(const nc_nerf *n, int rows)
 {
-    nc_encode_params p = {rows, 3, n->cfg.dir_freqs, n->cfg.include_input, 0};
+    nc_encode_params p = {rows, 3, n->cfg.dir_freqs, n->cfg.include_input, 0, (nc_enc_kind)n->cfg.dir_enc};
     return p;
+}
+static int pos_dim(const nc_nerf_config *c)
+{
+    if (c->pos_enc == NC_POS_HASH)
+        return c->hash_levels * c->hash_feats;
+    return nc_encode_out_dim(&(nc_encode_params){1, 3, c->pos_freqs, c->include_input, 0, NC_ENC_FREQ});
+}
+
+static void grid_release(struct nc_nerf_grid *g)
+{
+    nc_buf_release(g->table);
+    nc_buf_release(g->grad);
+    nc_buf_release(g->m);
+    nc_buf_release(g->v);
+}
+
+/* a hash grid's table (uniform in +-init from Philox(seed, entry)), gradient and moments */
+static nc_status grid_create(nc_backend *be, const nc_hash_params *hp, uint64_t seed, float init,
+                             struct nc_nerf_grid *g)
+{
+    size_t nt = nc_hash_table_floats(hp);
+    NC_CHECK(be->buf_alloc(be, nt * 4, &g->table));
+    NC_CHECK(be->buf_alloc(be, nt * 4, &g->grad));
+    NC_CHECK(be->buf_alloc(be, nt * 4, &g->m));
+    NC_CHECK(be->buf_alloc(be, nt * 4, &g->v));
+    NC_CHECK(be->buf_fill0(g->m));
+    NC_CHECK(be->buf_fill0(g->v));
+    float *h = malloc(nt * 4);
+    if (!h)
+        return nc_set_error(NC_ERR_NOMEM, "hash grid: out of host memory");
+    for (size_t e = 0; e < nt; e++)
+        h[e] = init * (2.0f * nc_rng_uniform(seed, (uint32_t)e, (uint32_t)(e >> 32), NC_RNG_INIT, 7) - 1.0f);
+    nc_status s = be->buf_write(g->table, 0, nt * 4, h);
+    free(h);
+    return s;
 }
 
 void nc_nerf_destroy(nc_nerf *n)
@@ -51,6 +88,8 @@ void nc_nerf_destroy(nc_nerf *n)
     }
     nc_mlp_destroy(n->coarse);
     nc_mlp_destroy(n->fine);
+    grid_release(&n->grid_c);
+    grid_release(&n->grid_f);
     nc_buf *all[] = {n->m_c, n->v_c, n->m_f, n->v_f, n->cams, n->images, n->origins, n->dirs,
                      n->near, n->far, n->pix, n->target, n->bg, n->t_c, n->delta_c, n->start_c,
                      n->count_c, n->t_f, n->delta_f, n->start_f, n->count_f, n->xyz, n->viewdir,
@@ -79,8 +118,31 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     n->debug_nan_step = -1;
     n->be = be;
     nc_nerf_net_config net = c->net;
-    net.pos_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->pos_freqs, c->include_input, 0});
-    net.dir_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->dir_freqs, c->include_input, 0});
+    int hashed = c->pos_enc == NC_POS_HASH;
+    if (hashed) {
+        if (c->hash_levels < 1 || c->hash_levels > NC_HASH_MAX_LEVELS || c->hash_feats < 1 || c->hash_feats > 8 ||
+            c->hash_log2_size < 4 || c->hash_log2_size > 24 || c->hash_base_res < 1 ||
+            c->hash_max_res < c->hash_base_res || !(c->box_size > 0)) {
+            free(n);
+            return nc_set_error(NC_ERR_INVALID, "nerf: hash grid needs 1..%d levels, 1..8 features, log2 size "
+                                "4..24, 1 <= base_res <= max_res and box_size > 0", NC_HASH_MAX_LEVELS);
+        }
+        nc_hash_params *hp = &n->hash;
+        hp->levels = c->hash_levels;
+        hp->feats = c->hash_feats;
+        hp->log2_size = c->hash_log2_size;
+        double growth = c->hash_levels > 1 ? exp((log((double)c->hash_max_res) - log((double)c->hash_base_res)) /
+                                                 (c->hash_levels - 1)) : 1.0;
+        nc_hash_init_res(hp, c->hash_base_res, growth);
+        memcpy(hp->box_min, c->box_min, sizeof hp->box_min);
+        hp->box_size = c->box_size;
+    }
+    if (c->dir_enc == NC_ENC_SH && (c->dir_freqs < 1 || c->dir_freqs > 4)) {
+        free(n);
+        return nc_set_error(NC_ERR_INVALID, "nerf: the SH direction encoding takes degree (dir_freqs) 1..4");
+    }
+    net.pos_dim = pos_dim(c);
+    net.dir_dim = nc_encode_out_dim(&(nc_encode_params){1, 3, c->dir_freqs, c->include_input, 0, (nc_enc_kind)c->dir_enc});
     n->cfg.net = net;
     nc_mlp_desc d;
     nc_status s;
@@ -89,9 +151,14 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
 #define TRY(x) do { if ((s = (x)) != NC_OK) goto fail; } while (0)
 #define BUF(field, bytes) TRY(be->buf_alloc(be, (bytes), &n->field))
     TRY(nc_mlp_desc_nerf(&net, &d));
-    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, 0, &n->coarse));
+    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, hashed, &n->coarse));
     if (c->n_fine)
-        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, 0, &n->fine));
+        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, hashed, &n->fine));
+    if (hashed) {
+        TRY(grid_create(be, &n->hash, c->seed + 2, c->hash_init, &n->grid_c));
+        if (c->n_fine)
+            TRY(grid_create(be, &n->hash, c->seed + 3, c->hash_init, &n->grid_f));
+    }
     size_t pb = n->coarse->n_params * sizeof(float);
     BUF(m_c, pb);
     BUF(v_c, pb);
@@ -202,7 +269,14 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     nc_encode_params e1 = enc_pos(n, S), e2 = enc_dir(n, S);
-    NC_CHECK(be->encode_fwd(be, &e1, n->xyz, ep));
+    if (n->cfg.pos_enc == NC_POS_HASH) {
+        nc_hash_params hp = n->hash;
+        hp.n = S;
+        nc_hash_fwd_args ha = {n->xyz, m == n->coarse ? n->grid_c.table : n->grid_f.table, ep};
+        NC_CHECK(be->hash_fwd(be, &hp, &ha));
+    } else {
+        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, ep));
+    }
     if (n->cfg.net.view_dep)
         NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, ed));
     nc_buf *in[2] = {ep, ed};
@@ -223,7 +297,19 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *
                                 g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
     nc_buf *in[2] = {ep, ed};
-    return nc_mlp_backward(m, in, rays * per, accum);
+    NC_CHECK(nc_mlp_backward(m, in, rays * per, accum));
+    if (n->cfg.pos_enc != NC_POS_HASH)
+        return NC_OK;
+    /* the grid's backward needs this net's sample points again (the other
+     * net's forward has reused the buffer since) */
+    nc_points_params pp = {rays};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
+    NC_CHECK(be->points(be, &pp, &pa));
+    nc_hash_params hp = n->hash;
+    hp.n = rays * per;
+    hp.accum = accum;
+    nc_hash_bwd_args ha = {n->xyz, m->dinput[0], m == n->coarse ? n->grid_c.grad : n->grid_f.grad};
+    return be->hash_bwd(be, &hp, &ha);
 }
 
 /* rays and samples of the current batch up to the coarse composite */
@@ -297,6 +383,15 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     if (c->n_fine) {
         nc_adam_args af = {n->fine->params, n->fine->grads, n->m_f, n->v_f};
         NC_CHECK(be->adam(be, &ap, &af));
+    }
+    if (c->pos_enc == NC_POS_HASH) {
+        ap.n = (int)nc_hash_table_floats(&n->hash);
+        nc_adam_args gc = {n->grid_c.table, n->grid_c.grad, n->grid_c.m, n->grid_c.v};
+        NC_CHECK(be->adam(be, &ap, &gc));
+        if (c->n_fine) {
+            nc_adam_args gf = {n->grid_f.table, n->grid_f.grad, n->grid_f.m, n->grid_f.v};
+            NC_CHECK(be->adam(be, &ap, &gf));
+        }
     }
     /* the step's blocking reads: the losses */
     double lc = 0.0, lf = 0.0;
