@@ -243,6 +243,49 @@ typedef struct {
     nc_buf *param, *grad, *m, *v;
 } nc_adam_args;
 
+/* ---- 9. occupancy grid and ray marching --------------------------------------
+ * A G^3 grid over the cube box_min + [0, box_size]^3; cell (i, j, k) has
+ * index i + G (j + G k) and covers box_min + box_size/G ([i, i+1] x ...).
+ * occ_points: probe points for cells first_cell .. first_cell + n_cells - 1,
+ *   each at its cell's corner + (u + 0.5) box_size/G per axis, u = Philox
+ *   (seed, cell, axis, OCC, step) - 0.5 when jitter, else 0 (the centre).
+ * occ_update: density[c] = max(density[c] * decay, sigma[c - first_cell])
+ *   (a never-updated cell holds -1 and takes sigma), occ[c] = density[c] >
+ *   threshold (int32 0/1); cells outside the range are untouched.
+ * march: per ray, steps t_k = near + (k + o) dt for t_k < far, o = Philox
+ *   (seed, ray, 0, MARCH, step) when jitter, else 0.5; the point o + t_k d in
+ *   an occupied cell (outside the box: empty) is a sample, up to max_samples
+ *   per ray.  count pass (write = 0): count[r] = samples, visited[r] (may be
+ *   NULL) = steps taken; write pass: t and delta (= dt) at start[r] ..  The
+ *   caller scans the counts into starts in between (nc_pack_starts).
+ *   Positions use only +, * (no division, no contraction), so every device
+ *   and the reference pick the same cells. */
+typedef struct {
+    int G, first_cell, n_cells, jitter;
+    float box_min[3], box_size;
+    uint64_t seed;
+    uint32_t step;
+} nc_occ_points_params;
+typedef struct {
+    int G, first_cell, n_cells;
+    float decay, threshold;
+} nc_occ_update_params;
+typedef struct {
+    nc_buf *sigma, *density, *occ;
+} nc_occ_update_args;
+typedef struct {
+    int n_rays, max_samples, G, write, jitter;
+    float box_min[3], cell_scale; /* cell_scale = G / box_size */
+    float dt;
+    uint64_t seed;
+    uint32_t step;
+} nc_march_params;
+typedef struct {
+    nc_buf *origins, *dirs, *near, *far, *occ, *start, *count, *visited, *t, *delta;
+} nc_march_args;
+/* Exclusive scan of count[n] into start[n]; returns the total. */
+long nc_pack_starts(const int32_t *count, int n, int32_t *start);
+
 /* ---- the table ---------------------------------------------------------- */
 struct nc_backend {
     const char *name;
@@ -277,6 +320,9 @@ struct nc_backend {
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
+    nc_status (*occ_points)(nc_backend *, const nc_occ_points_params *, nc_buf *xyz);
+    nc_status (*occ_update)(nc_backend *, const nc_occ_update_params *, const nc_occ_update_args *);
+    nc_status (*march)(nc_backend *, const nc_march_params *, const nc_march_args *);
 };
 
 /* Buffer helpers that dispatch to the buffer's backend. */

@@ -48,6 +48,9 @@ typedef struct nc_op_case {
         nc_mse_params mse;
         nc_adam_params adam;
         nc_hash_params hash;
+        nc_occ_points_params occ_points;
+        nc_occ_update_params occ_update;
+        nc_march_params march;
     } p;
 } nc_op_case;
 

@@ -17,6 +17,8 @@ enum {
     NC_RNG_PIXEL = 3,      /* which pixel a training ray takes */
     NC_RNG_INIT = 4,       /* weight initialisation */
     NC_RNG_BKGD = 5,       /* random background colour per ray */
+    NC_RNG_MARCH = 6,      /* offset of a marched ray's first step */
+    NC_RNG_OCC = 7,        /* jitter of occupancy-grid probe points */
     NC_RNG_TEST = 100      /* test inputs */
 };
 

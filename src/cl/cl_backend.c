@@ -348,6 +348,36 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     return NC_OK;
 }
 
+static nc_status cb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc_buf *xyz)
+{
+    KERNEL("occ", "occ_points");
+    NC_CHECK(kargs(k, kname_, "iiiiffffkub", p->G, p->first_cell, p->n_cells, p->jitter, (double)p->box_min[0],
+                   (double)p->box_min[1], (double)p->box_min[2], (double)p->box_size, p->seed, p->step, xyz));
+    RUN1((size_t)p->n_cells);
+    return NC_OK;
+}
+
+static nc_status cb_occ_update(nc_backend *be, const nc_occ_update_params *p, const nc_occ_update_args *a)
+{
+    KERNEL("occ", "occ_update");
+    NC_CHECK(kargs(k, kname_, "iiffbbb", p->first_cell, p->n_cells, (double)p->decay, (double)p->threshold,
+                   a->sigma, a->density, a->occ));
+    RUN1((size_t)p->n_cells);
+    return NC_OK;
+}
+
+static nc_status cb_march(nc_backend *be, const nc_march_params *p, const nc_march_args *a)
+{
+    KERNEL("occ", "march");
+    NC_CHECK(kargs(k, kname_, "iiiiifffffkubbbbbbbbbb", p->n_rays, p->max_samples, p->G, p->write, p->jitter,
+                   (double)p->box_min[0], (double)p->box_min[1], (double)p->box_min[2], (double)p->cell_scale,
+                   (double)p->dt, p->seed, p->step, a->origins, a->dirs, a->near, a->far, a->occ,
+                   p->write ? a->start : NULL, p->write ? NULL : a->count, p->write ? NULL : a->visited,
+                   p->write ? a->t : NULL, p->write ? a->delta : NULL));
+    RUN1((size_t)p->n_rays);
+    return NC_OK;
+}
+
 /* grow-only scratch buffer (the in-order queue makes reuse safe) */
 static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes)
 {
@@ -612,6 +642,9 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->adam = cb_adam;
     be->hash_fwd = cb_hash_fwd;
     be->hash_bwd = cb_hash_bwd;
+    be->occ_points = cb_occ_points;
+    be->occ_update = cb_occ_update;
+    be->march = cb_march;
     *out = be;
     return NC_OK;
 }

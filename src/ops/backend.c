@@ -37,6 +37,16 @@ size_t nc_hash_table_floats(const nc_hash_params *p)
     return (size_t)p->levels * ((size_t)1 << p->log2_size) * (size_t)p->feats;
 }
 
+long nc_pack_starts(const int32_t *count, int n, int32_t *start)
+{
+    long total = 0;
+    for (int r = 0; r < n; r++) {
+        start[r] = (int32_t)total;
+        total += count[r];
+    }
+    return total;
+}
+
 double nc_psnr_from_mse(double mse) { return -10.0 * log10(mse); }
 
 void nc_buf_release(nc_buf *b)

@@ -658,7 +658,153 @@ static const nc_op_desc op_hash_bwd = {
     "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum", 7, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
 
+/* ---- occupancy grid ----------------------------------------------------------- */
+static void occ_box(float *bmin, float *size)
+{
+    bmin[0] = -1.5f;
+    bmin[1] = -1.25f;
+    bmin[2] = -1.0f;
+    *size = 2.75f;
+}
+static nc_status occ_points_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_occ_points_params *p = &c->p.occ_points;
+    memset(p, 0, sizeof *p);
+    p->G = s->d[0];
+    p->first_cell = s->d[1];
+    p->n_cells = s->d[2];
+    p->jitter = s->d[3];
+    p->seed = seed;
+    p->step = 3;
+    occ_box(p->box_min, &p->box_size);
+    add(c, "xyz", NC_F32, NC_OUT, 3 * (size_t)p->n_cells);
+    tol(c, 1e-6, 1e-6, 1e-13);
+    return NC_OK;
+}
+static nc_status occ_points_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    return be->occ_points(be, &c->p.occ_points, b[0]);
+}
+static double occ_points_flops(const nc_shape *s) { return 20.0 * s->d[2]; }
+static double occ_points_bytes(const nc_shape *s) { return 12.0 * s->d[2]; }
+static const nc_op_desc op_occ_points = {
+    "occ_points", "G, first_cell, n_cells, jitter", 4,
+    {{{4, 0, 64, 0}}, {{16, 100, 1000, 1}}, {{64, 32768, 32768, 1}}, {{128, 0, 262144, 1}}},
+    {{128, 0, 262144, 1}}, occ_points_setup, occ_points_run, occ_points_flops, occ_points_bytes};
+
+static nc_status occ_update_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_occ_update_params *p = &c->p.occ_update;
+    *p = (nc_occ_update_params){s->d[0], s->d[1], s->d[2], 0.95f, 2.5f};
+    size_t nc = (size_t)p->G * p->G * p->G;
+    nc_fill_uniform(add(c, "sigma", NC_F32, NC_IN, (size_t)p->n_cells), (size_t)p->n_cells, seed, 0, 0.0f, 10.0f);
+    float *d = add(c, "density", NC_F32, NC_INOUT, nc);
+    nc_fill_uniform(d, nc, seed, 1, 0.0f, 10.0f);
+    for (size_t i = 0; i < nc; i += 3)
+        d[i] = -1.0f; /* never updated */
+    tol(c, 1e-6, 1e-6, 1e-13);
+    int32_t *o = add(c, "occ", NC_I32, NC_INOUT, nc);
+    for (size_t i = 0; i < nc; i++)
+        o[i] = (int32_t)(nc_rng_u32(seed, (uint32_t)i, 0, NC_RNG_TEST, 9) & 1);
+    return NC_OK;
+}
+static nc_status occ_update_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_occ_update_args a = {b[0], b[1], b[2]};
+    return be->occ_update(be, &c->p.occ_update, &a);
+}
+static double occ_update_flops(const nc_shape *s) { return 3.0 * s->d[2]; }
+static double occ_update_bytes(const nc_shape *s) { return 16.0 * s->d[2]; }
+static const nc_op_desc op_occ_update = {
+    "occ_update", "G, first_cell, n_cells", 4,
+    {{{4, 0, 64}}, {{16, 100, 1000}}, {{64, 32768, 32768}}, {{128, 0, 2097152}}},
+    {{128, 0, 2097152}}, occ_update_setup, occ_update_run, occ_update_flops, occ_update_bytes};
+
+/* rays from a sphere of radius 3.5-4.5 towards points near the origin,
+ * through a grid about 30% occupied */
+static nc_status march_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_march_params *p = &c->p.march;
+    memset(p, 0, sizeof *p);
+    p->n_rays = s->d[0];
+    p->G = s->d[1];
+    p->max_samples = s->d[2];
+    p->jitter = s->d[3];
+    p->dt = (float)s->d[4] / 1000.0f;
+    p->seed = seed;
+    p->step = 11;
+    float size;
+    occ_box(p->box_min, &size);
+    p->cell_scale = (float)p->G / size;
+    size_t R = (size_t)p->n_rays, nc = (size_t)p->G * p->G * p->G, cap = R * p->max_samples;
+    float *o = add(c, "origins", NC_F32, NC_IN, 3 * R), *d = add(c, "dirs", NC_F32, NC_IN, 3 * R);
+    float *nr = add(c, "near", NC_F32, NC_IN, R), *fr = add(c, "far", NC_F32, NC_IN, R);
+    for (size_t r = 0; r < R; r++) {
+        float u[6];
+        nc_fill_uniform(u, 6, seed, (uint32_t)(1000 + r), -1.0f, 1.0f);
+        double th = 3.14159265 * u[0], z = u[1], rad = 4.0 + 0.5 * u[2], q = sqrt(1 - z * z);
+        double pos[3] = {rad * q * cos(th), rad * q * sin(th), rad * z}, tg[3] = {0.5 * u[3], 0.5 * u[4], 0.5 * u[5]};
+        double dir[3], n = 0;
+        for (int a = 0; a < 3; a++) {
+            dir[a] = tg[a] - pos[a];
+            n += dir[a] * dir[a];
+        }
+        for (int a = 0; a < 3; a++) {
+            o[3 * r + a] = (float)pos[a];
+            d[3 * r + a] = (float)(dir[a] / sqrt(n));
+        }
+        nr[r] = 2.0f;
+        fr[r] = 6.0f;
+    }
+    int32_t *occ = add(c, "occ", NC_I32, NC_IN, nc);
+    for (size_t i = 0; i < nc; i++)
+        occ[i] = nc_rng_uniform(seed, (uint32_t)i, 0, NC_RNG_TEST, 12) < 0.3f;
+    add(c, "start", NC_I32, NC_OUT, R);
+    add(c, "count", NC_I32, NC_OUT, R);
+    add(c, "visited", NC_I32, NC_OUT, R);
+    add(c, "t", NC_F32, NC_OUT, cap);
+    tol(c, 1e-6, 1e-6, 1e-14);
+    add(c, "delta", NC_F32, NC_OUT, cap);
+    return NC_OK;
+}
+/* both passes with the host scan between, as the pipeline runs them; the
+ * sample arrays are zeroed first (their tail past the total is not written) */
+static nc_status march_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_march_params p = c->p.march;
+    nc_march_args a = {b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8], b[9]};
+    size_t cap = c->t[8].count;
+    float *z = calloc(cap ? cap : 1, 4);
+    nc_status zs = be->buf_write(a.t, 0, cap * 4, z);
+    if (zs == NC_OK)
+        zs = be->buf_write(a.delta, 0, cap * 4, z);
+    free(z);
+    NC_CHECK(zs);
+    p.write = 0;
+    NC_CHECK(be->march(be, &p, &a));
+    size_t R = (size_t)p.n_rays;
+    int32_t *cnt = malloc(4 * R), *st = malloc(4 * R);
+    nc_status s = be->buf_read(a.count, 0, 4 * R, cnt);
+    if (s == NC_OK) {
+        nc_pack_starts(cnt, p.n_rays, st);
+        s = be->buf_write(a.start, 0, 4 * R, st);
+    }
+    free(cnt);
+    free(st);
+    NC_CHECK(s);
+    p.write = 1;
+    return be->march(be, &p, &a);
+}
+static double march_flops(const nc_shape *s) { return 30.0 * s->d[0] * 4.0 / (s->d[4] / 1000.0); }
+static double march_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (10 + 2.0 * s->d[2]); }
+static const nc_op_desc op_march = {
+    "march", "n_rays, G, max_samples, jitter, dt (1e-3)", 6,
+    {{{1, 4, 8, 0, 100}}, {{7, 16, 64, 1, 50}}, {{93, 32, 128, 1, 40}}, {{93, 8, 3, 0, 10}},
+     {{1024, 64, 256, 1, 20}}, {{4096, 128, 64, 1, 30}}},
+    {{65536, 64, 128, 1, 20}}, march_setup, march_run, march_flops, march_bytes};
+
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, &op_hash_fwd, &op_hash_bwd, NULL};
+    &op_gather, &op_mse, &op_adam, &op_hash_fwd, &op_hash_bwd,
+    &op_occ_points, &op_occ_update, &op_march, NULL};

@@ -393,6 +393,43 @@ static nc_status rb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     return NC_OK;
 }
 
+static nc_status rb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc_buf *xyz)
+{
+    (void)be;
+    double *x = calloc(3 * (size_t)p->n_cells + 1, sizeof *x);
+    ref_occ_points(p, x);
+    dout(xyz, x, 3 * (size_t)p->n_cells);
+    return NC_OK;
+}
+
+static nc_status rb_occ_update(nc_backend *be, const nc_occ_update_params *p, const nc_occ_update_args *a)
+{
+    (void)be;
+    size_t nc = (size_t)p->G * p->G * p->G;
+    double *sg = din(a->sigma, (size_t)p->n_cells), *d = din(a->density, nc);
+    ref_occ_update(p, sg, d, a->occ->host);
+    free(sg);
+    dout(a->density, d, nc);
+    return NC_OK;
+}
+
+static nc_status rb_march(nc_backend *be, const nc_march_params *p, const nc_march_args *a)
+{
+    (void)be;
+    if (!p->write) {
+        ref_march(p, a->origins->host, a->dirs->host, a->near->host, a->far->host, a->occ->host, NULL,
+                  a->count->host, a->visited ? a->visited->host : NULL, NULL, NULL);
+        return NC_OK;
+    }
+    size_t total = packed_total(a->start, a->count, p->n_rays);
+    double *t = din(a->t, total), *dl = din(a->delta, total);
+    ref_march(p, a->origins->host, a->dirs->host, a->near->host, a->far->host, a->occ->host, a->start->host,
+              NULL, NULL, t, dl);
+    dout(a->t, t, total);
+    dout(a->delta, dl, total);
+    return NC_OK;
+}
+
 nc_status nc_ref_backend_create(nc_backend **out)
 {
     nc_backend *be = calloc(1, sizeof *be);
@@ -423,6 +460,9 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->adam = rb_adam;
     be->hash_fwd = rb_hash_fwd;
     be->hash_bwd = rb_hash_bwd;
+    be->occ_points = rb_occ_points;
+    be->occ_update = rb_occ_update;
+    be->march = rb_march;
     *out = be;
     return NC_OK;
 }

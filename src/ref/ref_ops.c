@@ -206,6 +206,70 @@ void ref_hash_bwd(const nc_hash_params *p, const double *x, const double *dout, 
             dtable[e] = NAN;
 }
 
+/* ---- occupancy grid and marching ----------------------------------------------- */
+void ref_occ_points(const nc_occ_points_params *p, double *xyz)
+{
+    double cell = (double)p->box_size / p->G;
+    for (int q = 0; q < p->n_cells; q++) {
+        long c = (long)p->first_cell + q;
+        long idx[3] = {c % p->G, c / p->G % p->G, c / ((long)p->G * p->G)};
+        for (int a = 0; a < 3; a++) {
+            double u = p->jitter ? nc_rng_uniform(p->seed, (uint32_t)c, (uint32_t)a, NC_RNG_OCC, p->step) - 0.5 : 0.0;
+            xyz[3 * (size_t)q + a] = p->box_min[a] + (idx[a] + 0.5 + u) * cell;
+        }
+    }
+}
+
+void ref_occ_update(const nc_occ_update_params *p, const double *sigma, double *density, int32_t *occ)
+{
+    for (int q = 0; q < p->n_cells; q++) {
+        size_t c = (size_t)p->first_cell + q;
+        double d = density[c] < 0 ? sigma[q] : fmax(density[c] * p->decay, sigma[q]);
+        density[c] = d;
+        occ[c] = d > p->threshold;
+    }
+}
+
+/* The cell of each step is computed in float exactly as the kernels do (a
+ * different cell is a different set of samples, not a rounding error). */
+void ref_march(const nc_march_params *p, const float *o, const float *d, const float *near, const float *far,
+               const int32_t *occ, const int32_t *start, int32_t *count, int32_t *visited, double *t, double *delta)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        float off = p->jitter ? nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5f;
+        int n = 0, k = 0;
+        for (;; k++) {
+            float tk = near[r] + ((float)k + off) * p->dt;
+            if (!(tk < far[r]) || n >= p->max_samples)
+                break;
+            int inside = 1;
+            long cell = 0, mul = 1;
+            for (int a = 0; a < 3; a++) {
+                float x = o[3 * r + a] + tk * d[3 * r + a];
+                float u = (x - p->box_min[a]) * p->cell_scale;
+                if (!(u >= 0.0f && u < (float)p->G)) {
+                    inside = 0;
+                    break;
+                }
+                cell += (long)u * mul;
+                mul *= p->G;
+            }
+            if (!inside || !occ[cell])
+                continue;
+            if (p->write) {
+                t[start[r] + n] = tk;
+                delta[start[r] + n] = p->dt;
+            }
+            n++;
+        }
+        if (!p->write) {
+            count[r] = n;
+            if (visited)
+                visited[r] = k;
+        }
+    }
+}
+
 /* ---- linear --------------------------------------------------------------- */
 void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
                     const double *w, const double *b, double *y)
