@@ -43,6 +43,15 @@ typedef struct {
     float hash_init;         /* table entries start uniform in +-hash_init */
     /* direction encoding: NC_ENC_FREQ (dir_freqs bands) or NC_ENC_SH (degree dir_freqs) */
     int dir_enc;
+    /* occupancy grid (occ_res^3 over the box; 0: off, then stratified
+     * sampling): marching with step march_dt (0: box diagonal / 256) keeps
+     * at most n_coarse samples per ray, in occupied cells only; every
+     * occ_every steps a slice of the cells is probed with the coarse net,
+     * density = max(density * occ_decay, sigma), occupied where density >
+     * occ_thickness / march_dt (the optical thickness of one step).  Needs
+     * n_fine = 0. */
+    int occ_res, occ_every;
+    float occ_decay, occ_thickness, march_dt;
 } nc_nerf_config;
 #define NC_POS_HASH 2
 
@@ -73,6 +82,13 @@ typedef struct nc_nerf {
         nc_buf *table, *grad, *m, *v;
     } grid_c, grid_f;
     nc_hash_params hash;     /* the grids' shape (n set per call) */
+    /* occupancy (occ_res > 0) */
+    nc_buf *occ_density, *occ, *visited, *probe_dir;
+    int32_t *h_count, *h_start, *h_visited;
+    int coarse_S;            /* samples of the current coarse pass */
+    int occ_probe, occ_slices;
+    float march_dt;
+    double stat_samples, stat_visited, stat_rays; /* marching totals since the last reset */
     long debug_nan_step;           /* testing: a NaN gradient at this step (-1: never;
                                       nerfcl train reads NERFCL_DEBUG_NAN_STEP) */
 } nc_nerf;
@@ -91,6 +107,8 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
  * rgb [h][w][3], and depth/acc [h][w] when not NULL; deterministic sampling. */
 nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
                          float *acc);
+/* After loading occ_density (a checkpoint): the occupancy mask from it. */
+nc_status nc_nerf_occ_reload(nc_nerf *n);
 
 #ifdef __cplusplus
 }

@@ -20,6 +20,9 @@ void nc_run_defaults(nc_run_config *rc)
     rc->nerf.near = rc->nerf.far = 0.0f; /* from the scene (--set near=... to override) */
     rc->nerf.random_bg = 0; /* white, as the paper's Blender runs; --set random_bg=1 for random */
     rc->nerf.hash_init = 1e-4f;
+    rc->nerf.occ_every = 16;
+    rc->nerf.occ_decay = 0.95f;
+    rc->nerf.occ_thickness = 0.01f;
     snprintf(rc->preset, sizeof rc->preset, "paper");
 }
 
@@ -120,6 +123,17 @@ char *nc_run_config_to_json(const nc_run_config *rc)
         cJSON_AddItemToObject(o, "box_min", cJSON_CreateFloatArray(c->box_min, 3));
         cJSON_AddNumberToObject(o, "box_size", c->box_size);
     }
+    cJSON_AddNumberToObject(o, "occ_res", c->occ_res);
+    if (c->occ_res > 0) {
+        cJSON_AddNumberToObject(o, "occ_every", c->occ_every);
+        cJSON_AddNumberToObject(o, "occ_decay", c->occ_decay);
+        cJSON_AddNumberToObject(o, "occ_thickness", c->occ_thickness);
+        cJSON_AddNumberToObject(o, "march_dt", c->march_dt);
+        if (c->pos_enc != NC_POS_HASH) {
+            cJSON_AddItemToObject(o, "box_min", cJSON_CreateFloatArray(c->box_min, 3));
+            cJSON_AddNumberToObject(o, "box_size", c->box_size);
+        }
+    }
     if (rc->description[0])
         cJSON_AddStringToObject(o, "description", rc->description);
     char *s = cJSON_Print(o);
@@ -191,6 +205,11 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("hash_max_res", c->hash_max_res = (int)v)
         NUM("hash_init", c->hash_init = (float)v)
         NUM("box_size", c->box_size = (float)v)
+        NUM("occ_res", c->occ_res = (int)v)
+        NUM("occ_every", c->occ_every = (int)v)
+        NUM("occ_decay", c->occ_decay = (float)v)
+        NUM("occ_thickness", c->occ_thickness = (float)v)
+        NUM("march_dt", c->march_dt = (float)v)
 #undef NUM
         if (strcmp(k, "pos_enc") == 0 && cJSON_IsString(it) &&
             (!strcmp(it->valuestring, "hash") || !strcmp(it->valuestring, "freq"))) {

@@ -86,9 +86,9 @@ static nc_status write_text_atomic(const char *path, const char *text)
 /* The checkpoint's tensors: each net's parameter blob and Adam moments (and hash grid). */
 typedef struct {
     int n;
-    char name[12][64];
-    nc_buf *buf[12];
-    size_t count[12];
+    char name[13][64];
+    nc_buf *buf[13];
+    size_t count[13];
 } ckpt_slots;
 
 static void slots_of(nc_nerf *n, ckpt_slots *s)
@@ -116,6 +116,11 @@ static void slots_of(nc_nerf *n, ckpt_slots *s)
             s->buf[s->n] = gs[p];
             s->count[s->n++] = nc_hash_table_floats(&n->hash);
         }
+    }
+    if (n->occ_density) {
+        snprintf(s->name[s->n], sizeof s->name[0], "occ.density");
+        s->buf[s->n] = n->occ_density;
+        s->count[s->n++] = (size_t)n->cfg.occ_res * n->cfg.occ_res * n->cfg.occ_res;
     }
 }
 
@@ -163,6 +168,8 @@ static nc_status load_ckpt(const char *path, nc_nerf *n, long *step)
     }
     *step = c.step;
     nc_ckpt_free(&c);
+    if (s == NC_OK)
+        s = nc_nerf_occ_reload(n);
     return s;
 }
 
@@ -505,6 +512,9 @@ int nc_cmd_train(int argc, char **argv)
     }
     if (tty)
         printf("\n");
+    if (n->stat_rays > 0)
+        printf("marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",
+               n->stat_samples / n->stat_rays, 100.0 * (1.0 - n->stat_samples / (n->stat_visited > 0 ? n->stat_visited : 1)));
     fclose(mcsv);
     plot_curve(out);
     if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)

@@ -90,6 +90,13 @@ void nc_nerf_destroy(nc_nerf *n)
     nc_mlp_destroy(n->fine);
     grid_release(&n->grid_c);
     grid_release(&n->grid_f);
+    nc_buf_release(n->occ_density);
+    nc_buf_release(n->occ);
+    nc_buf_release(n->visited);
+    nc_buf_release(n->probe_dir);
+    free(n->h_count);
+    free(n->h_start);
+    free(n->h_visited);
     nc_buf *all[] = {n->m_c, n->v_c, n->m_f, n->v_f, n->cams, n->images, n->origins, n->dirs,
                      n->near, n->far, n->pix, n->target, n->bg, n->t_c, n->delta_c, n->start_c,
                      n->count_c, n->t_f, n->delta_f, n->start_f, n->count_f, n->xyz, n->viewdir,
@@ -200,6 +207,56 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         }
     }
     BUF(render_cam, 4 * NC_CAM_FLOATS);
+    if (c->occ_res > 0) {
+        if (c->n_fine || c->occ_res > 256 || !(c->box_size > 0) || c->occ_every < 1 || !(c->occ_decay > 0)) {
+            s = nc_set_error(NC_ERR_INVALID, "nerf: the occupancy grid needs n_fine = 0, occ_res <= 256, "
+                                             "box_size > 0, occ_every >= 1 and occ_decay > 0");
+            goto fail;
+        }
+        size_t G3 = (size_t)c->occ_res * c->occ_res * c->occ_res;
+        n->march_dt = c->march_dt > 0 ? c->march_dt : c->box_size * 1.7320508f / 256.0f;
+        BUF(occ_density, 4 * G3);
+        BUF(occ, 4 * G3);
+        BUF(visited, 4 * R);
+        n->h_count = malloc(4 * R);
+        n->h_start = malloc(4 * R);
+        n->h_visited = malloc(4 * R);
+        /* never probed: density -1, occupied */
+        float *dh = malloc(4 * G3);
+        int32_t *oh = malloc(4 * G3);
+        if (!dh || !oh || !n->h_count || !n->h_start || !n->h_visited) {
+            free(dh);
+            free(oh);
+            s = nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+            goto fail;
+        }
+        for (size_t q = 0; q < G3; q++) {
+            dh[q] = -1.0f;
+            oh[q] = 1;
+        }
+        s = be->buf_write(n->occ_density, 0, 4 * G3, dh);
+        if (s == NC_OK)
+            s = be->buf_write(n->occ, 0, 4 * G3, oh);
+        free(dh);
+        free(oh);
+        if (s != NC_OK)
+            goto fail;
+        /* probes per update: at most 32768 and what the coarse net holds */
+        n->occ_probe = (int)(G3 < 32768 ? G3 : 32768);
+        if ((size_t)n->occ_probe > Sc)
+            n->occ_probe = (int)Sc;
+        n->occ_slices = (int)((G3 + n->occ_probe - 1) / n->occ_probe);
+        BUF(probe_dir, 12 * (size_t)n->occ_probe);
+        float *pd = malloc(12 * (size_t)n->occ_probe);
+        for (int q = 0; pd && q < n->occ_probe; q++) {
+            pd[3 * q] = pd[3 * q + 1] = 0.0f;
+            pd[3 * q + 2] = -1.0f; /* density does not depend on it */
+        }
+        s = pd ? be->buf_write(n->probe_dir, 0, 12 * (size_t)n->occ_probe, pd) : NC_ERR_NOMEM;
+        free(pd);
+        if (s != NC_OK)
+            goto fail;
+    }
     if (c->n_fine) {
         BUF(t_f, 4 * Sf);
         BUF(delta_f, 4 * Sf);
@@ -259,12 +316,16 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
 
 /* One net's forward over the packed samples (t, layout) of the current rays;
  * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
-static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t, nc_buf *delta,
+static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, nc_buf *delta,
                              nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
                              nc_buf *rgb, nc_buf *acc, nc_buf *depth, nc_buf *w)
 {
     nc_backend *be = n->be;
-    int S = rays * per;
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
+    nc_composite_fwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
+                                rgb, acc, depth, w};
+    if (S == 0) /* every ray marched through empty space: background only */
+        return be->composite_fwd(be, &cp, &ca);
     nc_points_params pp = {rays};
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
@@ -281,23 +342,29 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t
         NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, ed));
     nc_buf *in[2] = {ep, ed};
     NC_CHECK(nc_mlp_forward(m, in, S));
-    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
-    nc_composite_fwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
-                                rgb, acc, depth, w};
     return be->composite_fwd(be, &cp, &ca);
 }
 
-static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *t, nc_buf *delta,
+static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, nc_buf *delta,
                               nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
                               nc_buf *g_rgb, int accum)
 {
     nc_backend *be = n->be;
+    struct nc_nerf_grid *grid = m == n->coarse ? &n->grid_c : &n->grid_f;
+    if (S == 0) { /* no samples: nothing to add */
+        if (!accum) {
+            NC_CHECK(be->buf_fill0(m->grads));
+            if (grid->grad)
+                NC_CHECK(be->buf_fill0(grid->grad));
+        }
+        return NC_OK;
+    }
     nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
     nc_composite_bwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
                                 g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
     nc_buf *in[2] = {ep, ed};
-    NC_CHECK(nc_mlp_backward(m, in, rays * per, accum));
+    NC_CHECK(nc_mlp_backward(m, in, S, accum));
     if (n->cfg.pos_enc != NC_POS_HASH)
         return NC_OK;
     /* the grid's backward needs this net's sample points again (the other
@@ -306,20 +373,48 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int per, nc_buf *
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     nc_hash_params hp = n->hash;
-    hp.n = rays * per;
+    hp.n = S;
     hp.accum = accum;
-    nc_hash_bwd_args ha = {n->xyz, m->dinput[0], m == n->coarse ? n->grid_c.grad : n->grid_f.grad};
+    nc_hash_bwd_args ha = {n->xyz, m->dinput[0], grid->grad};
     return be->hash_bwd(be, &hp, &ha);
 }
 
 /* rays and samples of the current batch up to the coarse composite */
+/* marching through the occupancy grid: counts, the host's scan (one small
+ * blocking read per pass), then the samples; n->coarse_S is the total */
+static nc_status march_pass(nc_nerf *n, int rays, uint32_t step, int det)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_config *c = &n->cfg;
+    nc_march_params mp = {rays, c->n_coarse, c->occ_res, 0, !det, {c->box_min[0], c->box_min[1], c->box_min[2]},
+                          (float)c->occ_res / c->box_size, n->march_dt, c->seed, step};
+    nc_march_args ma = {n->origins, n->dirs, n->near, n->far, n->occ, n->start_c, n->count_c, n->visited,
+                        n->t_c, n->delta_c};
+    NC_CHECK(be->march(be, &mp, &ma));
+    NC_CHECK(be->buf_read(n->count_c, 0, 4 * (size_t)rays, n->h_count));
+    NC_CHECK(be->buf_read(n->visited, 0, 4 * (size_t)rays, n->h_visited));
+    n->coarse_S = (int)nc_pack_starts(n->h_count, rays, n->h_start);
+    for (int r = 0; r < rays; r++)
+        n->stat_visited += n->h_visited[r];
+    n->stat_samples += n->coarse_S;
+    n->stat_rays += rays;
+    NC_CHECK(be->buf_write(n->start_c, 0, 4 * (size_t)rays, n->h_start));
+    mp.write = 1;
+    return be->march(be, &mp, &ma);
+}
+
 static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
 {
     nc_backend *be = n->be;
-    nc_sample_params sp = {rays, n->cfg.n_coarse, det, 0, n->cfg.seed, step, n->cfg.last_delta};
-    nc_sample_args sa = {n->near, n->far, n->t_c, n->delta_c, n->start_c, n->count_c};
-    NC_CHECK(be->sample(be, &sp, &sa));
-    return net_forward(n, n->coarse, rays, n->cfg.n_coarse, n->t_c, n->delta_c, n->start_c,
+    if (n->cfg.occ_res > 0) {
+        NC_CHECK(march_pass(n, rays, step, det));
+    } else {
+        nc_sample_params sp = {rays, n->cfg.n_coarse, det, 0, n->cfg.seed, step, n->cfg.last_delta};
+        nc_sample_args sa = {n->near, n->far, n->t_c, n->delta_c, n->start_c, n->count_c};
+        NC_CHECK(be->sample(be, &sp, &sa));
+        n->coarse_S = rays * n->cfg.n_coarse;
+    }
+    return net_forward(n, n->coarse, rays, n->coarse_S, n->t_c, n->delta_c, n->start_c,
                        n->count_c, n->enc_pos_c, n->enc_dir_c, bg, n->rgb_c, n->acc_c, n->depth_c,
                        n->w_c);
 }
@@ -331,9 +426,60 @@ static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf 
                              n->cfg.last_delta};
     nc_resample_args ra = {n->t_c, n->w_c, NULL, n->t_f, n->delta_f};
     NC_CHECK(be->resample(be, &rp, &ra));
-    return net_forward(n, n->fine, rays, n->cfg.n_coarse + n->cfg.n_fine, n->t_f, n->delta_f,
+    return net_forward(n, n->fine, rays, rays * (n->cfg.n_coarse + n->cfg.n_fine), n->t_f, n->delta_f,
                        n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, bg, n->rgb_f, n->acc_f,
                        n->depth_f, n->w_f);
+}
+
+/* probe one slice of the occupancy grid with the coarse net (its density
+ * output; the direction is a constant) and update density and mask */
+static nc_status occ_refresh(nc_nerf *n, uint32_t step)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_config *c = &n->cfg;
+    int G = c->occ_res;
+    long G3 = (long)G * G * G, slice = (long)(step / (uint32_t)c->occ_every) % n->occ_slices;
+    long first = slice * n->occ_probe;
+    int cells = (int)(first + n->occ_probe <= G3 ? n->occ_probe : G3 - first);
+    nc_occ_points_params op = {G, (int)first, cells, 1, {c->box_min[0], c->box_min[1], c->box_min[2]},
+                               c->box_size, c->seed, step};
+    NC_CHECK(be->occ_points(be, &op, n->xyz));
+    if (c->pos_enc == NC_POS_HASH) {
+        nc_hash_params hp = n->hash;
+        hp.n = cells;
+        nc_hash_fwd_args ha = {n->xyz, n->grid_c.table, n->enc_pos_c};
+        NC_CHECK(be->hash_fwd(be, &hp, &ha));
+    } else {
+        nc_encode_params e1 = enc_pos(n, cells);
+        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, n->enc_pos_c));
+    }
+    if (c->net.view_dep) {
+        nc_encode_params e2 = enc_dir(n, cells);
+        NC_CHECK(be->encode_fwd(be, &e2, n->probe_dir, n->enc_dir_c));
+    }
+    nc_buf *in[2] = {n->enc_pos_c, n->enc_dir_c};
+    NC_CHECK(nc_mlp_forward(n->coarse, in, cells));
+    nc_occ_update_params up = {G, (int)first, cells, c->occ_decay, c->occ_thickness / n->march_dt};
+    nc_occ_update_args ua = {nc_mlp_output(n->coarse, 0), n->occ_density, n->occ};
+    return be->occ_update(be, &up, &ua);
+}
+
+nc_status nc_nerf_occ_reload(nc_nerf *n)
+{
+    if (!n->occ)
+        return NC_OK;
+    int G = n->cfg.occ_res;
+    size_t G3 = (size_t)G * G * G;
+    float *d = malloc(4 * G3), thr = n->cfg.occ_thickness / n->march_dt;
+    int32_t *o = malloc(4 * G3);
+    nc_status s = d && o ? n->be->buf_read(n->occ_density, 0, 4 * G3, d) : NC_ERR_NOMEM;
+    for (size_t q = 0; s == NC_OK && q < G3; q++)
+        o[q] = d[q] < 0.0f || d[q] > thr; /* as occ_update decides, never-probed cells occupied */
+    if (s == NC_OK)
+        s = n->be->buf_write(n->occ, 0, 4 * G3, o);
+    free(d);
+    free(o);
+    return s;
 }
 
 nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c, double *mse_f)
@@ -342,6 +488,8 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     const nc_nerf_config *c = &n->cfg;
     if (!n->images)
         return nc_set_error(NC_ERR_INVALID, "nerf: no training data");
+    if (c->occ_res > 0 && step % (uint32_t)c->occ_every == 0)
+        NC_CHECK(occ_refresh(n, step));
     /* each pass draws its own rays: the generator's step counter is
      * step * passes + pass (a given config replays exactly) */
     for (int pass = 0; pass < n->n_passes; pass++) {
@@ -366,11 +514,11 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         if (c->n_fine) {
             nc_mse_args mf = {n->rgb_f, n->target, n->loss_f_slot[pass], n->g_rgb_f};
             NC_CHECK(be->mse(be, &mp, &mf));
-            NC_CHECK(net_backward(n, n->fine, R, c->n_coarse + c->n_fine, n->t_f, n->delta_f,
+            NC_CHECK(net_backward(n, n->fine, R, R * (c->n_coarse + c->n_fine), n->t_f, n->delta_f,
                                   n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, n->bg,
                                   n->g_rgb_f, pass > 0));
         }
-        NC_CHECK(net_backward(n, n->coarse, R, c->n_coarse, n->t_c, n->delta_c, n->start_c,
+        NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->t_c, n->delta_c, n->start_c,
                               n->count_c, n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c, pass > 0));
     }
     if ((long)step == n->debug_nan_step) {
