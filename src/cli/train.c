@@ -37,7 +37,7 @@ static int fail(const char *what)
 
 static int mkdir_p(const char *path)
 {
-    char tmp[2048];
+    char tmp[4096];
     snprintf(tmp, sizeof tmp, "%s", path);
     for (char *p = tmp + 1; *p; p++)
         if (*p == '/') {
@@ -251,10 +251,12 @@ static void usage_train(FILE *f)
     fprintf(f,
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
-            "                    [--seed S] [--steps N] [--bkgd white|black|random] [--device D|ref]\n"
+            "                    [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
+            "                    [--device D|ref]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
-            "--minutes a wall-clock budget; --resume continues a run exactly where it stopped.\n"
+            "--minutes a wall-clock budget; --resume continues a run exactly where it stopped;\n"
+            "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/).\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
     const char *names[] = {"paper", "small", "fast", "preview"};
@@ -285,7 +287,7 @@ static void usage_train(FILE *f)
 int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
-    const char *bkgd = NULL;
+    const char *bkgd = NULL, *snapshots = NULL;
     const char *sets[64];
     int n_sets = 0, iters = -1, downscale = -1, steps = -1;
     double minutes = -1;
@@ -316,6 +318,8 @@ int nc_cmd_train(int argc, char **argv)
             device = v;
         else if (OPT("--resume"))
             resume = v;
+        else if (OPT("--snapshots"))
+            snapshots = v;
         else if (OPT("--bkgd"))
             bkgd = v;
         else if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
@@ -452,6 +456,18 @@ int nc_cmd_train(int argc, char **argv)
         gt_rgb(&val, 0, rc.nerf.bg, gt);
     double val_psnr = NAN;
     char bar_val[32];
+    double snap_min[16];
+    int n_snap = 0, snap_at = 0;
+    for (const char *p = snapshots; p && *p && n_snap < 16;) {
+        char *e;
+        double m = strtod(p, &e);
+        if (e == p || !(m > 0)) {
+            fprintf(stderr, "nerfcl train: --snapshots takes minutes like 1,2,5 (got '%s')\n", snapshots);
+            return 2;
+        }
+        snap_min[n_snap++] = m;
+        p = *e == ',' ? e + 1 : e;
+    }
     long step = step0;
     int rc_exit = 0;
     long stop = steps > 0 && step0 + steps < rc.iters ? step0 + steps : rc.iters;
@@ -459,6 +475,16 @@ int nc_cmd_train(int argc, char **argv)
         double el = now() - t0;
         if (budget > 0 && el >= budget)
             break;
+        if (n_snap < (int)(sizeof snap_min / sizeof snap_min[0]) && snap_at < n_snap && el >= snap_min[snap_at] * 60.0) {
+            /* RUN/snap_<M>min: a run directory of its own (config + checkpoint) */
+            char sd[2100], cp[2200], *js = nc_run_config_to_json(&rc);
+            snprintf(sd, sizeof sd, "%s/snap_%gmin", out, snap_min[snap_at]);
+            snprintf(cp, sizeof cp, "%s/config.json", sd);
+            if (mkdir_p(sd) != 0 || write_text_atomic(cp, js) != NC_OK || save_ckpt(sd, n, &rc, step) != NC_OK)
+                fprintf(stderr, "%snerfcl: snapshot %s: %s\n", tty ? "\n" : "", sd, nc_last_error());
+            free(js);
+            snap_at++;
+        }
         float lr = rc.lr0 * powf(rc.lr1 / rc.lr0, (float)step / (float)rc.iters);
         double mc, mf;
         if (nc_nerf_train_step(n, (uint32_t)step, lr, &mc, &mf) != NC_OK) {
@@ -735,7 +761,7 @@ int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
 static void usage_render(FILE *f)
 {
     fprintf(f, "usage: nerfcl render|eval RUN [--data DIR] [--cameras test|val|train|orbit|spiral] [--frames N]\n"
-               "                          [--depth] [--opacity] [--out DIR] [--limit N] [--device D]\n");
+               "                          [--depth] [--opacity] [--downscale N] [--out DIR] [--limit N] [--device D]\n");
 }
 
 /* render: the split's views as PNGs with PSNR; eval: also SSIM, RUN/eval.json
@@ -743,7 +769,7 @@ static void usage_render(FILE *f)
 static int render_or_eval(int argc, char **argv, int eval)
 {
     const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
-    int limit = 0, frames = 60, want_depth = 0, want_acc = 0;
+    int limit = 0, frames = 60, want_depth = 0, want_acc = 0, downscale = 0;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -762,6 +788,8 @@ static int render_or_eval(int argc, char **argv, int eval)
             split = v;
         else if (OPT("--frames"))
             frames = atoi(v);
+        else if (OPT("--downscale"))
+            downscale = atoi(v);
         else if (!strcmp(a, "--depth"))
             want_depth = 1;
         else if (!strcmp(a, "--opacity"))
@@ -801,7 +829,8 @@ static int render_or_eval(int argc, char **argv, int eval)
         fprintf(stderr, "nerfcl eval: the %s path has no ground truth; use --split test|val|train\n", split);
         return 2;
     }
-    if (nc_scene_load(data ? data : rc.data, orbit ? "train" : split, rc.downscale, &sc) != NC_OK)
+    if (nc_scene_load(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale, &sc) !=
+        NC_OK)
         return fail(NULL);
     scene_bounds(&rc.nerf, &sc);
     if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)

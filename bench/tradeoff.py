@@ -1,0 +1,143 @@
+#!/usr/bin/env python3
+"""bench/run tradeoff [--presets preview,fast,small] [--budgets 1,3,10] [--downscale 2] [--views 20]
+                     [--sweep] [--sweep-minutes 2] [--out DIR]
+
+The measured speed/accuracy trade on data/objects: each preset trains once
+for the longest budget, saving snapshots at the shorter ones (train
+--snapshots), and each snapshot is evaluated on the test split (PSNR, SSIM).
+Writes DIR/tradeoff.csv and DIR/tradeoff.png (PSNR against training time,
+one curve per preset), with each preset's render time for a 200x200 frame
+and its marching statistics.  --sweep also moves one knob at a time around
+`fast` for --sweep-minutes each and writes DIR/sweep.csv.
+
+A snapshot at M minutes is the state of a run scheduled for the longest
+budget: its learning rate has decayed less than a run scheduled for M
+minutes would have; both are honest, this one is one run per preset."""
+import argparse
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+
+here = os.path.dirname(os.path.abspath(__file__))
+root = os.path.dirname(here)
+nerfcl = os.path.join(root, 'build', 'nerfcl')
+data = os.path.join(root, 'data', 'objects')
+
+
+def run(cmd):
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.stderr.write('bench: %s failed (exit %d): %s\n' % (' '.join(cmd), p.returncode, p.stderr.strip()))
+    return p.stdout + p.stderr
+
+
+def evaluate(rundir, views):
+    run([nerfcl, 'eval', rundir, '--limit', str(views)])
+    e = json.load(open(os.path.join(rundir, 'eval.json')))
+    return e['step'], e['psnr'], e['ssim']
+
+
+def render_time(rundir):
+    """seconds per 200x200 frame (full resolution of data/objects)"""
+    log = run([nerfcl, 'render', rundir, '--downscale', '1', '--limit', '2', '--out', os.path.join(rundir, 'r200')])
+    m = re.search(r'([0-9.]+) s per 200x200 frame', log)
+    return float(m.group(1)) if m else float('nan')
+
+
+def march_stats(log):
+    m = re.search(r'marching: ([0-9.]+) samples per ray on average, ([0-9.]+)% of the steps skipped', log)
+    return (float(m.group(1)), float(m.group(2))) if m else (float('nan'), float('nan'))
+
+
+def rate(log):
+    its = re.findall(r'([0-9.]+) it/s', log)
+    return float(its[-1]) if its else float('nan')
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--presets', default='preview,fast,small')
+    ap.add_argument('--budgets', default='1,3,10')
+    ap.add_argument('--downscale', type=int, default=2)
+    ap.add_argument('--views', type=int, default=20)
+    ap.add_argument('--sweep', action='store_true')
+    ap.add_argument('--sweep-minutes', type=float, default=2)
+    ap.add_argument('--out', default=os.path.join(root, 'bench', 'results'))
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    work = os.path.join(root, 'build', 'bench-tradeoff')
+    os.makedirs(work, exist_ok=True)
+    budgets = sorted(float(b) for b in a.budgets.split(','))
+    rows = []
+    for preset in a.presets.split(','):
+        rd = os.path.join(work, preset)
+        subprocess.run(['rm', '-rf', rd])
+        snaps = ','.join('%g' % b for b in budgets[:-1])
+        cmd = [nerfcl, 'train', data, '--out', rd, '--preset', preset, '--downscale', str(a.downscale),
+               '--minutes', '%g' % budgets[-1], '--set', 'eval_every=0']
+        if snaps:
+            cmd += ['--snapshots', snaps]
+        log = run(cmd)
+        spr, skip = march_stats(log)
+        its = rate(log)
+        r200 = render_time(rd)
+        for b in budgets:
+            d = rd if b == budgets[-1] else os.path.join(rd, 'snap_%gmin' % b)
+            step, psnr, ssim = evaluate(d, a.views)
+            rows.append(dict(preset=preset, minutes=b, steps=step, test_psnr=round(psnr, 3), test_ssim=round(ssim, 4),
+                             it_per_s=its, render_s_200=r200, samples_per_ray=spr, skipped_pct=skip))
+            print('%-8s %5.1f min  step %6d  psnr %6.2f dB  ssim %.4f  (%.2f it/s, render %.2f s/200x200, '
+                  '%.1f samples/ray, %.1f%% skipped)' % (preset, b, step, psnr, ssim, its, r200, spr, skip), flush=True)
+    with open(os.path.join(a.out, 'tradeoff.csv'), 'w', newline='') as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    print('table: %s' % os.path.join(a.out, 'tradeoff.csv'))
+    if a.sweep:
+        knobs = [('n_coarse', [64, 256]), ('march_dt', [0.04, 0.01]), ('hash_log2_size', [14, 18]),
+                 ('hash_levels', [8, 12]), ('width', [32, 128]), ('n_rays', [512, 2048]), ('view_dep', [0])]
+        sw = []
+        for knob, values in [('baseline', [None])] + knobs:
+            for v in values:
+                rd = os.path.join(work, 'sweep_%s_%s' % (knob, v))
+                subprocess.run(['rm', '-rf', rd])
+                sets = [] if v is None else ['--set', '%s=%s' % (knob, v)]
+                if knob == 'width':
+                    sets += ['--set', 'view_width=%s' % v]
+                if knob == 'n_rays':
+                    sets += ['--set', 'chunk=%s' % v]
+                log = run([nerfcl, 'train', data, '--out', rd, '--preset', 'fast', '--downscale', str(a.downscale),
+                           '--minutes', '%g' % a.sweep_minutes, '--set', 'eval_every=0'] + sets)
+                step, psnr, ssim = evaluate(rd, a.views)
+                spr, skip = march_stats(log)
+                sw.append(dict(knob=knob, value=v, steps=step, it_per_s=rate(log), test_psnr=round(psnr, 3),
+                               test_ssim=round(ssim, 4), samples_per_ray=spr))
+                print('sweep %-15s %-6s  step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f  %.1f samples/ray' %
+                      (knob, v, step, rate(log), psnr, ssim, spr), flush=True)
+        with open(os.path.join(a.out, 'sweep.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(sw[0].keys()))
+            w.writeheader()
+            w.writerows(sw)
+        print('sweep: %s' % os.path.join(a.out, 'sweep.csv'))
+    py = os.path.join(root, 'build', 'bench-venv', 'bin', 'python')
+    if not os.path.exists(py):
+        subprocess.run([sys.executable, '-m', 'venv', os.path.join(root, 'build', 'bench-venv')])
+    if subprocess.run([py, '-c', 'import matplotlib'], capture_output=True).returncode != 0:
+        subprocess.run([py, '-m', 'pip', 'install', '-q', 'matplotlib'])
+    plot = ("import csv, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt\n"
+            "r = list(csv.DictReader(open(%r)))\n"
+            "for p in dict.fromkeys(x['preset'] for x in r):\n"
+            "    q = [x for x in r if x['preset'] == p]\n"
+            "    plt.plot([float(x['minutes']) for x in q], [float(x['test_psnr']) for x in q], 'o-', label=p)\n"
+            "plt.xlabel('training time (min)'); plt.ylabel('mean test PSNR (dB)'); plt.grid(True); plt.legend()\n"
+            "plt.title('nerfcl presets on data/objects (100x100), 2 CPU cores'); plt.savefig(%r, dpi=100)\n"
+            % (os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png')))
+    if subprocess.run([py, '-c', plot]).returncode == 0:
+        print('plot: %s' % os.path.join(a.out, 'tradeoff.png'))
+
+
+if __name__ == '__main__':
+    main()
