@@ -78,6 +78,10 @@ int main(int argc, char **argv)
         CHECK(fabsf(sc.near - 2.0f) < 1e-5f && fabsf(sc.far - 6.0f) < 1e-5f && strstr(sc.bounds_from, "camera"),
               "bounds from the cameras: near %g far %g (want 2, 6) from %s", (double)sc.near, (double)sc.far,
               sc.bounds_from);
+        CHECK(fabsf(sc.box_min[0] + 2) < 1e-5f && fabsf(sc.box_min[1] + 2) < 1e-5f && fabsf(sc.box_min[2] + 2) < 1e-5f &&
+                  fabsf(sc.box_size - 4) < 1e-5f,
+              "scene box from the cameras: [%g %g %g] + %g (want [-2 -2 -2] + 4)", (double)sc.box_min[0],
+              (double)sc.box_min[1], (double)sc.box_min[2], (double)sc.box_size);
         nc_scene_free(&sc);
     }
     /* gray + alpha becomes RGBA */

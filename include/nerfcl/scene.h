@@ -19,12 +19,15 @@ typedef struct {
     float near, far;             /* from the file's "near"/"far", the Blender format
                                     (2, 6) for transforms_{split}.json, else the cameras */
     char bounds_from[32];        /* which of those, for the log */
+    float box_min[3], box_size;  /* the scene's cube: [-1.5, 1.5]^3 for the Blender split
+                                    files, else half-size near around the cameras' focus */
+    char box_from[32];
 } nc_scene;
 
 /* Bounds from camera positions alone: around the point nearest to all
- * optical axes, near = half the nearest camera's distance, far = 1.5x the
- * farthest's (2 and 6 on the Blender scenes). */
-void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far);
+ * optical axes (center), near = half the nearest camera's distance, far =
+ * 1.5x the farthest's (2 and 6 on the Blender scenes). */
+void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far, float center[3]);
 
 /* Load split ("train", "val", "test") of the scene in dir; downscale >= 1
  * averages downscale x downscale pixel blocks (area filter).  Errors name

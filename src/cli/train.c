@@ -190,6 +190,12 @@ static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
 static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
 {
     const char *from = "the config";
+    if (c->box_size <= 0 && (c->pos_enc == NC_POS_HASH || c->occ_res > 0)) {
+        memcpy(c->box_min, s->box_min, sizeof c->box_min);
+        c->box_size = s->box_size;
+        printf("scene box [%.3g %.3g %.3g] + %.3g (from %s)\n", (double)c->box_min[0], (double)c->box_min[1],
+               (double)c->box_min[2], (double)c->box_size, s->box_from);
+    }
     if (c->near <= 0) {
         c->near = s->near;
         from = s->bounds_from;

@@ -80,7 +80,7 @@ static int solve3(double A[3][3], const double b[3], double x[3])
     return 1;
 }
 
-void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far)
+void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far, float center[3])
 {
     /* the point nearest to every optical axis (least squares), or the cameras'
      * centroid when the axes are parallel */
@@ -116,6 +116,8 @@ void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *
      * Blender scenes (cameras at 4.03) give 2.0 and 6.0, their format's values */
     *near = (float)(0.5 * dmin);
     *far = (float)(1.5 * dmax);
+    for (int k = 0; k < 3; k++)
+        center[k] = (float)x[k];
 }
 
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *s)
@@ -254,6 +256,19 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
                 }
             }
     }
+    float ctr[3], cn, cf;
+    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, ctr);
+    if (blender) { /* the NeRF-synthetic scenes' object box (instant-ngp's aabb for them) */
+        for (int k = 0; k < 3; k++)
+            s->box_min[k] = -1.5f;
+        s->box_size = 3.0f;
+        snprintf(s->box_from, sizeof s->box_from, "%s", "the Blender format");
+    } else { /* a cube of half-size near around the point the cameras look at */
+        for (int k = 0; k < 3; k++)
+            s->box_min[k] = ctr[k] - cn;
+        s->box_size = 2.0f * cn;
+        snprintf(s->box_from, sizeof s->box_from, "%s", "the camera positions");
+    }
     if (isfinite(num(root, "near", NAN)) && isfinite(num(root, "far", NAN))) {
         s->near = (float)num(root, "near", 0);
         s->far = (float)num(root, "far", 0);
@@ -263,7 +278,8 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
         s->far = 6.0f;
         snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the Blender format");
     } else {
-        nc_scene_bounds_from_cameras(s->cams, s->n_views, &s->near, &s->far);
+        s->near = cn;
+        s->far = cf;
         snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the camera positions");
     }
     if (!(s->near > 0 && s->far > s->near && isfinite(s->far))) {
