@@ -28,3 +28,29 @@ test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'train', timeout : 900)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
+
+# Fuzz targets (tests/fuzz): each parser's entry point runs on its seeds and
+# on every crash input once found and fixed (regress/) in every build; with
+# -Dfuzz=true (clang) the libFuzzer binaries are built too (.ci/run runs
+# them for a bounded number of executions).
+fuzz_targets = {
+  'transforms' : [],
+  'ckpt' : [],
+  'config' : [meson.project_source_root() / 'src' / 'cli' / 'run_config.c'],
+  'image' : [],
+}
+foreach name, extra : fuzz_targets
+  src = ['fuzz' / 'fuzz_' + name + '.c'] + extra
+  test('fuzz-regress-' + name,
+       executable('fuzz_regress_' + name, src + ['fuzz' / 'regress_main.c'], dependencies : nerfcl_dep),
+       args : [meson.current_source_dir() / 'fuzz' / 'seeds' / name,
+               meson.current_source_dir() / 'fuzz' / 'regress' / name],
+       suite : 'fuzz')
+  if get_option('fuzz')
+    executable('fuzz_' + name, src, dependencies : nerfcl_dep,
+               c_args : ['-fsanitize=fuzzer'], link_args : ['-fsanitize=fuzzer'])
+  endif
+endforeach
+test('kill', find_program('test_kill.sh'),
+     args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
+     env : test_env, suite : 'reliability', timeout : 600)

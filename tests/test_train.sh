@@ -72,6 +72,10 @@ printf '{"camera_angle_x": 0.7, "frames": [{"file_path": "./a", "transform_matri
 bad "non-numeric pose" "not a finite number" "$nerfcl" train "$tmp/s1" --out "$tmp/x"
 bad "bad --bkgd" "white, black or random" "$nerfcl" train "$data" --out "$tmp/x" --bkgd green
 bad "unknown config field" "ill-typed field" "$nerfcl" train "$data" --out "$tmp/x" --set bogus=1
+bad "out-of-range config value" "out of range" "$nerfcl" train "$data" --out "$tmp/x" --set iters=1e12
+bad "unknown preset" "cannot read preset 'nosuch'" "$nerfcl" train "$data" --out "$tmp/x" --preset nosuch
+"$nerfcl" train --help > "$tmp/help.log" 2>&1
+check "every preset in data/presets parses and is listed" "grep -q '^  paper ' $tmp/help.log && grep -q '^  small ' $tmp/help.log && grep -q '^  fast ' $tmp/help.log && grep -q '^  preview ' $tmp/help.log"
 printf 'garbage' > "$tmp/a/ckpt.safetensors"
 bad "truncated checkpoint" "ckpt.safetensors" "$nerfcl" render "$tmp/a"
 bad "no OpenCL device" "no OpenCL" env OCL_ICD_VENDORS=/nonexistent-icd-dir "$nerfcl" train "$data" --out "$tmp/x" --downscale 8

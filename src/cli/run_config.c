@@ -2,6 +2,7 @@
 #include "run_config.h"
 
 #include <cjson/cJSON.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -141,6 +142,21 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     return s;
 }
 
+/* an array of 3 numbers within +-1e9 into out; 0 (out untouched) otherwise */
+static int num3(const cJSON *a, float out[3])
+{
+    if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != 3)
+        return 0;
+    for (int i = 0; i < 3; i++) {
+        const cJSON *e = cJSON_GetArrayItem(a, i);
+        if (!cJSON_IsNumber(e) || !(fabs(e->valuedouble) <= 1e9))
+            return 0;
+    }
+    for (int i = 0; i < 3; i++)
+        out[i] = (float)cJSON_GetArrayItem(a, i)->valuedouble;
+    return 1;
+}
+
 nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_config *rc)
 {
     cJSON *o = cJSON_Parse(json);
@@ -156,61 +172,75 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         const char *k = it->string;
         double v = cJSON_IsNumber(it) ? it->valuedouble : 0;
         int isnum = cJSON_IsNumber(it);
+/* a number cast to int must fit one; a float field, a float; the seed, 2^53 */
+#define INT(name, dst)                                                                          \
+    if (strcmp(k, name) == 0 && !(fabs(v) <= 2e9)) {                                            \
+        s = nc_set_error(NC_ERR_PARSE, "%s: \"%s\" is out of range (%g)", what, k, v);          \
+        break;                                                                                  \
+    }                                                                                           \
+    NUM(name, dst)
+#define NUM_LIMIT (strcmp(k, "seed") ? 1e30 : 9007199254740992.0)
 #define NUM(name, dst)                                                                          \
     if (strcmp(k, name) == 0) {                                                                 \
         if (!isnum) {                                                                           \
             s = nc_set_error(NC_ERR_PARSE, "%s: \"%s\" must be a number", what, k);             \
             break;                                                                              \
         }                                                                                       \
+        if (!(fabs(v) <= NUM_LIMIT) || (!strcmp(k, "seed") && v < 0)) {                         \
+            s = nc_set_error(NC_ERR_PARSE, "%s: \"%s\" is out of range (%g)", what, k, v);      \
+            break;                                                                              \
+        }                                                                                       \
         dst;                                                                                    \
         continue;                                                                               \
     }
-        NUM("iters", rc->iters = (int)v)
+        INT("iters", rc->iters = (int)v)
         NUM("minutes", rc->minutes = v)
         NUM("lr0", rc->lr0 = (float)v)
         NUM("lr1", rc->lr1 = (float)v)
-        NUM("downscale", rc->downscale = (int)v)
-        NUM("eval_every", rc->eval_every = (int)v)
-        NUM("ckpt_every", rc->ckpt_every = (int)v)
-        NUM("log_every", rc->log_every = (int)v)
-        NUM("n_rays", c->n_rays = (int)v)
-        NUM("chunk", c->chunk = (int)v)
-        NUM("n_coarse", c->n_coarse = (int)v)
-        NUM("n_fine", c->n_fine = (int)v)
-        NUM("pos_freqs", c->pos_freqs = (int)v)
-        NUM("dir_freqs", c->dir_freqs = (int)v)
-        NUM("depth", c->net.depth = (int)v)
-        NUM("width", c->net.width = (int)v)
-        NUM("skip", c->net.skip = (int)v)
-        NUM("view_dep", c->net.view_dep = (int)v)
-        NUM("view_width", c->net.view_width = (int)v)
+        INT("downscale", rc->downscale = (int)v)
+        INT("eval_every", rc->eval_every = (int)v)
+        INT("ckpt_every", rc->ckpt_every = (int)v)
+        INT("log_every", rc->log_every = (int)v)
+        INT("n_rays", c->n_rays = (int)v)
+        INT("chunk", c->chunk = (int)v)
+        INT("n_coarse", c->n_coarse = (int)v)
+        INT("n_fine", c->n_fine = (int)v)
+        INT("pos_freqs", c->pos_freqs = (int)v)
+        INT("dir_freqs", c->dir_freqs = (int)v)
+        INT("depth", c->net.depth = (int)v)
+        INT("width", c->net.width = (int)v)
+        INT("skip", c->net.skip = (int)v)
+        INT("view_dep", c->net.view_dep = (int)v)
+        INT("view_width", c->net.view_width = (int)v)
         NUM("near", c->near = (float)v)
         NUM("far", c->far = (float)v)
-        NUM("random_bg", c->random_bg = (int)v)
-        NUM("deterministic", c->deterministic = (int)v)
+        INT("random_bg", c->random_bg = (int)v)
+        INT("deterministic", c->deterministic = (int)v)
         NUM("t_eps", c->t_eps = (float)v)
         NUM("seed", c->seed = (uint64_t)v)
-        NUM("precrop_iters", c->precrop_iters = (int)v)
+        INT("precrop_iters", c->precrop_iters = (int)v)
         NUM("precrop_frac", c->precrop_frac = (float)v)
-        NUM("feat_dim", c->net.feat_dim = (int)v)
-        NUM("view_depth", c->net.view_depth = (int)v)
+        INT("feat_dim", c->net.feat_dim = (int)v)
+        INT("view_depth", c->net.view_depth = (int)v)
         NUM("last_delta", c->last_delta = (float)v)
         NUM("beta1", c->beta1 = (float)v)
         NUM("beta2", c->beta2 = (float)v)
         NUM("adam_eps", c->adam_eps = (float)v)
-        NUM("hash_levels", c->hash_levels = (int)v)
-        NUM("hash_feats", c->hash_feats = (int)v)
-        NUM("hash_log2_size", c->hash_log2_size = (int)v)
-        NUM("hash_base_res", c->hash_base_res = (int)v)
-        NUM("hash_max_res", c->hash_max_res = (int)v)
+        INT("hash_levels", c->hash_levels = (int)v)
+        INT("hash_feats", c->hash_feats = (int)v)
+        INT("hash_log2_size", c->hash_log2_size = (int)v)
+        INT("hash_base_res", c->hash_base_res = (int)v)
+        INT("hash_max_res", c->hash_max_res = (int)v)
         NUM("hash_init", c->hash_init = (float)v)
         NUM("box_size", c->box_size = (float)v)
-        NUM("occ_res", c->occ_res = (int)v)
-        NUM("occ_every", c->occ_every = (int)v)
+        INT("occ_res", c->occ_res = (int)v)
+        INT("occ_every", c->occ_every = (int)v)
         NUM("occ_decay", c->occ_decay = (float)v)
         NUM("occ_thickness", c->occ_thickness = (float)v)
         NUM("march_dt", c->march_dt = (float)v)
 #undef NUM
+#undef INT
+#undef NUM_LIMIT
         if (strcmp(k, "pos_enc") == 0 && cJSON_IsString(it) &&
             (!strcmp(it->valuestring, "hash") || !strcmp(it->valuestring, "freq"))) {
             c->pos_enc = !strcmp(it->valuestring, "hash") ? NC_POS_HASH : NC_ENC_FREQ;
@@ -221,11 +251,8 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
             c->dir_enc = !strcmp(it->valuestring, "sh") ? NC_ENC_SH : NC_ENC_FREQ;
             continue;
         }
-        if (strcmp(k, "box_min") == 0 && cJSON_IsArray(it) && cJSON_GetArraySize(it) == 3) {
-            for (int i = 0; i < 3; i++)
-                c->box_min[i] = (float)cJSON_GetArrayItem(it, i)->valuedouble;
+        if (strcmp(k, "box_min") == 0 && num3(it, c->box_min))
             continue;
-        }
         if (strcmp(k, "description") == 0 && cJSON_IsString(it)) {
             snprintf(rc->description, sizeof rc->description, "%s", it->valuestring);
             continue;
@@ -242,11 +269,8 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
             c->net.sigma_act = (nc_act)nc_act_from_name(it->valuestring);
             continue;
         }
-        if (strcmp(k, "bg") == 0 && cJSON_IsArray(it) && cJSON_GetArraySize(it) == 3) {
-            for (int i = 0; i < 3; i++)
-                c->bg[i] = (float)cJSON_GetArrayItem(it, i)->valuedouble;
+        if (strcmp(k, "bg") == 0 && num3(it, c->bg))
             continue;
-        }
         s = nc_set_error(NC_ERR_PARSE, "%s: unknown or ill-typed field \"%s\"", what, k);
         break;
     }

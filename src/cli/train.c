@@ -730,7 +730,7 @@ static nc_status write_aux(const char *path, const char *suffix, const char *ext
         *dot = 0;
     size_t L = strlen(p);
     snprintf(p + L, sizeof p - L, "_%s.%s", suffix, ext);
-    snprintf(tmp, sizeof tmp, "%s.tmp.%s", p, ext);
+    snprintf(tmp, sizeof tmp, "%s.partial", p);
     nc_status s = nc_image_write_typed(tmp, w, h, c, px, type);
     if (s == NC_OK && rename(tmp, p) != 0)
         s = nc_set_error(NC_ERR_IO, "%s: cannot rename into place", p);
@@ -878,7 +878,7 @@ static int render_or_eval(int argc, char **argv, int eval)
         snprintf(path, sizeof path, "%s/%s", odir, base);
         if (!strstr(base, ".png"))
             strncat(path, ".png", sizeof path - strlen(path) - 1);
-        snprintf(tmp, sizeof tmp, "%s.tmp.png", path);
+        snprintf(tmp, sizeof tmp, "%s.partial", path);
         if (eval) { /* render | ground truth | 4x absolute error */
             for (int y = 0; y < sc.h; y++)
                 for (int x = 0; x < sc.w; x++)

@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #define NC_CKPT_VERSION "nerfcl-ckpt-1"
@@ -67,8 +68,15 @@ nc_status nc_ckpt_write(const char *path, const nc_ckpt *c)
         s = write_all(fd, hs, hl, tmp);
     if (s == NC_OK)
         s = write_all(fd, "        ", pad, tmp);
-    for (int i = 0; s == NC_OK && i < c->n; i++)
+    const char *pause = getenv("NERFCL_DEBUG_CKPT_PAUSE_MS"); /* testing: kills mid-write */
+    for (int i = 0; s == NC_OK && i < c->n; i++) {
         s = write_all(fd, c->t[i].data, c->t[i].count * 4, tmp);
+        if (i == 0 && pause && atoi(pause) > 0) {
+            fprintf(stderr, "checkpoint: paused mid-write of %s\n", tmp);
+            struct timespec ts = {atoi(pause) / 1000, (long)(atoi(pause) % 1000) * 1000000L};
+            nanosleep(&ts, NULL);
+        }
+    }
     free(hs);
     if (s == NC_OK && fsync(fd) != 0)
         s = nc_set_error(NC_ERR_IO, "%s: fsync failed", tmp);

@@ -107,7 +107,13 @@ extern "C" nc_status nc_image_write(const char *path, int w, int h, int c, const
 extern "C" nc_status nc_image_write_typed(const char *path, int w, int h, int c, const float *data,
                                           nc_pix_type type)
 {
-    auto o = ImageOutput::create(path);
+    /* "x.png.partial" is written as "x.png" would be: a file on its way into
+     * place (temp, then rename) never has a name that looks finished */
+    std::string fmt(path);
+    const std::string suffix = ".partial";
+    if (fmt.size() > suffix.size() && fmt.compare(fmt.size() - suffix.size(), suffix.size(), suffix) == 0)
+        fmt.erase(fmt.size() - suffix.size());
+    auto o = ImageOutput::create(fmt);
     if (!o)
         return nc_set_error(NC_ERR_IO, "%s: no image writer for this file name", path);
     ImageSpec spec(w, h, c, type == NC_PIX_F32 ? TypeDesc::FLOAT : type == NC_PIX_U16 ? TypeDesc::UINT16 : TypeDesc::UINT8);

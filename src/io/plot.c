@@ -179,7 +179,7 @@ nc_status nc_plot_png(const char *path, const nc_plot_params *p, const nc_plot_s
 #undef PX
 #undef PY
     char tmp[4200];
-    snprintf(tmp, sizeof tmp, "%s.tmp.png", path);
+    snprintf(tmp, sizeof tmp, "%s.partial", path);
     nc_status st = nc_image_write(tmp, c.w, c.h, 3, c.px);
     free(c.px);
     if (st == NC_OK && rename(tmp, path) != 0)

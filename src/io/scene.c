@@ -58,7 +58,8 @@ void nc_scene_free(nc_scene *s)
 static double num(cJSON *o, const char *k, double def)
 {
     cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
-    return cJSON_IsNumber(v) ? v->valuedouble : def;
+    /* out-of-range numbers count as absent (their casts would be undefined) */
+    return cJSON_IsNumber(v) && fabs(v->valuedouble) <= 1e9 ? v->valuedouble : def;
 }
 
 /* Solve the 3x3 system A x = b (Cramer); 0 when A is near singular. */
@@ -136,10 +137,13 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
     if (!txt)
         return st;
     cJSON *root = cJSON_Parse(txt);
+    if (!root) { /* the error pointer points into txt */
+        st = nc_set_error(NC_ERR_PARSE, "%s: malformed JSON near '%.24s'", jpath,
+                          cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+        free(txt);
+        return st;
+    }
     free(txt);
-    if (!root)
-        return nc_set_error(NC_ERR_PARSE, "%s: malformed JSON near '%.24s'", jpath,
-                            cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
     cJSON *frames = cJSON_GetObjectItemCaseSensitive(root, "frames");
     int n = cJSON_IsArray(frames) ? cJSON_GetArraySize(frames) : 0;
     if (n == 0) {
@@ -235,7 +239,7 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
             cJSON *row = cJSON_GetArrayItem(tm, r);
             for (int c = 0; c < 4; c++) {
                 cJSON *v = cJSON_IsArray(row) ? cJSON_GetArrayItem(row, c) : NULL;
-                if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
+                if (!cJSON_IsNumber(v) || !(fabs(v->valuedouble) <= 1e9)) {
                     st = nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix[%d][%d] is not a finite number",
                                       jpath, i, fp->valuestring, r, c);
                     goto fail;

@@ -1,0 +1,73 @@
+#!/bin/sh
+# The host side under AddressSanitizer + UndefinedBehaviorSanitizer (clang,
+# no recovery: the first report fails) and the fuzz targets for a bounded
+# number of executions each.
+#   tests/sanitize.sh BUILD_DIR [RUNS]     (.ci/run: build-san, 20000)
+# Excluded from the sanitized run: the tests that drive the OpenCL device
+# (PoCL JIT-compiles kernels with its own LLVM inside the process; ASan
+# reports there are about PoCL, not nerfcl).  They run unsanitized in the
+# main suite.  Last line: "sanitize: N passed, N failed".
+set -u
+root=$(cd "$(dirname "$0")/.." && pwd)
+b=$1
+runs=${2:-20000}
+pass=0
+fail=0
+ok() { pass=$((pass+1)); }
+ko() { fail=$((fail+1)); echo "FAIL: $1"; }
+export LSAN_OPTIONS="suppressions=$root/tests/fuzz/lsan.supp"
+export ASAN_OPTIONS="fast_unwind_on_malloc=0:detect_leaks=1"
+export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
+if [ ! -f "$b/build.ninja" ]; then
+    CC=clang CXX=clang++ meson setup "$b" "$root" -Dfuzz=true -Db_sanitize=address,undefined -Db_lundef=false \
+        -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
+        > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
+fi
+targets="transforms ckpt config image"
+want="nerfcl tests/test_io tests/test_metrics"
+for t in $targets; do want="$want tests/fuzz_$t tests/fuzz_regress_$t"; done
+if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
+    tail -30 "$b.build.log"
+    echo "sanitize: 0 passed, 1 failed"
+    exit 1
+fi
+# host-side tests (images, scenes, plots, metrics) and the fuzz regressions
+meson test -C "$b" --no-rebuild --suite io --suite fuzz --print-errorlogs > "$b.test.log" 2>&1
+log="$b/meson-logs/testlog.json"
+p=$(grep -c '"result": "OK"' "$log" 2>/dev/null || true)
+t=$(grep -c '"result": ' "$log" 2>/dev/null || true)
+pass=$((pass + p))
+fail=$((fail + t - p))
+[ "$t" -gt 0 ] || ko "no sanitized tests ran"
+grep -E "^ *[0-9]+/[0-9]+ " "$b.test.log"
+# a short train, render and eval of the default scene: no leak, no UB
+# (the reference backend: the host code of the whole pipeline, no PoCL)
+r="$b/san-run"
+rm -rf "$r"
+if "$b/nerfcl" train "$root/data/objects" --out "$r" --device ref --preset small --downscale 8 --iters 2 \
+    --set n_rays=16 --set chunk=16 --set n_coarse=8 --set n_fine=8 --set width=8 --set view_width=4 --set eval_every=1 \
+    > "$r.log" 2>&1 &&
+    "$b/nerfcl" render "$r" --device ref --limit 1 --depth --opacity >> "$r.log" 2>&1 &&
+    "$b/nerfcl" eval "$r" --device ref --limit 1 >> "$r.log" 2>&1; then
+    ok
+    echo "sanitized train/render/eval (reference backend): no leak, no undefined behaviour"
+else
+    tail -20 "$r.log"
+    ko "sanitized train/render/eval"
+fi
+for t in $targets; do
+    c="$b/fuzz-corpus/$t"
+    rm -rf "$c"
+    mkdir -p "$c"
+    cp "$root/tests/fuzz/seeds/$t/"* "$c/"
+    if "$b/tests/fuzz_$t" -runs="$runs" -max_len=4096 -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+        -artifact_prefix="$b/fuzz-crash-$t-" "$c" > "$b/fuzz-$t.log" 2>&1; then
+        ok
+        echo "fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")"
+    else
+        grep -E "ERROR|SUMMARY|runtime error|Test unit written" "$b/fuzz-$t.log" | head -5
+        ko "fuzz_$t (crash input: $b/fuzz-crash-$t-*)"
+    fi
+done
+echo "sanitize: $pass passed, $fail failed"
+[ "$fail" -eq 0 ]
