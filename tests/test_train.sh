@@ -74,6 +74,19 @@ bad "bad --bkgd" "white, black or random" "$nerfcl" train "$data" --out "$tmp/x"
 bad "unknown config field" "ill-typed field" "$nerfcl" train "$data" --out "$tmp/x" --set bogus=1
 bad "out-of-range config value" "out of range" "$nerfcl" train "$data" --out "$tmp/x" --set iters=1e12
 bad "unknown preset" "cannot read preset 'nosuch'" "$nerfcl" train "$data" --out "$tmp/x" --preset nosuch
+# resource limits: a full disk (the checkpoint's temp file is /dev/full)
+# keeps the last checkpoint; a batch larger than the device says how much
+# it asked, what the device has, and what to lower
+"$nerfcl" train "$data" --out "$tmp/full" $tiny --iters 8 --steps 2 > /dev/null 2>&1
+cp "$tmp/full/ckpt.safetensors" "$tmp/full.before"
+ln -sf /dev/full "$tmp/full/ckpt.safetensors.tmp"
+bad "disk full at the checkpoint" "ckpt.safetensors.tmp: write failed (No space left on device)" "$nerfcl" train --resume "$tmp/full" --steps 1
+check "the full disk left the last checkpoint intact" "cmp -s $tmp/full.before $tmp/full/ckpt.safetensors"
+bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
+rm -rf "$tmp/kd"; mkdir -p "$tmp/kd"
+cp "$(dirname "$0")/../kernels/"*.cl "$tmp/kd/"
+echo "this is not OpenCL;" >> "$tmp/kd/encode.cl"
+bad "kernel build failure (with the compiler's log)" "encode.cl failed to build.*error:" env NERFCL_KERNEL_DIR="$tmp/kd" "$nerfcl" train "$data" --out "$tmp/x" $tiny --iters 1
 "$nerfcl" train --help > "$tmp/help.log" 2>&1
 check "every preset in data/presets parses and is listed" "grep -q '^  paper ' $tmp/help.log && grep -q '^  small ' $tmp/help.log && grep -q '^  fast ' $tmp/help.log && grep -q '^  preview ' $tmp/help.log"
 printf 'garbage' > "$tmp/a/ckpt.safetensors"

@@ -16,6 +16,7 @@ typedef struct {
     nc_buf *wt;      /* transposed weights of the last linear_fwd */
     nc_buf *part;    /* per-chunk partial weight gradients */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
+    size_t in_use;   /* bytes of live buffers (views excluded) */
 } clb;
 
 #define CLB(be) ((clb *)(be)->impl)
@@ -34,12 +35,21 @@ static nc_status cb_alloc(nc_backend *be, size_t bytes, nc_buf **out)
     cl_int err;
     b->be = be;
     b->bytes = bytes;
-    b->handle = clCreateBuffer(CLB(be)->cl->context, CL_MEM_READ_WRITE, bytes ? bytes : 4, NULL, &err);
+    cl_ulong max_alloc = 0, global = 0;
+    clGetDeviceInfo(CLB(be)->cl->device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof max_alloc, &max_alloc, NULL);
+    clGetDeviceInfo(CLB(be)->cl->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, NULL);
+    err = bytes > max_alloc || CLB(be)->in_use + bytes > global ? CL_MEM_OBJECT_ALLOCATION_FAILURE : CL_SUCCESS;
+    if (err == CL_SUCCESS)
+        b->handle = clCreateBuffer(CLB(be)->cl->context, CL_MEM_READ_WRITE, bytes ? bytes : 4, NULL, &err);
     if (err != CL_SUCCESS) {
         free(b);
-        return nc_set_error(NC_ERR_NOMEM, "device '%s': cannot allocate a buffer of %zu bytes (%s)",
-                            CLB(be)->cl->device_name, bytes, nc_cl_errstr(err));
+        return nc_set_error(NC_ERR_NOMEM,
+                            "device '%s': cannot allocate %.1f MiB (%s); it allows %.1f MiB per buffer and has "
+                            "%.1f MiB, %.1f MiB in use; try a smaller batch (--set chunk=N, n_rays=N)",
+                            CLB(be)->cl->device_name, bytes / 1048576.0, nc_cl_errstr(err), max_alloc / 1048576.0,
+                            global / 1048576.0, CLB(be)->in_use / 1048576.0);
     }
+    CLB(be)->in_use += bytes;
     *out = b;
     return NC_OK;
 }
@@ -48,6 +58,8 @@ static void cb_free(nc_buf *b)
 {
     if (!b)
         return;
+    if (!b->is_view)
+        CLB(b->be)->in_use -= b->bytes;
     clReleaseMemObject(MEM(b));
     free(b);
 }

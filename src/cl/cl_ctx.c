@@ -2,8 +2,11 @@
 #include "cl_ctx.h"
 
 #include <ctype.h>
+#include <fcntl.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cjson/cJSON.h>
 
@@ -337,7 +340,19 @@ static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
     free(body);
     if (err != CL_SUCCESS)
         return nc_set_error(NC_ERR_CL, "clCreateProgramWithSource(%s.cl): %s", file, nc_cl_errstr(err));
+    /* the compiler's diagnostics come back in the build log (and into our one
+     * error line); some drivers also print them, so stderr is quiet meanwhile */
+    fflush(stderr);
+    int saved = dup(2), nul = open("/dev/null", O_WRONLY);
+    if (saved >= 0 && nul >= 0)
+        dup2(nul, 2);
+    if (nul >= 0)
+        close(nul);
     err = clBuildProgram(p, 1, &c->device, opts, NULL, NULL);
+    if (saved >= 0) {
+        dup2(saved, 2);
+        close(saved);
+    }
     if (err != CL_SUCCESS) {
         char log[4096] = "";
         clGetProgramBuildInfo(p, c->device, CL_PROGRAM_BUILD_LOG, sizeof log - 1, log, NULL);

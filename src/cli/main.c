@@ -1,4 +1,5 @@
 /* nerfcl command line. */
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -54,6 +55,10 @@ static int cmd_devices(int argc, char **argv)
 
 int main(int argc, char **argv)
 {
+    /* a full disk or a file-size limit must be an error message, not a
+     * signal that kills the run mid-write */
+    signal(SIGXFSZ, SIG_IGN);
+    signal(SIGPIPE, SIG_IGN);
     if (argc < 2) {
         usage(stderr);
         return 2;

@@ -2,6 +2,7 @@
 #include "nerfcl/checkpoint.h"
 
 #include <cjson/cJSON.h>
+#include <errno.h>
 #include <fcntl.h>
 #include <libgen.h>
 #include <stdint.h>
@@ -19,7 +20,7 @@ static nc_status write_all(int fd, const void *p, size_t n, const char *path)
     while (n) {
         ssize_t w = write(fd, c, n);
         if (w <= 0)
-            return nc_set_error(NC_ERR_IO, "%s: write failed (disk full or read-only?)", path);
+            return nc_set_error(NC_ERR_IO, "%s: write failed (%s)", path, w < 0 ? strerror(errno) : "no space left");
         c += w;
         n -= (size_t)w;
     }
