@@ -21,6 +21,8 @@ import re
 import subprocess
 import sys
 
+from plotting import plot_csv
+
 here = os.path.dirname(os.path.abspath(__file__))
 root = os.path.dirname(here)
 nerfcl = os.path.join(root, 'build', 'nerfcl')
@@ -122,20 +124,9 @@ def main():
             w.writeheader()
             w.writerows(sw)
         print('sweep: %s' % os.path.join(a.out, 'sweep.csv'))
-    py = os.path.join(root, 'build', 'bench-venv', 'bin', 'python')
-    if not os.path.exists(py):
-        subprocess.run([sys.executable, '-m', 'venv', os.path.join(root, 'build', 'bench-venv')])
-    if subprocess.run([py, '-c', 'import matplotlib'], capture_output=True).returncode != 0:
-        subprocess.run([py, '-m', 'pip', 'install', '-q', 'matplotlib'])
-    plot = ("import csv, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt\n"
-            "r = list(csv.DictReader(open(%r)))\n"
-            "for p in dict.fromkeys(x['preset'] for x in r):\n"
-            "    q = [x for x in r if x['preset'] == p]\n"
-            "    plt.plot([float(x['minutes']) for x in q], [float(x['test_psnr']) for x in q], 'o-', label=p)\n"
-            "plt.xlabel('training time (min)'); plt.ylabel('mean test PSNR (dB)'); plt.grid(True); plt.legend()\n"
-            "plt.title('nerfcl presets on data/objects (100x100), 2 CPU cores'); plt.savefig(%r, dpi=100)\n"
-            % (os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png')))
-    if subprocess.run([py, '-c', plot]).returncode == 0:
+    if plot_csv(root, os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png'), 'minutes', 'test_psnr',
+                group='preset', xlabel='training time (min)', ylabel='mean test PSNR (dB)',
+                title='nerfcl presets on data/objects (100x100), 2 CPU cores'):
         print('plot: %s' % os.path.join(a.out, 'tradeoff.png'))
 
 

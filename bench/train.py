@@ -12,6 +12,8 @@ import re
 import subprocess
 import sys
 
+from plotting import plot_csv
+
 here = os.path.dirname(os.path.abspath(__file__))
 root = os.path.dirname(here)
 nerfcl = os.path.join(root, 'build', 'nerfcl')
@@ -53,18 +55,9 @@ def main():
     print('curve: %s (%d points; last %.2f dB at %.0f s)' % (os.path.join(a.out, 'train_curve.csv'), len(curve),
                                                              curve[-1][1] if curve else float('nan'),
                                                              curve[-1][0] if curve else 0))
-    py = os.path.join(root, 'build', 'bench-venv', 'bin', 'python')
-    if not os.path.exists(py):
-        subprocess.run([sys.executable, '-m', 'venv', os.path.join(root, 'build', 'bench-venv')])
-    if subprocess.run([py, '-c', 'import matplotlib'], capture_output=True).returncode != 0:
-        subprocess.run([py, '-m', 'pip', 'install', '-q', 'matplotlib'])
-    plot = ("import csv, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt\n"
-            "r = list(csv.DictReader(open('%s')))\n"
-            "plt.plot([float(x['time_s']) / 60 for x in r], [float(x['val_psnr']) for x in r], label='small')\n"
-            "plt.xlabel('training time (min)'); plt.ylabel('held-out PSNR (dB)'); plt.grid(True); plt.legend()\n"
-            "plt.title('nerfcl on data/objects (100x100), 2 CPU cores'); plt.savefig('%s', dpi=100)\n"
-            % (os.path.join(a.out, 'train_curve.csv'), os.path.join(a.out, 'train_curve.png')))
-    if subprocess.run([py, '-c', plot]).returncode == 0:
+    if plot_csv(root, os.path.join(a.out, 'train_curve.csv'), os.path.join(a.out, 'train_curve.png'), 'time_s',
+                'val_psnr', xscale=60.0, xlabel='training time (min)', ylabel='held-out PSNR (dB)',
+                title='nerfcl small preset on data/objects (100x100), 2 CPU cores'):
         print('plot: %s' % os.path.join(a.out, 'train_curve.png'))
 
 

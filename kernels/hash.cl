@@ -38,6 +38,15 @@ inline void nc_hash_cell(__global const float *x, float3 bmin, float bsize, int 
     }
 }
 
+/* level l's resolution, and the cell and fractions of point x there */
+inline int nc_hash_point(int16 res_v, int l, __global const float *x, float3 bmin, float bsize, uint *c, float *f)
+{
+    int res_a[16];
+    vstore16(res_v, 0, res_a);
+    nc_hash_cell(x, bmin, bsize, res_a[l], c, f);
+    return res_a[l];
+}
+
 inline float nc_corner_w(int j, const float *f)
 {
     return ((j & 1) ? f[0] : 1.0f - f[0]) * ((j & 2) ? f[1] : 1.0f - f[1]) * ((j & 4) ? f[2] : 1.0f - f[2]);
@@ -50,12 +59,9 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
     if (gid >= n * levels)
         return;
     int l = gid / n, i = gid % n; /* level-major: neighbouring samples share cells (cache) */
-    int res_a[16];
-    vstore16(res_v, 0, res_a);
-    int res = res_a[l];
     uint c[3];
     float f[3];
-    nc_hash_cell(x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, res, c, f);
+    int res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
     float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     for (int j = 0; j < 8; j++) {
         size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1), c[2] + (j >> 2 & 1));
@@ -87,12 +93,9 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
     if (gid >= n * levels)
         return;
     int l = gid / n, i = gid % n; /* level-major: neighbouring samples share cells (cache) */
-    int res_a[16];
-    vstore16(res_v, 0, res_a);
-    int res = res_a[l];
     uint c[3];
     float f[3];
-    nc_hash_cell(x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, res, c, f);
+    int res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
     __global const float *g = dout + (size_t)i * levels * feats + l * feats;
     for (int j = 0; j < 8; j++) {
         size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1), c[2] + (j >> 2 & 1));

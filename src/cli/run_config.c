@@ -33,7 +33,7 @@ const char *nc_preset_dir(void)
     return d && *d ? d : NERFCL_PRESET_DIR;
 }
 
-static char *read_file(const char *path)
+char *nc_read_text(const char *path)
 {
     FILE *f = fopen(path, "rb");
     if (!f)
@@ -60,7 +60,7 @@ nc_status nc_run_preset(const char *name, nc_run_config *rc)
         snprintf(path, sizeof path, "%s", name);
     else
         snprintf(path, sizeof path, "%s/%s.json", nc_preset_dir(), name);
-    char *txt = read_file(path);
+    char *txt = nc_read_text(path);
     if (!txt)
         return nc_set_error(NC_ERR_IO, "%s: cannot read preset '%s' (presets: nerfcl train --help)", path, name);
     nc_status s = nc_run_config_from_json(txt, path, rc);

@@ -24,6 +24,8 @@ void nc_run_defaults(nc_run_config *rc);
  * path to a .json file. */
 nc_status nc_run_preset(const char *name, nc_run_config *rc);
 const char *nc_preset_dir(void);
+/* A whole text file (up to 1 MiB), NUL-terminated, malloc'd; NULL if unreadable. */
+char *nc_read_text(const char *path);
 char *nc_run_config_to_json(const nc_run_config *rc);
 /* Fields present in json override rc; `what` names the source in errors. */
 nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_config *rc);

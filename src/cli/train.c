@@ -48,25 +48,6 @@ static int mkdir_p(const char *path)
     return mkdir(tmp, 0755) == 0 || errno == EEXIST ? 0 : -1;
 }
 
-static char *slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *t = malloc((size_t)n + 1);
-    if (fread(t, 1, (size_t)n, f) != (size_t)n) {
-        free(t);
-        fclose(f);
-        return NULL;
-    }
-    t[n] = 0;
-    fclose(f);
-    return t;
-}
-
 static nc_status write_text_atomic(const char *path, const char *text)
 {
     char tmp[2100];
@@ -347,7 +328,7 @@ int nc_cmd_train(int argc, char **argv)
         out = resume;
         char cpath[2048];
         snprintf(cpath, sizeof cpath, "%s/config.json", resume);
-        char *txt = slurp(cpath);
+        char *txt = nc_read_text(cpath);
         if (!txt)
             return fail("--resume: cannot read RUN/config.json");
         nc_run_defaults(&rc);
@@ -366,7 +347,7 @@ int nc_cmd_train(int argc, char **argv)
             return fail(NULL);
         snprintf(rc.data, sizeof rc.data, "%s", data);
         if (config) {
-            char *txt = slurp(config);
+            char *txt = nc_read_text(config);
             if (!txt) {
                 fprintf(stderr, "nerfcl: %s: cannot read config file\n", config);
                 return 2;
@@ -818,7 +799,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     snprintf(odir, sizeof odir, "%s", out ? out : "");
     if (!out)
         snprintf(odir, sizeof odir, "%s/%s_%s", run, eval ? "eval" : "render", split);
-    char *txt = slurp(cpath);
+    char *txt = nc_read_text(cpath);
     if (!txt) {
         fprintf(stderr, "nerfcl: %s: cannot read (is %s a training run?)\n", cpath, run);
         return 2;
