@@ -38,7 +38,7 @@ for i in 1 2 3 4; do
     check "kill $i inside a checkpoint write: a partial temp file, the last checkpoint intact" "grep -q 'paused mid-write' $tmp/p$i.log && [ -f $run/ckpt.safetensors.tmp ] && verify"
 done
 # a render killed mid-way
-"$nerfcl" render "$run" --split train --limit 100 --out "$tmp/r" > "$tmp/r.log" 2>&1 &
+"$nerfcl" render "$run" --split train --limit 100 --downscale 2 --out "$tmp/r" > "$tmp/r.log" 2>&1 &
 pid=$!
 n=0
 while [ "$(ls "$tmp/r" 2>/dev/null | grep -c '\.png$')" -lt 3 ] && [ $n -lt 600 ]; do sleep 0.05; n=$((n+1)); done
@@ -51,6 +51,7 @@ for f in "$tmp"/r/*.png; do
     total=$((total+1))
     tail -c 8 "$f" | grep -q IEND || bad=$((bad+1))
 done
-check "killed render: $total finished PNGs, all complete, no metrics.json claiming the split" "[ $total -ge 3 ] && [ $bad -eq 0 ] && [ ! -f $tmp/r/metrics.json ]"
+# (a device fast enough to finish first leaves 100 complete frames and its metrics)
+check "killed render: $total finished PNGs, all complete, metrics.json only for a finished split" "[ $total -ge 3 ] && [ $bad -eq 0 ] && { [ ! -f $tmp/r/metrics.json ] || [ $total -eq 100 ]; }"
 echo "test_kill: $kills kills survived; $pass passed, $fail failed"
 [ $fail -eq 0 ]
