@@ -32,6 +32,7 @@ core_src = files(
   'src/model/nerf.c',
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
+  'src/io/llff.c',
   'src/io/checkpoint.c',
   'src/io/metrics.c',
   'src/io/plot.c',

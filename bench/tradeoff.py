@@ -8,7 +8,9 @@ for the longest budget, saving snapshots at the shorter ones (train
 Writes DIR/tradeoff.csv and DIR/tradeoff.png (PSNR against training time,
 one curve per preset), with each preset's render time for a 200x200 frame
 and its marching statistics.  --sweep also moves one knob at a time around
-`fast` for --sweep-minutes each and writes DIR/sweep.csv.
+`fast` (towards the cheaper side: fewer samples, a coarser march step, a
+smaller table, fewer levels, a narrower MLP, fewer rays, no view
+dependence) for --sweep-minutes each and writes DIR/sweep.csv.
 
 A snapshot at M minutes is the state of a run scheduled for the longest
 budget: its learning rate has decayed less than a run scheduled for M
@@ -66,12 +68,20 @@ def main():
     ap.add_argument('--downscale', type=int, default=2)
     ap.add_argument('--views', type=int, default=20)
     ap.add_argument('--sweep', action='store_true')
-    ap.add_argument('--sweep-minutes', type=float, default=2)
+    ap.add_argument('--sweep-minutes', type=float, default=1)
     ap.add_argument('--out', default=os.path.join(root, 'bench', 'results'))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     work = os.path.join(root, 'build', 'bench-tradeoff')
     os.makedirs(work, exist_ok=True)
+    # a private copy of the binary and the presets: rebuilding or editing
+    # the tree while the bench runs (an hour) must not change it
+    global nerfcl
+    subprocess.run(['cp', nerfcl, os.path.join(work, 'nerfcl')], check=True)
+    nerfcl = os.path.join(work, 'nerfcl')
+    subprocess.run(['rm', '-rf', os.path.join(work, 'presets')])
+    subprocess.run(['cp', '-r', os.path.join(root, 'data', 'presets'), os.path.join(work, 'presets')], check=True)
+    os.environ['NERFCL_PRESETS'] = os.path.join(work, 'presets')
     budgets = sorted(float(b) for b in a.budgets.split(','))
     rows = []
     for preset in a.presets.split(','):
@@ -99,8 +109,8 @@ def main():
         w.writerows(rows)
     print('table: %s' % os.path.join(a.out, 'tradeoff.csv'))
     if a.sweep:
-        knobs = [('n_coarse', [64, 256]), ('march_dt', [0.04, 0.01]), ('hash_log2_size', [14, 18]),
-                 ('hash_levels', [8, 12]), ('width', [32, 128]), ('n_rays', [512, 2048]), ('view_dep', [0])]
+        knobs = [('n_coarse', [64]), ('march_dt', [0.04]), ('hash_log2_size', [14]), ('hash_levels', [8]),
+                 ('width', [32]), ('n_rays', [512]), ('view_dep', [0])]
         sw = []
         for knob, values in [('baseline', [None])] + knobs:
             for v in values:

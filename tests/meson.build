@@ -20,7 +20,7 @@ test('determinism', executable('test_determinism', 'test_determinism.c', depende
 test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
      env : test_env, suite : 'mlp', timeout : 300)
 test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
-     args : [meson.current_build_dir()], suite : 'io')
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io')
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
@@ -38,6 +38,7 @@ fuzz_targets = {
   'ckpt' : [],
   'config' : [meson.project_source_root() / 'src' / 'cli' / 'run_config.c'],
   'image' : [],
+  'npy' : [],
 }
 foreach name, extra : fuzz_targets
   src = ['fuzz' / 'fuzz_' + name + '.c'] + extra

@@ -113,6 +113,73 @@ int main(int argc, char **argv)
         CHECK(nc_plot_png(pp_path, &(nc_plot_params){10, 10, 0, 0}, &ser, 1) != NC_OK, "tiny plot refused");
         unlink(pp_path);
     }
+    /* LLFF: data/forward's poses_bounds.npy without rescale and recentring
+     * gives transforms.json's cameras (both written from the true poses) */
+    if (argc > 2) {
+        char fdir[1024];
+        snprintf(fdir, sizeof fdir, "%s/forward", argv[2]);
+        nc_scene a, b;
+        nc_llff_options o = {0, 0, 0.0};
+        CHECK(nc_scene_load_llff(fdir, "train", 1, &o, &a) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_scene_load(fdir, "train", 1, &b) == NC_OK, "%s", nc_last_error());
+        if (a.cams && b.cams) {
+            double worst = 0;
+            for (int v = 0; v < a.n_views && v < b.n_views; v++)
+                for (int k = 0; k < NC_CAM_FLOATS; k++) {
+                    double d = fabs(a.cams[v * NC_CAM_FLOATS + k] - b.cams[v * NC_CAM_FLOATS + k]);
+                    double tol = k < 4 ? 1e-3 * fabs(b.cams[v * NC_CAM_FLOATS + k]) : 1e-4;
+                    if (d > tol && d > worst)
+                        worst = d;
+                }
+            CHECK(a.n_views == 48 && b.n_views == 48 && worst == 0,
+                  "LLFF poses (axes [down right back] -> [right up back]) equal transforms.json's (%d, %d views, "
+                  "worst excess %g)", a.n_views, b.n_views, worst);
+        }
+        nc_scene_free(&a);
+        nc_scene_free(&b);
+        /* the reference loader's defaults: holdout 8, rescale, recentring */
+        nc_llff_defaults(&o);
+        CHECK(nc_scene_load_llff(fdir, "train", 2, &o, &a) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_scene_load_llff(fdir, "test", 2, &o, &b) == NC_OK, "%s", nc_last_error());
+        if (a.cams && b.cams) {
+            CHECK(a.n_views == 42 && b.n_views == 6 && a.w == 128 && a.h == 96,
+                  "holdout 8: 42 train and 6 test views of 128x96 (%d, %d, %dx%d)", a.n_views, b.n_views, a.w, a.h);
+            CHECK(fabsf(a.near - 0.9f / 0.75f) < 1e-5f, "bd_factor: the smallest bound becomes 1/0.75, near 0.9 of it (%g)",
+                  (double)a.near);
+            /* recentred: the mean centre of all 48 is the origin, the mean
+             * back axis +z */
+            double c[3] = {0}, z[3] = {0};
+            for (int v = 0; v < 48; v++) {
+                const float *m = (v % 8 ? a.cams + (size_t)(v - v / 8 - 1) * NC_CAM_FLOATS
+                                        : b.cams + (size_t)(v / 8) * NC_CAM_FLOATS) + 4;
+                for (int k = 0; k < 3; k++) {
+                    c[k] += m[4 * k + 3] / 48;
+                    z[k] += m[4 * k + 2] / 48;
+                }
+            }
+            CHECK(fabs(c[0]) + fabs(c[1]) + fabs(c[2]) < 1e-5 && fabs(z[0]) + fabs(z[1]) < 1e-5 && z[2] > 0.99,
+                  "recentred on the average pose: centre (%g %g %g), back axis (%g %g %g)", c[0], c[1], c[2], z[0], z[1], z[2]);
+        }
+        nc_scene_free(&a);
+        nc_scene_free(&b);
+        /* bad LLFF files: one line naming the file */
+        char bdir[1100], bnp[1200];
+        snprintf(bdir, sizeof bdir, "%s/io_llff", dir);
+        mkdir(bdir, 0755);
+        snprintf(bnp, sizeof bnp, "%s/poses_bounds.npy", bdir);
+        const char *bads[3] = {"\x93NUMPY\x01\x00\x76\x00{'descr': '<f8', 'fortran_order': False, 'shape': (48, 17), }",
+                               "not numpy at all", "\x93NUMPY\x01\x00\x40\x00{'descr': '<i4', 'fortran_order': False, 'shape': (2, 17), }"};
+        for (int k = 0; k < 3; k++) {
+            f = fopen(bnp, "wb");
+            fputs(bads[k], f);
+            fclose(f);
+            CHECK(nc_scene_load(bdir, "train", 1, &a) != NC_OK && strstr(nc_last_error(), "poses_bounds.npy") &&
+                      !strchr(nc_last_error(), '\n'),
+                  "bad poses_bounds.npy %d: %s", k, nc_last_error());
+        }
+        unlink(bnp);
+        rmdir(bdir);
+    }
     unlink(p16);
     unlink(js);
     rmdir(sdir);

@@ -35,6 +35,22 @@ void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *out);
 void nc_scene_free(nc_scene *s);
 
+/* LLFF scenes (nc_scene_load takes them when a directory has
+ * poses_bounds.npy and no transforms*.json): the reference loader's axis
+ * change, bd_factor rescale and recentring; every holdout-th image (0:
+ * none) is the test/val split, the rest train.  near = 0.9 x the smallest
+ * bound, far = the largest (after the rescale). */
+typedef struct {
+    int holdout;      /* 8 as the peers */
+    int recenter;     /* 1 */
+    double bd_factor; /* 0.75; 0: no rescale */
+} nc_llff_options;
+void nc_llff_defaults(nc_llff_options *o);
+nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, const nc_llff_options *o,
+                             nc_scene *out);
+/* A 2-d little-endian float64/float32 C-order .npy (sizes checked against the file). */
+nc_status nc_npy_read(const char *path, int *rows, int *cols, double **data);
+
 #ifdef __cplusplus
 }
 #endif

@@ -10,6 +10,7 @@
 
 #include "nerfcl/backend.h"
 #include "nerfcl/image.h"
+#include "scene_internal.h"
 
 static char *read_text(const char *path, nc_status *st)
 {
@@ -60,6 +61,52 @@ static double num(cJSON *o, const char *k, double def)
     cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
     /* out-of-range numbers count as absent (their casts would be undefined) */
     return cJSON_IsNumber(v) && fabs(v->valuedouble) <= 1e9 ? v->valuedouble : def;
+}
+
+/* Read image ip into view i of n: gray and gray+alpha become RGB and RGBA,
+ * downscale x downscale blocks are averaged; *W and *H (-1: any) must match its
+ * size, and receive it. */
+nc_status nc_scene_put_image(nc_scene *s, int i, int n, const char *ip, int *W, int *H, int downscale)
+{
+    nc_image img;
+    NC_CHECK(nc_image_read(ip, &img));
+    int cout = img.c == 1 || img.c == 3 ? 3 : 4;
+    nc_status st = NC_OK;
+    if ((*W >= 0 && *W != img.w) || (*H >= 0 && *H != img.h))
+        st = nc_set_error(NC_ERR_PARSE, "%s: image is %dx%d but the camera says %dx%d", ip, img.w, img.h, *W, *H);
+    else if (img.w % downscale || img.h % downscale)
+        st = nc_set_error(NC_ERR_INVALID, "%s: %dx%d is not divisible by --downscale %d", ip, img.w, img.h, downscale);
+    int w = img.w / downscale, h = img.h / downscale;
+    if (st == NC_OK && i == 0) {
+        s->w = w;
+        s->h = h;
+        s->channels = cout;
+        s->images = malloc(sizeof(float) * (size_t)n * w * h * cout);
+        if (!s->images)
+            st = nc_set_error(NC_ERR_NOMEM, "%s: no memory for %d views of %dx%d", ip, n, w, h);
+    } else if (st == NC_OK && (w != s->w || h != s->h || cout != s->channels)) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: %dx%dx%d differs from the split's first image (%dx%dx%d)", ip, img.w,
+                          img.h, cout, s->w * downscale, s->h * downscale, s->channels);
+    }
+    if (st != NC_OK) {
+        nc_image_free(&img);
+        return st;
+    }
+    float *dst = s->images + (size_t)i * w * h * cout;
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < cout; c++) {
+                int src = img.c >= 3 ? c : (c < 3 ? 0 : 1); /* gray replicated, its alpha kept */
+                double acc = 0;
+                for (int dy = 0; dy < downscale; dy++)
+                    for (int dx = 0; dx < downscale; dx++)
+                        acc += img.data[((size_t)(y * downscale + dy) * img.w + x * downscale + dx) * img.c + src];
+                dst[((size_t)y * w + x) * cout + c] = (float)(acc / (downscale * downscale));
+            }
+    *W = img.w;
+    *H = img.h;
+    nc_image_free(&img);
+    return NC_OK;
 }
 
 /* Solve the 3x3 system A x = b (Cramer); 0 when A is near singular. */
@@ -130,8 +177,17 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
     snprintf(jpath, sizeof jpath, "%s/transforms_%s.json", dir, split);
     if (!exists(jpath))
         snprintf(jpath, sizeof jpath, "%s/transforms.json", dir);
-    if (!exists(jpath))
-        return nc_set_error(NC_ERR_IO, "%s/transforms_%s.json: missing (and no transforms.json)", dir, split);
+    if (!exists(jpath)) {
+        char np[2100];
+        snprintf(np, sizeof np, "%s/poses_bounds.npy", dir);
+        if (exists(np)) { /* an LLFF scene */
+            nc_llff_options o;
+            nc_llff_defaults(&o);
+            return nc_scene_load_llff(dir, split, downscale, &o, s);
+        }
+        return nc_set_error(NC_ERR_IO, "%s/transforms_%s.json: missing (and no transforms.json or poses_bounds.npy)",
+                            dir, split);
+    }
     nc_status st = NC_OK;
     char *txt = read_text(jpath, &st);
     if (!txt)
@@ -176,46 +232,9 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
                 ip[L] = 0;
         }
         s->names[i] = strdup(ip);
-        nc_image img;
-        if ((st = nc_image_read(ip, &img)) != NC_OK)
+        int W = (int)num(fr, "w", num(root, "w", -1)), H = (int)num(fr, "h", num(root, "h", -1));
+        if ((st = put_image(s, i, n, ip, &W, &H, downscale)) != NC_OK)
             goto fail;
-        /* gray and gray+alpha become RGB and RGBA */
-        int cout = img.c == 1 || img.c == 3 ? 3 : 4;
-        int W = (int)num(fr, "w", num(root, "w", img.w)), H = (int)num(fr, "h", num(root, "h", img.h));
-        if (W != img.w || H != img.h) {
-            nc_image_free(&img);
-            st = nc_set_error(NC_ERR_PARSE, "%s: image is %dx%d but the camera says %dx%d", ip, img.w, img.h, W, H);
-            goto fail;
-        }
-        if (img.w % downscale || img.h % downscale) {
-            nc_image_free(&img);
-            st = nc_set_error(NC_ERR_INVALID, "%s: %dx%d is not divisible by --downscale %d", ip, img.w, img.h, downscale);
-            goto fail;
-        }
-        int w = img.w / downscale, h = img.h / downscale;
-        if (i == 0) {
-            s->w = w;
-            s->h = h;
-            s->channels = cout;
-            s->images = malloc(sizeof(float) * (size_t)n * w * h * cout);
-        } else if (w != s->w || h != s->h || cout != s->channels) {
-            nc_image_free(&img);
-            st = nc_set_error(NC_ERR_PARSE, "%s: %dx%dx%d differs from the split's first image (%dx%dx%d)", ip,
-                              img.w, img.h, cout, s->w * downscale, s->h * downscale, s->channels);
-            goto fail;
-        }
-        float *dst = s->images + (size_t)i * w * h * cout;
-        for (int y = 0; y < h; y++)
-            for (int x = 0; x < w; x++)
-                for (int c = 0; c < cout; c++) {
-                    int src = img.c >= 3 ? c : (c < 3 ? 0 : 1); /* gray replicated, its alpha kept */
-                    double acc = 0;
-                    for (int dy = 0; dy < downscale; dy++)
-                        for (int dx = 0; dx < downscale; dx++)
-                            acc += img.data[((size_t)(y * downscale + dy) * img.w + x * downscale + dx) * img.c + src];
-                    dst[((size_t)y * w + x) * cout + c] = (float)(acc / (downscale * downscale));
-                }
-        nc_image_free(&img);
         /* intrinsics */
         double fx = num(fr, "fl_x", num(root, "fl_x", NAN)), fy = num(fr, "fl_y", num(root, "fl_y", NAN));
         if (isnan(fx)) {

@@ -1,0 +1,303 @@
+/* LLFF scenes: poses_bounds.npy (N x 17: a row-major 3x5 [down, right,
+ * back | centre | H W focal] per image, then near and far depth bounds) with
+ * images/ or images_<downscale>/, read as the reference loader
+ * (load_llff.py) does: axes to [right, up, back], positions and bounds
+ * scaled by 1 / (bd_factor * min bound), poses recentred on their average;
+ * every holdout-th image is held out as the test/val split. */
+#include <ctype.h>
+#include <dirent.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "nerfcl/backend.h"
+#include "nerfcl/scene.h"
+#include "scene_internal.h"
+
+void nc_llff_defaults(nc_llff_options *o)
+{
+    o->holdout = 8;
+    o->recenter = 1;
+    o->bd_factor = 0.75;
+}
+
+/* .npy of float64/float32, C order, 2-d; every size checked against the file */
+nc_status nc_npy_read(const char *path, int *rows, int *cols, double **out)
+{
+    *out = NULL;
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return nc_set_error(NC_ERR_IO, "%s: cannot open", path);
+    fseek(f, 0, SEEK_END);
+    long size = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    if (size < 10 || size > (256l << 20)) {
+        fclose(f);
+        return nc_set_error(NC_ERR_PARSE, "%s: not a .npy file (%ld bytes)", path, size);
+    }
+    unsigned char *b = malloc((size_t)size + 1);
+    if (!b || fread(b, 1, (size_t)size, f) != (size_t)size) {
+        fclose(f);
+        free(b);
+        return nc_set_error(NC_ERR_IO, "%s: cannot read", path);
+    }
+    fclose(f);
+    b[size] = 0;
+    nc_status st = NC_OK;
+    size_t hl = 0, ho = 0;
+    if (memcmp(b, "\x93NUMPY", 6) != 0) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: not a .npy file (no \\x93NUMPY magic)", path);
+        goto done;
+    }
+    if (b[6] == 1) {
+        hl = b[8] | (size_t)b[9] << 8;
+        ho = 10;
+    } else if ((b[6] == 2 || b[6] == 3) && size >= 12) {
+        hl = b[8] | (size_t)b[9] << 8 | (size_t)b[10] << 16 | (size_t)b[11] << 24;
+        ho = 12;
+    } else {
+        st = nc_set_error(NC_ERR_PARSE, "%s: unsupported .npy version %d", path, b[6]);
+        goto done;
+    }
+    if (ho + hl > (size_t)size) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: .npy header runs past the end of the file", path);
+        goto done;
+    }
+    char hdr[1024];
+    size_t n = hl < sizeof hdr - 1 ? hl : sizeof hdr - 1;
+    memcpy(hdr, b + ho, n);
+    hdr[n] = 0;
+    for (size_t i = 0; i < n; i++)
+        if (!hdr[i])
+            hdr[i] = ' ';
+    int elem = strstr(hdr, "'<f8'") ? 8 : strstr(hdr, "'<f4'") ? 4 : 0;
+    const char *sh = strstr(hdr, "'shape':");
+    long r = -1, c = -1;
+    if (!elem || !strstr(hdr, "'fortran_order': False") || !sh ||
+        sscanf(sh, "'shape': (%ld, %ld)", &r, &c) != 2 || r < 1 || c < 1 || r > (1 << 20) || c > (1 << 20)) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: need a 2-d little-endian float64/float32 array in C order (header %.80s)",
+                          path, hdr);
+        goto done;
+    }
+    if ((size_t)r * (size_t)c * (size_t)elem > (size_t)size - ho - hl) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: %ld x %ld values do not fit in the file (%ld bytes)", path, r, c, size);
+        goto done;
+    }
+    double *d = malloc(sizeof(double) * (size_t)r * (size_t)c);
+    if (!d) {
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    const unsigned char *p = b + ho + hl;
+    for (size_t i = 0; i < (size_t)r * (size_t)c; i++) {
+        if (elem == 8) {
+            memcpy(&d[i], p + 8 * i, 8);
+        } else {
+            float v;
+            memcpy(&v, p + 4 * i, 4);
+            d[i] = v;
+        }
+    }
+    *rows = (int)r;
+    *cols = (int)c;
+    *out = d;
+done:
+    free(b);
+    return st;
+}
+
+static int is_image_name(const char *n)
+{
+    const char *e = strrchr(n, '.');
+    if (!e || n[0] == '.')
+        return 0;
+    char x[8] = {0};
+    for (int i = 0; i < 7 && e[i + 1]; i++)
+        x[i] = (char)tolower((unsigned char)e[i + 1]);
+    return !strcmp(x, "png") || !strcmp(x, "jpg") || !strcmp(x, "jpeg");
+}
+
+static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
+
+/* the sorted image names in dir; NULL and 0 if it does not exist */
+static char **list_images(const char *dir, int *count)
+{
+    *count = 0;
+    DIR *d = opendir(dir);
+    if (!d)
+        return NULL;
+    int cap = 64;
+    char **v = malloc(sizeof(char *) * cap);
+    struct dirent *e;
+    while (v && (e = readdir(d))) {
+        if (!is_image_name(e->d_name))
+            continue;
+        if (*count == cap) {
+            char **nv = realloc(v, sizeof(char *) * (cap *= 2));
+            if (!nv)
+                break;
+            v = nv;
+        }
+        v[(*count)++] = strdup(e->d_name);
+    }
+    closedir(d);
+    if (v)
+        qsort(v, (size_t)*count, sizeof(char *), cmp_str);
+    return v;
+}
+
+static void normalize(double v[3])
+{
+    double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    for (int k = 0; k < 3; k++)
+        v[k] /= n > 0 ? n : 1;
+}
+
+static void cross(const double a[3], const double b[3], double o[3])
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, const nc_llff_options *o,
+                             nc_scene *s)
+{
+    memset(s, 0, sizeof *s);
+    if (downscale < 1)
+        return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
+    char path[2200];
+    snprintf(path, sizeof path, "%s/poses_bounds.npy", dir);
+    int N, C;
+    double *pb;
+    NC_CHECK(nc_npy_read(path, &N, &C, &pb));
+    if (C != 17) {
+        free(pb);
+        return nc_set_error(NC_ERR_PARSE, "%s: %d columns, LLFF's layout has 17 (3x5 pose, near, far)", path, C);
+    }
+    /* images_<downscale>/ holds pre-shrunk copies; else shrink images/ */
+    char idir[2200];
+    int area = downscale, n_img = 0;
+    snprintf(idir, sizeof idir, "%s/images_%d", dir, downscale);
+    char **names = downscale > 1 ? list_images(idir, &n_img) : NULL;
+    if (names && n_img == N) {
+        area = 1;
+    } else {
+        for (int i = 0; i < n_img; i++)
+            free(names[i]);
+        free(names);
+        snprintf(idir, sizeof idir, "%s/images", dir);
+        names = list_images(idir, &n_img);
+    }
+    nc_status st = NC_OK;
+    if (!names || n_img != N) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: %d poses but %d images in %s", path, N, n_img, idir);
+        goto out;
+    }
+    for (int i = 0; i < N * 17; i++)
+        if (!(fabs(pb[i]) <= 1e9)) {
+            st = nc_set_error(NC_ERR_PARSE, "%s: row %d: value %g is not a finite number", path, i / 17, pb[i]);
+            goto out;
+        }
+    /* camera-to-world [right, up, back, centre] (OpenGL) from [down, right, back, centre] */
+    double (*M)[3][4] = malloc(sizeof *M * (size_t)N), bmin = INFINITY, bmax = 0;
+    for (int i = 0; i < N; i++) {
+        const double *p = pb + 17 * (size_t)i;
+        for (int r = 0; r < 3; r++) {
+            M[i][r][0] = p[r * 5 + 1];
+            M[i][r][1] = -p[r * 5 + 0];
+            M[i][r][2] = p[r * 5 + 2];
+            M[i][r][3] = p[r * 5 + 3];
+        }
+        bmin = fmin(bmin, fmin(p[15], p[16]));
+        bmax = fmax(bmax, fmax(p[15], p[16]));
+    }
+    if (!(bmin > 0 && bmax >= bmin)) {
+        free(M);
+        st = nc_set_error(NC_ERR_PARSE, "%s: depth bounds must be positive (min %g)", path, bmin);
+        goto out;
+    }
+    double sc = o->bd_factor > 0 ? 1.0 / (bmin * o->bd_factor) : 1.0;
+    for (int i = 0; i < N; i++)
+        for (int r = 0; r < 3; r++)
+            M[i][r][3] *= sc;
+    if (o->recenter) { /* poses = inverse(average pose) @ poses */
+        double ctr[3] = {0}, z[3] = {0}, up[3] = {0}, x[3], y[3];
+        for (int i = 0; i < N; i++)
+            for (int r = 0; r < 3; r++) {
+                ctr[r] += M[i][r][3] / N;
+                z[r] += M[i][r][2];
+                up[r] += M[i][r][1];
+            }
+        normalize(z);
+        cross(up, z, x);
+        normalize(x);
+        cross(z, x, y);
+        normalize(y);
+        double *ax[3] = {x, y, z};
+        for (int i = 0; i < N; i++) {
+            double R[3][4];
+            for (int a = 0; a < 3; a++) /* row a of inverse = axis a transposed */
+                for (int c = 0; c < 4; c++) {
+                    double v = 0;
+                    for (int k = 0; k < 3; k++)
+                        v += ax[a][k] * (M[i][k][c] - (c == 3 ? ctr[k] : 0.0));
+                    R[a][c] = v;
+                }
+            memcpy(M[i], R, sizeof R);
+        }
+    }
+    int test = strcmp(split, "train") != 0, n = 0;
+    for (int i = 0; i < N; i++)
+        n += o->holdout <= 0 || ((i % o->holdout == 0) == test);
+    if (n == 0) {
+        free(M);
+        st = nc_set_error(NC_ERR_PARSE, "%s: the %s split is empty (holdout %d of %d images)", path, split, o->holdout, N);
+        goto out;
+    }
+    s->n_views = n;
+    s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
+    s->names = calloc((size_t)n, sizeof(char *));
+    for (int i = 0, v = 0; i < N && st == NC_OK; i++) {
+        if (!(o->holdout <= 0 || ((i % o->holdout == 0) == test)))
+            continue;
+        char ip[4500];
+        snprintf(ip, sizeof ip, "%s/%s", idir, names[i]);
+        s->names[v] = strdup(ip);
+        int W = -1, H = -1;
+        if ((st = put_image(s, v, n, ip, &W, &H, area)) != NC_OK)
+            break;
+        const double *p = pb + 17 * (size_t)i;
+        double f = p[14] * ((double)W / p[9]) / area; /* the file's focal at its H W, to this image */
+        float *cm = s->cams + (size_t)v * NC_CAM_FLOATS;
+        cm[0] = cm[1] = (float)f;
+        cm[2] = 0.5f * (float)(W / area);
+        cm[3] = 0.5f * (float)(H / area);
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 4; c++)
+                cm[4 + 4 * r + c] = (float)M[i][r][c];
+        v++;
+    }
+    free(M);
+    if (st != NC_OK)
+        goto out;
+    s->near = (float)(0.9 * bmin * sc);
+    s->far = (float)(bmax * sc);
+    snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "poses_bounds.npy");
+    float ctr[3], cn, cf;
+    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, ctr);
+    for (int k = 0; k < 3; k++)
+        s->box_min[k] = ctr[k] - s->far;
+    s->box_size = 2.0f * s->far;
+    snprintf(s->box_from, sizeof s->box_from, "%s", "the cameras and bounds");
+out:
+    for (int i = 0; names && i < n_img; i++)
+        free(names[i]);
+    free(names);
+    free(pb);
+    if (st != NC_OK)
+        nc_scene_free(s);
+    return st;
+}
