@@ -3,9 +3,9 @@
 /* One work-item per ray.  cams: 16 floats each (fx fy cx cy, 3x4 c2w row-major). */
 __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
                        uint step, uint2 key, float near, float far, float pixel_offset, float crop,
-                       __global const float *cams, __global const uint *pix_in,
+                       float ndc_near, __global const float *cams, __global const uint *pix_in,
                        __global float *origins, __global float *dirs, __global float *near_out,
-                       __global float *far_out, __global uint *pix_out)
+                       __global float *far_out, __global uint *pix_out, __global float *viewdir)
 {
     int r = get_global_id(0);
     if (r >= n_rays)
@@ -31,10 +31,33 @@ __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, u
     __global const float *c = cams + (size_t)cam * 16;
     float dx = ((float)px + pixel_offset - c[2]) / c[0];
     float dy = -(((float)py + pixel_offset - c[3]) / c[1]);
+    float d[3], o[3];
     for (int i = 0; i < 3; i++) {
         __global const float *row = c + 4 + 4 * i;
-        dirs[r * 3 + i] = row[0] * dx + row[1] * dy - row[2];
-        origins[r * 3 + i] = row[3];
+        d[i] = row[0] * dx + row[1] * dy - row[2];
+        o[i] = row[3];
+    }
+    if (viewdir) {
+        float inv = 1.0f / sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        for (int i = 0; i < 3; i++)
+            viewdir[r * 3 + i] = d[i] * inv;
+    }
+    if (ndc_near > 0.0f) { /* forward-facing NDC (backend.h, 3) */
+        float sx = 2.0f * c[0] / (float)img_w, sy = 2.0f * c[1] / (float)img_h;
+        float t = -(ndc_near + o[2]) / d[2];
+        float ox = o[0] + t * d[0], oy = o[1] + t * d[1], oz = o[2] + t * d[2];
+        o[0] = -sx * ox / oz;
+        o[1] = -sy * oy / oz;
+        o[2] = 1.0f + 2.0f * ndc_near / oz;
+        d[0] = -sx * (d[0] / d[2] - ox / oz);
+        d[1] = -sy * (d[1] / d[2] - oy / oz);
+        d[2] = -2.0f * ndc_near / oz;
+        near = 0.0f;
+        far = 1.0f;
+    }
+    for (int i = 0; i < 3; i++) {
+        dirs[r * 3 + i] = d[i];
+        origins[r * 3 + i] = o[i];
     }
     near_out[r] = near;
     far_out[r] = far;
@@ -80,13 +103,14 @@ __kernel void sample_stratified(int n_rays, int N, int det, int lindisp, uint2 k
 __kernel void sample_points(int n_rays, __global const float *origins,
                             __global const float *dirs, __global const int *start,
                             __global const int *count, __global const float *t,
-                            __global float *xyz, __global float *viewdir)
+                            __global float *xyz, __global float *viewdir,
+                            __global const float *ray_viewdir)
 {
     int r = get_global_id(0);
     if (r >= n_rays)
         return;
     float3 o = vload3(r, origins), d = vload3(r, dirs);
-    float3 vd = d / sqrt(dot(d, d));
+    float3 vd = ray_viewdir ? vload3(r, ray_viewdir) : d / sqrt(dot(d, d));
     int s0 = start[r], s1 = s0 + count[r];
     for (int s = s0; s < s1; s++) {
         vstore3(o + t[s] * d, s, xyz);

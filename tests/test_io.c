@@ -121,7 +121,13 @@ int main(int argc, char **argv)
         nc_scene a, b;
         nc_llff_options o = {0, 0, 0.0};
         CHECK(nc_scene_load_llff(fdir, "train", 1, &o, &a) == NC_OK, "%s", nc_last_error());
-        CHECK(nc_scene_load(fdir, "train", 1, &b) == NC_OK, "%s", nc_last_error());
+        /* transforms.json alone (a directory without poses_bounds.npy) */
+        char tdir[1100], cmd[8000];
+        snprintf(tdir, sizeof tdir, "%s/io_fwd_json", dir);
+        snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s' && cp '%s/transforms.json' '%s/' && ln -s '%s/images' '%s/images'",
+                 tdir, tdir, fdir, tdir, fdir, tdir);
+        CHECK(system(cmd) == 0, "%s", cmd);
+        CHECK(nc_scene_load(tdir, "train", 1, &b) == NC_OK, "%s", nc_last_error());
         if (a.cams && b.cams) {
             double worst = 0;
             for (int v = 0; v < a.n_views && v < b.n_views; v++)
@@ -137,6 +143,8 @@ int main(int argc, char **argv)
         }
         nc_scene_free(&a);
         nc_scene_free(&b);
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tdir);
+        CHECK(system(cmd) == 0, "%s", cmd);
         /* the reference loader's defaults: holdout 8, rescale, recentring */
         nc_llff_defaults(&o);
         CHECK(nc_scene_load_llff(fdir, "train", 2, &o, &a) == NC_OK, "%s", nc_last_error());

@@ -354,11 +354,11 @@ static void golden_misc(int k)
     /* rays: identity camera-to-world, the pixel at the principal point looks down -Z */
     float cam[NC_CAM_FLOATS] = {100, 100, 2.5f, 1.5f, 1, 0, 0, 0.5f, 0, 1, 0, -1, 0, 0, 1, 3};
     uint32_t pix[2] = {1 * 5 + 2, 0}; /* (x=2, y=1): centre (2.5, 1.5); (0, 0) */
-    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f};
+    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f, 0.0f};
     nc_buf *bc = th_upload(be, cam, sizeof cam), *bpx = th_upload(be, pix, 8);
     nc_buf *bo = th_upload(be, NULL, 24), *bd = th_upload(be, NULL, 24), *bn = th_upload(be, NULL, 8);
     nc_buf *bf = th_upload(be, NULL, 8), *bpo = th_upload(be, NULL, 8);
-    nc_rays_args ra = {bc, bpx, bo, bd, bn, bf, bpo};
+    nc_rays_args ra = {bc, bpx, bo, bd, bn, bf, bpo, NULL};
     be->rays(be, &rp, &ra);
     float o[6], d[6], nr[2];
     th_download(bo, o, 24);
@@ -367,6 +367,28 @@ static void golden_misc(int k)
     CHECK(o[0] == 0.5f && o[1] == -1.0f && o[2] == 3.0f && d[0] == 0.0f && d[1] == 0.0f && d[2] == -1.0f &&
               near_f(d[3], -0.02, 1e-7) && near_f(d[4], 0.01, 1e-7) && nr[0] == 2.0f,
           "%s: pinhole rays: o (%g %g %g) d (%g %g %g) (%g %g)", be_label[k], o[0], o[1], o[2], d[0], d[1], d[2], d[3], d[4]);
+    /* NDC (near plane 1), worked by hand from the formula: the camera at
+     * (0.5, -1, 3) looking down -z; the centre ray moves to z = -1, i.e.
+     * o = (0.5, -1, -1), so o' = (-sx 0.5/-1, -sy -1/-1, 1 + 2/-1) with
+     * sx = 2*100/5 = 40, sy = 2*100/3, d' = (-sx (0 - 0.5/-1), -sy (0 - -1/-1), 2) */
+    rp.ndc_near = 1.0f;
+    float wv[6];
+    nc_buf *bv = th_upload(be, NULL, 24);
+    ra.viewdir = bv;
+    cam[15] = 0.0f; /* camera at z = 0: the near plane is one unit ahead */
+    be->buf_write(bc, 0, sizeof cam, cam);
+    be->rays(be, &rp, &ra);
+    th_download(bo, o, 24);
+    th_download(bd, d, 24);
+    th_download(bn, nr, 8);
+    th_download(bv, wv, 24);
+    double sx = 40.0, sy = 200.0 / 3.0;
+    CHECK(near_f(o[0], sx * 0.5, 1e-6) && near_f(o[1], -sy, 1e-6) && near_f(o[2], -1.0, 1e-7) &&
+              near_f(d[0], -sx * 0.5, 1e-6) && near_f(d[1], sy, 1e-6) && near_f(d[2], 2.0, 1e-7) && nr[0] == 0.0f &&
+              wv[0] == 0.0f && wv[1] == 0.0f && wv[2] == -1.0f,
+          "%s: NDC rays: o (%g %g %g) d (%g %g %g) near %g, world viewdir (%g %g %g)", be_label[k], o[0], o[1], o[2],
+          d[0], d[1], d[2], nr[0], wv[0], wv[1], wv[2]);
+    nc_buf_release(bv);
     nc_buf *all[] = {bc, bpx, bo, bd, bn, bf, bpo};
     for (int i = 0; i < 7; i++)
         nc_buf_release(all[i]);

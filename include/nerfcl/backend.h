@@ -118,7 +118,11 @@ typedef struct {
  * (RANGE), or a Philox draw (RANDOM: the words of Philox(seed, r, 0, PIXEL,
  * step) pick the camera, x and y, within the centred crop of fraction crop
  * of each side when 0 < crop < 1, the released code's precrop warm-up).
- * dirs are unnormalized (z = -1 in camera). */
+ * dirs are unnormalized (z = -1 in camera).  viewdir (optional) receives the
+ * normalized world direction.  ndc_near > 0: forward-facing NDC (the paper's
+ * ndc_rays): the origin moves to the plane z = -ndc_near, then with
+ * sx = 2 fx / w, sy = 2 fy / h:  o' = (-sx ox/oz, -sy oy/oz, 1 + 2 n/oz),
+ * d' = (-sx (dx/dz - ox/oz), -sy (dy/dz - oy/oz), -2 n/oz), near 0, far 1. */
 #define NC_CAM_FLOATS 16
 typedef enum { NC_PIX_LIST = 0, NC_PIX_RANGE = 1, NC_PIX_RANDOM = 2 } nc_pix_mode;
 typedef struct {
@@ -128,9 +132,11 @@ typedef struct {
     uint64_t seed;
     float near, far, pixel_offset; /* 0.5 = through pixel centres */
     float crop;                    /* RANDOM mode: centred crop fraction (0: whole image) */
+    float ndc_near;                /* > 0: NDC rays with this near plane (forward-facing scenes) */
 } nc_rays_params;
 typedef struct {
     nc_buf *cams, *pix_in, *origins, *dirs, *near, *far, *pix_out;
+    nc_buf *viewdir; /* optional [n_rays][3] */
 } nc_rays_args;
 
 /* ---- 4. stratified sampling ----------------------------------------------
@@ -155,6 +161,7 @@ typedef struct {
 } nc_points_params;
 typedef struct {
     nc_buf *origins, *dirs, *ray_start, *ray_count, *t, *xyz, *viewdir;
+    nc_buf *ray_viewdir; /* optional [n_rays][3]: each sample's viewdir (NDC rays), else normalize(d) */
 } nc_points_args;
 
 /* ---- 5. volume compositing -------------------------------------------------

@@ -52,6 +52,10 @@ typedef struct {
      * n_fine = 0. */
     int occ_res, occ_every;
     float occ_decay, occ_thickness, march_dt;
+    /* > 0: NDC rays with this near plane (forward-facing scenes; the network
+     * then sees NDC positions and the world view directions) */
+    float ndc_near;
+    int lindisp;             /* stratified samples linear in disparity (unbounded depth without NDC) */
 } nc_nerf_config;
 #define NC_POS_HASH 2
 
@@ -77,6 +81,7 @@ typedef struct nc_nerf {
     nc_buf *loss_slot[NC_NERF_MAX_PASSES], *loss_f_slot[NC_NERF_MAX_PASSES];
     int n_passes;
     nc_buf *render_cam;
+    nc_buf *ray_viewdir;     /* world view directions of NDC rays */
     /* hash grids (pos_enc = NC_POS_HASH): table, its gradient, Adam moments */
     struct nc_nerf_grid {
         nc_buf *table, *grad, *m, *v;

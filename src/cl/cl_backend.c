@@ -494,10 +494,10 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
 static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
 {
     KERNEL("rays", "rays_gen");
-    NC_CHECK(kargs(k, kname_, "iiiiiuukffffbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
+    NC_CHECK(kargs(k, kname_, "iiiiiuukfffffbbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
                    (int)p->mode, p->first, p->step, p->seed, (double)p->near, (double)p->far,
-                   (double)p->pixel_offset, (double)p->crop, a->cams, a->pix_in, a->origins, a->dirs, a->near,
-                   a->far, a->pix_out));
+                   (double)p->pixel_offset, (double)p->crop, (double)p->ndc_near, a->cams, a->pix_in, a->origins,
+                   a->dirs, a->near, a->far, a->pix_out, a->viewdir));
     RUN1(p->n_rays);
     return NC_OK;
 }
@@ -515,8 +515,8 @@ static nc_status cb_sample(nc_backend *be, const nc_sample_params *p, const nc_s
 static nc_status cb_points(nc_backend *be, const nc_points_params *p, const nc_points_args *a)
 {
     KERNEL("rays", "sample_points");
-    NC_CHECK(kargs(k, kname_, "ibbbbbbb", p->n_rays, a->origins, a->dirs, a->ray_start,
-                   a->ray_count, a->t, a->xyz, a->viewdir));
+    NC_CHECK(kargs(k, kname_, "ibbbbbbbb", p->n_rays, a->origins, a->dirs, a->ray_start,
+                   a->ray_count, a->t, a->xyz, a->viewdir, a->ray_viewdir));
     RUN1(p->n_rays);
     return NC_OK;
 }

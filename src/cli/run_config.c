@@ -124,6 +124,8 @@ char *nc_run_config_to_json(const nc_run_config *rc)
         cJSON_AddItemToObject(o, "box_min", cJSON_CreateFloatArray(c->box_min, 3));
         cJSON_AddNumberToObject(o, "box_size", c->box_size);
     }
+    cJSON_AddNumberToObject(o, "ndc_near", c->ndc_near);
+    cJSON_AddNumberToObject(o, "lindisp", c->lindisp);
     cJSON_AddNumberToObject(o, "occ_res", c->occ_res);
     if (c->occ_res > 0) {
         cJSON_AddNumberToObject(o, "occ_every", c->occ_every);
@@ -234,6 +236,8 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("hash_init", c->hash_init = (float)v)
         NUM("box_size", c->box_size = (float)v)
         INT("occ_res", c->occ_res = (int)v)
+        NUM("ndc_near", c->ndc_near = (float)v)
+        INT("lindisp", c->lindisp = (int)v)
         INT("occ_every", c->occ_every = (int)v)
         NUM("occ_decay", c->occ_decay = (float)v)
         NUM("occ_thickness", c->occ_thickness = (float)v)

@@ -171,6 +171,10 @@ static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
 static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
 {
     const char *from = "the config";
+    if (c->ndc_near > 0 && c->box_size <= 0) { /* NDC space is the cube [-1, 1]^3 */
+        c->box_min[0] = c->box_min[1] = c->box_min[2] = -1.0f;
+        c->box_size = 2.0f;
+    }
     if (c->box_size <= 0 && (c->pos_enc == NC_POS_HASH || c->occ_res > 0)) {
         memcpy(c->box_min, s->box_min, sizeof c->box_min);
         c->box_size = s->box_size;
@@ -239,11 +243,12 @@ static void usage_train(FILE *f)
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
             "                    [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
-            "                    [--device D|ref]\n"
+            "                    [--ndc on|off|auto] [--device D|ref]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped;\n"
-            "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/).\n"
+            "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/);\n"
+            "--ndc auto uses NDC rays for forward-facing LLFF captures.\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
     const char *names[] = {"paper", "small", "fast", "preview"};
@@ -274,7 +279,7 @@ static void usage_train(FILE *f)
 int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
-    const char *bkgd = NULL, *snapshots = NULL;
+    const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto";
     const char *sets[64];
     int n_sets = 0, iters = -1, downscale = -1, steps = -1;
     double minutes = -1;
@@ -305,6 +310,8 @@ int nc_cmd_train(int argc, char **argv)
             device = v;
         else if (OPT("--resume"))
             resume = v;
+        else if (OPT("--ndc"))
+            ndc = v;
         else if (OPT("--snapshots"))
             snapshots = v;
         else if (OPT("--bkgd"))
@@ -400,6 +407,22 @@ int nc_cmd_train(int argc, char **argv)
     if (nc_scene_load(data, "train", rc.downscale, &train) != NC_OK)
         return fail(NULL);
     int have_val = nc_scene_load(data, "val", rc.downscale, &val) == NC_OK;
+    if (!resume) {
+        if (strcmp(ndc, "on") && strcmp(ndc, "off") && strcmp(ndc, "auto")) {
+            fprintf(stderr, "nerfcl train: --ndc must be on, off or auto, not '%s'\n", ndc);
+            return 2;
+        }
+        if (!strcmp(ndc, "on") || (!strcmp(ndc, "auto") && train.forward_facing && rc.nerf.ndc_near <= 0))
+            rc.nerf.ndc_near = 1.0f;
+        if (!strcmp(ndc, "off"))
+            rc.nerf.ndc_near = 0.0f;
+        if (rc.nerf.ndc_near <= 0 && train.forward_facing) /* unbounded in depth without NDC */
+            rc.nerf.lindisp = 1;
+        if (rc.nerf.ndc_near > 0)
+            printf("rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc.nerf.ndc_near);
+        else if (rc.nerf.lindisp)
+            printf("rays: samples linear in disparity (forward-facing, NDC off)\n");
+    }
     const char *bounds = scene_bounds(&rc.nerf, &train);
     printf("scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, train.n_views,
            train.w, train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,

@@ -292,6 +292,17 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
         s->box_min[k] = ctr[k] - s->far;
     s->box_size = 2.0f * s->far;
     snprintf(s->box_from, sizeof s->box_from, "%s", "the cameras and bounds");
+    double mz[3] = {0};
+    for (int v = 0; v < s->n_views; v++)
+        for (int k = 0; k < 3; k++)
+            mz[k] += s->cams[(size_t)v * NC_CAM_FLOATS + 6 + 4 * k];
+    normalize(mz);
+    s->forward_facing = 1;
+    for (int v = 0; v < s->n_views; v++) {
+        const float *m = s->cams + (size_t)v * NC_CAM_FLOATS + 4;
+        if (m[2] * mz[0] + m[6] * mz[1] + m[10] * mz[2] < 0.7071)
+            s->forward_facing = 0;
+    }
 out:
     for (int i = 0; names && i < n_img; i++)
         free(names[i]);

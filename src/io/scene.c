@@ -175,19 +175,18 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
         return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
     char jpath[2048];
     snprintf(jpath, sizeof jpath, "%s/transforms_%s.json", dir, split);
+    char np[2100];
+    snprintf(np, sizeof np, "%s/poses_bounds.npy", dir);
+    if (!exists(jpath) && exists(np)) { /* an LLFF scene (preferred over a single transforms.json) */
+        nc_llff_options o;
+        nc_llff_defaults(&o);
+        return nc_scene_load_llff(dir, split, downscale, &o, s);
+    }
     if (!exists(jpath))
         snprintf(jpath, sizeof jpath, "%s/transforms.json", dir);
-    if (!exists(jpath)) {
-        char np[2100];
-        snprintf(np, sizeof np, "%s/poses_bounds.npy", dir);
-        if (exists(np)) { /* an LLFF scene */
-            nc_llff_options o;
-            nc_llff_defaults(&o);
-            return nc_scene_load_llff(dir, split, downscale, &o, s);
-        }
+    if (!exists(jpath))
         return nc_set_error(NC_ERR_IO, "%s/transforms_%s.json: missing (and no transforms.json or poses_bounds.npy)",
                             dir, split);
-    }
     nc_status st = NC_OK;
     char *txt = read_text(jpath, &st);
     if (!txt)

@@ -94,6 +94,7 @@ void nc_nerf_destroy(nc_nerf *n)
     nc_buf_release(n->occ);
     nc_buf_release(n->visited);
     nc_buf_release(n->probe_dir);
+    nc_buf_release(n->ray_viewdir);
     free(n->h_count);
     free(n->h_start);
     free(n->h_visited);
@@ -207,6 +208,8 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         }
     }
     BUF(render_cam, 4 * NC_CAM_FLOATS);
+    if (c->ndc_near > 0)
+        BUF(ray_viewdir, 12 * R);
     if (c->occ_res > 0) {
         if (c->n_fine || c->occ_res > 256 || !(c->box_size > 0) || c->occ_every < 1 || !(c->occ_decay > 0)) {
             s = nc_set_error(NC_ERR_INVALID, "nerf: the occupancy grid needs n_fine = 0, occ_res <= 256, "
@@ -327,7 +330,7 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, 
     if (S == 0) /* every ray marched through empty space: background only */
         return be->composite_fwd(be, &cp, &ca);
     nc_points_params pp = {rays};
-    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     nc_encode_params e1 = enc_pos(n, S), e2 = enc_dir(n, S);
     if (n->cfg.pos_enc == NC_POS_HASH) {
@@ -370,7 +373,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
     /* the grid's backward needs this net's sample points again (the other
      * net's forward has reused the buffer since) */
     nc_points_params pp = {rays};
-    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     nc_hash_params hp = n->hash;
     hp.n = S;
@@ -409,7 +412,7 @@ static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_bu
     if (n->cfg.occ_res > 0) {
         NC_CHECK(march_pass(n, rays, step, det));
     } else {
-        nc_sample_params sp = {rays, n->cfg.n_coarse, det, 0, n->cfg.seed, step, n->cfg.last_delta};
+        nc_sample_params sp = {rays, n->cfg.n_coarse, det, n->cfg.lindisp, n->cfg.seed, step, n->cfg.last_delta};
         nc_sample_args sa = {n->near, n->far, n->t_c, n->delta_c, n->start_c, n->count_c};
         NC_CHECK(be->sample(be, &sp, &sa));
         n->coarse_S = rays * n->cfg.n_coarse;
@@ -497,8 +500,8 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         uint32_t rs = step * (uint32_t)n->n_passes + (uint32_t)pass;
         float crop = step < (uint32_t)c->precrop_iters ? c->precrop_frac : 0.0f;
         nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, rs, c->seed,
-                             c->near, c->far, c->pixel_offset, crop};
-        nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
+                             c->near, c->far, c->pixel_offset, crop, c->ndc_near};
+        nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4,
                                {c->bg[0], c->bg[1], c->bg[2]}, c->seed, rs};
@@ -569,8 +572,8 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
     for (size_t first = 0; first < total; first += (size_t)c->chunk) {
         int rays = (int)(total - first < (size_t)c->chunk ? total - first : (size_t)c->chunk);
         nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
-                             c->far, c->pixel_offset, 0.0f};
-        nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix};
+                             c->far, c->pixel_offset, 0.0f, c->ndc_near};
+        nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         NC_CHECK(coarse_pass(n, rays, 0, 1, NULL));
         nc_buf *o_rgb = n->rgb_c, *o_depth = n->depth_c, *o_acc = n->acc_c;

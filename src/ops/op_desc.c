@@ -271,19 +271,47 @@ static void random_camera(float *c, int w, int h, uint64_t seed, uint32_t idx)
     }
 }
 
+/* a forward-facing camera (LLFF-like): near the origin, looking down -z
+ * within 0.2 rad */
+static void forward_camera(float *c, uint64_t seed, uint32_t idx)
+{
+    float r[5];
+    for (int i = 0; i < 5; i++)
+        r[i] = nc_rng_uniform(seed, idx, (uint32_t)i, NC_RNG_TEST, 78);
+    double yaw = 0.4 * (r[0] - 0.5), pitch = 0.4 * (r[1] - 0.5);
+    double back[3] = {sin(yaw) * cos(pitch), sin(pitch), cos(yaw) * cos(pitch)}, up0[3] = {0, 1, 0};
+    double right[3] = {up0[1] * back[2] - up0[2] * back[1], up0[2] * back[0] - up0[0] * back[2],
+                       up0[0] * back[1] - up0[1] * back[0]};
+    double rn = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
+    for (int i = 0; i < 3; i++)
+        right[i] /= rn;
+    double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
+                    back[0] * right[1] - back[1] * right[0]};
+    for (int i = 0; i < 3; i++) {
+        c[4 + 4 * i + 0] = (float)right[i];
+        c[4 + 4 * i + 1] = (float)up[i];
+        c[4 + 4 * i + 2] = (float)back[i];
+        c[4 + 4 * i + 3] = (float)(r[2 + i] - 0.5);
+    }
+}
+
 static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_rays_params *p = &c->p.rays;
+    int ndc = s->d[5] < 0; /* -N: NDC rays with near plane N */
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], (nc_pix_mode)s->d[1], 3, 7, seed,
-                          2.0f, 6.0f, 0.5f, (float)s->d[5] / 100.0f};
+                          2.0f, 6.0f, 0.5f, ndc ? 0.0f : (float)s->d[5] / 100.0f, ndc ? (float)-s->d[5] : 0.0f};
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays + p->first > total)
         p->first = 0;
     if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays > total)
         return nc_set_error(NC_ERR_INVALID, "rays: more rays than pixels in range mode");
     float *cams = add(c, "cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
-    for (int i = 0; i < p->n_cams; i++)
+    for (int i = 0; i < p->n_cams; i++) {
         random_camera(cams + (size_t)i * NC_CAM_FLOATS, p->img_w, p->img_h, seed, (uint32_t)i);
+        if (ndc)
+            forward_camera(cams + (size_t)i * NC_CAM_FLOATS, seed, (uint32_t)i);
+    }
     uint32_t *pix = add(c, "pix_in", NC_U32, NC_IN, (size_t)p->n_rays);
     for (int r = 0; r < p->n_rays; r++)
         pix[r] = nc_rng_u32(seed, (uint32_t)r, 1, NC_RNG_TEST, 5) % total;
@@ -294,19 +322,25 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     add(c, "near", NC_F32, NC_OUT, (size_t)p->n_rays);
     add(c, "far", NC_F32, NC_OUT, (size_t)p->n_rays);
     add(c, "pix_out", NC_U32, NC_OUT, (size_t)p->n_rays);
+    add(c, "viewdir", NC_F32, NC_OUT, 3 * (size_t)p->n_rays);
+    tol(c, 1e-6, 1e-5, 1e-12);
+    if (ndc) /* NDC divides by the shifted origin's z: a few ulps more */
+        for (int k = 2; k <= 5; k++)
+            c->t[k].atol = 1e-5, c->t[k].rtol = 1e-5;
     return NC_OK;
 }
 static nc_status rays_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
-    nc_rays_args a = {b[0], c->p.rays.mode == NC_PIX_LIST ? b[1] : NULL, b[2], b[3], b[4], b[5], b[6]};
+    nc_rays_args a = {b[0], c->p.rays.mode == NC_PIX_LIST ? b[1] : NULL, b[2], b[3], b[4], b[5], b[6], b[7]};
     return be->rays(be, &c->p.rays, &a);
 }
 static double rays_flops(const nc_shape *s) { return 30.0 * s->d[0]; }
 static double rays_bytes(const nc_shape *s) { return 4.0 * 10 * s->d[0]; }
 static const nc_op_desc op_rays = {
-    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random)", 7,
+    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random) or -N: NDC near N", 9,
     {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 2, 3, 37, 29}}, {{93, 0, 5, 37, 29}},
-     {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}, {{4096, 2, 7, 37, 29, 50}}},
+     {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}, {{4096, 2, 7, 37, 29, 50}},
+     {{93, 2, 4, 40, 30, -1}}, {{4096, 2, 8, 256, 192, -1}}},
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */
@@ -376,18 +410,20 @@ static nc_status points_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     tol(c, 2e-6, 2e-6, 1e-12);
     add(c, "viewdir", NC_F32, NC_OUT, 3 * S);
     tol(c, 1e-6, 1e-6, 1e-12);
+    if (s->d[2]) /* per-ray view directions given (NDC rays) */
+        nc_fill_uniform(add(c, "ray_viewdir", NC_F32, NC_IN, 3 * (size_t)n), 3 * (size_t)n, seed, 3, -1.0f, 1.0f);
     return NC_OK;
 }
 static nc_status points_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
-    nc_points_args a = {b[0], b[1], b[2], b[3], b[4], b[5], b[6]};
+    nc_points_args a = {b[0], b[1], b[2], b[3], b[4], b[5], b[6], c->n_t > 7 ? b[7] : NULL};
     return be->points(be, &c->p.points, &a);
 }
 static double points_flops(const nc_shape *s) { return 6.0 * s->d[0] * s->d[1] / 2; }
 static double points_bytes(const nc_shape *s) { return 28.0 * s->d[0] * s->d[1] / 2; }
 static const nc_op_desc op_points = {
-    "points", "n_rays, max samples per ray (counts vary in [0, max])", 4,
-    {{{1, 1}}, {{7, 64}}, {{93, 7}}, {{65536, 256}}},
+    "points", "n_rays, max samples per ray (counts vary in [0, max]), per-ray viewdirs", 5,
+    {{{1, 1}}, {{7, 64}}, {{93, 7}}, {{65536, 256}}, {{93, 7, 1}}},
     {{65536, 128}}, points_setup, points_run, points_flops, points_bytes};
 
 /* compositing inputs: tensors ray_start ray_count sigma rgb delta t bg */

@@ -207,8 +207,11 @@ static nc_status rb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_
     double *cams = din(a->cams, (size_t)p->n_cams * NC_CAM_FLOATS);
     double *o = malloc((3 * R + 1) * sizeof *o), *d = malloc((3 * R + 1) * sizeof *d);
     double *nr = malloc((R + 1) * sizeof *nr), *fr = malloc((R + 1) * sizeof *fr);
-    ref_rays(p, cams, a->pix_in ? a->pix_in->host : NULL, o, d, nr, fr, a->pix_out->host);
+    double *vd = a->viewdir ? malloc((3 * R + 1) * sizeof *vd) : NULL;
+    ref_rays(p, cams, a->pix_in ? a->pix_in->host : NULL, o, d, nr, fr, a->pix_out->host, vd);
     free(cams);
+    if (vd)
+        dout(a->viewdir, vd, 3 * R);
     dout(a->origins, o, 3 * R);
     dout(a->dirs, d, 3 * R);
     dout(a->near, nr, R);
@@ -242,7 +245,9 @@ static nc_status rb_points(nc_backend *be, const nc_points_params *p, const nc_p
         xyz[i] = fx[i];
         vd[i] = fv[i];
     }
-    ref_points(p, o, d, a->ray_start->host, a->ray_count->host, t, xyz, vd);
+    double *rv = a->ray_viewdir ? din(a->ray_viewdir, 3 * R) : NULL;
+    ref_points(p, o, d, a->ray_start->host, a->ray_count->host, t, xyz, vd, rv);
+    free(rv);
     free(o);
     free(d);
     free(t);

@@ -354,7 +354,7 @@ void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x
 
 /* ---- rays ---------------------------------------------------------------- */
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
-              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out)
+              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir)
 {
     uint32_t per_cam = (uint32_t)p->img_w * (uint32_t)p->img_h;
     for (int r = 0; r < p->n_rays; r++) {
@@ -389,6 +389,26 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
         near[r] = p->near;
         far[r] = p->far;
         pix_out[r] = id;
+        double *o = origins + r * 3, *d = dirs + r * 3;
+        if (viewdir) {
+            double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            for (int i = 0; i < 3; i++)
+                viewdir[r * 3 + i] = d[i] / len;
+        }
+        if (p->ndc_near > 0) { /* the paper's ndc_rays, as written there */
+            double n = p->ndc_near, sx = 2.0 * c[0] / p->img_w, sy = 2.0 * c[1] / p->img_h;
+            double t = -(n + o[2]) / d[2];
+            double oo[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+            o[0] = -sx * oo[0] / oo[2];
+            o[1] = -sy * oo[1] / oo[2];
+            o[2] = 1.0 + 2.0 * n / oo[2];
+            double d0 = -sx * (d[0] / d[2] - oo[0] / oo[2]), d1 = -sy * (d[1] / d[2] - oo[1] / oo[2]);
+            d[2] = -2.0 * n / oo[2];
+            d[0] = d0;
+            d[1] = d1;
+            near[r] = 0.0;
+            far[r] = 1.0;
+        }
     }
 }
 
@@ -422,7 +442,7 @@ void ref_sample(const nc_sample_params *p, const double *near, const double *far
 
 void ref_points(const nc_points_params *p, const double *origins, const double *dirs,
                 const int32_t *start, const int32_t *count, const double *t, double *xyz,
-                double *viewdir)
+                double *viewdir, const double *ray_viewdir)
 {
     for (int r = 0; r < p->n_rays; r++) {
         const double *o = origins + r * 3, *d = dirs + r * 3;
@@ -430,7 +450,7 @@ void ref_points(const nc_points_params *p, const double *origins, const double *
         for (int s = start[r]; s < start[r] + count[r]; s++)
             for (int i = 0; i < 3; i++) {
                 xyz[(size_t)s * 3 + i] = o[i] + t[s] * d[i];
-                viewdir[(size_t)s * 3 + i] = d[i] / len;
+                viewdir[(size_t)s * 3 + i] = ray_viewdir ? ray_viewdir[r * 3 + i] : d[i] / len;
             }
     }
 }

@@ -32,12 +32,12 @@ void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x
                     int accum_dw, const ref_linear_bwd_opts *opt /* may be NULL */);
 
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
-              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out);
+              double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir);
 void ref_sample(const nc_sample_params *p, const double *near, const double *far, double *t,
                 double *delta, int32_t *start, int32_t *count);
 void ref_points(const nc_points_params *p, const double *origins, const double *dirs,
                 const int32_t *start, const int32_t *count, const double *t, double *xyz,
-                double *viewdir);
+                double *viewdir, const double *ray_viewdir);
 void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, double *out_rgb, double *out_acc,
