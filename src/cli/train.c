@@ -17,6 +17,7 @@
 #include "nerfcl/nerf.h"
 #include "nerfcl/scene.h"
 #include "run_config.h"
+#include "core/vec3.h"
 
 int nc_cmd_train(int argc, char **argv);
 int nc_cmd_render(int argc, char **argv);
@@ -603,28 +604,14 @@ static float *replace_views(nc_scene *s, int frames, const char *prefix)
     return s->cams;
 }
 
-static void normalize3(double v[3])
-{
-    double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    for (int k = 0; k < 3; k++)
-        v[k] /= n > 0 ? n : 1;
-}
-
-static void cross3(const double a[3], const double b[3], double o[3])
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 /* camera-to-world from its back axis (camera +z), an up hint and position */
 static void look_pose(float *c, const double back_in[3], const double up_hint[3], const double pos[3])
 {
     double back[3] = {back_in[0], back_in[1], back_in[2]}, right[3], up[3];
-    normalize3(back);
-    cross3(up_hint, back, right);
-    normalize3(right);
-    cross3(back, right, up);
+    nc_normalize3(back);
+    nc_cross3(up_hint, back, right);
+    nc_normalize3(right);
+    nc_cross3(back, right, up);
     for (int k = 0; k < 3; k++) {
         c[4 + 4 * k] = (float)right[k];
         c[5 + 4 * k] = (float)up[k];

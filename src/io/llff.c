@@ -15,6 +15,7 @@
 #include "nerfcl/backend.h"
 #include "nerfcl/scene.h"
 #include "scene_internal.h"
+#include "../core/vec3.h"
 
 void nc_llff_defaults(nc_llff_options *o)
 {
@@ -148,20 +149,6 @@ static char **list_images(const char *dir, int *count)
     return v;
 }
 
-static void normalize(double v[3])
-{
-    double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    for (int k = 0; k < 3; k++)
-        v[k] /= n > 0 ? n : 1;
-}
-
-static void cross(const double a[3], const double b[3], double o[3])
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, const nc_llff_options *o,
                              nc_scene *s)
 {
@@ -231,11 +218,11 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
                 z[r] += M[i][r][2];
                 up[r] += M[i][r][1];
             }
-        normalize(z);
-        cross(up, z, x);
-        normalize(x);
-        cross(z, x, y);
-        normalize(y);
+        nc_normalize3(z);
+        nc_cross3(up, z, x);
+        nc_normalize3(x);
+        nc_cross3(z, x, y);
+        nc_normalize3(y);
         double *ax[3] = {x, y, z};
         for (int i = 0; i < N; i++) {
             double R[3][4];
@@ -296,7 +283,7 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
     for (int v = 0; v < s->n_views; v++)
         for (int k = 0; k < 3; k++)
             mz[k] += s->cams[(size_t)v * NC_CAM_FLOATS + 6 + 4 * k];
-    normalize(mz);
+    nc_normalize3(mz);
     s->forward_facing = 1;
     for (int v = 0; v < s->n_views; v++) {
         const float *m = s->cams + (size_t)v * NC_CAM_FLOATS + 4;

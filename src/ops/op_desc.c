@@ -8,6 +8,7 @@
 
 #include "nerfcl/rng.h"
 #include "../ref/ref_ops.h"
+#include "../core/vec3.h"
 
 void nc_fill_uniform(float *x, size_t n, uint64_t seed, uint32_t stream, float lo, float hi)
 {
@@ -241,6 +242,21 @@ static const nc_op_desc op_linear_bwd = {
     {{65536, 256, 0, 256, NC_ACT_RELU, 0}}, lin_bwd_setup, lin_bwd_run, lin_bwd_flops, lin_bytes};
 
 /* ---- rays ------------------------------------------------------------------- */
+/* the 3x4 camera-to-world part of c: back axis, an up hint, position */
+static void camera_pose(float *c, const double back[3], const double up0[3], const double pos[3])
+{
+    double right[3], up[3];
+    nc_cross3(up0, back, right);
+    nc_normalize3(right);
+    nc_cross3(back, right, up);
+    for (int i = 0; i < 3; i++) {
+        c[4 + 4 * i + 0] = (float)right[i];
+        c[4 + 4 * i + 1] = (float)up[i];
+        c[4 + 4 * i + 2] = (float)back[i];
+        c[4 + 4 * i + 3] = (float)pos[i];
+    }
+}
+
 static void random_camera(float *c, int w, int h, uint64_t seed, uint32_t idx)
 {
     float r[6];
@@ -255,20 +271,8 @@ static void random_camera(float *c, int w, int h, uint64_t seed, uint32_t idx)
     double th = 6.2831853 * r[4], ph = 1.4 * (r[5] - 0.5);
     double fwd[3] = {cos(ph) * cos(th), cos(ph) * sin(th), sin(ph)}; /* camera -> origin */
     double back[3] = {-fwd[0], -fwd[1], -fwd[2]};
-    double up0[3] = {0, 0, 1};
-    double right[3] = {up0[1] * back[2] - up0[2] * back[1], up0[2] * back[0] - up0[0] * back[2],
-                       up0[0] * back[1] - up0[1] * back[0]};
-    double rn = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
-    for (int i = 0; i < 3; i++)
-        right[i] /= rn;
-    double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
-                    back[0] * right[1] - back[1] * right[0]};
-    for (int i = 0; i < 3; i++) {
-        c[4 + 4 * i + 0] = (float)right[i];
-        c[4 + 4 * i + 1] = (float)up[i];
-        c[4 + 4 * i + 2] = (float)back[i];
-        c[4 + 4 * i + 3] = (float)(4.0 * back[i]);
-    }
+    double up0[3] = {0, 0, 1}, pos[3] = {4.0 * back[0], 4.0 * back[1], 4.0 * back[2]};
+    camera_pose(c, back, up0, pos);
 }
 
 /* a forward-facing camera (LLFF-like): near the origin, looking down -z
@@ -280,19 +284,8 @@ static void forward_camera(float *c, uint64_t seed, uint32_t idx)
         r[i] = nc_rng_uniform(seed, idx, (uint32_t)i, NC_RNG_TEST, 78);
     double yaw = 0.4 * (r[0] - 0.5), pitch = 0.4 * (r[1] - 0.5);
     double back[3] = {sin(yaw) * cos(pitch), sin(pitch), cos(yaw) * cos(pitch)}, up0[3] = {0, 1, 0};
-    double right[3] = {up0[1] * back[2] - up0[2] * back[1], up0[2] * back[0] - up0[0] * back[2],
-                       up0[0] * back[1] - up0[1] * back[0]};
-    double rn = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
-    for (int i = 0; i < 3; i++)
-        right[i] /= rn;
-    double up[3] = {back[1] * right[2] - back[2] * right[1], back[2] * right[0] - back[0] * right[2],
-                    back[0] * right[1] - back[1] * right[0]};
-    for (int i = 0; i < 3; i++) {
-        c[4 + 4 * i + 0] = (float)right[i];
-        c[4 + 4 * i + 1] = (float)up[i];
-        c[4 + 4 * i + 2] = (float)back[i];
-        c[4 + 4 * i + 3] = (float)(r[2 + i] - 0.5);
-    }
+    double pos[3] = {r[2] - 0.5, r[3] - 0.5, r[4] - 0.5};
+    camera_pose(c, back, up0, pos);
 }
 
 static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
