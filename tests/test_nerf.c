@@ -84,8 +84,8 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         CHECK(nc_nerf_train_step(n[k], 0, 1e-2f, NULL, &loss[k]) == NC_OK, "fast: %s", nc_last_error());
         nt = nc_hash_table_floats(&n[k]->hash);
         np = n[k]->coarse->n_params;
-        gg[k] = read_all(n[k]->grid_c.grad, nt);
-        gt[k] = read_all(n[k]->grid_c.table, nt);
+        gg[k] = read_all(n[k]->net[0].grid.grad, nt);
+        gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
     }
     CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "fast: loss %.8g vs reference %.8g", loss[0], loss[1]);

@@ -67,25 +67,25 @@ typedef struct nc_nerf {
     nc_nerf_config cfg;
     nc_backend *be;
     nc_mlp *coarse, *fine;
-    nc_buf *m_c, *v_c, *m_f, *v_f; /* Adam moments */
     /* training data */
     nc_buf *cams, *images;
     int n_cams, img_w, img_h, channels;
     /* per batch */
-    nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg;
-    nc_buf *t_c, *delta_c, *start_c, *count_c, *t_f, *delta_f, *start_f, *count_f;
-    nc_buf *xyz, *viewdir, *enc_pos_c, *enc_dir_c, *enc_pos_f, *enc_dir_f;
-    nc_buf *rgb_c, *acc_c, *depth_c, *w_c, *rgb_f, *acc_f, *depth_f, *w_f;
-    nc_buf *g_rgb_c, *g_rgb_f, *loss, *loss_f; /* losses: one slot per pass */
+    nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg, *xyz, *viewdir;
 #define NC_NERF_MAX_PASSES 64
-    nc_buf *loss_slot[NC_NERF_MAX_PASSES], *loss_f_slot[NC_NERF_MAX_PASSES];
+    /* each net's Adam moments, hash grid and per-batch buffers (0: coarse, 1: fine) */
+    struct nc_nerf_net {
+        nc_buf *m, *v;
+        struct nc_nerf_grid {
+            nc_buf *table, *grad, *m, *v; /* pos_enc = NC_POS_HASH */
+        } grid;
+        nc_buf *t, *delta, *start, *count; /* packed samples */
+        nc_buf *enc_pos, *enc_dir, *rgb, *acc, *depth, *w, *g_rgb;
+        nc_buf *loss, *loss_slot[NC_NERF_MAX_PASSES]; /* one loss slot per pass */
+    } net[2];
     int n_passes;
     nc_buf *render_cam;
     nc_buf *ray_viewdir;     /* world view directions of NDC rays */
-    /* hash grids (pos_enc = NC_POS_HASH): table, its gradient, Adam moments */
-    struct nc_nerf_grid {
-        nc_buf *table, *grad, *m, *v;
-    } grid_c, grid_f;
     nc_hash_params hash;     /* the grids' shape (n set per call) */
     /* occupancy (occ_res > 0) */
     nc_buf *occ_density, *occ, *visited, *probe_dir;

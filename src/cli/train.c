@@ -76,19 +76,18 @@ typedef struct {
 static void slots_of(nc_nerf *n, ckpt_slots *s)
 {
     nc_mlp *nets[2] = {n->coarse, n->fine};
-    nc_buf *m[2] = {n->m_c, n->m_f}, *v[2] = {n->v_c, n->v_f};
     const char *names[2] = {"coarse", "fine"}, *part[3] = {"params", "adam_m", "adam_v"};
     s->n = 0;
     for (int k = 0; k < 2; k++) {
         if (!nets[k])
             continue;
-        nc_buf *src[3] = {nets[k]->params, m[k], v[k]};
+        nc_buf *src[3] = {nets[k]->params, n->net[k].m, n->net[k].v};
         for (int p = 0; p < 3; p++) {
             snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], part[p]);
             s->buf[s->n] = src[p];
             s->count[s->n++] = nets[k]->n_params;
         }
-        const struct nc_nerf_grid *g = k ? &n->grid_f : &n->grid_c;
+        const struct nc_nerf_grid *g = &n->net[k].grid;
         if (!g->table)
             continue;
         nc_buf *gs[3] = {g->table, g->m, g->v};

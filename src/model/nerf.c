@@ -78,18 +78,48 @@ static nc_status grid_create(nc_backend *be, const nc_hash_params *hp, uint64_t 
     return s;
 }
 
+static void net_release(struct nc_nerf_net *t)
+{
+    grid_release(&t->grid);
+    for (int i = 0; i < NC_NERF_MAX_PASSES; i++)
+        nc_buf_release(t->loss_slot[i]);
+    nc_buf *all[] = {t->m, t->v, t->t, t->delta, t->start, t->count, t->enc_pos, t->enc_dir,
+                     t->rgb, t->acc, t->depth, t->w, t->g_rgb, t->loss};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
+        nc_buf_release(all[i]);
+}
+
+/* a net's Adam moments (zeroed, params floats each) and its buffers for R
+ * rays of up to S samples, with one loss slot per pass */
+static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, size_t R, size_t S)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_net_config *net = &n->cfg.net;
+    struct {
+        nc_buf **b;
+        size_t bytes;
+    } want[] = {{&t->m, 4 * params}, {&t->v, 4 * params}, {&t->t, 4 * S}, {&t->delta, 4 * S},
+                {&t->start, 4 * R}, {&t->count, 4 * R}, {&t->enc_pos, 4 * S * net->pos_dim},
+                {&t->enc_dir, 4 * S * net->dir_dim}, {&t->rgb, 12 * R}, {&t->acc, 4 * R},
+                {&t->depth, 4 * R}, {&t->w, 4 * S}, {&t->g_rgb, 12 * R},
+                {&t->loss, be->view_align * n->n_passes}};
+    for (size_t i = 0; i < sizeof want / sizeof want[0]; i++)
+        NC_CHECK(be->buf_alloc(be, want[i].bytes, want[i].b));
+    NC_CHECK(be->buf_fill0(t->m));
+    NC_CHECK(be->buf_fill0(t->v));
+    for (int i = 0; i < n->n_passes; i++)
+        NC_CHECK(be->buf_view(t->loss, be->view_align * i, 4, &t->loss_slot[i]));
+    return NC_OK;
+}
+
 void nc_nerf_destroy(nc_nerf *n)
 {
     if (!n)
         return;
-    for (int i = 0; i < NC_NERF_MAX_PASSES; i++) {
-        nc_buf_release(n->loss_slot[i]);
-        nc_buf_release(n->loss_f_slot[i]);
-    }
     nc_mlp_destroy(n->coarse);
     nc_mlp_destroy(n->fine);
-    grid_release(&n->grid_c);
-    grid_release(&n->grid_f);
+    for (int k = 0; k < 2; k++)
+        net_release(&n->net[k]);
     nc_buf_release(n->occ_density);
     nc_buf_release(n->occ);
     nc_buf_release(n->visited);
@@ -98,12 +128,8 @@ void nc_nerf_destroy(nc_nerf *n)
     free(n->h_count);
     free(n->h_start);
     free(n->h_visited);
-    nc_buf *all[] = {n->m_c, n->v_c, n->m_f, n->v_f, n->cams, n->images, n->origins, n->dirs,
-                     n->near, n->far, n->pix, n->target, n->bg, n->t_c, n->delta_c, n->start_c,
-                     n->count_c, n->t_f, n->delta_f, n->start_f, n->count_f, n->xyz, n->viewdir,
-                     n->enc_pos_c, n->enc_dir_c, n->enc_pos_f, n->enc_dir_f, n->rgb_c, n->acc_c,
-                     n->depth_c, n->w_c, n->rgb_f, n->acc_f, n->depth_f, n->w_f, n->g_rgb_c,
-                     n->g_rgb_f, n->loss, n->loss_f, n->render_cam};
+    nc_buf *all[] = {n->cams, n->images, n->origins, n->dirs, n->near, n->far, n->pix, n->target,
+                     n->bg, n->xyz, n->viewdir, n->render_cam};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         nc_buf_release(all[i]);
     free(n);
@@ -163,21 +189,13 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     if (c->n_fine)
         TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, hashed, &n->fine));
     if (hashed) {
-        TRY(grid_create(be, &n->hash, c->seed + 2, c->hash_init, &n->grid_c));
+        TRY(grid_create(be, &n->hash, c->seed + 2, c->hash_init, &n->net[0].grid));
         if (c->n_fine)
-            TRY(grid_create(be, &n->hash, c->seed + 3, c->hash_init, &n->grid_f));
+            TRY(grid_create(be, &n->hash, c->seed + 3, c->hash_init, &n->net[1].grid));
     }
-    size_t pb = n->coarse->n_params * sizeof(float);
-    BUF(m_c, pb);
-    BUF(v_c, pb);
-    TRY(be->buf_fill0(n->m_c));
-    TRY(be->buf_fill0(n->v_c));
-    if (c->n_fine) {
-        BUF(m_f, pb);
-        BUF(v_f, pb);
-        TRY(be->buf_fill0(n->m_f));
-        TRY(be->buf_fill0(n->v_f));
-    }
+    TRY(net_alloc(n, &n->net[0], n->coarse->n_params, R, Sc));
+    if (c->n_fine)
+        TRY(net_alloc(n, &n->net[1], n->fine->n_params, R, Sf));
     BUF(origins, 12 * R);
     BUF(dirs, 12 * R);
     BUF(near, 4 * R);
@@ -185,28 +203,8 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     BUF(pix, 4 * R);
     BUF(target, 12 * R);
     BUF(bg, 12 * R);
-    BUF(t_c, 4 * Sc);
-    BUF(delta_c, 4 * Sc);
-    BUF(start_c, 4 * R);
-    BUF(count_c, 4 * R);
     BUF(xyz, 12 * Smax);
     BUF(viewdir, 12 * Smax);
-    BUF(enc_pos_c, 4 * Sc * net.pos_dim);
-    BUF(enc_dir_c, 4 * Sc * net.dir_dim);
-    BUF(rgb_c, 12 * R);
-    BUF(acc_c, 4 * R);
-    BUF(depth_c, 4 * R);
-    BUF(w_c, 4 * Sc);
-    BUF(g_rgb_c, 12 * R);
-    {
-        size_t slot = be->view_align;
-        BUF(loss, slot * n->n_passes);
-        BUF(loss_f, slot * n->n_passes);
-        for (int i = 0; i < n->n_passes; i++) {
-            TRY(be->buf_view(n->loss, slot * i, 4, &n->loss_slot[i]));
-            TRY(be->buf_view(n->loss_f, slot * i, 4, &n->loss_f_slot[i]));
-        }
-    }
     BUF(render_cam, 4 * NC_CAM_FLOATS);
     if (c->ndc_near > 0)
         BUF(ray_viewdir, 12 * R);
@@ -261,17 +259,6 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
             goto fail;
     }
     if (c->n_fine) {
-        BUF(t_f, 4 * Sf);
-        BUF(delta_f, 4 * Sf);
-        BUF(start_f, 4 * R);
-        BUF(count_f, 4 * R);
-        BUF(enc_pos_f, 4 * Sf * net.pos_dim);
-        BUF(enc_dir_f, 4 * Sf * net.dir_dim);
-        BUF(rgb_f, 12 * R);
-        BUF(acc_f, 4 * R);
-        BUF(depth_f, 4 * R);
-        BUF(w_f, 4 * Sf);
-        BUF(g_rgb_f, 12 * R);
         /* the fine layout is fixed: every ray n_coarse + n_fine samples */
         int32_t *st = malloc(4 * R), *ct = malloc(4 * R);
         int per = c->n_coarse + c->n_fine;
@@ -279,9 +266,9 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
             st[r] = (int32_t)(r * per);
             ct[r] = per;
         }
-        s = be->buf_write(n->start_f, 0, 4 * R, st);
+        s = be->buf_write(n->net[1].start, 0, 4 * R, st);
         if (s == NC_OK)
-            s = be->buf_write(n->count_f, 0, 4 * R, ct);
+            s = be->buf_write(n->net[1].count, 0, 4 * R, ct);
         free(st);
         free(ct);
         if (s != NC_OK)
@@ -336,7 +323,7 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, 
     if (n->cfg.pos_enc == NC_POS_HASH) {
         nc_hash_params hp = n->hash;
         hp.n = S;
-        nc_hash_fwd_args ha = {n->xyz, m == n->coarse ? n->grid_c.table : n->grid_f.table, ep};
+        nc_hash_fwd_args ha = {n->xyz, n->net[m != n->coarse].grid.table, ep};
         NC_CHECK(be->hash_fwd(be, &hp, &ha));
     } else {
         NC_CHECK(be->encode_fwd(be, &e1, n->xyz, ep));
@@ -353,7 +340,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
                               nc_buf *g_rgb, int accum)
 {
     nc_backend *be = n->be;
-    struct nc_nerf_grid *grid = m == n->coarse ? &n->grid_c : &n->grid_f;
+    struct nc_nerf_grid *grid = &n->net[m != n->coarse].grid;
     if (S == 0) { /* no samples: nothing to add */
         if (!accum) {
             NC_CHECK(be->buf_fill0(m->grads));
@@ -391,17 +378,17 @@ static nc_status march_pass(nc_nerf *n, int rays, uint32_t step, int det)
     const nc_nerf_config *c = &n->cfg;
     nc_march_params mp = {rays, c->n_coarse, c->occ_res, 0, !det, {c->box_min[0], c->box_min[1], c->box_min[2]},
                           (float)c->occ_res / c->box_size, n->march_dt, c->seed, step};
-    nc_march_args ma = {n->origins, n->dirs, n->near, n->far, n->occ, n->start_c, n->count_c, n->visited,
-                        n->t_c, n->delta_c};
+    nc_march_args ma = {n->origins, n->dirs, n->near, n->far, n->occ, n->net[0].start, n->net[0].count, n->visited,
+                        n->net[0].t, n->net[0].delta};
     NC_CHECK(be->march(be, &mp, &ma));
-    NC_CHECK(be->buf_read(n->count_c, 0, 4 * (size_t)rays, n->h_count));
+    NC_CHECK(be->buf_read(n->net[0].count, 0, 4 * (size_t)rays, n->h_count));
     NC_CHECK(be->buf_read(n->visited, 0, 4 * (size_t)rays, n->h_visited));
     n->coarse_S = (int)nc_pack_starts(n->h_count, rays, n->h_start);
     for (int r = 0; r < rays; r++)
         n->stat_visited += n->h_visited[r];
     n->stat_samples += n->coarse_S;
     n->stat_rays += rays;
-    NC_CHECK(be->buf_write(n->start_c, 0, 4 * (size_t)rays, n->h_start));
+    NC_CHECK(be->buf_write(n->net[0].start, 0, 4 * (size_t)rays, n->h_start));
     mp.write = 1;
     return be->march(be, &mp, &ma);
 }
@@ -413,13 +400,13 @@ static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_bu
         NC_CHECK(march_pass(n, rays, step, det));
     } else {
         nc_sample_params sp = {rays, n->cfg.n_coarse, det, n->cfg.lindisp, n->cfg.seed, step, n->cfg.last_delta};
-        nc_sample_args sa = {n->near, n->far, n->t_c, n->delta_c, n->start_c, n->count_c};
+        nc_sample_args sa = {n->near, n->far, n->net[0].t, n->net[0].delta, n->net[0].start, n->net[0].count};
         NC_CHECK(be->sample(be, &sp, &sa));
         n->coarse_S = rays * n->cfg.n_coarse;
     }
-    return net_forward(n, n->coarse, rays, n->coarse_S, n->t_c, n->delta_c, n->start_c,
-                       n->count_c, n->enc_pos_c, n->enc_dir_c, bg, n->rgb_c, n->acc_c, n->depth_c,
-                       n->w_c);
+    return net_forward(n, n->coarse, rays, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
+                       n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, bg, n->net[0].rgb, n->net[0].acc, n->net[0].depth,
+                       n->net[0].w);
 }
 
 static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
@@ -427,11 +414,11 @@ static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf 
     nc_backend *be = n->be;
     nc_resample_params rp = {rays, n->cfg.n_coarse, n->cfg.n_fine, det, 1, n->cfg.seed, step,
                              n->cfg.last_delta};
-    nc_resample_args ra = {n->t_c, n->w_c, NULL, n->t_f, n->delta_f};
+    nc_resample_args ra = {n->net[0].t, n->net[0].w, NULL, n->net[1].t, n->net[1].delta};
     NC_CHECK(be->resample(be, &rp, &ra));
-    return net_forward(n, n->fine, rays, rays * (n->cfg.n_coarse + n->cfg.n_fine), n->t_f, n->delta_f,
-                       n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, bg, n->rgb_f, n->acc_f,
-                       n->depth_f, n->w_f);
+    return net_forward(n, n->fine, rays, rays * (n->cfg.n_coarse + n->cfg.n_fine), n->net[1].t, n->net[1].delta,
+                       n->net[1].start, n->net[1].count, n->net[1].enc_pos, n->net[1].enc_dir, bg, n->net[1].rgb, n->net[1].acc,
+                       n->net[1].depth, n->net[1].w);
 }
 
 /* probe one slice of the occupancy grid with the coarse net (its density
@@ -450,17 +437,17 @@ static nc_status occ_refresh(nc_nerf *n, uint32_t step)
     if (c->pos_enc == NC_POS_HASH) {
         nc_hash_params hp = n->hash;
         hp.n = cells;
-        nc_hash_fwd_args ha = {n->xyz, n->grid_c.table, n->enc_pos_c};
+        nc_hash_fwd_args ha = {n->xyz, n->net[0].grid.table, n->net[0].enc_pos};
         NC_CHECK(be->hash_fwd(be, &hp, &ha));
     } else {
         nc_encode_params e1 = enc_pos(n, cells);
-        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, n->enc_pos_c));
+        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, n->net[0].enc_pos));
     }
     if (c->net.view_dep) {
         nc_encode_params e2 = enc_dir(n, cells);
-        NC_CHECK(be->encode_fwd(be, &e2, n->probe_dir, n->enc_dir_c));
+        NC_CHECK(be->encode_fwd(be, &e2, n->probe_dir, n->net[0].enc_dir));
     }
-    nc_buf *in[2] = {n->enc_pos_c, n->enc_dir_c};
+    nc_buf *in[2] = {n->net[0].enc_pos, n->net[0].enc_dir};
     NC_CHECK(nc_mlp_forward(n->coarse, in, cells));
     nc_occ_update_params up = {G, (int)first, cells, c->occ_decay, c->occ_thickness / n->march_dt};
     nc_occ_update_args ua = {nc_mlp_output(n->coarse, 0), n->occ_density, n->occ};
@@ -512,35 +499,35 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
             NC_CHECK(fine_pass(n, R, rs, c->deterministic, n->bg));
         /* the batch's mean: each pass weighs R / n_rays */
         nc_mse_params mp = {3 * R, 0, (float)R / (float)c->n_rays};
-        nc_mse_args mc = {n->rgb_c, n->target, n->loss_slot[pass], n->g_rgb_c};
+        nc_mse_args mc = {n->net[0].rgb, n->target, n->net[0].loss_slot[pass], n->net[0].g_rgb};
         NC_CHECK(be->mse(be, &mp, &mc));
         if (c->n_fine) {
-            nc_mse_args mf = {n->rgb_f, n->target, n->loss_f_slot[pass], n->g_rgb_f};
+            nc_mse_args mf = {n->net[1].rgb, n->target, n->net[1].loss_slot[pass], n->net[1].g_rgb};
             NC_CHECK(be->mse(be, &mp, &mf));
-            NC_CHECK(net_backward(n, n->fine, R, R * (c->n_coarse + c->n_fine), n->t_f, n->delta_f,
-                                  n->start_f, n->count_f, n->enc_pos_f, n->enc_dir_f, n->bg,
-                                  n->g_rgb_f, pass > 0));
+            NC_CHECK(net_backward(n, n->fine, R, R * (c->n_coarse + c->n_fine), n->net[1].t, n->net[1].delta,
+                                  n->net[1].start, n->net[1].count, n->net[1].enc_pos, n->net[1].enc_dir, n->bg,
+                                  n->net[1].g_rgb, pass > 0));
         }
-        NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->t_c, n->delta_c, n->start_c,
-                              n->count_c, n->enc_pos_c, n->enc_dir_c, n->bg, n->g_rgb_c, pass > 0));
+        NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
+                              n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, n->bg, n->net[0].g_rgb, pass > 0));
     }
     if ((long)step == n->debug_nan_step) {
         const float nan = NAN;
         NC_CHECK(be->buf_write(n->coarse->grads, 0, sizeof nan, &nan));
     }
     nc_adam_params ap = {(int)n->coarse->n_params, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
-    nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->m_c, n->v_c};
+    nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->net[0].m, n->net[0].v};
     NC_CHECK(be->adam(be, &ap, &ac));
     if (c->n_fine) {
-        nc_adam_args af = {n->fine->params, n->fine->grads, n->m_f, n->v_f};
+        nc_adam_args af = {n->fine->params, n->fine->grads, n->net[1].m, n->net[1].v};
         NC_CHECK(be->adam(be, &ap, &af));
     }
     if (c->pos_enc == NC_POS_HASH) {
         ap.n = (int)nc_hash_table_floats(&n->hash);
-        nc_adam_args gc = {n->grid_c.table, n->grid_c.grad, n->grid_c.m, n->grid_c.v};
+        nc_adam_args gc = {n->net[0].grid.table, n->net[0].grid.grad, n->net[0].grid.m, n->net[0].grid.v};
         NC_CHECK(be->adam(be, &ap, &gc));
         if (c->n_fine) {
-            nc_adam_args gf = {n->grid_f.table, n->grid_f.grad, n->grid_f.m, n->grid_f.v};
+            nc_adam_args gf = {n->net[1].grid.table, n->net[1].grid.grad, n->net[1].grid.m, n->net[1].grid.v};
             NC_CHECK(be->adam(be, &ap, &gf));
         }
     }
@@ -548,10 +535,10 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     double lc = 0.0, lf = 0.0;
     for (int pass = 0; pass < n->n_passes; pass++) {
         float v = 0.0f;
-        NC_CHECK(be->buf_read(n->loss_slot[pass], 0, 4, &v));
+        NC_CHECK(be->buf_read(n->net[0].loss_slot[pass], 0, 4, &v));
         lc += v;
         if (c->n_fine) {
-            NC_CHECK(be->buf_read(n->loss_f_slot[pass], 0, 4, &v));
+            NC_CHECK(be->buf_read(n->net[1].loss_slot[pass], 0, 4, &v));
             lf += v;
         }
     }
@@ -576,12 +563,12 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
         nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         NC_CHECK(coarse_pass(n, rays, 0, 1, NULL));
-        nc_buf *o_rgb = n->rgb_c, *o_depth = n->depth_c, *o_acc = n->acc_c;
+        nc_buf *o_rgb = n->net[0].rgb, *o_depth = n->net[0].depth, *o_acc = n->net[0].acc;
         if (c->n_fine) {
             NC_CHECK(fine_pass(n, rays, 0, 1, NULL));
-            o_rgb = n->rgb_f;
-            o_depth = n->depth_f;
-            o_acc = n->acc_f;
+            o_rgb = n->net[1].rgb;
+            o_depth = n->net[1].depth;
+            o_acc = n->net[1].acc;
         }
         NC_CHECK(be->buf_read(o_rgb, 0, 12 * (size_t)rays, rgb + 3 * first));
         if (depth)
