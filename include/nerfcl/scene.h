@@ -22,6 +22,8 @@ typedef struct {
     float box_min[3], box_size;  /* the scene's cube: [-1.5, 1.5]^3 for the Blender split
                                     files, else half-size near around the cameras' focus */
     char box_from[32];
+    double norm_center[3], norm_scale; /* LLFF/COLMAP: world = (source - centre) x scale, then
+                                          rotated to the average pose; scale 0: none */
     int forward_facing;          /* LLFF scenes whose cameras all face within 45 degrees of
                                     their mean: NDC suits them (train --ndc auto) */
 } nc_scene;

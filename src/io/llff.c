@@ -28,25 +28,16 @@ void nc_llff_defaults(nc_llff_options *o)
 nc_status nc_npy_read(const char *path, int *rows, int *cols, double **out)
 {
     *out = NULL;
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return nc_set_error(NC_ERR_IO, "%s: cannot open", path);
-    fseek(f, 0, SEEK_END);
-    long size = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    if (size < 10 || size > (256l << 20)) {
-        fclose(f);
+    nc_status st = NC_OK;
+    size_t usize = 0;
+    unsigned char *b = nc_read_file(path, 256u << 20, &usize, &st);
+    if (!b)
+        return st;
+    long size = (long)usize;
+    if (size < 10) {
+        free(b);
         return nc_set_error(NC_ERR_PARSE, "%s: not a .npy file (%ld bytes)", path, size);
     }
-    unsigned char *b = malloc((size_t)size + 1);
-    if (!b || fread(b, 1, (size_t)size, f) != (size_t)size) {
-        fclose(f);
-        free(b);
-        return nc_set_error(NC_ERR_IO, "%s: cannot read", path);
-    }
-    fclose(f);
-    b[size] = 0;
-    nc_status st = NC_OK;
     size_t hl = 0, ho = 0;
     if (memcmp(b, "\x93NUMPY", 6) != 0) {
         st = nc_set_error(NC_ERR_PARSE, "%s: not a .npy file (no \\x93NUMPY magic)", path);
@@ -179,6 +170,7 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
         names = list_images(idir, &n_img);
     }
     nc_status st = NC_OK;
+    nc_pose_in *P = NULL;
     if (!names || n_img != N) {
         st = nc_set_error(NC_ERR_PARSE, "%s: %d poses but %d images in %s", path, N, n_img, idir);
         goto out;
@@ -188,30 +180,70 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
             st = nc_set_error(NC_ERR_PARSE, "%s: row %d: value %g is not a finite number", path, i / 17, pb[i]);
             goto out;
         }
-    /* camera-to-world [right, up, back, centre] (OpenGL) from [down, right, back, centre] */
-    double (*M)[3][4] = malloc(sizeof *M * (size_t)N), bmin = INFINITY, bmax = 0;
-    for (int i = 0; i < N; i++) {
+    P = calloc((size_t)N, sizeof *P);
+    for (int i = 0; P && i < N; i++) {
         const double *p = pb + 17 * (size_t)i;
+        /* camera-to-world [right, up, back, centre] (OpenGL) from [down, right, back, centre] */
         for (int r = 0; r < 3; r++) {
-            M[i][r][0] = p[r * 5 + 1];
-            M[i][r][1] = -p[r * 5 + 0];
-            M[i][r][2] = p[r * 5 + 2];
-            M[i][r][3] = p[r * 5 + 3];
+            P[i].c2w[r][0] = p[r * 5 + 1];
+            P[i].c2w[r][1] = -p[r * 5 + 0];
+            P[i].c2w[r][2] = p[r * 5 + 2];
+            P[i].c2w[r][3] = p[r * 5 + 3];
         }
-        bmin = fmin(bmin, fmin(p[15], p[16]));
-        bmax = fmax(bmax, fmax(p[15], p[16]));
+        P[i].bounds[0] = p[15];
+        P[i].bounds[1] = p[16];
+        P[i].iw = p[9] >= 1 && p[9] < 1e6 ? (int)p[9] : 0; /* the file's H W focal */
+        P[i].ih = p[4] >= 1 && p[4] < 1e6 ? (int)p[4] : 0;
+        P[i].fx = P[i].fy = p[14];
+        P[i].cx = 0.5 * p[9];
+        P[i].cy = 0.5 * p[4];
+        snprintf(P[i].path, sizeof P[i].path, "%s/%s", idir, names[i]);
     }
-    if (!(bmin > 0 && bmax >= bmin)) {
+    if (!P)
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
+    else
+        st = nc_scene_from_poses(P, N, path, "poses_bounds.npy", split, area, o, s);
+out:
+    for (int i = 0; names && i < n_img; i++)
+        free(names[i]);
+    free(names);
+    free(pb);
+    free(P);
+    return st;
+}
+
+/* Shared by LLFF and COLMAP scenes: the bd_factor rescale, recentring,
+ * hold-out, intrinsics to the loaded size, bounds and box. */
+nc_status nc_scene_from_poses(const nc_pose_in *P, int N, const char *src, const char *bounds_from, const char *split,
+                              int area, const nc_llff_options *o, nc_scene *s)
+{
+    memset(s, 0, sizeof *s);
+    nc_status st = NC_OK;
+    double (*M)[3][4] = malloc(sizeof *M * (size_t)N), bmin = INFINITY, bmax = 0;
+    if (!M)
+        return nc_set_error(NC_ERR_NOMEM, "%s: out of memory", src);
+    for (int i = 0; i < N; i++) {
+        memcpy(M[i], P[i].c2w, sizeof M[i]);
+        bmin = fmin(bmin, fmin(P[i].bounds[0], P[i].bounds[1]));
+        bmax = fmax(bmax, fmax(P[i].bounds[0], P[i].bounds[1]));
+        if (!(P[i].iw >= 1 && P[i].ih >= 1 && P[i].fx > 0 && P[i].fy > 0 && isfinite(P[i].cx) && isfinite(P[i].cy))) {
+            free(M);
+            return nc_set_error(NC_ERR_PARSE, "%s: image %d: bad intrinsics (%dx%d, focal %g %g)", src, i, P[i].iw,
+                                P[i].ih, P[i].fx, P[i].fy);
+        }
+    }
+    if (!(bmin > 0 && bmax >= bmin && bmax < 1e30)) {
         free(M);
-        st = nc_set_error(NC_ERR_PARSE, "%s: depth bounds must be positive (min %g)", path, bmin);
-        goto out;
+        return nc_set_error(NC_ERR_PARSE, "%s: depth bounds must be positive and finite (min %g, max %g)", src, bmin,
+                            bmax);
     }
     double sc = o->bd_factor > 0 ? 1.0 / (bmin * o->bd_factor) : 1.0;
     for (int i = 0; i < N; i++)
         for (int r = 0; r < 3; r++)
             M[i][r][3] *= sc;
+    double ctr[3] = {0};
     if (o->recenter) { /* poses = inverse(average pose) @ poses */
-        double ctr[3] = {0}, z[3] = {0}, up[3] = {0}, x[3], y[3];
+        double z[3] = {0}, up[3] = {0}, x[3], y[3];
         for (int i = 0; i < N; i++)
             for (int r = 0; r < 3; r++) {
                 ctr[r] += M[i][r][3] / N;
@@ -236,47 +268,52 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
             memcpy(M[i], R, sizeof R);
         }
     }
+    for (int k = 0; k < 3; k++)
+        s->norm_center[k] = ctr[k] / sc;
+    s->norm_scale = sc;
     int test = strcmp(split, "train") != 0, n = 0;
     for (int i = 0; i < N; i++)
         n += o->holdout <= 0 || ((i % o->holdout == 0) == test);
     if (n == 0) {
         free(M);
-        st = nc_set_error(NC_ERR_PARSE, "%s: the %s split is empty (holdout %d of %d images)", path, split, o->holdout, N);
-        goto out;
+        return nc_set_error(NC_ERR_PARSE, "%s: the %s split is empty (holdout %d of %d images)", src, split,
+                            o->holdout, N);
     }
     s->n_views = n;
     s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
     s->names = calloc((size_t)n, sizeof(char *));
+    if (!s->cams || !s->names)
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", src);
     for (int i = 0, v = 0; i < N && st == NC_OK; i++) {
         if (!(o->holdout <= 0 || ((i % o->holdout == 0) == test)))
             continue;
-        char ip[4500];
-        snprintf(ip, sizeof ip, "%s/%s", idir, names[i]);
-        s->names[v] = strdup(ip);
+        s->names[v] = strdup(P[i].path);
         int W = -1, H = -1;
-        if ((st = put_image(s, v, n, ip, &W, &H, area)) != NC_OK)
+        if ((st = put_image(s, v, n, P[i].path, &W, &H, area)) != NC_OK)
             break;
-        const double *p = pb + 17 * (size_t)i;
-        double f = p[14] * ((double)W / p[9]) / area; /* the file's focal at its H W, to this image */
+        double kx = (double)W / P[i].iw / area, ky = (double)H / P[i].ih / area; /* intrinsics to this image */
         float *cm = s->cams + (size_t)v * NC_CAM_FLOATS;
-        cm[0] = cm[1] = (float)f;
-        cm[2] = 0.5f * (float)(W / area);
-        cm[3] = 0.5f * (float)(H / area);
+        cm[0] = (float)(P[i].fx * kx);
+        cm[1] = (float)(P[i].fy * ky);
+        cm[2] = (float)(P[i].cx * kx);
+        cm[3] = (float)(P[i].cy * ky);
         for (int r = 0; r < 3; r++)
             for (int c = 0; c < 4; c++)
                 cm[4 + 4 * r + c] = (float)M[i][r][c];
         v++;
     }
     free(M);
-    if (st != NC_OK)
-        goto out;
+    if (st != NC_OK) {
+        nc_scene_free(s);
+        return st;
+    }
     s->near = (float)(0.9 * bmin * sc);
     s->far = (float)(bmax * sc);
-    snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "poses_bounds.npy");
-    float ctr[3], cn, cf;
-    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, ctr);
+    snprintf(s->bounds_from, sizeof s->bounds_from, "%s", bounds_from);
+    float fc[3], cn, cf;
+    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, fc);
     for (int k = 0; k < 3; k++)
-        s->box_min[k] = ctr[k] - s->far;
+        s->box_min[k] = fc[k] - s->far;
     s->box_size = 2.0f * s->far;
     snprintf(s->box_from, sizeof s->box_from, "%s", "the cameras and bounds");
     double mz[3] = {0};
@@ -290,12 +327,5 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
         if (m[2] * mz[0] + m[6] * mz[1] + m[10] * mz[2] < 0.7071)
             s->forward_facing = 0;
     }
-out:
-    for (int i = 0; names && i < n_img; i++)
-        free(names[i]);
-    free(names);
-    free(pb);
-    if (st != NC_OK)
-        nc_scene_free(s);
-    return st;
+    return NC_OK;
 }

@@ -12,31 +12,39 @@
 #include "nerfcl/image.h"
 #include "scene_internal.h"
 
-static char *read_text(const char *path, nc_status *st)
+unsigned char *nc_read_file(const char *path, size_t max, size_t *size, nc_status *st)
 {
     FILE *f = fopen(path, "rb");
     if (!f) {
         *st = nc_set_error(NC_ERR_IO, "%s: cannot open", path);
         return NULL;
     }
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    if (n < 0 || n > (64l << 20)) {
+    long n = -1;
+    if (fseek(f, 0, SEEK_END) == 0)
+        n = ftell(f);
+    if (n < 0 || (unsigned long)n > max || fseek(f, 0, SEEK_SET) != 0) {
         fclose(f);
-        *st = nc_set_error(NC_ERR_PARSE, "%s: unreasonable size", path);
+        *st = n < 0 ? nc_set_error(NC_ERR_IO, "%s: cannot read (not a regular file?)", path)
+                    : nc_set_error(NC_ERR_PARSE, "%s: unreasonable size (%ld bytes, at most %zu)", path, n, max);
         return NULL;
     }
-    char *t = malloc((size_t)n + 1);
+    unsigned char *t = malloc((size_t)n + 1);
     if (!t || fread(t, 1, (size_t)n, f) != (size_t)n) {
         fclose(f);
         free(t);
-        *st = nc_set_error(NC_ERR_IO, "%s: cannot read", path);
+        *st = t ? nc_set_error(NC_ERR_IO, "%s: cannot read", path) : nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
         return NULL;
     }
     fclose(f);
     t[n] = 0;
+    *size = (size_t)n;
     return t;
+}
+
+static char *read_text(const char *path, nc_status *st)
+{
+    size_t n;
+    return (char *)nc_read_file(path, 64u << 20, &n, st);
 }
 
 static int exists(const char *p)

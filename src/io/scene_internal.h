@@ -9,4 +9,24 @@
 nc_status nc_scene_put_image(nc_scene *s, int i, int n, const char *ip, int *W, int *H, int downscale);
 #define put_image nc_scene_put_image
 
+/* One posed image of an LLFF or COLMAP scene, in the source's units. */
+typedef struct {
+    double c2w[3][4];      /* camera-to-world, OpenGL axes [right, up, back | centre] */
+    double bounds[2];      /* near and far depth of the image's content */
+    double fx, fy, cx, cy; /* pinhole intrinsics at iw x ih (pixel centres at +0.5) */
+    int iw, ih;
+    char path[4608];
+} nc_pose_in;
+
+/* The LLFF normalisation (scale 1 / (bd_factor x smallest bound), recentre
+ * on the average pose), every holdout-th image as the test split, images
+ * read with an area downscale, intrinsics scaled to the loaded size, near
+ * 0.9 x smallest bound, far the largest, box and forward-facing test.
+ * src names the pose file in errors; bounds_from goes to the log. */
+nc_status nc_scene_from_poses(const nc_pose_in *p, int n, const char *src, const char *bounds_from, const char *split,
+                              int area, const nc_llff_options *o, nc_scene *s);
+
+/* A whole file (at most max bytes), malloc'd with a NUL after it. */
+unsigned char *nc_read_file(const char *path, size_t max, size_t *size, nc_status *st);
+
 #endif
