@@ -33,6 +33,7 @@ core_src = files(
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
   'src/io/llff.c',
+  'src/io/colmap.c',
   'src/io/checkpoint.c',
   'src/io/metrics.c',
   'src/io/plot.c',

@@ -37,6 +37,11 @@ void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *
  * averages downscale x downscale pixel blocks (area filter).  Errors name
  * the file and the problem. */
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *out);
+/* The same with the hold-out of LLFF and COLMAP scenes (every holdout-th
+ * image is the test/val split; 0: none, all in every split; default 8).
+ * Scenes: transforms_{split}.json, else poses_bounds.npy (LLFF), else
+ * transforms.json, else sparse/ (COLMAP, see colmap.h). */
+nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, int holdout, nc_scene *out);
 void nc_scene_free(nc_scene *s);
 
 /* LLFF scenes (nc_scene_load takes them when a directory has

@@ -14,6 +14,7 @@ void nc_run_defaults(nc_run_config *rc)
     rc->lr0 = 5e-4f;
     rc->lr1 = 5e-5f;
     rc->downscale = 1;
+    rc->holdout = 8;
     rc->log_every = 10;
     rc->iters = 200000;
     rc->eval_every = 5000;
@@ -81,6 +82,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "lr0", rc->lr0);
     cJSON_AddNumberToObject(o, "lr1", rc->lr1);
     cJSON_AddNumberToObject(o, "downscale", rc->downscale);
+    cJSON_AddNumberToObject(o, "holdout", rc->holdout);
     cJSON_AddNumberToObject(o, "eval_every", rc->eval_every);
     cJSON_AddNumberToObject(o, "ckpt_every", rc->ckpt_every);
     cJSON_AddNumberToObject(o, "log_every", rc->log_every);
@@ -200,6 +202,7 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("lr0", rc->lr0 = (float)v)
         NUM("lr1", rc->lr1 = (float)v)
         INT("downscale", rc->downscale = (int)v)
+        INT("holdout", rc->holdout = (int)v)
         INT("eval_every", rc->eval_every = (int)v)
         INT("ckpt_every", rc->ckpt_every = (int)v)
         INT("log_every", rc->log_every = (int)v)

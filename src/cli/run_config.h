@@ -13,6 +13,7 @@ typedef struct {
     double minutes;   /* wall-clock budget; 0: none */
     float lr0, lr1;   /* exponential decay from lr0 to lr1 over iters */
     int downscale;
+    int holdout;      /* LLFF/COLMAP scenes: every holdout-th image is held out (0: none) */
     int eval_every, ckpt_every, log_every;
     char description[160]; /* a preset's one line on what it trades */
 } nc_run_config;

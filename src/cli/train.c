@@ -242,13 +242,14 @@ static void usage_train(FILE *f)
     fprintf(f,
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
-            "                    [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
+            "                    [--holdout N] [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
             "                    [--ndc on|off|auto] [--device D|ref]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped;\n"
             "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/);\n"
-            "--ndc auto uses NDC rays for forward-facing LLFF captures.\n"
+            "--ndc auto uses NDC rays for forward-facing LLFF/COLMAP captures;\n"
+            "--holdout 8 holds out every 8th image of an LLFF or COLMAP scene (0: none).\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
     const char *names[] = {"paper", "small", "fast", "preview"};
@@ -281,7 +282,7 @@ int nc_cmd_train(int argc, char **argv)
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
     const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto";
     const char *sets[64];
-    int n_sets = 0, iters = -1, downscale = -1, steps = -1;
+    int n_sets = 0, iters = -1, downscale = -1, steps = -1, holdout = -1;
     double minutes = -1;
     long long seed = -1;
     for (int i = 0; i < argc; i++) {
@@ -304,6 +305,8 @@ int nc_cmd_train(int argc, char **argv)
             minutes = atof(v);
         else if (OPT("--downscale"))
             downscale = atoi(v);
+        else if (OPT("--holdout"))
+            holdout = atoi(v);
         else if (OPT("--seed"))
             seed = atoll(v);
         else if (OPT("--device"))
@@ -382,6 +385,8 @@ int nc_cmd_train(int argc, char **argv)
             rc.iters = iters;
         if (downscale > 0)
             rc.downscale = downscale;
+        if (holdout >= 0)
+            rc.holdout = holdout;
         if (seed >= 0)
             rc.nerf.seed = (uint64_t)seed;
         if (bkgd) {
@@ -404,9 +409,9 @@ int nc_cmd_train(int argc, char **argv)
         return 2;
     }
     nc_scene train, val;
-    if (nc_scene_load(data, "train", rc.downscale, &train) != NC_OK)
+    if (nc_scene_load_ex(data, "train", rc.downscale, rc.holdout, &train) != NC_OK)
         return fail(NULL);
-    int have_val = nc_scene_load(data, "val", rc.downscale, &val) == NC_OK;
+    int have_val = nc_scene_load_ex(data, "val", rc.downscale, rc.holdout, &val) == NC_OK;
     if (!resume) {
         if (strcmp(ndc, "on") && strcmp(ndc, "off") && strcmp(ndc, "auto")) {
             fprintf(stderr, "nerfcl train: --ndc must be on, off or auto, not '%s'\n", ndc);
@@ -427,6 +432,10 @@ int nc_cmd_train(int argc, char **argv)
     printf("scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, train.n_views,
            train.w, train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
            bounds, have_val ? "" : "; no val split");
+    if (train.norm_scale > 0)
+        printf("normalised: centred on the mean camera (%.4g %.4g %.4g), scaled by %.4g (1 / (0.75 x nearest depth)), "
+               "axes of the average pose\n",
+               train.norm_center[0], train.norm_center[1], train.norm_center[2], train.norm_scale);
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK) {
         nc_scene_free(&train);
@@ -825,8 +834,8 @@ static int render_or_eval(int argc, char **argv, int eval)
         fprintf(stderr, "nerfcl eval: the %s path has no ground truth; use --split test|val|train\n", split);
         return 2;
     }
-    if (nc_scene_load(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale, &sc) !=
-        NC_OK)
+    if (nc_scene_load_ex(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale,
+                         rc.holdout, &sc) != NC_OK)
         return fail(NULL);
     scene_bounds(&rc.nerf, &sc);
     if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)

@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 
 #include "nerfcl/backend.h"
+#include "nerfcl/colmap.h"
 #include "nerfcl/image.h"
 #include "scene_internal.h"
 
@@ -178,6 +179,11 @@ void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *
 
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *s)
 {
+    return nc_scene_load_ex(dir, split, downscale, 8, s);
+}
+
+nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, int holdout, nc_scene *s)
+{
     memset(s, 0, sizeof *s);
     if (downscale < 1)
         return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
@@ -188,12 +194,21 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
     if (!exists(jpath) && exists(np)) { /* an LLFF scene (preferred over a single transforms.json) */
         nc_llff_options o;
         nc_llff_defaults(&o);
+        o.holdout = holdout;
         return nc_scene_load_llff(dir, split, downscale, &o, s);
     }
     if (!exists(jpath))
         snprintf(jpath, sizeof jpath, "%s/transforms.json", dir);
+    snprintf(np, sizeof np, "%s/sparse", dir);
+    if (!exists(jpath) && exists(np)) { /* a COLMAP scene */
+        nc_llff_options o;
+        nc_llff_defaults(&o);
+        o.holdout = holdout;
+        return nc_scene_load_colmap(dir, split, downscale, &o, s);
+    }
     if (!exists(jpath))
-        return nc_set_error(NC_ERR_IO, "%s/transforms_%s.json: missing (and no transforms.json or poses_bounds.npy)",
+        return nc_set_error(NC_ERR_IO,
+                            "%s/transforms_%s.json: missing (and no transforms.json, poses_bounds.npy or COLMAP sparse/)",
                             dir, split);
     nc_status st = NC_OK;
     char *txt = read_text(jpath, &st);
