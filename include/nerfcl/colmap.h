@@ -53,6 +53,8 @@ typedef struct {
     nc_colmap_camera *cameras;
     nc_colmap_image *images; /* in file order */
     double *xyz;             /* [n_points][3] */
+    double mean_error;       /* mean of the points' reprojection errors (px), as COLMAP reports it */
+    long n_error;
     char dir[2048];
     int binary;
 } nc_colmap_model;

@@ -313,7 +313,12 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
         double *p = m->xyz + 3 * i;
         for (int k = 0; k < 3; k++)
             p[k] = f64(&r);
-        r.p += 3 + 8; /* rgb, error */
+        r.p += 3; /* rgb */
+        double err = f64(&r);
+        if (isfinite(err) && err >= 0) {
+            m->mean_error += err;
+            m->n_error++;
+        }
         uint64_t len = u64(&r);
         if (len > (uint64_t)(r.end - r.p) / 8) {
             st = nc_set_error(NC_ERR_PARSE, "%s: point %llu: a track of %llu cannot fit in the file", path,
@@ -525,6 +530,10 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
             st = BADLINE("point line (POINT3D_ID X Y Z R G B ERROR TRACK...)");
             break;
         }
+        if (isfinite(err) && err >= 0) {
+            m->mean_error += err;
+            m->n_error++;
+        }
         long iid, p2;
         while (st == NC_OK && long_tok(&s, &iid)) {
             if (!long_tok(&s, &p2)) {
@@ -569,6 +578,7 @@ nc_status nc_colmap_read(const char *dir, nc_colmap_model *m)
     if (!m->binary && !exists(p))
         return nc_set_error(NC_ERR_IO, "%s: no COLMAP model here (no cameras.bin or cameras.txt)", dir);
     nc_status st = m->binary ? read_bin(dir, m) : read_txt(dir, m);
+    m->mean_error = m->n_error ? m->mean_error / m->n_error : 0;
     const char *ext = m->binary ? "bin" : "txt";
     int dup = -1;
     if (st == NC_OK) { /* ids unique; image cameras exist (cam: id -> index) */
