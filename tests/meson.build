@@ -55,3 +55,6 @@ endforeach
 test('kill', find_program('test_kill.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'reliability', timeout : 600)
+test('colmap', executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson')]),
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap'],
+     suite : 'io')

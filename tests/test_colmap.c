@@ -1,0 +1,599 @@
+/* COLMAP models and scenes: the .bin and .txt readers on a model written by
+ * the real COLMAP (tests/data/colmap: the mapper's model of 8 of the forward
+ * photos, and COLMAP's own text conversion of it), the quaternion
+ * convention against an independent rotation and against the true
+ * Blender-format poses, normalisation at the scale extremes, and bad inputs.
+ *
+ *   test_colmap SCRATCH DATA FIXTURES
+ *   test_colmap --align MODEL_DIR TRANSFORMS.json N_PHOTOS
+ *       (the integration check of tests/test_colmap.sh: registered fraction,
+ *        worst centre error in % of the cameras' extent, worst rotation) */
+#define _DEFAULT_SOURCE
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "harness.h"
+#include "nerfcl/backend.h"
+#include "nerfcl/colmap.h"
+#include "nerfcl/scene.h"
+
+/* ---- the true poses (transforms.json: OpenGL camera-to-world) ------------ */
+
+typedef struct {
+    int n;
+    char name[64][128];
+    double m[64][3][4];
+} true_poses;
+
+static int load_true(const char *path, true_poses *tp)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return 0;
+    static char buf[1 << 20];
+    size_t n = fread(buf, 1, sizeof buf - 1, f);
+    fclose(f);
+    buf[n] = 0;
+    cJSON *root = cJSON_Parse(buf), *fr, *it;
+    tp->n = 0;
+    if (!root || !(fr = cJSON_GetObjectItem(root, "frames")))
+        return 0;
+    cJSON_ArrayForEach(it, fr)
+    {
+        if (tp->n == 64)
+            break;
+        const char *fp = cJSON_GetStringValue(cJSON_GetObjectItem(it, "file_path"));
+        cJSON *tm = cJSON_GetObjectItem(it, "transform_matrix");
+        if (!fp || !tm)
+            continue;
+        const char *b = strrchr(fp, '/');
+        snprintf(tp->name[tp->n], sizeof tp->name[0], "%s", b ? b + 1 : fp);
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 4; c++)
+                tp->m[tp->n][r][c] = cJSON_GetArrayItem(cJSON_GetArrayItem(tm, r), c)->valuedouble;
+        tp->n++;
+    }
+    cJSON_Delete(root);
+    return tp->n > 0;
+}
+
+/* ---- similarity alignment ------------------------------------------------- */
+
+static double det3(const double a[3][3])
+{
+    return a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0]) +
+           a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+}
+
+/* the rotation nearest M (orthogonal polar factor, Newton: R = (R + R^-T) / 2) */
+static void nearest_rotation(const double M[3][3], double R[3][3])
+{
+    memcpy(R, M, sizeof(double) * 9);
+    for (int it = 0; it < 60; it++) {
+        double d = det3((const double(*)[3])R), inv_t[3][3];
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++) { /* (R^-1)^T = cofactor / det */
+                int r1 = (r + 1) % 3, r2 = (r + 2) % 3, c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+                inv_t[r][c] = (R[r1][c1] * R[r2][c2] - R[r1][c2] * R[r2][c1]) / d;
+            }
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                R[r][c] = 0.5 * (R[r][c] + inv_t[r][c]);
+    }
+}
+
+/* the issue's check: rotation from the mean of the per-camera rotation
+ * offsets, then scale and translation from the centres; worst centre error
+ * in % of the true centres' extent (bounding-box diagonal), worst angle in
+ * degrees, over the n matched cameras */
+static void align(const double (*Re)[3][4], const double (*Rt)[3][4], int n, double *worst_c, double *worst_r)
+{
+    double M[3][3] = {{0}}, Ra[3][3];
+    for (int i = 0; i < n; i++) /* sum Rt Re^T */
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                for (int k = 0; k < 3; k++)
+                    M[r][c] += Rt[i][r][k] * Re[i][c][k];
+    nearest_rotation((const double(*)[3])M, Ra);
+    double *ce = malloc(sizeof(double) * 3 * n), me[3] = {0}, mt[3] = {0}, lo[3], hi[3];
+    for (int k = 0; k < 3; k++)
+        lo[k] = INFINITY, hi[k] = -INFINITY;
+    for (int i = 0; i < n; i++)
+        for (int r = 0; r < 3; r++) {
+            ce[3 * i + r] = Ra[r][0] * Re[i][0][3] + Ra[r][1] * Re[i][1][3] + Ra[r][2] * Re[i][2][3];
+            me[r] += ce[3 * i + r] / n;
+            mt[r] += Rt[i][r][3] / n;
+            lo[r] = fmin(lo[r], Rt[i][r][3]);
+            hi[r] = fmax(hi[r], Rt[i][r][3]);
+        }
+    double num = 0, den = 0;
+    for (int i = 0; i < n; i++)
+        for (int r = 0; r < 3; r++) {
+            num += (Rt[i][r][3] - mt[r]) * (ce[3 * i + r] - me[r]);
+            den += (ce[3 * i + r] - me[r]) * (ce[3 * i + r] - me[r]);
+        }
+    double s = num / den, ext = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                                     (hi[2] - lo[2]) * (hi[2] - lo[2]));
+    *worst_c = *worst_r = 0;
+    for (int i = 0; i < n; i++) {
+        double e2 = 0, tr = 0;
+        for (int r = 0; r < 3; r++) {
+            double d = s * (ce[3 * i + r] - me[r]) + mt[r] - Rt[i][r][3];
+            e2 += d * d;
+        }
+        for (int r = 0; r < 3; r++) /* trace(Rt^T Ra Re) */
+            for (int c = 0; c < 3; c++)
+                for (int k = 0; k < 3; k++)
+                    tr += Rt[i][k][c] * Ra[k][r] * Re[i][r][c];
+        double ang = acos(fmax(-1.0, fmin(1.0, (tr - 1) / 2))) * 57.29577951308232;
+        *worst_c = fmax(*worst_c, 100.0 * sqrt(e2) / ext);
+        *worst_r = fmax(*worst_r, ang);
+    }
+    free(ce);
+}
+
+/* model poses matched by name to the true ones */
+static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*Re)[3][4], double (*Rt)[3][4])
+{
+    int n = 0;
+    for (int i = 0; i < m->n_images && n < 64; i++)
+        for (int j = 0; j < tp->n; j++)
+            if (!strcmp(m->images[i].name, tp->name[j])) {
+                nc_colmap_c2w(m->images[i].q, m->images[i].t, Re[n]);
+                memcpy(Rt[n], tp->m[j], sizeof Rt[n]);
+                n++;
+            }
+    return n;
+}
+
+static int cmd_align(const char *model_dir, const char *transforms, int n_photos)
+{
+    nc_colmap_model m;
+    true_poses tp;
+    if (nc_colmap_read(model_dir, &m) != NC_OK) {
+        fprintf(stderr, "%s\n", nc_last_error());
+        return 1;
+    }
+    if (!load_true(transforms, &tp)) {
+        fprintf(stderr, "%s: cannot read the true poses\n", transforms);
+        return 1;
+    }
+    double Re[64][3][4], Rt[64][3][4], wc, wr;
+    int n = match_poses(&m, &tp, Re, Rt);
+    align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr);
+    printf("registered %d of %d (%.1f%%); worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, n_photos,
+           100.0 * n / n_photos, wc, wr);
+    CHECK(n >= 0.95 * n_photos, "at least 95%% registered (%d of %d)", n, n_photos);
+    CHECK(wc <= 3.0, "every centre within 3%% of the extent (worst %.2f%%)", wc);
+    CHECK(wr <= 1.0, "every rotation within 1 degree (worst %.3f)", wr);
+    nc_colmap_free(&m);
+    return th_finish("colmap-align");
+}
+
+/* ---- text-model rewriting (scale and translate the world) ---------------- */
+
+/* a copy of the text model src in dst with every world position x -> s x + T:
+ * centres C -> s C + T, so t = -R C -> s t - R T; points X -> s X + T */
+static int transform_txt(const char *src, const char *dst, double s, const double T[3])
+{
+    char a[2048], b[2048], line[1 << 16];
+    mkdir(dst, 0755);
+    const char *files[] = {"cameras.txt", "images.txt", "points3D.txt"};
+    for (int f = 0; f < 3; f++) {
+        snprintf(a, sizeof a, "%s/%s", src, files[f]);
+        snprintf(b, sizeof b, "%s/%s", dst, files[f]);
+        FILE *in = fopen(a, "r"), *out = fopen(b, "w");
+        if (!in || !out)
+            return 0;
+        int k = 0;
+        while (fgets(line, sizeof line, in)) {
+            if (line[0] == '#' || f == 0) {
+                fputs(line, out);
+                continue;
+            }
+            if (f == 1 && k++ % 2 == 1) { /* the 2-d points line */
+                fputs(line, out);
+                continue;
+            }
+            long id;
+            double v[7];
+            int used = 0;
+            if (f == 1 && sscanf(line, "%ld %lf %lf %lf %lf %lf %lf %lf%n", &id, &v[0], &v[1], &v[2], &v[3], &v[4],
+                                 &v[5], &v[6], &used) == 8) {
+                double w = v[0], x = v[1], y = v[2], z = v[3];
+                double R[3][3] = {{1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)},
+                                  {2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)},
+                                  {2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)}};
+                double t[3];
+                for (int r = 0; r < 3; r++)
+                    t[r] = s * v[4 + r] - (R[r][0] * T[0] + R[r][1] * T[1] + R[r][2] * T[2]);
+                fprintf(out, "%ld %.17g %.17g %.17g %.17g %.17g %.17g %.17g%s", id, v[0], v[1], v[2], v[3], t[0], t[1],
+                        t[2], line + used);
+            } else if (f == 2 && sscanf(line, "%ld %lf %lf %lf%n", &id, &v[0], &v[1], &v[2], &used) == 4) {
+                fprintf(out, "%ld %.17g %.17g %.17g%s", id, s * v[0] + T[0], s * v[1] + T[1], s * v[2] + T[2],
+                        line + used);
+            } else {
+                fputs(line, out);
+            }
+        }
+        fclose(in);
+        fclose(out);
+    }
+    return 1;
+}
+
+static void write_file(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    if (f) {
+        fputs(text, f);
+        fclose(f);
+    }
+}
+
+/* a scene directory: images -> the photos, sparse -> model (symlinks) */
+static void make_scene(const char *dir, const char *photos, const char *model)
+{
+    char p[4096];
+    mkdir(dir, 0755);
+    snprintf(p, sizeof p, "%s/images", dir);
+    unlink(p);
+    if (symlink(photos, p) != 0)
+        perror(p);
+    snprintf(p, sizeof p, "%s/sparse", dir);
+    unlink(p);
+    if (model && symlink(model, p) != 0)
+        perror(p);
+}
+
+static void copy_file(const char *from, const char *to, long max_bytes)
+{
+    FILE *a = fopen(from, "rb"), *b = fopen(to, "wb");
+    char buf[4096];
+    size_t n;
+    long done = 0;
+    while (a && b && (max_bytes < 0 || done < max_bytes) && (n = fread(buf, 1, sizeof buf, a)) > 0) {
+        if (max_bytes >= 0 && done + (long)n > max_bytes)
+            n = (size_t)(max_bytes - done);
+        fwrite(buf, 1, n, b);
+        done += (long)n;
+    }
+    if (a)
+        fclose(a);
+    if (b)
+        fclose(b);
+}
+
+static int cmp_xyz(const void *a, const void *b)
+{
+    const double *x = a, *y = b;
+    for (int k = 0; k < 3; k++)
+        if (x[k] != y[k])
+            return x[k] < y[k] ? -1 : 1;
+    return 0;
+}
+
+static int rel_close(double a, double b, double rtol) { return fabs(a - b) <= rtol * fmax(1.0, fabs(b)); }
+
+int main(int argc, char **argv)
+{
+    if (argc == 5 && !strcmp(argv[1], "--align"))
+        return cmd_align(argv[2], argv[3], atoi(argv[4]));
+    if (argc < 4) {
+        fprintf(stderr, "usage: test_colmap SCRATCH DATA FIXTURES | --align MODEL TRANSFORMS N\n");
+        return 2;
+    }
+    const char *data = argv[2];
+    char fix[1024], scratch[1024];
+    if (!realpath(argv[1], scratch))
+        snprintf(scratch, sizeof scratch, "%s", argv[1]);
+    if (!realpath(argv[3], fix))
+        snprintf(fix, sizeof fix, "%s", argv[3]);
+    char bin[1100], txt[1100], photos[4096], tpath[2048], w[2048], p[4096];
+    snprintf(bin, sizeof bin, "%s/bin", fix);
+    snprintf(txt, sizeof txt, "%s/txt", fix);
+    snprintf(photos, sizeof photos, "%s/forward/images", data);
+    snprintf(tpath, sizeof tpath, "%s/forward/transforms.json", data);
+    snprintf(w, sizeof w, "%s/colmap_t", scratch);
+    mkdir(w, 0755);
+    if (realpath(photos, p)) /* symlinks need absolute targets */
+        snprintf(photos, sizeof photos, "%s", p);
+
+    /* 1. quaternion convention: X_cam = R X + t with R from q v q* (an
+     * independent rotation), and c2w maps the OpenGL camera point back */
+    {
+        int ok = 1;
+        uint64_t seed = 7;
+        for (int trial = 0; trial < 100; trial++) {
+            double q[4], t[3], X[3], n = 0;
+            for (int k = 0; k < 4; k++) {
+                seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+                q[k] = (double)(seed >> 11) / 9007199254740992.0 - 0.5;
+                n += q[k] * q[k];
+            }
+            for (int k = 0; k < 4; k++)
+                q[k] /= sqrt(n);
+            for (int k = 0; k < 3; k++) {
+                t[k] = 3.0 * (k + 1) - trial * 0.1;
+                X[k] = 0.7 * k - 1.0 + 0.01 * trial;
+            }
+            /* q X q*: v' = v + 2 w (u x v) + 2 u x (u x v), u = (qx, qy, qz) */
+            double u[3] = {q[1], q[2], q[3]}, uv[3], uuv[3], Xc[3];
+            uv[0] = u[1] * X[2] - u[2] * X[1], uv[1] = u[2] * X[0] - u[0] * X[2], uv[2] = u[0] * X[1] - u[1] * X[0];
+            uuv[0] = u[1] * uv[2] - u[2] * uv[1], uuv[1] = u[2] * uv[0] - u[0] * uv[2],
+            uuv[2] = u[0] * uv[1] - u[1] * uv[0];
+            for (int k = 0; k < 3; k++)
+                Xc[k] = X[k] + 2 * q[0] * uv[k] + 2 * uuv[k] + t[k];
+            double M[3][4], gl[3] = {Xc[0], -Xc[1], -Xc[2]}; /* OpenCV -> OpenGL camera axes */
+            nc_colmap_c2w(q, t, M);
+            for (int r = 0; r < 3; r++)
+                ok &= fabs(M[r][0] * gl[0] + M[r][1] * gl[1] + M[r][2] * gl[2] + M[r][3] - X[r]) < 1e-12;
+        }
+        CHECK(ok, "camera-to-world from COLMAP's world-to-camera quaternion (100 random poses)");
+    }
+
+    /* 2. binary and text readers agree on the real COLMAP model */
+    nc_colmap_model mb, mt;
+    CHECK(nc_colmap_read(bin, &mb) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_colmap_read(txt, &mt) == NC_OK, "%s", nc_last_error());
+    CHECK(mb.binary && !mt.binary && mb.n_images >= 6 && mb.n_points > 100, "fixture: %d images, %ld points",
+          mb.n_images, mb.n_points);
+    {
+        int ok = mb.n_cameras == mt.n_cameras && mb.n_images == mt.n_images && mb.n_points == mt.n_points;
+        if (!ok)
+            fprintf(stderr, "  counts: %d %d, %d %d, %ld %ld\n", mb.n_cameras, mt.n_cameras, mb.n_images, mt.n_images,
+                    mb.n_points, mt.n_points);
+        for (int c = 0; ok && c < mb.n_cameras; c++) {
+            ok &= mb.cameras[c].id == mt.cameras[c].id && mb.cameras[c].model == mt.cameras[c].model &&
+                  mb.cameras[c].w == mt.cameras[c].w && mb.cameras[c].h == mt.cameras[c].h;
+            for (int k = 0; k < nc_camera_model_params(mb.cameras[c].model); k++)
+                ok &= rel_close(mb.cameras[c].p[k], mt.cameras[c].p[k], 1e-12);
+        }
+        for (int i = 0; ok && i < mb.n_images; i++) {
+            const nc_colmap_image *a = &mb.images[i];
+            const nc_colmap_image *b = NULL;
+            for (int j = 0; j < mt.n_images; j++)
+                if (mt.images[j].id == a->id)
+                    b = &mt.images[j];
+            ok &= b && !strcmp(a->name, b->name) && a->cam == b->cam && a->n_obs == b->n_obs;
+            if (!ok)
+                fprintf(stderr, "  image %d: %s vs %s, cam %d %d, obs %d %d\n", a->id, a->name, b ? b->name : "-",
+                        a->cam, b ? b->cam : -1, a->n_obs, b ? b->n_obs : -1);
+            for (int k = 0; ok && k < 4; k++)
+                ok &= rel_close(a->q[k], b->q[k], 1e-12);
+            for (int k = 0; ok && k < 3; k++)
+                ok &= rel_close(a->t[k], b->t[k], 1e-12);
+            double sa = 0, sb = 0; /* the same depths (order may differ) */
+            for (int k = 0; ok && k < a->n_obs; k++)
+                sa += a->depth[k], sb += b->depth[k];
+            ok &= rel_close(sa, sb, 1e-9);
+        }
+        if (!ok)
+            fprintf(stderr, "  cameras or images differ\n");
+        /* the same points (COLMAP's converter may write them in another order) */
+        qsort(mb.xyz, (size_t)mb.n_points, 3 * sizeof(double), cmp_xyz);
+        qsort(mt.xyz, (size_t)mt.n_points, 3 * sizeof(double), cmp_xyz);
+        for (long i = 0; ok && i < 3 * mb.n_points; i++)
+            ok &= rel_close(mb.xyz[i], mt.xyz[i], 1e-12);
+        if (!ok)
+            fprintf(stderr, "  models differ before the error\n");
+        ok &= rel_close(mb.mean_error, mt.mean_error, 1e-9) && mb.mean_error > 0 && mb.mean_error < 2;
+        if (!ok)
+            fprintf(stderr, "  mean error %.17g vs %.17g\n", mb.mean_error, mt.mean_error);
+        CHECK(ok, "cameras.bin/images.bin/points3D.bin == COLMAP's .txt conversion (cameras, poses, names, points, "
+                  "depths, error %.3f px)", mb.mean_error);
+    }
+
+    /* 3. the COLMAP poses against the true (Blender-format) ones */
+    {
+        true_poses tp;
+        CHECK(load_true(tpath, &tp), "%s", tpath);
+        double Re[64][3][4], Rt[64][3][4], wc, wr;
+        int n = match_poses(&mb, &tp, Re, Rt);
+        align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr);
+        printf("fixture vs true poses: %d cameras, worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, wc,
+               wr);
+        CHECK(n == mb.n_images && wc < 3.0 && wr < 1.0,
+              "fixture poses vs transforms.json after a similarity: %d matched, worst centre %.2f%%, rotation %.3f deg",
+              n, wc, wr);
+    }
+
+    /* 4. the scene: sorted names, hold-out, intrinsics, bounds */
+    nc_llff_options o;
+    nc_llff_defaults(&o);
+    char sdir[2300];
+    snprintf(sdir, sizeof sdir, "%s/scene_bin", w);
+    make_scene(sdir, photos, bin);
+    nc_scene base, held;
+    CHECK(nc_scene_load_colmap(sdir, "train", 1, &o, &base) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_scene_load_colmap(sdir, "test", 1, &o, &held) == NC_OK, "%s", nc_last_error());
+    {
+        int n = mb.n_images, ok = base.n_views + held.n_views == n && held.n_views == (n + 7) / 8;
+        for (int v = 1; ok && v < base.n_views; v++)
+            ok &= strcmp(base.names[v - 1], base.names[v]) < 0;
+        ok &= base.w == 256 && base.h == 192 && base.near > 0 && base.far > base.near;
+        const nc_colmap_camera *c = &mb.cameras[0];
+        ok &= fabsf(base.cams[0] - (float)c->p[0]) < 1e-3f && fabsf(base.cams[2] - (float)c->p[1]) < 1e-3f;
+        /* normalised: the nearest bound is 1/0.75 (bd_factor), the mean camera at the origin */
+        ok &= fabsf(base.near - 0.9f / 0.75f) < 1e-4f;
+        CHECK(ok, "scene: %d + %d held out of %d, sorted, %dx%d, f %g, near %g far %g", base.n_views, held.n_views, n,
+              base.w, base.h, (double)base.cams[0], (double)base.near, (double)base.far);
+        nc_scene d2;
+        CHECK(nc_scene_load_colmap(sdir, "train", 2, &o, &d2) == NC_OK && d2.w == 128 &&
+                  fabsf(d2.cams[0] - base.cams[0] / 2) < 1e-3f && fabsf(d2.cams[3] - base.cams[3] / 2) < 1e-3f,
+              "--downscale 2 halves the intrinsics");
+        nc_scene_free(&d2);
+        nc_scene any;
+        CHECK(nc_scene_load(sdir, "train", 1, &any) == NC_OK && any.n_views == base.n_views &&
+                  !strcmp(any.bounds_from, "points3D depths"),
+              "nc_scene_load picks the COLMAP scene (%s)", nc_last_error());
+        nc_scene_free(&any);
+    }
+
+    /* 5. scale is arbitrary: x1e-3, x1e3 and +1e4 give the same normalised cameras */
+    {
+        const double cases[3][4] = {{1e-3, 0, 0, 0}, {1e3, 0, 0, 0}, {1, 1e4, -1e4, 1e4}};
+        for (int c = 0; c < 3; c++) {
+            char md[2400], sd[2400];
+            snprintf(md, sizeof md, "%s/model_%d", w, c);
+            snprintf(sd, sizeof sd, "%s/scene_%d", w, c);
+            CHECK(transform_txt(txt, md, cases[c][0], cases[c] + 1), "write %s", md);
+            make_scene(sd, photos, md);
+            nc_scene s;
+            CHECK(nc_scene_load_colmap(sd, "train", 1, &o, &s) == NC_OK, "%s", nc_last_error());
+            double worst = 0;
+            for (int i = 0; s.n_views == base.n_views && i < s.n_views * NC_CAM_FLOATS; i++)
+                worst = fmax(worst, fabs(s.cams[i] - base.cams[i]) / fmax(1.0, fabs(base.cams[i])));
+            CHECK(s.n_views == base.n_views && worst < 2e-5 && fabsf(s.near - base.near) < 1e-5f * base.near &&
+                      fabsf(s.far - base.far) < 1e-5f * base.far,
+                  "scale %g, shift %g: normalised cameras differ by %.2g (near %g vs %g)", cases[c][0], cases[c][1],
+                  worst, (double)s.near, (double)base.near);
+            nc_scene_free(&s);
+        }
+    }
+
+    /* 6. bad inputs: one line naming the file, never a crash */
+    {
+        const char *files[] = {"cameras.bin", "images.bin", "points3D.bin"};
+        int cut_ok = 1, n_cuts = 0;
+        for (int f = 0; f < 3; f++) {
+            char src[2400];
+            snprintf(src, sizeof src, "%s/%s", bin, files[f]);
+            struct stat sb;
+            long size = stat(src, &sb) == 0 ? (long)sb.st_size : 0;
+            for (long cut = 0; cut < size; cut += cut < 200 ? 1 : size / 37 + 1) {
+                char md[2400], dst[2600];
+                snprintf(md, sizeof md, "%s/trunc", w);
+                mkdir(md, 0755);
+                for (int g = 0; g < 3; g++) {
+                    char a[2400], b[2600];
+                    snprintf(a, sizeof a, "%s/%s", bin, files[g]);
+                    snprintf(b, sizeof b, "%s/%s", md, files[g]);
+                    copy_file(a, b, g == f ? cut : -1);
+                }
+                snprintf(dst, sizeof dst, "%s", files[f]);
+                nc_colmap_model m;
+                nc_status st = nc_colmap_read(md, &m);
+                n_cuts++;
+                if (st == NC_OK) {
+                    cut_ok = 0;
+                    fprintf(stderr, "  %s cut at %ld bytes was accepted\n", files[f], cut);
+                    nc_colmap_free(&m);
+                } else if (!strstr(nc_last_error(), dst) || strchr(nc_last_error(), '\n')) {
+                    cut_ok = 0;
+                    fprintf(stderr, "  %s cut at %ld: '%s'\n", files[f], cut, nc_last_error());
+                }
+            }
+        }
+        printf("%d truncated .bin files tried\n", n_cuts);
+        CHECK(cut_ok, "%d truncated .bin files each refused with one line naming the file", n_cuts);
+    }
+    {
+        /* text models edited by hand */
+        char md[2400], sd[2400], f[2600];
+        snprintf(md, sizeof md, "%s/edit", w);
+        snprintf(sd, sizeof sd, "%s/scene_edit", w);
+        double zero[3] = {0, 0, 0};
+        struct {
+            const char *what, *cameras, *image_line, *expect;
+        } cases[] = {
+            {"a camera id that does not exist", NULL, "7", "uses camera 7"},
+            {"zero registered images", NULL, "", "no registered images"},
+            {"an unknown camera model", "1 WEIRD_MODEL 256 192 300 128 96\n", NULL, "unknown camera model 'WEIRD_MODEL'"},
+            {"too few parameters", "1 PINHOLE 256 192 300 128 96\n", NULL, "PINHOLE takes 4 parameters, not 3"},
+            {"a distorted camera", "1 SIMPLE_RADIAL 256 192 350 128 96 0.05\n", NULL, "undistort"},
+            {"a fisheye camera", "1 OPENCV_FISHEYE 256 192 350 350 128 96 0 0 0 0\n", NULL, "fisheye"},
+            {"a duplicate camera id", "1 PINHOLE 256 192 300 300 128 96\n1 PINHOLE 256 192 300 300 128 96\n", NULL,
+             "camera id 1 appears twice"},
+        };
+        for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+            CHECK(transform_txt(txt, md, 1.0, zero), "copy");
+            if (cases[c].cameras) {
+                snprintf(f, sizeof f, "%s/cameras.txt", md);
+                write_file(f, cases[c].cameras);
+            }
+            if (cases[c].image_line) { /* rewrite images.txt: one image only */
+                snprintf(f, sizeof f, "%s/images.txt", md);
+                char line[512] = "";
+                if (!strcmp(cases[c].image_line, "7"))
+                    snprintf(line, sizeof line, "1 1 0 0 0 0 0 0 7 IMG_0001.png\n\n");
+                write_file(f, line);
+                snprintf(f, sizeof f, "%s/points3D.txt", md); /* tracks would name the removed images */
+                write_file(f, "# no points\n");
+            }
+            make_scene(sd, photos, md);
+            nc_scene s;
+            nc_status st = nc_scene_load_colmap(sd, "train", 1, &o, &s);
+            if (st == NC_OK)
+                nc_scene_free(&s);
+            CHECK(st != NC_OK && strstr(nc_last_error(), cases[c].expect) && !strchr(nc_last_error(), '\n'),
+                  "%s: refused with '%s' (got '%s')", cases[c].what, cases[c].expect, st ? nc_last_error() : "OK");
+        }
+        /* an image listed but missing needs points for the bounds: keep them */
+        CHECK(transform_txt(txt, md, 1.0, zero), "copy");
+        snprintf(f, sizeof f, "%s/images.txt", md);
+        FILE *in = fopen(f, "r");
+        static char all[1 << 22];
+        size_t n = in ? fread(all, 1, sizeof all - 1, in) : 0;
+        if (in)
+            fclose(in);
+        all[n] = 0;
+        char *at = strstr(all, mt.images[0].name);
+        if (at)
+            memcpy(at, "IMG_9999", 8);
+        write_file(f, all);
+        make_scene(sd, photos, md);
+        nc_scene s;
+        nc_status st = nc_scene_load_colmap(sd, "train", 1, &o, &s);
+        if (st == NC_OK)
+            nc_scene_free(&s);
+        CHECK(st != NC_OK && strstr(nc_last_error(), "IMG_9999.png") && strstr(nc_last_error(), "cannot open"),
+              "an image in the model whose file is missing: '%s'", st ? nc_last_error() : "OK");
+        /* a distortion model with zero coefficients is a pinhole, exactly */
+        CHECK(transform_txt(txt, md, 1.0, zero), "copy");
+        snprintf(f, sizeof f, "%s/cameras.txt", md);
+        char cl[256];
+        snprintf(cl, sizeof cl, "1 OPENCV 256 192 %.17g %.17g %.17g %.17g 0 0 0 0\n", mt.cameras[0].p[0],
+                 mt.cameras[0].p[0], mt.cameras[0].p[1], mt.cameras[0].p[2]);
+        write_file(f, cl);
+        make_scene(sd, photos, md);
+        st = nc_scene_load_colmap(sd, "train", 1, &o, &s);
+        CHECK(st == NC_OK && fabsf(s.cams[0] - base.cams[0]) < 1e-4f, "OPENCV with zero distortion loads as pinhole: %s",
+              st ? nc_last_error() : "ok");
+        if (st == NC_OK)
+            nc_scene_free(&s);
+    }
+
+    /* 7. several models: the one with the most registered images, said so */
+    {
+        char sd[2400], sp[2600], m0[2700], m1[2700], md[2700], note[512];
+        snprintf(sd, sizeof sd, "%s/multi", w);
+        mkdir(sd, 0755);
+        snprintf(sp, sizeof sp, "%s/sparse", sd);
+        mkdir(sp, 0755);
+        snprintf(m0, sizeof m0, "%s/0", sp);
+        snprintf(m1, sizeof m1, "%s/1", sp);
+        double zero[3] = {0, 0, 0};
+        transform_txt(txt, m1, 1.0, zero);
+        transform_txt(txt, m0, 1.0, zero);
+        char f[2800];
+        snprintf(f, sizeof f, "%s/images.txt", m0);
+        write_file(f, "1 1 0 0 0 0 0 0 1 IMG_0001.png\n\n");
+        snprintf(f, sizeof f, "%s/points3D.txt", m0);
+        write_file(f, "");
+        CHECK(nc_colmap_find(sd, md, sizeof md, note, sizeof note) == NC_OK && strstr(md, "sparse/1") &&
+                  strstr(note, "2 models") && strstr(note, "sparse/1"),
+              "two models: took %s (%s)", md, note);
+        rmdir(sp);
+    }
+    nc_scene_free(&base);
+    nc_scene_free(&held);
+    nc_colmap_free(&mb);
+    nc_colmap_free(&mt);
+    return th_finish("colmap");
+}
