@@ -20,6 +20,7 @@
 #include "harness.h"
 #include "nerfcl/backend.h"
 #include "nerfcl/colmap.h"
+#include "nerfcl/image.h"
 #include "nerfcl/scene.h"
 
 /* ---- the true poses (transforms.json: OpenGL camera-to-world) ------------ */
@@ -282,6 +283,23 @@ static int rel_close(double a, double b, double rtol) { return fabs(a - b) <= rt
 
 int main(int argc, char **argv)
 {
+    if (argc == 4 && !strcmp(argv[1], "--make-noise")) { /* photos nothing can match */
+        mkdir(argv[2], 0755);
+        float *px = malloc(sizeof(float) * 256 * 192 * 3);
+        uint64_t seed = 99;
+        for (int i = 0; i < atoi(argv[3]); i++) {
+            for (int k = 0; k < 256 * 192 * 3; k++) {
+                seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+                px[k] = (float)(seed >> 40) / 16777216.0f;
+            }
+            char p[2048];
+            snprintf(p, sizeof p, "%s/noise_%d.png", argv[2], i);
+            if (nc_image_write(p, 256, 192, 3, px) != NC_OK)
+                return 1;
+        }
+        free(px);
+        return 0;
+    }
     if (argc == 5 && !strcmp(argv[1], "--align"))
         return cmd_align(argv[2], argv[3], atoi(argv[4]));
     if (argc < 4) {

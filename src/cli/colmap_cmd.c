@@ -117,7 +117,7 @@ static void last_log_line(const char *log, char *out, size_t len)
 
 /* run exe with args (NULL-terminated), output appended to the log;
  * 0 on a zero exit */
-static int run_stage(const runner *r, int stage, int n_stages, const char *what, char **args)
+static int run_stage(const runner *r, int stage, int n_stages, const char *what, char **args, int quiet)
 {
     printf("[%d/%d] %s ...", stage, n_stages, what);
     fflush(stdout);
@@ -154,7 +154,7 @@ static int run_stage(const runner *r, int stage, int n_stages, const char *what,
     int ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
     fflush(stdout);
     printf(ok ? " done (%.0f s)\n" : " failed (%.0f s)\n", now_s() - t0);
-    if (!ok) {
+    if (!ok && !quiet) {
         char last[400];
         last_log_line(r->log, last, sizeof last);
         if (WIFSIGNALED(status))
@@ -309,6 +309,7 @@ int nc_cmd_colmap(int argc, char **argv)
     printf("nerfcl colmap: %d photos in %s, camera model %s (%s), %s matching; log %s\n", n_photos, photos, model,
            single ? "one shared camera" : "one per photo", matcher, log);
     runner r = {exe, log};
+    int mapped = 0;
     char thr[32], fl[256];
     snprintf(thr, sizeof thr, "%d", threads);
     {
@@ -338,7 +339,7 @@ int nc_cmd_colmap(int argc, char **argv)
             a[k++] = fl;
         }
         a[k] = NULL;
-        if (run_stage(&r, 1, 4, "feature extraction", a) != 0)
+        if (run_stage(&r, 1, 4, "feature extraction", a, 0) != 0)
             goto done;
     }
     {
@@ -351,20 +352,23 @@ int nc_cmd_colmap(int argc, char **argv)
         if (!strcmp(matcher, "vocab_tree"))
             a[k++] = "--VocabTreeMatching.vocab_tree_path", a[k++] = (char *)vocab;
         a[k] = NULL;
-        if (run_stage(&r, 2, 4, "feature matching", a) != 0)
+        if (run_stage(&r, 2, 4, "feature matching", a, 0) != 0)
             goto done;
     }
     {
         char *a[] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path", sparse,
                      "--Mapper.num_threads", thr, fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
-        if (run_stage(&r, 3, 4, "mapping (incremental SfM)", a) != 0)
-            goto done;
+        mapped = run_stage(&r, 3, 4, "mapping (incremental SfM)", a, 1) == 0;
     }
-    /* the model with the most registered images */
+    /* the model with the most registered images (the mapper fails when it
+     * could not make any: that is "registered no photos") */
     snprintf(path, sizeof path, "%s/colmap", work);
     if (nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) != NC_OK) {
-        fprintf(stderr, "nerfcl colmap: the mapper registered no photos (no model in %s; see %s): the photos may "
-                        "overlap too little, or try --matcher exhaustive or --focal\n", sparse, log);
+        char last[400];
+        last_log_line(log, last, sizeof last);
+        fprintf(stderr, "nerfcl colmap: mapping registered none of the %d photos (%s; see %s, last line: %s): the "
+                        "photos may overlap too little; try --matcher exhaustive or --focal\n", n_photos,
+                mapped ? "no model" : "colmap mapper failed", log, last);
         goto done;
     }
     if (note[0])
@@ -397,7 +401,7 @@ int nc_cmd_colmap(int argc, char **argv)
     {
         char *a[] = {exe, "image_undistorter", "--image_path", (char *)photos, "--input_path", model_dir,
                      "--output_path", undist, "--output_type", "COLMAP", NULL};
-        if (run_stage(&r, 4, 4, "undistortion to PINHOLE", a) != 0)
+        if (run_stage(&r, 4, 4, "undistortion to PINHOLE", a, 0) != 0)
             goto done;
     }
     {

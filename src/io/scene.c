@@ -83,8 +83,10 @@ nc_status nc_scene_put_image(nc_scene *s, int i, int n, const char *ip, int *W, 
     nc_status st = NC_OK;
     if ((*W >= 0 && *W != img.w) || (*H >= 0 && *H != img.h))
         st = nc_set_error(NC_ERR_PARSE, "%s: image is %dx%d but the camera says %dx%d", ip, img.w, img.h, *W, *H);
-    else if (img.w % downscale || img.h % downscale)
-        st = nc_set_error(NC_ERR_INVALID, "%s: %dx%d is not divisible by --downscale %d", ip, img.w, img.h, downscale);
+    else if (img.w < downscale || img.h < downscale)
+        st = nc_set_error(NC_ERR_INVALID, "%s: %dx%d is smaller than --downscale %d", ip, img.w, img.h, downscale);
+    /* a remainder of columns/rows that fills no block is dropped on the right
+     * and bottom, which leaves the intrinsics (scaled by 1/downscale) exact */
     int w = img.w / downscale, h = img.h / downscale;
     if (st == NC_OK && i == 0) {
         s->w = w;

@@ -1,0 +1,54 @@
+#!/bin/sh
+# From photos to a trained scene with the real colmap program (CI installs
+# it): `nerfcl colmap` on the 48 forward photos registers >= 95% and, after
+# a similarity alignment, every camera centre is within 3% of the cameras'
+# extent and every rotation within 1 degree of the true poses; the scene
+# trains; COLMAP missing, failing, or registering nothing gives one clear
+# line, a non-zero exit and no scene directory.  Also: the same model scaled
+# by 1e-3 / 1e3 and shifted by 1e4 trains to the same PSNR (0.5 dB).
+#   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD
+nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"
+rm -rf "$tmp"; mkdir -p "$tmp"
+pass=0; fail=0
+check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
+one_line() { [ "$(printf '%s\n' "$1" | wc -l)" -eq 1 ]; }
+
+command -v colmap >/dev/null 2>&1 || echo "colmap is not installed (apt-get install colmap): the next checks fail"
+
+# photos -> scene: the camera's focal length (355.56 px, data/forward's
+# README) as the prior, COLMAP's default camera model
+"$nerfcl" colmap "$data/forward/images" --out "$tmp/fwd" --focal 355.56 > "$tmp/fwd.log" 2>&1; rc=$?
+cat "$tmp/fwd.log"
+check "nerfcl colmap on the forward photos (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/fwd/sparse/images.bin ] && [ -d $tmp/fwd/images ] && [ ! -e $tmp/fwd.partial ]"
+check "it reports the registration and the reprojection error" "grep -q 'registered 4[0-9] of 48 photos.*reprojection error' $tmp/fwd.log"
+"$tc" --align "$tmp/fwd/sparse" "$data/forward/transforms.json" 48 > "$tmp/align.log" 2>&1; rc=$?
+cat "$tmp/align.log"
+check "poses agree with the true ones after a similarity (exit $rc)" "[ $rc -eq 0 ]"
+"$nerfcl" train "$tmp/fwd" --out "$tmp/run" --preset preview --iters 30 > "$tmp/run.log" 2>&1; rc=$?
+check "the COLMAP scene trains, NDC chosen, every 8th photo held out (exit $rc)" "[ $rc -eq 0 ] && grep -q 'NDC' $tmp/run.log && grep -q '42 training views' $tmp/run.log && grep -q 'normalised:' $tmp/run.log"
+
+# failures: one line on stderr, exit != 0, no scene presented
+err=$("$nerfcl" colmap "$data/forward/images" --out "$tmp/none" --colmap /nonexistent/colmap 2>&1 >/dev/null); rc=$?
+check "colmap missing: '$err' (exit $rc)" "[ $rc -ne 0 ] && one_line \"\$err\" && printf '%s' \"\$err\" | grep -q 'not installed' && [ ! -e $tmp/none ]"
+printf '#!/bin/sh\necho "F1212 feature_extractor.cc: fake failure" >&2\nexit 3\n' > "$tmp/fake_colmap"; chmod +x "$tmp/fake_colmap"
+err=$("$nerfcl" colmap "$data/forward/images" --out "$tmp/fails" --colmap "$tmp/fake_colmap" 2>&1 >/dev/null); rc=$?
+check "colmap failing names the stage and the log: '$err' (exit $rc)" "[ $rc -ne 0 ] && one_line \"\$err\" && printf '%s' \"\$err\" | grep -q 'feature extraction failed.*colmap.log.*fake failure' && [ ! -e $tmp/fails ] && [ -d $tmp/fails.partial ]"
+"$tc" --make-noise "$tmp/noisy" 3 > /dev/null 2>&1  # three unrelated noise photos
+err=$("$nerfcl" colmap "$tmp/noisy" --out "$tmp/few" 2>&1 >/dev/null); rc=$?
+check "photos that do not register: '$err' (exit $rc)" "[ $rc -ne 0 ] && one_line \"\$err\" && printf '%s' \"\$err\" | grep -q 'registered none of the 3 photos' && [ ! -e $tmp/few ]"
+"$nerfcl" colmap "$data/forward/images" --out "$tmp/fwd" > /dev/null 2>"$tmp/exists.err"; rc=$?
+check "an existing scene is never overwritten (exit $rc)" "[ $rc -ne 0 ] && grep -q 'already exists' $tmp/exists.err && [ -f $tmp/fwd/sparse/images.bin ]"
+
+# scale is arbitrary: the same model at x1e-3, x1e3, +1e4 (written by test_colmap) trains alike
+"$tc" "$tmp" "$data" "$fix" > "$tmp/tc.log" 2>&1
+check "test_colmap wrote the scaled scenes" "[ -d $tmp/colmap_t/scene_0 ]"
+for s in bin 0 1 2; do
+    "$nerfcl" train "$tmp/colmap_t/scene_$s" --out "$tmp/s$s" --preset preview --downscale 2 --iters 150 > "$tmp/s$s.log" 2>&1
+    sed -n 's/^held-out view .*: psnr \([0-9.]*\) dB.*/\1/p' "$tmp/s$s.log" | head -1 > "$tmp/s$s.psnr"
+done
+echo "held-out PSNR after 150 steps: base $(cat $tmp/sbin.psnr), x1e-3 $(cat $tmp/s0.psnr), x1e3 $(cat $tmp/s1.psnr), +1e4 $(cat $tmp/s2.psnr) dB"
+for s in 0 1 2; do
+    check "scaled model $s trains to the base PSNR within 0.5 dB" "awk -v a=\$(cat $tmp/sbin.psnr) -v b=\$(cat $tmp/s$s.psnr) 'BEGIN { d = a - b; exit !(a > 10 && (d < 0 ? -d : d) <= 0.5) }'"
+done
+echo "colmap-cli: $pass passed, $fail failed"
+[ "$fail" -eq 0 ]
