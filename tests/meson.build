@@ -39,6 +39,8 @@ fuzz_targets = {
   'config' : [meson.project_source_root() / 'src' / 'cli' / 'run_config.c'],
   'image' : [],
   'npy' : [],
+  'colmap_bin' : [],
+  'colmap_txt' : [],
 }
 foreach name, extra : fuzz_targets
   src = ['fuzz' / 'fuzz_' + name + '.c'] + extra

@@ -23,8 +23,8 @@ if [ ! -f "$b/build.ninja" ]; then
         -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
         > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
 fi
-targets="transforms ckpt config image npy"
-want="nerfcl tests/test_io tests/test_metrics"
+targets="transforms ckpt config image npy colmap_bin colmap_txt"
+want="nerfcl tests/test_io tests/test_metrics tests/test_colmap"
 for t in $targets; do want="$want tests/fuzz_$t tests/fuzz_regress_$t"; done
 if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
     tail -30 "$b.build.log"
