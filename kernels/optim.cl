@@ -45,10 +45,10 @@ __kernel void mse_final(int n_partial, int n, float scale, __global const float 
 
 __kernel void adam_step(int n, float lr, float b1, float b2, float eps, float c1, float c2,
                         __global float *p, __global const float *g, __global float *m,
-                        __global float *v)
+                        __global float *v, int use_skip, __global const int *skip)
 {
     int i = get_global_id(0);
-    if (i >= n)
+    if (i >= n || (use_skip && skip[0] != 0))
         return;
     float gi = g[i];
     float mi = b1 * m[i] + (1.0f - b1) * gi;
@@ -56,4 +56,12 @@ __kernel void adam_step(int n, float lr, float b1, float b2, float eps, float c1
     m[i] = mi;
     v[i] = vi;
     p[i] -= lr * (mi * c1) / (sqrt(vi * c2) + eps);
+}
+
+/* flag[0] = 1 when any x[i] is NaN or infinite (integer atomic: core 1.1) */
+__kernel void nonfinite_flag(int n, __global const float *x, __global int *flag)
+{
+    int i = get_global_id(0);
+    if (i < n && !isfinite(x[i]))
+        atomic_or(flag, 1);
 }

@@ -345,7 +345,7 @@ static void golden_misc(int k)
     float prm[3] = {1, 1, 1}, gr[3] = {0.5f, -2.0f, 0.0f}, z[3] = {0, 0, 0};
     nc_buf *pp = th_upload(be, prm, 12), *pg = th_upload(be, gr, 12), *pm = th_upload(be, z, 12), *pv = th_upload(be, z, 12);
     nc_adam_params ap = {3, 1e-2f, 0.9f, 0.999f, 1e-8f, 1};
-    nc_adam_args aa = {pp, pg, pm, pv};
+    nc_adam_args aa = {pp, pg, pm, pv, NULL};
     be->adam(be, &ap, &aa);
     th_download(pp, prm, 12);
     CHECK(near_f(prm[0], 0.99, 1e-6) && near_f(prm[1], 1.01, 1e-6) && prm[2] == 1.0f,

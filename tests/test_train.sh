@@ -30,6 +30,12 @@ for at in 4 5; do
     "$nerfcl" train --resume "$tmp/nan$at" > "$tmp/nan$at.log" 2>&1; rc=$?
     check "after the NaN stop, the step-4 checkpoint resumes to the end (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 4' $tmp/nan$at.log && grep -q 'at step 10' $tmp/nan$at.log"
 done
+# nan_policy skip: the poisoned step changes nothing and training goes on
+rm -rf "$tmp/nanskip"
+NERFCL_DEBUG_NAN_STEP=4 "$nerfcl" train "$data" --out "$tmp/nanskip" $tiny --iters 8 --set ckpt_every=2 --set nan_policy=skip > "$tmp/nanskip.log" 2> "$tmp/nanskip.err"; rc=$?
+check "nan_policy skip: step 5 skipped, the run finishes (exit $rc: $(cat $tmp/nanskip.err))" "[ $rc -eq 0 ] && grep -q 'step 5: a gradient is not finite; step skipped (1 so far)' $tmp/nanskip.err && [ \$(wc -l < $tmp/nanskip.err) -eq 1 ] && grep -q 'at step 8' $tmp/nanskip.log"
+"$nerfcl" eval "$tmp/nanskip" --limit 1 > "$tmp/nanskip.eval" 2>&1; rc=$?
+check "after a skipped step the weights are finite and render (exit $rc)" "[ $rc -eq 0 ] && grep -q 'psnr [0-9][0-9.]* dB' $tmp/nanskip.eval && ! grep -qi 'nan' $tmp/nanskip.eval"
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
@@ -82,6 +88,22 @@ cp "$tmp/full/ckpt.safetensors" "$tmp/full.before"
 ln -sf /dev/full "$tmp/full/ckpt.safetensors.tmp"
 bad "disk full at the checkpoint" "ckpt.safetensors.tmp: write failed (No space left on device)" "$nerfcl" train --resume "$tmp/full" --steps 1
 check "the full disk left the last checkpoint intact" "cmp -s $tmp/full.before $tmp/full/ckpt.safetensors"
+# a read-only output file system (a tmpfs remounted read-only under the run;
+# needs root, as CI has): resuming says so in one line and the checkpoint
+# already there stays intact; a new run there cannot start
+ro="$tmp/rofs"; mkdir -p "$ro"
+if [ "$(id -u)" -eq 0 ] && mount -t tmpfs -o size=64m tmpfs "$ro" 2>/dev/null; then
+    "$nerfcl" train "$data" --out "$ro/run" $tiny --iters 8 --steps 2 > /dev/null 2>&1
+    cp "$ro/run/ckpt.safetensors" "$tmp/ro.before"
+    mount -o remount,ro "$ro"
+    err=$("$nerfcl" train --resume "$ro/run" --steps 1 2>&1 >/dev/null); rc=$?
+    check "read-only disk at the checkpoint (exit $rc: $err)" "[ $rc -ne 0 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q 'Read-only file system'"
+    check "the read-only disk left the checkpoint intact" "cmp -s $tmp/ro.before $ro/run/ckpt.safetensors"
+    bad "a new run on a read-only disk" "Read-only\\|cannot create" "$nerfcl" train "$data" --out "$ro/new" $tiny --iters 1
+    umount "$ro"
+else
+    echo "note: not root (or no tmpfs mount): the read-only disk checks did not run"
+fi
 bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
 rm -rf "$tmp/kd"; mkdir -p "$tmp/kd"
 cp "$(dirname "$0")/../kernels/"*.cl "$tmp/kd/"

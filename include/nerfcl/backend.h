@@ -248,7 +248,19 @@ typedef struct {
 } nc_adam_params;
 typedef struct {
     nc_buf *param, *grad, *m, *v;
+    nc_buf *skip; /* optional int flag: when its first element is non-zero the step
+                     leaves param, m and v unchanged (the skip-step NaN policy) */
 } nc_adam_args;
+
+/* ---- 8b. non-finite check ------------------------------------------------------
+ * flag[0] = 1 if any of x[0..n) is NaN or infinite; otherwise flag is left
+ * as it is (so one flag gathers several buffers; the caller zeroes it). */
+typedef struct {
+    int n;
+} nc_nonfinite_params;
+typedef struct {
+    nc_buf *x, *flag;
+} nc_nonfinite_args;
 
 /* ---- 9. occupancy grid and ray marching --------------------------------------
  * A G^3 grid over the cube box_min + [0, box_size]^3; cell (i, j, k) has
@@ -325,6 +337,7 @@ struct nc_backend {
     nc_status (*gather)(nc_backend *, const nc_gather_params *, const nc_gather_args *);
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
+    nc_status (*nonfinite)(nc_backend *, const nc_nonfinite_params *, const nc_nonfinite_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
     nc_status (*occ_points)(nc_backend *, const nc_occ_points_params *, nc_buf *xyz);

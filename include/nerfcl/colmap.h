@@ -43,8 +43,8 @@ typedef struct {
     int id, cam; /* cam: index into cameras */
     double q[4], t[3]; /* world-to-camera: qw qx qy qz (normalised), t */
     char name[512];
-    int n_obs; /* observations of 3-d points (depths) */
-    double *depth; /* [n_obs] camera-space z of the points it sees */
+    int n_obs, n_weak; /* depths of the 3-d points it sees: of points seen by 3+ images, by 2 */
+    double *depth, *weak_depth; /* camera-space z */
 } nc_colmap_image;
 
 typedef struct {
@@ -76,7 +76,8 @@ nc_status nc_colmap_find(const char *dir, char *model_dir, size_t len, char *not
 
 /* A COLMAP scene (images from dir/images) through the LLFF normalisation:
  * images sorted by name, every o->holdout-th held out, per-image bounds =
- * the 0.1 and 99.9 percentiles of its points' depths, scale 1 /
+ * the 0.1 and 99.9 percentiles of its points' depths (points seen by 3 or
+ * more images; the two-view ones only where there are no others), scale 1 /
  * (bd_factor x smallest), recentred on the average pose.  Cameras must be
  * pinhole: a distortion model with non-zero coefficients is refused with
  * a pointer to the undistorter. */

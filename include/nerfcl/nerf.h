@@ -56,6 +56,8 @@ typedef struct {
      * then sees NDC positions and the world view directions) */
     float ndc_near;
     int lindisp;             /* stratified samples linear in disparity (unbounded depth without NDC) */
+    int nan_skip;            /* 1: a step whose gradients hold a NaN/inf is skipped (checked on the
+                                device, read with the loss); 0: applied (the trainer then stops) */
 } nc_nerf_config;
 #define NC_POS_HASH 2
 
@@ -85,6 +87,8 @@ typedef struct nc_nerf {
     } net[2];
     int n_passes;
     nc_buf *render_cam;
+    nc_buf *grad_bad;        /* nan_skip: int flag, set by the non-finite check of every gradient */
+    int last_skipped;        /* the last train step was skipped (nan_skip) */
     nc_buf *ray_viewdir;     /* world view directions of NDC rays */
     nc_hash_params hash;     /* the grids' shape (n set per call) */
     /* occupancy (occ_res > 0) */
@@ -106,7 +110,9 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
                            const float *images);
 /* One iteration: a batch of random rays over all views (Philox, step), both
  * nets, the loss of each, Adam with learning rate lr (Adam step = step + 1).
- * mse_c/mse_f receive the losses (the one blocking read). */
+ * mse_c/mse_f receive the losses (the one blocking read).  With nan_skip a
+ * non-finite gradient anywhere leaves every parameter and moment as it was
+ * and sets n->last_skipped. */
 nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c, double *mse_f);
 /* Render a w x h view of camera cam (NC_CAM_FLOATS) in chunks of n_rays:
  * rgb [h][w][3], and depth/acc [h][w] when not NULL; deterministic sampling. */

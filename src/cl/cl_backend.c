@@ -599,8 +599,19 @@ static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     KERNEL("optim", "adam_step");
     double c1 = 1.0 / (1.0 - pow((double)p->beta1, p->step));
     double c2 = 1.0 / (1.0 - pow((double)p->beta2, p->step));
-    NC_CHECK(kargs(k, kname_, "iffffffbbbb", p->n, (double)p->lr, (double)p->beta1,
-                   (double)p->beta2, (double)p->eps, c1, c2, a->param, a->grad, a->m, a->v));
+    NC_CHECK(kargs(k, kname_, "iffffffbbbbib", p->n, (double)p->lr, (double)p->beta1, (double)p->beta2,
+                   (double)p->eps, c1, c2, a->param, a->grad, a->m, a->v, a->skip != NULL,
+                   a->skip ? a->skip : a->param));
+    RUN1(p->n);
+    return NC_OK;
+}
+
+static nc_status cb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
+{
+    if (p->n <= 0)
+        return NC_OK;
+    KERNEL("optim", "nonfinite_flag");
+    NC_CHECK(kargs(k, kname_, "ibb", p->n, a->x, a->flag));
     RUN1(p->n);
     return NC_OK;
 }
@@ -652,6 +663,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->gather = cb_gather;
     be->mse = cb_mse;
     be->adam = cb_adam;
+    be->nonfinite = cb_nonfinite;
     be->hash_fwd = cb_hash_fwd;
     be->hash_bwd = cb_hash_bwd;
     be->occ_points = cb_occ_points;

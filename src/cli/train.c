@@ -405,7 +405,7 @@ int nc_cmd_train(int argc, char **argv)
     if (minutes >= 0)
         rc.minutes = minutes;
     if (mkdir_p(out) != 0) {
-        fprintf(stderr, "nerfcl: %s: cannot create the run directory\n", out);
+        fprintf(stderr, "nerfcl: %s: cannot create the run directory: %s\n", out, strerror(errno));
         return 2;
     }
     nc_scene train, val;
@@ -463,8 +463,10 @@ int nc_cmd_train(int argc, char **argv)
     char mpath[2100];
     snprintf(mpath, sizeof mpath, "%s/metrics.csv", out);
     FILE *mcsv = fopen(mpath, resume ? "a" : "w");
-    if (!mcsv)
-        return fail("cannot write RUN/metrics.csv");
+    if (!mcsv) {
+        fprintf(stderr, "nerfcl: %s: cannot write: %s\n", mpath, strerror(errno));
+        return 2;
+    }
     if (!resume)
         fprintf(mcsv, "step,time_s,loss,train_psnr,val_psnr,lr\n");
     int tty = isatty(fileno(stdout));
@@ -489,6 +491,7 @@ int nc_cmd_train(int argc, char **argv)
     }
     long step = step0;
     int rc_exit = 0;
+    long skipped = 0, skipped_run = 0;
     long stop = steps > 0 && step0 + steps < rc.iters ? step0 + steps : rc.iters;
     for (; step < stop; step++) {
         double el = now() - t0;
@@ -511,7 +514,22 @@ int nc_cmd_train(int argc, char **argv)
             rc_exit = 2;
             break;
         }
-        if (!isfinite(mc) || !isfinite(mf)) {
+        if (n->last_skipped) { /* nan_policy skip: nothing changed; a run of them is a stop */
+            skipped++;
+            skipped_run++;
+            fprintf(stderr, "%snerfcl: step %ld: a gradient is not finite; step skipped (%ld so far)\n",
+                    tty ? "\n" : "", step + 1, skipped);
+            if (skipped_run >= 10) {
+                fprintf(stderr, "nerfcl: %ld steps in a row had non-finite gradients; stopping (last checkpoint "
+                                "%s/ckpt.safetensors kept)\n", skipped_run, out);
+                rc_exit = 3;
+                break;
+            }
+            continue; /* its loss may be NaN: it changed nothing, and logs nothing */
+        } else {
+            skipped_run = 0;
+        }
+        if (!n->last_skipped && (!isfinite(mc) || !isfinite(mf))) {
             fprintf(stderr, "%snerfcl: the loss became %s at step %ld; stopping (last checkpoint %s/ckpt.safetensors kept)\n",
                     tty ? "\n" : "", isnan(mf) || isnan(mc) ? "NaN" : "infinite", step + 1, out);
             rc_exit = 3;

@@ -41,8 +41,10 @@ int nc_camera_model_from_name(const char *n)
 
 void nc_colmap_free(nc_colmap_model *m)
 {
-    for (int i = 0; m->images && i < m->n_images; i++)
+    for (int i = 0; m->images && i < m->n_images; i++) {
         free(m->images[i].depth);
+        free(m->images[i].weak_depth);
+    }
     free(m->cameras);
     free(m->images);
     free(m->xyz);
@@ -135,8 +137,23 @@ static nc_status check_image(const char *path, nc_colmap_image *im)
     return NC_OK;
 }
 
-/* one observation: point p seen by image ii -> its depth there */
-static nc_status add_depth(nc_colmap_model *m, int ii, const double p[3])
+static nc_status push(double **v, int *n, double z)
+{
+    if ((*n & (*n - 1)) == 0) { /* grow at powers of two */
+        double *d = realloc(*v, sizeof(double) * (size_t)(*n ? 2 * *n : 16));
+        if (!d)
+            return nc_set_error(NC_ERR_NOMEM, "points3D: out of memory");
+        *v = d;
+    }
+    (*v)[(*n)++] = z;
+    return NC_OK;
+}
+
+/* one observation: point p seen by image ii -> its depth there, kept apart
+ * for points seen by fewer than 3 images (two-view points include the
+ * badly triangulated ones: on the forward photos some land at a tenth of
+ * the nearest true depth) */
+static nc_status add_depth(nc_colmap_model *m, int ii, const double p[3], uint64_t track_len)
 {
     nc_colmap_image *im = &m->images[ii];
     double c2w[3][4], z = 0;
@@ -145,14 +162,7 @@ static nc_status add_depth(nc_colmap_model *m, int ii, const double p[3])
         z -= c2w[k][2] * (p[k] - c2w[k][3]);
     if (!(z > 0) || !isfinite(z))
         return NC_OK;
-    if ((im->n_obs & (im->n_obs - 1)) == 0) { /* grow at powers of two */
-        double *d = realloc(im->depth, sizeof(double) * (size_t)(im->n_obs ? 2 * im->n_obs : 16));
-        if (!d)
-            return nc_set_error(NC_ERR_NOMEM, "points3D: out of memory");
-        im->depth = d;
-    }
-    im->depth[im->n_obs++] = z;
-    return NC_OK;
+    return track_len >= 3 ? push(&im->depth, &im->n_obs, z) : push(&im->weak_depth, &im->n_weak, z);
 }
 
 /* ---- binary ---------------------------------------------------------------- */
@@ -337,7 +347,7 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
                 st = nc_set_error(NC_ERR_PARSE, "%s: point %llu: its track names image %d, which images.bin lacks",
                                   path, (unsigned long long)pid, iid);
             else
-                st = add_depth(m, ii, p);
+                st = add_depth(m, ii, p, len);
         }
         m->n_points++;
     }
@@ -534,6 +544,16 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
             m->mean_error += err;
             m->n_error++;
         }
+        uint64_t len = 0; /* the track's length: half its tokens */
+        for (const char *q = s; *q;) {
+            while (isspace((unsigned char)*q))
+                q++;
+            if (*q)
+                len++;
+            while (*q && !isspace((unsigned char)*q))
+                q++;
+        }
+        len /= 2;
         long iid, p2;
         while (st == NC_OK && long_tok(&s, &iid)) {
             if (!long_tok(&s, &p2)) {
@@ -545,7 +565,7 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
                 st = nc_set_error(NC_ERR_PARSE, "%s:%ld: point %ld: its track names image %ld, which images.txt lacks",
                                   path, t.line, pid, iid);
             else
-                st = add_depth(m, ii, p);
+                st = add_depth(m, ii, p, len);
         }
         while (isspace((unsigned char)*s))
             s++;
@@ -757,10 +777,12 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
             st = nc_set_error(NC_ERR_PARSE, "%s/images.%s: image name %s appears twice", md, ext, im->name);
             goto out;
         }
-        if (im->n_obs) {
-            qsort(im->depth, (size_t)im->n_obs, sizeof(double), cmp_dbl);
-            P[i].bounds[0] = percentile(im->depth, im->n_obs, 0.1);
-            P[i].bounds[1] = percentile(im->depth, im->n_obs, 99.9);
+        double *d = im->n_obs ? im->depth : im->weak_depth; /* points of 3+ views if any */
+        int nd = im->n_obs ? im->n_obs : im->n_weak;
+        if (nd) {
+            qsort(d, (size_t)nd, sizeof(double), cmp_dbl);
+            P[i].bounds[0] = percentile(d, nd, 0.1);
+            P[i].bounds[1] = percentile(d, nd, 99.9);
             gmin = fmin(gmin, P[i].bounds[0]);
             gmax = fmax(gmax, P[i].bounds[1]);
         }
@@ -781,7 +803,7 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
         goto out;
     }
     for (int i = 0; i < m.n_images; i++)
-        if (!order[i]->n_obs) {
+        if (!order[i]->n_obs && !order[i]->n_weak) {
             P[i].bounds[0] = gmin;
             P[i].bounds[1] = gmax;
         }

@@ -125,6 +125,7 @@ void nc_nerf_destroy(nc_nerf *n)
     nc_buf_release(n->visited);
     nc_buf_release(n->probe_dir);
     nc_buf_release(n->ray_viewdir);
+    nc_buf_release(n->grad_bad);
     free(n->h_count);
     free(n->h_start);
     free(n->h_visited);
@@ -206,6 +207,8 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     BUF(xyz, 12 * Smax);
     BUF(viewdir, 12 * Smax);
     BUF(render_cam, 4 * NC_CAM_FLOATS);
+    if (c->nan_skip)
+        BUF(grad_bad, 4);
     if (c->ndc_near > 0)
         BUF(ray_viewdir, 12 * R);
     if (c->occ_res > 0) {
@@ -515,21 +518,41 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         const float nan = NAN;
         NC_CHECK(be->buf_write(n->coarse->grads, 0, sizeof nan, &nan));
     }
-    nc_adam_params ap = {(int)n->coarse->n_params, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
-    nc_adam_args ac = {n->coarse->params, n->coarse->grads, n->net[0].m, n->net[0].v};
-    NC_CHECK(be->adam(be, &ap, &ac));
-    if (c->n_fine) {
-        nc_adam_args af = {n->fine->params, n->fine->grads, n->net[1].m, n->net[1].v};
-        NC_CHECK(be->adam(be, &ap, &af));
+    /* every (parameter, gradient, m, v) set; with nan_skip all gradients are
+     * checked first and Adam reads the flag on the device */
+    int grid_n = c->pos_enc == NC_POS_HASH ? (int)nc_hash_table_floats(&n->hash) : 0;
+    struct {
+        int n;
+        nc_adam_args a;
+    } sets[4] = {
+        {(int)n->coarse->n_params, {n->coarse->params, n->coarse->grads, n->net[0].m, n->net[0].v, n->grad_bad}},
+        {c->n_fine ? (int)n->fine->n_params : 0,
+         {c->n_fine ? n->fine->params : NULL, c->n_fine ? n->fine->grads : NULL, n->net[1].m, n->net[1].v,
+          n->grad_bad}},
+        {grid_n, {n->net[0].grid.table, n->net[0].grid.grad, n->net[0].grid.m, n->net[0].grid.v, n->grad_bad}},
+        {c->n_fine ? grid_n : 0,
+         {n->net[1].grid.table, n->net[1].grid.grad, n->net[1].grid.m, n->net[1].grid.v, n->grad_bad}},
+    };
+    if (c->nan_skip) {
+        const int32_t zero = 0;
+        NC_CHECK(be->buf_write(n->grad_bad, 0, sizeof zero, &zero));
+        for (int k = 0; k < 4; k++)
+            if (sets[k].n) {
+                nc_nonfinite_params np = {sets[k].n};
+                nc_nonfinite_args na = {sets[k].a.grad, n->grad_bad};
+                NC_CHECK(be->nonfinite(be, &np, &na));
+            }
     }
-    if (c->pos_enc == NC_POS_HASH) {
-        ap.n = (int)nc_hash_table_floats(&n->hash);
-        nc_adam_args gc = {n->net[0].grid.table, n->net[0].grid.grad, n->net[0].grid.m, n->net[0].grid.v};
-        NC_CHECK(be->adam(be, &ap, &gc));
-        if (c->n_fine) {
-            nc_adam_args gf = {n->net[1].grid.table, n->net[1].grid.grad, n->net[1].grid.m, n->net[1].grid.v};
-            NC_CHECK(be->adam(be, &ap, &gf));
+    for (int k = 0; k < 4; k++)
+        if (sets[k].n) {
+            nc_adam_params ap = {sets[k].n, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
+            NC_CHECK(be->adam(be, &ap, &sets[k].a));
         }
+    n->last_skipped = 0;
+    if (c->nan_skip) {
+        int32_t bad = 0;
+        NC_CHECK(be->buf_read(n->grad_bad, 0, sizeof bad, &bad));
+        n->last_skipped = bad != 0;
     }
     /* the step's blocking reads: the losses */
     double lc = 0.0, lf = 0.0;

@@ -603,19 +603,50 @@ static nc_status adam_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     tol(c, 1e-9, 1e-6, 1e-12);
     nc_fill_uniform(add(c, "v", NC_F32, NC_INOUT, n), n, seed, 3, 0.0f, 1e-4f);
     tol(c, 1e-11, 1e-6, 1e-12);
+    if (s->d[2] >= 0) { /* a skip flag: 1 leaves everything as it was */
+        int32_t *f = add(c, "skip", NC_I32, NC_IN, 1);
+        f[0] = s->d[2];
+    }
     return NC_OK;
 }
 static nc_status adam_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
-    nc_adam_args a = {b[0], b[1], b[2], b[3]};
+    nc_adam_args a = {b[0], b[1], b[2], b[3], c->n_t > 4 ? b[4] : NULL};
     return be->adam(be, &c->p.adam, &a);
 }
 static double adam_flops(const nc_shape *s) { return 12.0 * s->d[0]; }
 static double adam_bytes(const nc_shape *s) { return 28.0 * s->d[0]; }
 static const nc_op_desc op_adam = {
-    "adam", "n params, step", 5,
-    {{{1, 1}}, {{7, 2}}, {{93, 10}}, {{1000, 1000}}, {{600000, 3}}},
-    {{1200000, 100}}, adam_setup, adam_run, adam_flops, adam_bytes};
+    "adam", "n params, step, skip flag (-1: none)", 7,
+    {{{1, 1, -1}}, {{7, 2, -1}}, {{93, 10, 0}}, {{93, 10, 1}}, {{1000, 1000, -1}}, {{600000, 3, 0}}, {{600000, 3, 1}}},
+    {{1200000, 100, -1}}, adam_setup, adam_run, adam_flops, adam_bytes};
+
+/* the non-finite check: one NaN/inf at position d[1] (-1: none) of kind d[2]
+ * (0 NaN, 1 +inf, 2 -inf); the flag starts at d[3] (a set flag stays set) */
+static nc_status nonfinite_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.nonfinite = (nc_nonfinite_params){s->d[0]};
+    size_t n = (size_t)s->d[0];
+    float *x = add(c, "x", NC_F32, NC_IN, n);
+    nc_fill_uniform(x, n, seed, 0, -1e30f, 1e30f);
+    if (s->d[1] >= 0)
+        x[s->d[1]] = s->d[2] == 0 ? NAN : s->d[2] == 1 ? INFINITY : -INFINITY;
+    int32_t *f = add(c, "flag", NC_I32, NC_INOUT, 1);
+    f[0] = s->d[3];
+    return NC_OK;
+}
+static nc_status nonfinite_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_nonfinite_args a = {b[0], b[1]};
+    return be->nonfinite(be, &c->p.nonfinite, &a);
+}
+static double nonfinite_flops(const nc_shape *s) { return (double)s->d[0]; }
+static double nonfinite_bytes(const nc_shape *s) { return 4.0 * s->d[0]; }
+static const nc_op_desc op_nonfinite = {
+    "nonfinite", "n, bad index (-1: none), kind (nan/+inf/-inf), flag before", 7,
+    {{{1, -1, 0, 0}}, {{1, 0, 0, 0}}, {{7, 6, 1, 0}}, {{93, 50, 2, 0}}, {{93, -1, 0, 1}},
+     {{600000, -1, 0, 0}}, {{600000, 599999, 0, 0}}},
+    {{2200000, -1, 0, 0}}, nonfinite_setup, nonfinite_run, nonfinite_flops, nonfinite_bytes};
 
 /* ---- hash encoding -------------------------------------------------------------- */
 /* growth 1.5 per level from base_res: the early levels are dense, the later
@@ -835,5 +866,5 @@ static const nc_op_desc op_march = {
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, &op_hash_fwd, &op_hash_bwd,
+    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_hash_fwd, &op_hash_bwd,
     &op_occ_points, &op_occ_update, &op_march, NULL};

@@ -365,12 +365,27 @@ static nc_status rb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
 {
     (void)be;
     size_t n = (size_t)p->n;
+    int32_t skip = 0;
+    if (a->skip)
+        memcpy(&skip, a->skip->host, sizeof skip);
+    if (skip)
+        return NC_OK;
     double *x = din(a->param, n), *g = din(a->grad, n), *m = din(a->m, n), *v = din(a->v, n);
     ref_adam(p, x, g, m, v);
     free(g);
     dout(a->param, x, n);
     dout(a->m, m, n);
     dout(a->v, v, n);
+    return NC_OK;
+}
+
+static nc_status rb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
+{
+    (void)be;
+    if (ref_any_nonfinite((const float *)a->x->host, p->n)) {
+        int32_t one = 1;
+        memcpy(a->flag->host, &one, sizeof one);
+    }
     return NC_OK;
 }
 
@@ -463,6 +478,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->gather = rb_gather;
     be->mse = rb_mse;
     be->adam = rb_adam;
+    be->nonfinite = rb_nonfinite;
     be->hash_fwd = rb_hash_fwd;
     be->hash_bwd = rb_hash_bwd;
     be->occ_points = rb_occ_points;

@@ -645,6 +645,14 @@ void ref_mse(const nc_mse_params *p, const double *pred, const double *target, d
     loss[0] = p->scale * acc / p->n;
 }
 
+int ref_any_nonfinite(const float *x, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (isnan(x[i]) || isinf(x[i]))
+            return 1;
+    return 0;
+}
+
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v)
 {
     double c1 = 1.0 / (1.0 - pow(p->beta1, p->step));

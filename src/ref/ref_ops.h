@@ -53,6 +53,7 @@ void ref_gather(const nc_gather_params *p, const double *images, const uint32_t 
                 double *target, double *bg_out);
 void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
              double *grad);
+int ref_any_nonfinite(const float *x, int n);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
 #endif
