@@ -221,6 +221,15 @@ static nc_status open_rd(const char *path, unsigned char **buf, rd *r)
     return NC_OK;
 }
 
+/* dir/name opened and its record count read (min_rec bytes each, at most max) */
+static nc_status open_file(const char *dir, const char *name, size_t min_rec, long max, char *path, size_t plen,
+                           unsigned char **buf, rd *r, long *n)
+{
+    snprintf(path, plen, "%s/%s", dir, name);
+    NC_CHECK(open_rd(path, buf, r));
+    return read_count(r, min_rec, max, n);
+}
+
 static nc_status read_bin(const char *dir, nc_colmap_model *m)
 {
     char path[2600];
@@ -228,11 +237,12 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
     rd r = {0};
     long n = 0;
     nc_status st;
-    snprintf(path, sizeof path, "%s/cameras.bin", dir);
-    NC_CHECK(open_rd(path, &buf, &r));
-    if ((st = read_count(&r, 24, 1 << 20, &n)) != NC_OK)
+    if ((st = open_file(dir, "cameras.bin", 24, 1 << 20, path, sizeof path, &buf, &r, &n)) != NC_OK)
         goto done;
-    m->cameras = calloc((size_t)(n ? n : 1), sizeof *m->cameras);
+    if (!(m->cameras = calloc((size_t)(n ? n : 1), sizeof *m->cameras))) {
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
     for (long i = 0; i < n; i++) {
         nc_colmap_camera *c = &m->cameras[i];
         if (!need(&r, 24)) {
@@ -254,12 +264,13 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
         m->n_cameras++;
     }
     free(buf);
-
-    snprintf(path, sizeof path, "%s/images.bin", dir);
-    NC_CHECK(open_rd(path, &buf, &r));
-    if ((st = read_count(&r, 73, 1 << 24, &n)) != NC_OK)
+    buf = NULL;
+    if ((st = open_file(dir, "images.bin", 73, 1 << 24, path, sizeof path, &buf, &r, &n)) != NC_OK)
         goto done;
-    m->images = calloc((size_t)(n ? n : 1), sizeof *m->images);
+    if (!(m->images = calloc((size_t)(n ? n : 1), sizeof *m->images))) {
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
     for (long i = 0; i < n; i++) {
         nc_colmap_image *im = &m->images[i];
         if (!need(&r, 64)) {
@@ -302,10 +313,8 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
             goto done;
     }
     free(buf);
-
-    snprintf(path, sizeof path, "%s/points3D.bin", dir);
-    NC_CHECK(open_rd(path, &buf, &r));
-    if ((st = read_count(&r, 51, 1l << 31, &n)) != NC_OK)
+    buf = NULL;
+    if ((st = open_file(dir, "points3D.bin", 51, 1l << 31, path, sizeof path, &buf, &r, &n)) != NC_OK)
         goto done;
     m->xyz = malloc(sizeof(double) * 3 * (size_t)(n ? n : 1));
     if (!m->xyz) {
