@@ -1,6 +1,36 @@
 /* Ray generation, stratified sampling and sample points. */
 
-/* One work-item per ray.  cams: 16 floats each (fx fy cx cy, 3x4 c2w row-major). */
+#define NC_CAM_FLOATS 28 /* backend.h: fx fy cx cy, 3x4 c2w row-major, distortion flag, 8 coefficients */
+
+/* The normalised (u, v) that COLMAP's FULL_OPENCV distortion (backend.h, 3)
+ * maps to (ud, vd): Newton's method from (ud, vd) with the analytic
+ * Jacobian, 20 steps (a step that would divide by a vanishing determinant
+ * ends the iteration). */
+inline float2 nc_undistort(float ud, float vd, __global const float *k)
+{
+    float u = ud, v = vd;
+    for (int it = 0; it < 20; it++) {
+        float r2 = u * u + v * v;
+        float N = 1.0f + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
+        float D = 1.0f + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
+        float dN = k[0] + r2 * (2.0f * k[1] + 3.0f * r2 * k[4]);
+        float dD = k[5] + r2 * (2.0f * k[6] + 3.0f * r2 * k[7]);
+        float R = N / D, dR = (dN * D - N * dD) / (D * D);
+        float fu = u * R + 2.0f * k[2] * u * v + k[3] * (r2 + 2.0f * u * u) - ud;
+        float fv = v * R + 2.0f * k[3] * u * v + k[2] * (r2 + 2.0f * v * v) - vd;
+        float a = R + 2.0f * u * u * dR + 2.0f * k[2] * v + 6.0f * k[3] * u;
+        float b = 2.0f * u * v * dR + 2.0f * k[2] * u + 2.0f * k[3] * v; /* d ud/dv = d vd/du */
+        float d = R + 2.0f * v * v * dR + 2.0f * k[3] * u + 6.0f * k[2] * v;
+        float det = a * d - b * b;
+        if (!(fabs(det) > 1e-12f))
+            break;
+        u -= (d * fu - b * fv) / det;
+        v -= (a * fv - b * fu) / det;
+    }
+    return (float2)(u, v);
+}
+
+/* One work-item per ray. */
 __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
                        uint step, uint2 key, float near, float far, float pixel_offset, float crop,
                        float ndc_near, __global const float *cams, __global const uint *pix_in,
@@ -28,9 +58,15 @@ __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, u
     }
     uint cam = id / per_cam, rem = id % per_cam;
     uint py = rem / (uint)img_w, px = rem % (uint)img_w;
-    __global const float *c = cams + (size_t)cam * 16;
+    __global const float *c = cams + (size_t)cam * NC_CAM_FLOATS;
     float dx = ((float)px + pixel_offset - c[2]) / c[0];
-    float dy = -(((float)py + pixel_offset - c[3]) / c[1]);
+    float dy = ((float)py + pixel_offset - c[3]) / c[1];
+    if (c[16] != 0.0f) {
+        float2 uv = nc_undistort(dx, dy, c + 17);
+        dx = uv.x;
+        dy = uv.y;
+    }
+    dy = -dy; /* image y down -> camera +Y up */
     float d[3], o[3];
     for (int i = 0; i < 3; i++) {
         __global const float *row = c + 4 + 4 * i;

@@ -524,7 +524,6 @@ int main(int argc, char **argv)
             {"zero registered images", NULL, "", "no registered images"},
             {"an unknown camera model", "1 WEIRD_MODEL 256 192 300 128 96\n", NULL, "unknown camera model 'WEIRD_MODEL'"},
             {"too few parameters", "1 PINHOLE 256 192 300 128 96\n", NULL, "PINHOLE takes 4 parameters, not 3"},
-            {"a distorted camera", "1 SIMPLE_RADIAL 256 192 350 128 96 0.05\n", NULL, "undistort"},
             {"a fisheye camera", "1 OPENCV_FISHEYE 256 192 350 350 128 96 0 0 0 0\n", NULL, "fisheye"},
             {"a duplicate camera id", "1 PINHOLE 256 192 300 300 128 96\n1 PINHOLE 256 192 300 300 128 96\n", NULL,
              "camera id 1 appears twice"},
@@ -572,6 +571,78 @@ int main(int argc, char **argv)
             nc_scene_free(&s);
         CHECK(st != NC_OK && strstr(nc_last_error(), "IMG_9999.png") && strstr(nc_last_error(), "cannot open"),
               "an image in the model whose file is missing: '%s'", st ? nc_last_error() : "OK");
+        /* distorted cameras: every pixel's ray, projected through COLMAP's
+         * distortion (written here from its camera_models.h), lands on the
+         * pixel; on the reference and the OpenCL backend */
+        {
+            const char *models[] = {"SIMPLE_RADIAL 256 192 300 127 97 0.08",
+                                    "RADIAL 256 192 300 127 97 -0.15 0.04",
+                                    "OPENCV 256 192 300 310 127 97 -0.12 0.03 0.001 -0.0006",
+                                    "FULL_OPENCV 256 192 300 310 127 97 -0.25 0.06 0.0008 0.0005 0.01 -0.12 0.03 0.002"};
+            nc_backend *bes[2] = {th_open_ref(), th_open_cl(NULL, 0)};
+            for (int mi = 0; mi < 4; mi++) {
+                CHECK(transform_txt(txt, md, 1.0, zero), "copy");
+                snprintf(f, sizeof f, "%s/cameras.txt", md);
+                char cl[256];
+                snprintf(cl, sizeof cl, "1 %s\n", models[mi]);
+                write_file(f, cl);
+                make_scene(sd, photos, md);
+                nc_scene s;
+                nc_status st = nc_scene_load_colmap(sd, "train", 1, &o, &s);
+                CHECK(st == NC_OK && s.cams[16] == 1.0f, "%s loads with its distortion: %s", models[mi],
+                      st ? nc_last_error() : "ok");
+                if (st != NC_OK)
+                    continue;
+                double k[8] = {0};
+                for (int j = 0; j < 8; j++)
+                    k[j] = s.cams[17 + j];
+                for (int b = 0; b < 2; b++) {
+                    if (!bes[b])
+                        continue;
+                    int R = s.w * s.h;
+                    nc_rays_params rp = {R, 1, s.w, s.h, NC_PIX_RANGE, 0, 0, 1, 1.0f, 2.0f, 0.5f, 0, 0};
+                    nc_buf *cams = th_upload(bes[b], s.cams, sizeof(float) * NC_CAM_FLOATS), *bo, *bd, *bn, *bf, *bp;
+                    bes[b]->buf_alloc(bes[b], 12 * (size_t)R, &bo);
+                    bes[b]->buf_alloc(bes[b], 12 * (size_t)R, &bd);
+                    bes[b]->buf_alloc(bes[b], 4 * (size_t)R, &bn);
+                    bes[b]->buf_alloc(bes[b], 4 * (size_t)R, &bf);
+                    bes[b]->buf_alloc(bes[b], 4 * (size_t)R, &bp);
+                    nc_rays_args ra = {cams, NULL, bo, bd, bn, bf, bp, NULL};
+                    CHECK(bes[b]->rays(bes[b], &rp, &ra) == NC_OK, "%s", nc_last_error());
+                    float *dirs = malloc(12 * (size_t)R);
+                    th_download(bd, dirs, 12 * (size_t)R);
+                    double worst = 0;
+                    const float *M = s.cams + 4;
+                    for (int r = 0; r < R; r++) {
+                        double dc[3]; /* world direction -> camera (R^T d), OpenGL -> OpenCV */
+                        for (int a = 0; a < 3; a++)
+                            dc[a] = M[0 + a] * dirs[3 * r] + M[4 + a] * dirs[3 * r + 1] + M[8 + a] * dirs[3 * r + 2];
+                        double u = dc[0] / -dc[2], v = -dc[1] / -dc[2]; /* x right, y down, z forward */
+                        double u2 = u * u, v2 = v * v, uv = u * v, r2 = u2 + v2, du, dv;
+                        /* COLMAP: x_d = x + distortion(x) */
+                        double radial = (1 + k[0] * r2 + k[1] * r2 * r2 + k[4] * r2 * r2 * r2) /
+                                        (1 + k[5] * r2 + k[6] * r2 * r2 + k[7] * r2 * r2 * r2);
+                        du = u * radial + 2 * k[2] * uv + k[3] * (r2 + 2 * u2) - u;
+                        dv = v * radial + 2 * k[3] * uv + k[2] * (r2 + 2 * v2) - v;
+                        double px = s.cams[0] * (u + du) + s.cams[2], py = s.cams[1] * (v + dv) + s.cams[3];
+                        double ex = px - (r % s.w + 0.5), ey = py - (r / s.w + 0.5);
+                        worst = fmax(worst, sqrt(ex * ex + ey * ey));
+                    }
+                    printf("%-12.12s %-9s: worst reprojection of %d pixel rays %.2g px\n", models[mi],
+                           b ? "OpenCL" : "reference", R, worst);
+                    CHECK(worst < 2e-3, "%s (%s): rays reproject onto their pixels, worst %.2g px", models[mi],
+                          b ? "OpenCL" : "reference", worst);
+                    free(dirs);
+                    nc_buf *all[] = {cams, bo, bd, bn, bf, bp};
+                    for (int j = 0; j < 6; j++)
+                        nc_buf_release(all[j]);
+                }
+                nc_scene_free(&s);
+            }
+            for (int b = 0; b < 2; b++)
+                if (bes[b])
+                    nc_backend_destroy(bes[b]);
+        }
         /* a distortion model with zero coefficients is a pinhole, exactly */
         CHECK(transform_txt(txt, md, 1.0, zero), "copy");
         snprintf(f, sizeof f, "%s/cameras.txt", md);

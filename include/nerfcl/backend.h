@@ -113,7 +113,14 @@ typedef struct {
 
 /* ---- 3. rays from pinhole cameras ------------------------------------------
  * A camera is NC_CAM_FLOATS floats: fx fy cx cy, then the 3x4 camera-to-world
- * matrix (row-major, OpenGL convention: camera looks down -Z, +Y up).
+ * matrix (row-major, OpenGL convention: camera looks down -Z, +Y up), then
+ * lens distortion: [16] 0 (pinhole) or 1, [17..24] k1 k2 p1 p2 k3 k4 k5 k6,
+ * COLMAP's FULL_OPENCV model (SIMPLE_RADIAL, RADIAL and OPENCV are its
+ * special cases) on normalised image coordinates (u, v), y down:
+ *   R = (1 + k1 r2 + k2 r2^2 + k3 r2^3) / (1 + k4 r2 + k5 r2^2 + k6 r2^3),
+ *   ud = u R + 2 p1 u v + p2 (r2 + 2 u^2),  vd = v R + 2 p2 u v + p1 (r2 + 2 v^2);
+ * a pixel's ray goes through the (u, v) that distorts to it (the inverse,
+ * by Newton's method).
  * Pixel id = cam * w * h + y * w + x.  Ray r's pixel: pix[r] (LIST), first + r
  * (RANGE), or a Philox draw (RANDOM: the words of Philox(seed, r, 0, PIXEL,
  * step) pick the camera, x and y, within the centred crop of fraction crop
@@ -123,7 +130,7 @@ typedef struct {
  * ndc_rays): the origin moves to the plane z = -ndc_near, then with
  * sx = 2 fx / w, sy = 2 fy / h:  o' = (-sx ox/oz, -sy oy/oz, 1 + 2 n/oz),
  * d' = (-sx (dx/dz - ox/oz), -sy (dy/dz - oy/oz), -2 n/oz), near 0, far 1. */
-#define NC_CAM_FLOATS 16
+#define NC_CAM_FLOATS 28 /* kernels/rays.cl has the same */
 typedef enum { NC_PIX_LIST = 0, NC_PIX_RANGE = 1, NC_PIX_RANDOM = 2 } nc_pix_mode;
 typedef struct {
     int n_rays, n_cams, img_w, img_h;

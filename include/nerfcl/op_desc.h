@@ -24,11 +24,11 @@ typedef struct {
 
 /* Generic shape: meaning of d[] per op (see each descriptor's shape_doc). */
 typedef struct {
-    int d[6];
+    int d[7];
 } nc_shape;
 
 #define NC_CASE_MAX_T 16
-#define NC_OP_MAX_SHAPES 12
+#define NC_OP_MAX_SHAPES 16
 
 struct nc_op_desc;
 typedef struct nc_op_case {

@@ -751,21 +751,13 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
         st = nc_set_error(NC_ERR_PARSE, "%s/images.%s: no registered images", md, ext);
         goto out;
     }
-    for (int c = 0; c < m.n_cameras; c++) {
+    for (int c = 0; c < m.n_cameras; c++) { /* fisheyes: the rays op has no model for them */
         const nc_colmap_camera *k = &m.cameras[c];
-        int first = k->model == NC_CM_SIMPLE_PINHOLE ? 3 : k->model == NC_CM_PINHOLE ? 4 : 4, any = 0;
-        if (k->model == NC_CM_SIMPLE_RADIAL || k->model == NC_CM_RADIAL || k->model == NC_CM_SIMPLE_RADIAL_FISHEYE ||
-            k->model == NC_CM_RADIAL_FISHEYE || k->model == NC_CM_FOV)
-            first = 3;
-        for (int j = first; j < MODELS[k->model].n; j++)
-            any |= k->p[j] != 0;
-        int fisheye = k->model == NC_CM_OPENCV_FISHEYE || k->model >= NC_CM_FOV;
-        if (any || fisheye) {
+        if (k->model == NC_CM_OPENCV_FISHEYE || k->model >= NC_CM_FOV) { /* not pinhole even at k = 0 */
             st = nc_set_error(NC_ERR_UNSUPPORTED,
-                              "%s/cameras.%s: camera %d is %s%s; nerfcl trains on pinhole images: undistort them "
-                              "first (colmap image_undistorter --output_type COLMAP, or nerfcl colmap, which does it)",
-                              md, ext, k->id, MODELS[k->model].name,
-                              fisheye ? " (a fisheye model)" : " with non-zero distortion");
+                              "%s/cameras.%s: camera %d is %s, a fisheye model nerfcl does not trace: undistort "
+                              "the images first (colmap image_undistorter --output_type COLMAP)",
+                              md, ext, k->id, MODELS[k->model].name);
             goto out;
         }
     }
@@ -803,6 +795,18 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
         P[i].cy = simple ? k->p[2] : k->p[3];
         P[i].iw = k->w;
         P[i].ih = k->h;
+        /* SIMPLE_RADIAL (k), RADIAL (k1 k2), OPENCV (k1 k2 p1 p2) and
+         * FULL_OPENCV as the one rational model of the rays op */
+        double *dd = P[i].dist;
+        memset(dd, 0, sizeof P[i].dist);
+        if (k->model == NC_CM_SIMPLE_RADIAL)
+            dd[0] = k->p[3];
+        else if (k->model == NC_CM_RADIAL)
+            dd[0] = k->p[3], dd[1] = k->p[4];
+        else if (k->model == NC_CM_OPENCV || k->model == NC_CM_FULL_OPENCV)
+            memcpy(dd, k->p + 4, sizeof(double) * (k->model == NC_CM_OPENCV ? 4 : 8));
+        for (int j = 0; j < 8; j++)
+            P[i].distorted |= dd[j] != 0;
         nc_colmap_c2w(im->q, im->t, P[i].c2w);
         snprintf(P[i].path, sizeof P[i].path, "%s/images/%s", dir, im->name);
     }

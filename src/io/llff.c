@@ -300,6 +300,11 @@ nc_status nc_scene_from_poses(const nc_pose_in *P, int N, const char *src, const
         for (int r = 0; r < 3; r++)
             for (int c = 0; c < 4; c++)
                 cm[4 + 4 * r + c] = (float)M[i][r][c];
+        if (P[i].distorted) { /* on normalised coordinates: unchanged by the downscale */
+            cm[16] = 1.0f;
+            for (int k = 0; k < 8; k++)
+                cm[17 + k] = (float)P[i].dist[k];
+        }
         v++;
     }
     free(M);

@@ -15,6 +15,8 @@ typedef struct {
     double bounds[2];      /* near and far depth of the image's content */
     double fx, fy, cx, cy; /* pinhole intrinsics at iw x ih (pixel centres at +0.5) */
     int iw, ih;
+    int distorted;         /* 1: dist holds k1 k2 p1 p2 k3 k4 k5 k6 (backend.h, 3) */
+    double dist[8];
     char path[4608];
 } nc_pose_in;
 

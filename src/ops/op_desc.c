@@ -49,8 +49,8 @@ void nc_op_case_free(nc_op_case *c)
 void nc_op_shape_str(const nc_op_case *c, char *buf, size_t n)
 {
     const int *d = c->shape.d;
-    snprintf(buf, n, "%s(%d,%d,%d,%d,%d,%d) [%s]", c->op->name, d[0], d[1], d[2], d[3], d[4],
-             d[5], c->op->shape_doc);
+    snprintf(buf, n, "%s(%d,%d,%d,%d,%d,%d,%d) [%s]", c->op->name, d[0], d[1], d[2], d[3], d[4], d[5], d[6],
+             c->op->shape_doc);
 }
 
 static double *to_double(const float *f, size_t n)
@@ -304,6 +304,16 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
         random_camera(cams + (size_t)i * NC_CAM_FLOATS, p->img_w, p->img_h, seed, (uint32_t)i);
         if (ndc)
             forward_camera(cams + (size_t)i * NC_CAM_FLOATS, seed, (uint32_t)i);
+        /* lens distortion (d[6]): 1 OPENCV-like (barrel, tangential), 2 the full
+         * rational model, 3 SIMPLE_RADIAL pincushion */
+        static const float dist[4][8] = {{0}, {-0.12f, 0.03f, 1e-3f, -6e-4f, 0, 0, 0, 0},
+                                         {-0.25f, 0.06f, 8e-4f, 5e-4f, 0.01f, -0.12f, 0.03f, 0.002f},
+                                         {0.08f, 0, 0, 0, 0, 0, 0, 0}};
+        if (s->d[6] > 0 && s->d[6] < 4) {
+            float *k = cams + (size_t)i * NC_CAM_FLOATS;
+            k[16] = 1.0f;
+            memcpy(k + 17, dist[s->d[6]], sizeof dist[0]);
+        }
     }
     uint32_t *pix = add(c, "pix_in", NC_U32, NC_IN, (size_t)p->n_rays);
     for (int r = 0; r < p->n_rays; r++)
@@ -330,10 +340,12 @@ static nc_status rays_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double rays_flops(const nc_shape *s) { return 30.0 * s->d[0]; }
 static double rays_bytes(const nc_shape *s) { return 4.0 * 10 * s->d[0]; }
 static const nc_op_desc op_rays = {
-    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random) or -N: NDC near N", 9,
+    "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random) or -N: NDC near N, "
+    "distortion (0 none, 1 opencv, 2 full_opencv, 3 radial)", 13,
     {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 2, 3, 37, 29}}, {{93, 0, 5, 37, 29}},
      {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}, {{4096, 2, 7, 37, 29, 50}},
-     {{93, 2, 4, 40, 30, -1}}, {{4096, 2, 8, 256, 192, -1}}},
+     {{93, 2, 4, 40, 30, -1}}, {{4096, 2, 8, 256, 192, -1}}, {{93, 1, 2, 37, 29, 0, 1}},
+     {{65536, 1, 1, 256, 256, 0, 2}}, {{4096, 2, 7, 200, 150, 0, 3}}, {{4096, 2, 8, 256, 192, -1, 1}}},
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */

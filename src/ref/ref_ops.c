@@ -353,6 +353,43 @@ void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x
 }
 
 /* ---- rays ---------------------------------------------------------------- */
+void ref_distort(const double *k, double u, double v, double *ud, double *vd)
+{
+    double r2 = u * u + v * v;
+    double R = (1 + k[0] * r2 + k[1] * r2 * r2 + k[4] * r2 * r2 * r2) /
+               (1 + k[5] * r2 + k[6] * r2 * r2 + k[7] * r2 * r2 * r2);
+    *ud = u * R + 2 * k[2] * u * v + k[3] * (r2 + 2 * u * u);
+    *vd = v * R + 2 * k[3] * u * v + k[2] * (r2 + 2 * v * v);
+}
+
+/* as COLMAP's IterativeUndistortion: Newton with a central-difference
+ * Jacobian until the step is below 1e-12 (at most 100 steps) */
+void ref_undistort(const double *k, double ud, double vd, double *u_out, double *v_out)
+{
+    double u = ud, v = vd;
+    for (int it = 0; it < 100; it++) {
+        double hu = 1e-7 * fmax(1.0, fabs(u)), hv = 1e-7 * fmax(1.0, fabs(v));
+        double f0u, f0v, a1, a2, b1, b2, c1, c2, d1, d2;
+        ref_distort(k, u, v, &f0u, &f0v);
+        ref_distort(k, u + hu, v, &a1, &a2);
+        ref_distort(k, u - hu, v, &b1, &b2);
+        ref_distort(k, u, v + hv, &c1, &c2);
+        ref_distort(k, u, v - hv, &d1, &d2);
+        double J00 = (a1 - b1) / (2 * hu), J10 = (a2 - b2) / (2 * hu);
+        double J01 = (c1 - d1) / (2 * hv), J11 = (c2 - d2) / (2 * hv);
+        double fu = f0u - ud, fv = f0v - vd, det = J00 * J11 - J01 * J10;
+        if (det == 0)
+            break;
+        double su = (J11 * fu - J01 * fv) / det, sv = (J00 * fv - J10 * fu) / det;
+        u -= su;
+        v -= sv;
+        if (su * su + sv * sv < 1e-24)
+            break;
+    }
+    *u_out = u;
+    *v_out = v;
+}
+
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir)
 {
@@ -379,8 +416,11 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
         uint32_t cam = id / per_cam, rem = id % per_cam;
         uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
         const double *c = cams + (size_t)cam * NC_CAM_FLOATS;
-        double dc[3] = {((double)px + p->pixel_offset - c[2]) / c[0],
-                        -((double)py + p->pixel_offset - c[3]) / c[1], -1.0};
+        double dc[3] = {((double)px + p->pixel_offset - c[2]) / c[0], ((double)py + p->pixel_offset - c[3]) / c[1],
+                        -1.0};
+        if (c[16] != 0)
+            ref_undistort(c + 17, dc[0], dc[1], &dc[0], &dc[1]);
+        dc[1] = -dc[1];
         const double *m = c + 4; /* 3x4 row-major */
         for (int i = 0; i < 3; i++) {
             dirs[r * 3 + i] = m[i * 4 + 0] * dc[0] + m[i * 4 + 1] * dc[1] + m[i * 4 + 2] * dc[2];

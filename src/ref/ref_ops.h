@@ -53,6 +53,9 @@ void ref_gather(const nc_gather_params *p, const double *images, const uint32_t 
                 double *target, double *bg_out);
 void ref_mse(const nc_mse_params *p, const double *pred, const double *target, double *loss,
              double *grad);
+/* COLMAP's FULL_OPENCV distortion (k: k1 k2 p1 p2 k3 k4 k5 k6) and its inverse */
+void ref_distort(const double *k, double u, double v, double *ud, double *vd);
+void ref_undistort(const double *k, double ud, double vd, double *u, double *v);
 int ref_any_nonfinite(const float *x, int n);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
