@@ -3,6 +3,8 @@
 # no recovery: the first report fails) and the fuzz targets for a bounded
 # number of executions each.
 #   tests/sanitize.sh BUILD_DIR [RUNS]     (.ci/run: build-san, 20000)
+#   FUZZ_SECONDS=S FUZZ_ONLY="colmap_bin npy" tests/sanitize.sh BUILD_DIR -1
+#       (bench/run fuzz: each target for S seconds instead of a run count)
 # Excluded from the sanitized run: the tests that drive the OpenCL device
 # (PoCL JIT-compiles kernels with its own LLVM inside the process; ASan
 # reports there are about PoCL, not nerfcl).  They run unsanitized in the
@@ -23,7 +25,9 @@ if [ ! -f "$b/build.ninja" ]; then
         -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
         > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
 fi
-targets="transforms ckpt config image npy colmap_bin colmap_txt"
+targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt"}
+limit=""
+[ -n "${FUZZ_SECONDS:-}" ] && limit="-max_total_time=$FUZZ_SECONDS"
 want="nerfcl tests/test_io tests/test_metrics tests/test_colmap"
 for t in $targets; do want="$want tests/fuzz_$t tests/fuzz_regress_$t"; done
 if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
@@ -60,7 +64,7 @@ for t in $targets; do
     rm -rf "$c"
     mkdir -p "$c"
     cp "$root/tests/fuzz/seeds/$t/"* "$c/"
-    if "$b/tests/fuzz_$t" -runs="$runs" -max_len=4096 -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+    if "$b/tests/fuzz_$t" -runs="$runs" $limit -max_len=4096 -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 \
         -artifact_prefix="$b/fuzz-crash-$t-" "$c" > "$b/fuzz-$t.log" 2>&1; then
         ok
         echo "fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")"

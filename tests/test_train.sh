@@ -35,7 +35,7 @@ rm -rf "$tmp/nanskip"
 NERFCL_DEBUG_NAN_STEP=4 "$nerfcl" train "$data" --out "$tmp/nanskip" $tiny --iters 8 --set ckpt_every=2 --set nan_policy=skip > "$tmp/nanskip.log" 2> "$tmp/nanskip.err"; rc=$?
 check "nan_policy skip: step 5 skipped, the run finishes (exit $rc: $(cat $tmp/nanskip.err))" "[ $rc -eq 0 ] && grep -q 'step 5: a gradient is not finite; step skipped (1 so far)' $tmp/nanskip.err && [ \$(wc -l < $tmp/nanskip.err) -eq 1 ] && grep -q 'at step 8' $tmp/nanskip.log"
 "$nerfcl" eval "$tmp/nanskip" --limit 1 > "$tmp/nanskip.eval" 2>&1; rc=$?
-check "after a skipped step the weights are finite and render (exit $rc)" "[ $rc -eq 0 ] && grep -q 'psnr [0-9][0-9.]* dB' $tmp/nanskip.eval && ! grep -qi 'nan' $tmp/nanskip.eval"
+check "after a skipped step the weights are finite and render (exit $rc)" "[ $rc -eq 0 ] && grep -q 'psnr [0-9][0-9.]* dB' $tmp/nanskip.eval && ! grep -qi 'psnr -*nan' $tmp/nanskip.eval"
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?

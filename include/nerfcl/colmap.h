@@ -78,9 +78,9 @@ nc_status nc_colmap_find(const char *dir, char *model_dir, size_t len, char *not
  * images sorted by name, every o->holdout-th held out, per-image bounds =
  * the 0.1 and 99.9 percentiles of its points' depths (points seen by 3 or
  * more images; the two-view ones only where there are no others), scale 1 /
- * (bd_factor x smallest), recentred on the average pose.  Cameras must be
- * pinhole: a distortion model with non-zero coefficients is refused with
- * a pointer to the undistorter. */
+ * (bd_factor x smallest), recentred on the average pose.  SIMPLE_RADIAL,
+ * RADIAL, OPENCV and FULL_OPENCV keep their distortion (the rays op traces
+ * through it); fisheye models are refused with a pointer to the undistorter. */
 nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale, const nc_llff_options *o,
                                nc_scene *out);
 
