@@ -247,3 +247,109 @@ __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, 
     size_t j = (size_t)(i / cols) * ld + off + i % cols;
     dst[j] = accum ? dst[j] + acc : acc;
 }
+
+/* The whole small MLP forward in one kernel (every width <= 64): one
+ * work-item per 16 rows, a row per vector lane, keeps every layer's outputs
+ * in private float16 registers/stack and writes them to the layers' output
+ * buffers (backward reads them there).  tab holds per layer NC_FUSED_TAB
+ * ints: src0 src1 (-1 none, 0/1 the inputs, 2 + j layer j), k0 k1 (their
+ * widths), out, act, w_off, b_off (floats into params; w is [out][k0 + k1])
+ * and the layer's offset into the private row.  Each output is b + the
+ * reduction over k in order (fma), then the activation; NC_FO outputs at a
+ * time keep independent chains (NC_FO). */
+#define NC_FUSED_TAB 9
+#define NC_FUSED_ROW 256
+#define NC_FUSED_IN 64
+#ifndef NC_FO
+#define NC_FO 4 /* outputs per pass: independent fma chains */
+#endif
+
+typedef union {
+    float16 v;
+    float s[16];
+} nc_f16u;
+
+/* nc_act on 16 lanes at once (the same cases, NaN kept) */
+inline float16 nc_act16(int a, float16 x)
+{
+    switch (a) {
+    case 1: return select(x, (float16)(0.0f), x < 0.0f);
+    case 2: return 1.0f / (1.0f + exp(-x));
+    case 3: return select(log1p(exp(x)), x, x > 20.0f);
+    case 4: return exp(select(x, (float16)(NC_EXP_CLAMP), x > NC_EXP_CLAMP));
+    default: return x;
+    }
+}
+
+inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, float16 v)
+{
+    nc_f16u u;
+    u.v = v;
+    for (int l = 0; l < nr; l++)
+        y[(size_t)(r0 + l) * out + o] = u.s[l];
+}
+
+__kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *params,
+                            __global const float *in0, __global const float *in1, __global float *y0,
+                            __global float *y1, __global float *y2, __global float *y3, __global float *y4,
+                            __global float *y5, __global float *y6, __global float *y7)
+{
+    int r0 = get_global_id(0) * 16;
+    if (r0 >= n)
+        return;
+    int nr = min(16, n - r0);
+    float16 h[NC_FUSED_ROW], xin[2][NC_FUSED_IN];
+    /* the inputs' rows, transposed: xin[s][q] holds feature q of the 16 rows */
+    for (int s = 0; s < 2; s++) {
+        int k = 0;
+        for (int j = 0; j < n_layers; j++)
+            for (int c = 0; c < 2; c++)
+                if (tab[NC_FUSED_TAB * j + c] == s)
+                    k = tab[NC_FUSED_TAB * j + 2 + c];
+        __global const float *x = s == 0 ? in0 : in1;
+        for (int q = 0; q < k; q++) {
+            nc_f16u u;
+            for (int l = 0; l < 16; l++)
+                u.s[l] = x[(size_t)(r0 + min(l, nr - 1)) * k + q];
+            xin[s][q] = u.v;
+        }
+    }
+    for (int j = 0; j < n_layers; j++) {
+        __global const int *t = tab + NC_FUSED_TAB * j;
+        int out = t[4], act = t[5], K = t[2] + t[3], ho = t[8];
+        __global const float *w = params + t[6], *b = params + t[7];
+        __global float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
+                                         : j == 6 ? y6 : y7;
+        for (int o = 0; o < out; o += NC_FO) {
+            float16 a[NC_FO];
+            __global const float *wr[NC_FO];
+#pragma unroll
+            for (int u = 0; u < NC_FO; u++) {
+                int ou = min(o + u, out - 1); /* past the end: a copy, not stored */
+                a[u] = (float16)(b[ou]);
+                wr[u] = w + ou * K;
+            }
+            int koff = 0;
+            for (int c = 0; c < 2; c++) {
+                int src = t[c], k = t[2 + c];
+                if (src < 0)
+                    continue;
+                float16 *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + 8];
+                for (int q = 0; q < k; q++) {
+                    float16 xv = x[q];
+#pragma unroll
+                    for (int u = 0; u < NC_FO; u++)
+                        a[u] = fma(xv, (float16)(wr[u][koff + q]), a[u]);
+                }
+                koff += k;
+            }
+#pragma unroll
+            for (int u = 0; u < NC_FO; u++)
+                if (o + u < out) {
+                    float16 v = nc_act16(act, a[u]);
+                    h[ho + o + u] = v;
+                    nc_store_col(y, r0, nr, out, o + u, v);
+                }
+        }
+    }
+}

@@ -259,6 +259,34 @@ typedef struct {
                      leaves param, m and v unchanged (the skip-step NaN policy) */
 } nc_adam_args;
 
+/* ---- 4b. the whole small MLP forward in one pass ------------------------------
+ * Layers j = 0 .. n_layers-1 (<= 8) in order; layer j reads up to two
+ * sources (src -1: none, 0/1: inputs[0/1], 2 + l: layer l's output) of
+ * widths k0, k1, has out outputs and activation act, weights at w_off
+ * ([out][k0 + k1]) and bias at b_off in params (floats); every width <= 64
+ * and all outputs together <= 256.  out[j] receives layer j's output
+ * [n][out].  table is the same layer list on the device (NC_FUSED_TAB ints
+ * per layer: src0 src1 k0 k1 out act w_off b_off row_off), made by
+ * nc_mlp_fused_table. */
+#define NC_FUSED_MAX_LAYERS 8
+#define NC_FUSED_MAX_W 64
+#define NC_FUSED_ROW 256
+#define NC_FUSED_TAB 9
+typedef struct {
+    int src[2], k[2], out;
+    nc_act act;
+    int w_off, b_off;
+} nc_fused_layer;
+typedef struct {
+    int n, n_layers;
+    nc_fused_layer layers[NC_FUSED_MAX_LAYERS];
+} nc_mlp_fused_params;
+typedef struct {
+    nc_buf *params, *inputs[2], *out[NC_FUSED_MAX_LAYERS], *table;
+} nc_mlp_fused_args;
+/* The device table of p's layers (NC_FUSED_TAB ints each) into tab. */
+void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab);
+
 /* ---- 8b. non-finite check ------------------------------------------------------
  * flag[0] = 1 if any of x[0..n) is NaN or infinite; otherwise flag is left
  * as it is (so one flag gathers several buffers; the caller zeroes it). */
@@ -345,6 +373,7 @@ struct nc_backend {
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
     nc_status (*nonfinite)(nc_backend *, const nc_nonfinite_params *, const nc_nonfinite_args *);
+    nc_status (*mlp_fused_fwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
     nc_status (*occ_points)(nc_backend *, const nc_occ_points_params *, nc_buf *xyz);

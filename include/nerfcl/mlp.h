@@ -68,6 +68,11 @@ typedef struct nc_mlp {
     nc_buf *dact[NC_MLP_MAX_LAYERS]; /* gradients of layer outputs (then dz) */
     nc_buf *dinput[NC_MLP_MAX_INPUTS];
     int want_input_grads;
+    /* the one-kernel forward (backend.h, 4b) when every width is <= 64 and
+     * the backend has it ($NERFCL_NO_FUSED=1: layer by layer) */
+    int fused;
+    nc_mlp_fused_params fused_p;
+    nc_buf *fused_tab;
 } nc_mlp;
 
 /* Allocate parameters (initialized from seed) and activations for batches up

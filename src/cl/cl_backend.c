@@ -606,6 +606,21 @@ static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     return NC_OK;
 }
 
+static nc_status cb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_args *a)
+{
+    if (p->n <= 0)
+        return NC_OK;
+    KERNEL("linear", "mlp_fused_fwd");
+    nc_buf *y[NC_FUSED_MAX_LAYERS];
+    for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++)
+        y[j] = j < p->n_layers ? a->out[j] : a->out[0]; /* unused slots: any valid buffer */
+    NC_CHECK(kargs(k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, a->params,
+                   a->inputs[0] ? a->inputs[0] : a->params, a->inputs[1] ? a->inputs[1] : a->params, y[0], y[1],
+                   y[2], y[3], y[4], y[5], y[6], y[7]));
+    RUN1((p->n + 15) / 16); /* 16 rows per work-item */
+    return NC_OK;
+}
+
 static nc_status cb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
 {
     if (p->n <= 0)
@@ -664,6 +679,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->mse = cb_mse;
     be->adam = cb_adam;
     be->nonfinite = cb_nonfinite;
+    be->mlp_fused_fwd = cb_mlp_fused_fwd;
     be->hash_fwd = cb_hash_fwd;
     be->hash_bwd = cb_hash_bwd;
     be->occ_points = cb_occ_points;

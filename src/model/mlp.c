@@ -223,6 +223,36 @@ void nc_mlp_init_params(const nc_mlp *m, uint64_t seed, float *host)
 
 static size_t align_up(size_t x, size_t a) { return (x + a - 1) / a * a; }
 
+/* the fused forward's layer list, if the graph fits it (fills m->fused_p) */
+static int fused_eligible(nc_mlp *m)
+{
+    const nc_mlp_desc *d = &m->desc;
+    const char *off = getenv("NERFCL_NO_FUSED");
+    if (!m->be->mlp_fused_fwd || (off && *off == '1') || d->n_inputs > 2 || d->n_layers > NC_FUSED_MAX_LAYERS)
+        return 0;
+    int row = 0;
+    nc_mlp_fused_params *p = &m->fused_p;
+    p->n_layers = d->n_layers;
+    for (int j = 0; j < d->n_layers; j++) {
+        nc_fused_layer *l = &p->layers[j];
+        for (int s = 0; s < 2; s++) {
+            int src = d->layers[j].src[s];
+            l->src[s] = src < 0 ? -1 : src < d->n_inputs ? src : 2 + (src - d->n_inputs);
+            l->k[s] = src < 0 ? 0 : src_dim(d, src);
+            if (l->k[s] > NC_FUSED_MAX_W)
+                return 0;
+        }
+        l->out = d->layers[j].out;
+        l->act = d->layers[j].act;
+        l->w_off = (int)m->w_off[j];
+        l->b_off = (int)m->b_off[j];
+        row += l->out;
+        if (l->out > NC_FUSED_MAX_W || row > NC_FUSED_ROW || m->n_params > (size_t)1 << 30)
+            return 0;
+    }
+    return 1;
+}
+
 nc_status nc_mlp_create(nc_backend *be, const nc_mlp_desc *d, int max_batch, uint64_t seed,
                         int want_input_grads, nc_mlp **out)
 {
@@ -270,6 +300,13 @@ nc_status nc_mlp_create(nc_backend *be, const nc_mlp_desc *d, int max_batch, uin
     if (want_input_grads)
         for (int i = 0; i < d->n_inputs; i++)
             TRY(be->buf_alloc(be, (size_t)max_batch * d->input_dims[i] * sizeof(float), &m->dinput[i]));
+    if (fused_eligible(m)) {
+        int32_t tab[NC_FUSED_MAX_LAYERS * NC_FUSED_TAB];
+        nc_mlp_fused_table(&m->fused_p, tab);
+        TRY(be->buf_alloc(be, sizeof tab, &m->fused_tab));
+        TRY(be->buf_write(m->fused_tab, 0, sizeof tab, tab));
+        m->fused = 1;
+    }
 #undef TRY
     free(host);
     *out = m;
@@ -296,6 +333,7 @@ void nc_mlp_destroy(nc_mlp *m)
         nc_buf_release(m->dinput[i]);
     nc_buf_release(m->params);
     nc_buf_release(m->grads);
+    nc_buf_release(m->fused_tab);
     free(m);
 }
 
@@ -319,6 +357,14 @@ nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n)
     if (n > m->max_batch)
         return nc_set_error(NC_ERR_INVALID, "mlp forward: batch %d exceeds the %d it was sized for",
                             n, m->max_batch);
+    if (m->fused) {
+        nc_mlp_fused_params p = m->fused_p;
+        p.n = n;
+        nc_mlp_fused_args a = {m->params, {inputs[0], m->desc.n_inputs > 1 ? inputs[1] : NULL}, {NULL}, m->fused_tab};
+        for (int j = 0; j < m->desc.n_layers; j++)
+            a.out[j] = m->act[j];
+        return m->be->mlp_fused_fwd(m->be, &p, &a);
+    }
     for (int j = 0; j < m->desc.n_layers; j++) {
         nc_linear_params p = layer_params(m, j, n);
         nc_linear_fwd_args a = {src_buf(m, inputs, m->desc.layers[j].src[0]),

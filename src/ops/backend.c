@@ -69,3 +69,22 @@ void nc_backend_destroy(nc_backend *be)
     if (be)
         be->destroy(be);
 }
+
+void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
+{
+    int row = 0;
+    for (int j = 0; j < p->n_layers; j++) {
+        const nc_fused_layer *l = &p->layers[j];
+        int32_t *t = tab + NC_FUSED_TAB * j;
+        t[0] = l->src[0];
+        t[1] = l->src[1];
+        t[2] = l->k[0];
+        t[3] = l->k[1];
+        t[4] = l->out;
+        t[5] = (int32_t)l->act;
+        t[6] = l->w_off;
+        t[7] = l->b_off;
+        t[8] = row;
+        row += l->out;
+    }
+}

@@ -633,6 +633,81 @@ static const nc_op_desc op_adam = {
     {{{1, 1, -1}}, {{7, 2, -1}}, {{93, 10, 0}}, {{93, 10, 1}}, {{1000, 1000, -1}}, {{600000, 3, 0}}, {{600000, 3, 1}}},
     {{1200000, 100, -1}}, adam_setup, adam_run, adam_flops, adam_bytes};
 
+/* the one-kernel small MLP: d[1] picks the graph; 0: the fast preset's net
+ * (hash features 32 -> 64 relu -> sigma (exp) and 15 features; [features,
+ * SH 16] -> 64 -> 64 relu -> 3 sigmoid), 1: odd widths with a skip and
+ * softplus, 2: the limits (two 64-wide inputs, four 64-wide layers: a
+ * 256-float row) */
+static nc_status fused_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    static const struct {
+        int n_in, in[2], n_layers;
+        int src[6][2], out[6];
+        nc_act act[6];
+    } G[3] = {
+        {2, {32, 16}, 6, {{0, -1}, {2, -1}, {2, -1}, {4, 1}, {5, -1}, {6, -1}}, {64, 1, 15, 64, 64, 3},
+         {NC_ACT_RELU, NC_ACT_EXP, NC_ACT_NONE, NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID}},
+        {1, {7, 0}, 3, {{0, -1}, {0, 2}, {3, -1}}, {13, 5, 1}, {NC_ACT_SOFTPLUS, NC_ACT_RELU, NC_ACT_NONE}},
+        {2, {64, 64}, 4, {{0, 1}, {2, -1}, {3, 0}, {4, -1}}, {64, 64, 64, 64},
+         {NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID, NC_ACT_NONE}},
+    };
+    const int g = s->d[1];
+    nc_mlp_fused_params *p = &c->p.fused;
+    memset(p, 0, sizeof *p);
+    p->n = s->d[0];
+    p->n_layers = G[g].n_layers;
+    int off = 0;
+    for (int j = 0; j < p->n_layers; j++) {
+        nc_fused_layer *l = &p->layers[j];
+        for (int q = 0; q < 2; q++) {
+            int src = G[g].src[j][q];
+            l->src[q] = src;
+            l->k[q] = src < 0 ? 0 : src < 2 ? G[g].in[src] : G[g].out[src - 2];
+        }
+        l->out = G[g].out[j];
+        l->act = G[g].act[j];
+        l->w_off = off;
+        off += l->out * (l->k[0] + l->k[1]);
+        l->b_off = off;
+        off += l->out;
+    }
+    float *w = add(c, "params", NC_F32, NC_IN, (size_t)off);
+    nc_fill_uniform(w, (size_t)off, seed, 0, -0.3f, 0.3f);
+    for (int q = 0; q < 2; q++) {
+        size_t n = (size_t)p->n * (q < G[g].n_in ? G[g].in[q] : 0);
+        nc_fill_uniform(add(c, q ? "in1" : "in0", NC_F32, NC_IN, n), n, seed, 1 + (uint32_t)q, -1.0f, 1.0f);
+    }
+    int32_t *tab = add(c, "table", NC_I32, NC_IN, NC_FUSED_MAX_LAYERS * NC_FUSED_TAB);
+    nc_mlp_fused_table(p, tab);
+    static const char *names[NC_FUSED_MAX_LAYERS] = {"out0", "out1", "out2", "out3", "out4", "out5", "out6", "out7"};
+    for (int j = 0; j < p->n_layers; j++) {
+        add(c, names[j], NC_F32, NC_OUT, (size_t)p->n * p->layers[j].out);
+        tol(c, 1e-5, 1e-4, 1e-10);
+    }
+    return NC_OK;
+}
+static nc_status fused_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    const nc_mlp_fused_params *p = &c->p.fused;
+    nc_mlp_fused_args a = {b[0], {b[1], b[2]}, {NULL}, b[3]};
+    if (c->t[2].count == 0)
+        a.inputs[1] = NULL;
+    for (int j = 0; j < p->n_layers; j++)
+        a.out[j] = b[4 + j];
+    return be->mlp_fused_fwd(be, p, &a);
+}
+static double fused_flops(const nc_shape *s)
+{
+    static const double per_row[3] = {2.0 * (32 * 64 + 64 * 16 + 31 * 64 + 64 * 64 + 64 * 3),
+                                      2.0 * (7 * 13 + 20 * 5 + 5), 2.0 * (128 * 64 + 64 * 64 + 128 * 64 + 64 * 64)};
+    return per_row[s->d[1]] * s->d[0];
+}
+static double fused_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (48 + 211); }
+static const nc_op_desc op_mlp_fused_fwd = {
+    "mlp_fused_fwd", "rows, graph (0 fast net, 1 odd widths + skip, 2 64-wide limits)", 8,
+    {{{1, 0}}, {{7, 1}}, {{16, 0}}, {{93, 0}}, {{93, 1}}, {{255, 2}}, {{4099, 2}}, {{65536, 0}}},
+    {{65536, 0}}, fused_setup, fused_run, fused_flops, fused_bytes};
+
 /* the non-finite check: one NaN/inf at position d[1] (-1: none) of kind d[2]
  * (0 NaN, 1 +inf, 2 -inf); the flag starts at d[3] (a set flag stays set) */
 static nc_status nonfinite_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
@@ -878,5 +953,5 @@ static const nc_op_desc op_march = {
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_hash_fwd, &op_hash_bwd,
+    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_mlp_fused_fwd, &op_hash_fwd, &op_hash_bwd,
     &op_occ_points, &op_occ_update, &op_march, NULL};

@@ -379,6 +379,28 @@ static nc_status rb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     return NC_OK;
 }
 
+static nc_status rb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_args *a)
+{
+    (void)be;
+    size_t np = a->params->bytes / sizeof(float);
+    double *w = din(a->params, np), *x[2] = {NULL, NULL}, *y[NC_FUSED_MAX_LAYERS] = {NULL};
+    for (int s = 0; s < 2; s++) /* the inputs' widths: from the layers that read them */
+        for (int j = 0; j < p->n_layers && !x[s]; j++)
+            for (int q = 0; q < 2; q++)
+                if (p->layers[j].src[q] == s && a->inputs[s])
+                    x[s] = din(a->inputs[s], (size_t)p->n * p->layers[j].k[q]);
+    for (int j = 0; j < p->n_layers; j++)
+        y[j] = calloc((size_t)p->n * p->layers[j].out + 1, sizeof(double));
+    ref_mlp_fused_fwd(p, w, (const double *const *)x, y);
+    for (int j = 0; j < p->n_layers; j++) {
+        dout(a->out[j], y[j], (size_t)p->n * p->layers[j].out);
+    }
+    free(w);
+    free(x[0]);
+    free(x[1]);
+    return NC_OK;
+}
+
 static nc_status rb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
 {
     (void)be;
@@ -479,6 +501,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->mse = rb_mse;
     be->adam = rb_adam;
     be->nonfinite = rb_nonfinite;
+    be->mlp_fused_fwd = rb_mlp_fused_fwd;
     be->hash_fwd = rb_hash_fwd;
     be->hash_bwd = rb_hash_bwd;
     be->occ_points = rb_occ_points;

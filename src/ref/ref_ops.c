@@ -685,6 +685,27 @@ void ref_mse(const nc_mse_params *p, const double *pred, const double *target, d
     loss[0] = p->scale * acc / p->n;
 }
 
+void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const double *const *x, double **y)
+{
+    for (int j = 0; j < p->n_layers; j++) {
+        const nc_fused_layer *l = &p->layers[j];
+        int K = l->k[0] + l->k[1];
+        for (int r = 0; r < p->n; r++)
+            for (int o = 0; o < l->out; o++) {
+                double acc = w[l->b_off + o];
+                for (int s = 0, koff = 0; s < 2; koff += l->k[s], s++) {
+                    if (l->src[s] < 0)
+                        continue;
+                    const double *in = l->src[s] < 2 ? x[l->src[s]] + (size_t)r * l->k[s]
+                                                     : y[l->src[s] - 2] + (size_t)r * p->layers[l->src[s] - 2].out;
+                    for (int q = 0; q < l->k[s]; q++)
+                        acc += in[q] * w[l->w_off + (size_t)o * K + koff + q];
+                }
+                y[j][(size_t)r * l->out + o] = ref_act(l->act, acc);
+            }
+    }
+}
+
 int ref_any_nonfinite(const float *x, int n)
 {
     for (int i = 0; i < n; i++)

@@ -56,6 +56,8 @@ void ref_mse(const nc_mse_params *p, const double *pred, const double *target, d
 /* COLMAP's FULL_OPENCV distortion (k: k1 k2 p1 p2 k3 k4 k5 k6) and its inverse */
 void ref_distort(const double *k, double u, double v, double *ud, double *vd);
 void ref_undistort(const double *k, double ud, double vd, double *u, double *v);
+/* the small MLP, layer by layer (backend.h, 4b): x the inputs, y[j] layer j's output */
+void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const double *const *x, double **y);
 int ref_any_nonfinite(const float *x, int n);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
