@@ -281,6 +281,20 @@ inline float16 nc_act16(int a, float16 x)
     }
 }
 
+/* nc_act_grad on 16 lanes (NaN kept) */
+inline float16 nc_act_grad16(int a, float16 y)
+{
+    float16 r;
+    switch (a) {
+    case 1: r = select((float16)(0.0f), (float16)(1.0f), y > 0.0f); break;
+    case 2: r = y * (1.0f - y); break;
+    case 3: r = -expm1(-y); break;
+    case 4: r = select((float16)(0.0f), y, y < exp(NC_EXP_CLAMP)); break;
+    default: r = (float16)(1.0f);
+    }
+    return select(r, y, isnan(y));
+}
+
 inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, float16 v)
 {
     nc_f16u u;
@@ -350,6 +364,100 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
                     h[ho + o + u] = v;
                     nc_store_col(y, r0, nr, out, o + u, v);
                 }
+        }
+    }
+}
+
+/* The small MLP's backward through the layers (dz and input gradients) in
+ * one kernel, 16 rows per work-item like mlp_fused_fwd: for j from the last
+ * layer down, g_j = (out_mask bit j ? dy_j (read from d_j) : 0) + the
+ * gradients its consumers sent back; dz_j = g_j act_j'(y_j) is written over
+ * d_j (the weight gradients are then GEMMs on it); each source s of layer j
+ * receives dz_j W_j (a layer's into its g, an input's into gx0/gx1 when
+ * given, written once at the end). */
+__kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const int *tab,
+                            __global const float *params, __global float *gx0, __global float *gx1,
+                            __global const float *y0, __global const float *y1, __global const float *y2,
+                            __global const float *y3, __global const float *y4, __global const float *y5,
+                            __global const float *y6, __global const float *y7, __global float *d0,
+                            __global float *d1, __global float *d2, __global float *d3, __global float *d4,
+                            __global float *d5, __global float *d6, __global float *d7)
+{
+    int r0 = get_global_id(0) * 16;
+    if (r0 >= n)
+        return;
+    int nr = min(16, n - r0);
+    float16 g[NC_FUSED_ROW], gin[2][NC_FUSED_IN];
+    for (int q = 0; q < NC_FUSED_ROW; q++)
+        g[q] = (float16)(0.0f);
+    for (int q = 0; q < NC_FUSED_IN; q++)
+        gin[0][q] = gin[1][q] = (float16)(0.0f);
+    for (int j = n_layers - 1; j >= 0; j--) {
+        __global const int *t = tab + NC_FUSED_TAB * j;
+        int out = t[4], act = t[5], K = t[2] + t[3], ho = t[8];
+        __global const float *w = params + t[6];
+        __global const float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
+                                               : j == 6 ? y6 : y7;
+        __global float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
+                                         : j == 6 ? d6 : d7;
+        int is_out = (out_mask >> j) & 1;
+        for (int o = 0; o < out; o++) { /* dz over the 16 rows, written over d */
+            nc_f16u yv, dv;
+            for (int l = 0; l < 16; l++) {
+                size_t at = (size_t)(r0 + min(l, nr - 1)) * out + o;
+                yv.s[l] = y[at];
+                dv.s[l] = is_out ? d[at] : 0.0f;
+            }
+            nc_f16u gz;
+            gz.v = (g[ho + o] + dv.v) * nc_act_grad16(act, yv.v);
+            g[ho + o] = gz.v;
+            for (int l = 0; l < nr; l++)
+                d[(size_t)(r0 + l) * out + o] = gz.s[l];
+        }
+        int koff = 0;
+        for (int c = 0; c < 2; c++) { /* to the sources: sum_o dz[o] w[o][koff + k] */
+            int src = t[c], k = t[2 + c];
+            if (src < 0)
+                continue;
+            float16 *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + 8];
+            if (src < 2 && !(src == 0 ? gx0 : gx1)) {
+                koff += k;
+                continue;
+            }
+            for (int q = 0; q < k; q += NC_FO) {
+                float16 a[NC_FO];
+#pragma unroll
+                for (int u = 0; u < NC_FO; u++)
+                    a[u] = (float16)(0.0f);
+                for (int o = 0; o < out; o++) {
+                    float16 dz = g[ho + o];
+                    __global const float *wr = w + o * K + koff + q;
+#pragma unroll
+                    for (int u = 0; u < NC_FO; u++)
+                        a[u] = fma(dz, (float16)(wr[min(u, k - 1 - q)]), a[u]);
+                }
+#pragma unroll
+                for (int u = 0; u < NC_FO; u++)
+                    if (q + u < k)
+                        gs[q + u] += a[u];
+            }
+            koff += k;
+        }
+    }
+    for (int s = 0; s < 2; s++) {
+        __global float *gx = s == 0 ? gx0 : gx1;
+        if (!gx)
+            continue;
+        int k = 0;
+        for (int j = 0; j < n_layers; j++)
+            for (int c = 0; c < 2; c++)
+                if (tab[NC_FUSED_TAB * j + c] == s)
+                    k = tab[NC_FUSED_TAB * j + 2 + c];
+        for (int q = 0; q < k; q++) {
+            nc_f16u u;
+            u.v = gin[s][q];
+            for (int l = 0; l < nr; l++)
+                gx[(size_t)(r0 + l) * k + q] = u.s[l];
         }
     }
 }

@@ -6,7 +6,7 @@ test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
 foreach op : ['encode_fwd', 'encode_bwd', 'linear_fwd', 'linear_bwd', 'rays', 'sample',
-              'points', 'mlp_fused_fwd', 'composite_fwd', 'composite_bwd', 'resample', 'gather', 'mse',
+              'points', 'mlp_fused_fwd', 'mlp_fused_bwd', 'composite_fwd', 'composite_bwd', 'resample', 'gather', 'mse',
               'adam', 'nonfinite', 'hash_fwd', 'hash_bwd', 'occ_points', 'occ_update', 'march']
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach

@@ -284,6 +284,15 @@ typedef struct {
 typedef struct {
     nc_buf *params, *inputs[2], *out[NC_FUSED_MAX_LAYERS], *table;
 } nc_mlp_fused_args;
+/* Its backward through the layers: d[j] holds dy of the output layers (bit
+ * j of out_mask) and receives every layer's dz = (dy + what its consumers
+ * send back) act'(y[j]) (y[j]: the forward's outputs); gx[s] (optional)
+ * receives the gradient of input s.  The weight gradients are left to the
+ * linear backward on dz. */
+typedef struct {
+    nc_buf *params, *table, *y[NC_FUSED_MAX_LAYERS], *d[NC_FUSED_MAX_LAYERS], *gx[2];
+    int out_mask;
+} nc_mlp_fused_bwd_args;
 /* The device table of p's layers (NC_FUSED_TAB ints each) into tab. */
 void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab);
 
@@ -353,6 +362,7 @@ struct nc_backend {
      * multiple of view_align.  Free it with buf_free before the parent. */
     nc_status (*buf_view)(nc_buf *parent, size_t offset, size_t bytes, nc_buf **out);
     size_t view_align;
+    int fused_mlp; /* nc_mlp runs small graphs through mlp_fused_fwd/bwd (the device's choice) */
     nc_status (*finish)(nc_backend *be);
     void (*destroy)(nc_backend *be);
 
@@ -374,6 +384,7 @@ struct nc_backend {
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
     nc_status (*nonfinite)(nc_backend *, const nc_nonfinite_params *, const nc_nonfinite_args *);
     nc_status (*mlp_fused_fwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_args *);
+    nc_status (*mlp_fused_bwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_bwd_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
     nc_status (*occ_points)(nc_backend *, const nc_occ_points_params *, nc_buf *xyz);

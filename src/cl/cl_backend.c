@@ -606,6 +606,20 @@ static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     return NC_OK;
 }
 
+/* 16 rows per work-item, in groups of the device's wg_fused (unless a test
+ * overrides the work-group size) */
+static nc_status run_fused(nc_backend *be, cl_kernel k, const char *name, int n)
+{
+    clb *b = CLB(be);
+    size_t save = b->wg_override;
+    if (!save)
+        b->wg_override = b->cl->tun.wg_fused > 0 ? b->cl->tun.wg_fused : 1;
+    size_t it[1] = {(size_t)(n + 15) / 16};
+    nc_status s = run_kernel(be, k, name, 1, it);
+    b->wg_override = save;
+    return s;
+}
+
 static nc_status cb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_args *a)
 {
     if (p->n <= 0)
@@ -617,7 +631,24 @@ static nc_status cb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, 
     NC_CHECK(kargs(k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, a->params,
                    a->inputs[0] ? a->inputs[0] : a->params, a->inputs[1] ? a->inputs[1] : a->params, y[0], y[1],
                    y[2], y[3], y[4], y[5], y[6], y[7]));
-    RUN1((p->n + 15) / 16); /* 16 rows per work-item */
+    NC_CHECK(run_fused(be, k, kname_, p->n));
+    return NC_OK;
+}
+
+static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_bwd_args *a)
+{
+    if (p->n <= 0)
+        return NC_OK;
+    KERNEL("linear", "mlp_fused_bwd");
+    nc_buf *y[NC_FUSED_MAX_LAYERS], *d[NC_FUSED_MAX_LAYERS];
+    for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++) {
+        y[j] = j < p->n_layers ? a->y[j] : a->y[0];
+        d[j] = j < p->n_layers ? a->d[j] : a->d[0];
+    }
+    NC_CHECK(kargs(k, kname_, "iiibbbbbbbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, a->table, a->params,
+                   a->gx[0], a->gx[1], y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], d[0], d[1], d[2], d[3], d[4],
+                   d[5], d[6], d[7]));
+    NC_CHECK(run_fused(be, k, kname_, p->n));
     return NC_OK;
 }
 
@@ -680,6 +711,8 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->adam = cb_adam;
     be->nonfinite = cb_nonfinite;
     be->mlp_fused_fwd = cb_mlp_fused_fwd;
+    be->fused_mlp = cl->tun.wg_fused > 0;
+    be->mlp_fused_bwd = cb_mlp_fused_bwd;
     be->hash_fwd = cb_hash_fwd;
     be->hash_bwd = cb_hash_bwd;
     be->occ_points = cb_occ_points;

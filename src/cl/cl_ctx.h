@@ -16,6 +16,8 @@
 typedef struct {
     int TM, VW;     /* GEMM register block: TM rows x VW columns (VW = 8 or 16) */
     size_t wg1d;    /* work-group size of 1D kernels */
+    size_t wg_fused; /* of the fused small-MLP kernels (16 rows per work-item); 0: the
+                        device takes the layer-by-layer GEMMs instead */
     size_t wg2d[2]; /* work-group size of the GEMM kernels */
     int kchunk;     /* batch rows per weight-gradient partial sum */
 } nc_cl_tunables;

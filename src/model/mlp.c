@@ -228,7 +228,7 @@ static int fused_eligible(nc_mlp *m)
 {
     const nc_mlp_desc *d = &m->desc;
     const char *off = getenv("NERFCL_NO_FUSED");
-    if (!m->be->mlp_fused_fwd || (off && *off == '1') || d->n_inputs > 2 || d->n_layers > NC_FUSED_MAX_LAYERS)
+    if (!m->be->mlp_fused_fwd || !m->be->fused_mlp || (off && *off == '1') || d->n_inputs > 2 || d->n_layers > NC_FUSED_MAX_LAYERS)
         return 0;
     int row = 0;
     nc_mlp_fused_params *p = &m->fused_p;
@@ -378,9 +378,38 @@ nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n)
 nc_buf *nc_mlp_output(nc_mlp *m, int k) { return m->act[m->desc.outputs[k]]; }
 nc_buf *nc_mlp_output_grad(nc_mlp *m, int k) { return m->dact[m->desc.outputs[k]]; }
 
+/* fused: dz of every layer and the input gradients in one kernel, then the
+ * weight and bias gradients of each layer from its dz (GEMMs) */
+static nc_status backward_fused(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
+{
+    const nc_mlp_desc *d = &m->desc;
+    nc_mlp_fused_params p = m->fused_p;
+    p.n = n;
+    nc_mlp_fused_bwd_args a = {m->params, m->fused_tab, {NULL}, {NULL}, {NULL, NULL}, 0};
+    for (int j = 0; j < d->n_layers; j++) {
+        a.y[j] = m->act[j];
+        a.d[j] = m->dact[j];
+    }
+    for (int k = 0; k < d->n_outputs; k++)
+        a.out_mask |= 1 << d->outputs[k];
+    for (int s = 0; s < d->n_inputs && m->want_input_grads; s++)
+        a.gx[s] = m->dinput[s];
+    NC_CHECK(m->be->mlp_fused_bwd(m->be, &p, &a));
+    for (int j = 0; j < d->n_layers; j++) {
+        nc_linear_params lp = layer_params(m, j, n);
+        nc_linear_bwd_args b = {src_buf(m, inputs, d->layers[j].src[0]), src_buf(m, inputs, d->layers[j].src[1]),
+                                m->w[j], m->act[j], m->dact[j], m->dact[j], NULL, NULL, m->dw[j], m->db[j],
+                                0, 0, accum, 1, {NULL, NULL}, {NC_ACT_NONE, NC_ACT_NONE}};
+        NC_CHECK(m->be->linear_bwd(m->be, &lp, &b));
+    }
+    return NC_OK;
+}
+
 nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
 {
     const nc_mlp_desc *d = &m->desc;
+    if (m->fused && m->be->mlp_fused_bwd)
+        return backward_fused(m, inputs, n, accum);
     int written[NC_MLP_MAX_INPUTS + NC_MLP_MAX_LAYERS] = {0}; /* by source id */
     int is_out[NC_MLP_MAX_LAYERS] = {0};
     for (int k = 0; k < d->n_outputs; k++) {

@@ -638,23 +638,26 @@ static const nc_op_desc op_adam = {
  * SH 16] -> 64 -> 64 relu -> 3 sigmoid), 1: odd widths with a skip and
  * softplus, 2: the limits (two 64-wide inputs, four 64-wide layers: a
  * 256-float row) */
-static nc_status fused_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+static const struct {
+    int n_in, in[2], n_layers;
+    int src[6][2], out[6];
+    nc_act act[6];
+    int out_mask; /* the graph's output layers */
+} G_FUSED[3] = {
+    {2, {32, 16}, 6, {{0, -1}, {2, -1}, {2, -1}, {4, 1}, {5, -1}, {6, -1}}, {64, 1, 15, 64, 64, 3},
+     {NC_ACT_RELU, NC_ACT_EXP, NC_ACT_NONE, NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID}, 1 << 1 | 1 << 5},
+    {1, {7, 0}, 3, {{0, -1}, {0, 2}, {3, -1}}, {13, 5, 1}, {NC_ACT_SOFTPLUS, NC_ACT_RELU, NC_ACT_NONE}, 1 << 2},
+    {2, {64, 64}, 4, {{0, 1}, {2, -1}, {3, 0}, {4, -1}}, {64, 64, 64, 64},
+     {NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID, NC_ACT_NONE}, 1 << 1 | 1 << 3},
+};
+
+/* the layer list and weights of graph g (params tensor added) */
+static void fused_graph(nc_op_case *c, int g, int n, uint64_t seed)
 {
-    static const struct {
-        int n_in, in[2], n_layers;
-        int src[6][2], out[6];
-        nc_act act[6];
-    } G[3] = {
-        {2, {32, 16}, 6, {{0, -1}, {2, -1}, {2, -1}, {4, 1}, {5, -1}, {6, -1}}, {64, 1, 15, 64, 64, 3},
-         {NC_ACT_RELU, NC_ACT_EXP, NC_ACT_NONE, NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID}},
-        {1, {7, 0}, 3, {{0, -1}, {0, 2}, {3, -1}}, {13, 5, 1}, {NC_ACT_SOFTPLUS, NC_ACT_RELU, NC_ACT_NONE}},
-        {2, {64, 64}, 4, {{0, 1}, {2, -1}, {3, 0}, {4, -1}}, {64, 64, 64, 64},
-         {NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID, NC_ACT_NONE}},
-    };
-    const int g = s->d[1];
+#define G G_FUSED
     nc_mlp_fused_params *p = &c->p.fused;
     memset(p, 0, sizeof *p);
-    p->n = s->d[0];
+    p->n = n;
     p->n_layers = G[g].n_layers;
     int off = 0;
     for (int j = 0; j < p->n_layers; j++) {
@@ -673,6 +676,15 @@ static nc_status fused_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     }
     float *w = add(c, "params", NC_F32, NC_IN, (size_t)off);
     nc_fill_uniform(w, (size_t)off, seed, 0, -0.3f, 0.3f);
+#undef G
+}
+
+static nc_status fused_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+#define G G_FUSED
+    const int g = s->d[1];
+    nc_mlp_fused_params *p = &c->p.fused;
+    fused_graph(c, g, s->d[0], seed);
     for (int q = 0; q < 2; q++) {
         size_t n = (size_t)p->n * (q < G[g].n_in ? G[g].in[q] : 0);
         nc_fill_uniform(add(c, q ? "in1" : "in0", NC_F32, NC_IN, n), n, seed, 1 + (uint32_t)q, -1.0f, 1.0f);
@@ -685,6 +697,7 @@ static nc_status fused_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
         tol(c, 1e-5, 1e-4, 1e-10);
     }
     return NC_OK;
+#undef G
 }
 static nc_status fused_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
@@ -707,6 +720,57 @@ static const nc_op_desc op_mlp_fused_fwd = {
     "mlp_fused_fwd", "rows, graph (0 fast net, 1 odd widths + skip, 2 64-wide limits)", 8,
     {{{1, 0}}, {{7, 1}}, {{16, 0}}, {{93, 0}}, {{93, 1}}, {{255, 2}}, {{4099, 2}}, {{65536, 0}}},
     {{65536, 0}}, fused_setup, fused_run, fused_flops, fused_bytes};
+
+/* its backward: outputs y of each layer (in each activation's range, ReLU
+ * zeros included), dy on the output layers (garbage in the others' d, which
+ * must be overwritten), input gradients for both inputs */
+static nc_status fused_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    const int g = s->d[1];
+    nc_mlp_fused_params *p = &c->p.fused;
+    fused_graph(c, g, s->d[0], seed);
+    int32_t *tab = add(c, "table", NC_I32, NC_IN, NC_FUSED_MAX_LAYERS * NC_FUSED_TAB);
+    nc_mlp_fused_table(p, tab);
+    static const char *yn[8] = {"y0", "y1", "y2", "y3", "y4", "y5", "y6", "y7"};
+    static const char *dn[8] = {"d0", "d1", "d2", "d3", "d4", "d5", "d6", "d7"};
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        float *y = add(c, yn[j], NC_F32, NC_IN, m);
+        nc_act a = p->layers[j].act;
+        nc_fill_uniform(y, m, seed, 10 + (uint32_t)j, a == NC_ACT_RELU ? -0.5f : a == NC_ACT_NONE ? -1.0f : 0.05f,
+                        a == NC_ACT_SIGMOID ? 0.95f : 2.0f);
+        for (size_t i = 0; a == NC_ACT_RELU && i < m; i++)
+            y[i] = y[i] < 0 ? 0.0f : y[i];
+    }
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        nc_fill_uniform(add(c, dn[j], NC_F32, NC_INOUT, m), m, seed, 20 + (uint32_t)j, -1.0f, 1.0f);
+        tol(c, 1e-5, 1e-4, 1e-10);
+    }
+    for (int q = 0; q < 2; q++) {
+        add(c, q ? "gx1" : "gx0", NC_F32, NC_OUT, (size_t)p->n * (q < G_FUSED[g].n_in ? G_FUSED[g].in[q] : 0));
+        tol(c, 1e-5, 1e-4, 1e-10);
+    }
+    return NC_OK;
+}
+static nc_status fused_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    const nc_mlp_fused_params *p = &c->p.fused;
+    int L = p->n_layers;
+    nc_mlp_fused_bwd_args a = {b[0], b[1], {NULL}, {NULL}, {b[2 + 2 * L], b[3 + 2 * L]}, G_FUSED[c->shape.d[1]].out_mask};
+    if (c->t[3 + 2 * L].count == 0)
+        a.gx[1] = NULL;
+    for (int j = 0; j < L; j++) {
+        a.y[j] = b[2 + j];
+        a.d[j] = b[2 + L + j];
+    }
+    return be->mlp_fused_bwd(be, p, &a);
+}
+static double fused_bwd_flops(const nc_shape *s) { return fused_flops(s); }
+static const nc_op_desc op_mlp_fused_bwd = {
+    "mlp_fused_bwd", "rows, graph (as mlp_fused_fwd)", 8,
+    {{{1, 0}}, {{7, 1}}, {{16, 0}}, {{93, 0}}, {{93, 1}}, {{255, 2}}, {{4099, 2}}, {{65536, 0}}},
+    {{65536, 0}}, fused_bwd_setup, fused_bwd_run, fused_bwd_flops, fused_bytes};
 
 /* the non-finite check: one NaN/inf at position d[1] (-1: none) of kind d[2]
  * (0 NaN, 1 +inf, 2 -inf); the flag starts at d[3] (a set flag stays set) */
@@ -953,5 +1017,5 @@ static const nc_op_desc op_march = {
 const nc_op_desc *const nc_op_descs[] = {
     &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
     &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_mlp_fused_fwd, &op_hash_fwd, &op_hash_bwd,
+    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_mlp_fused_fwd, &op_mlp_fused_bwd, &op_hash_fwd, &op_hash_bwd,
     &op_occ_points, &op_occ_update, &op_march, NULL};

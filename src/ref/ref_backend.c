@@ -401,6 +401,36 @@ static nc_status rb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, 
     return NC_OK;
 }
 
+static nc_status rb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_bwd_args *a)
+{
+    (void)be;
+    size_t np = a->params->bytes / sizeof(float);
+    double *w = din(a->params, np), *y[NC_FUSED_MAX_LAYERS] = {NULL}, *d[NC_FUSED_MAX_LAYERS] = {NULL};
+    double *gx[2] = {NULL, NULL};
+    int kin[2] = {0, 0};
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        y[j] = din(a->y[j], m);
+        d[j] = din(a->d[j], m);
+        for (int q = 0; q < 2; q++)
+            if (p->layers[j].src[q] >= 0 && p->layers[j].src[q] < 2)
+                kin[p->layers[j].src[q]] = p->layers[j].k[q];
+    }
+    for (int s = 0; s < 2; s++)
+        if (a->gx[s])
+            gx[s] = calloc((size_t)p->n * kin[s] + 1, sizeof(double));
+    ref_mlp_fused_bwd(p, w, (const double *const *)y, d, gx, a->out_mask);
+    for (int j = 0; j < p->n_layers; j++) {
+        free(y[j]);
+        dout(a->d[j], d[j], (size_t)p->n * p->layers[j].out);
+    }
+    for (int s = 0; s < 2; s++)
+        if (a->gx[s])
+            dout(a->gx[s], gx[s], (size_t)p->n * kin[s]);
+    free(w);
+    return NC_OK;
+}
+
 static nc_status rb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
 {
     (void)be;
@@ -485,6 +515,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->buf_fill0 = rb_fill0;
     be->buf_view = rb_view;
     be->view_align = 64;
+    be->fused_mlp = 1;
     be->finish = rb_finish;
     be->destroy = rb_destroy;
     be->encode_fwd = rb_encode_fwd;
@@ -502,6 +533,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->adam = rb_adam;
     be->nonfinite = rb_nonfinite;
     be->mlp_fused_fwd = rb_mlp_fused_fwd;
+    be->mlp_fused_bwd = rb_mlp_fused_bwd;
     be->hash_fwd = rb_hash_fwd;
     be->hash_bwd = rb_hash_bwd;
     be->occ_points = rb_occ_points;

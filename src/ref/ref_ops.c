@@ -706,6 +706,42 @@ void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const doub
     }
 }
 
+void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const double *const *y, double **d,
+                       double **gx, int out_mask)
+{
+    /* g[j]: the gradient arriving at layer j's output, summed over consumers */
+    double *g[NC_FUSED_MAX_LAYERS];
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        g[j] = calloc(m + 1, sizeof(double));
+        if ((out_mask >> j) & 1)
+            for (size_t i = 0; i < m; i++)
+                g[j][i] = d[j][i];
+    }
+    for (int j = p->n_layers - 1; j >= 0; j--) {
+        const nc_fused_layer *l = &p->layers[j];
+        int K = l->k[0] + l->k[1];
+        size_t m = (size_t)p->n * l->out;
+        for (size_t i = 0; i < m; i++)
+            d[j][i] = g[j][i] * ref_act_grad_from_y(l->act, y[j][i]);
+        for (int s = 0, koff = 0; s < 2; koff += l->k[s], s++) {
+            int src = l->src[s];
+            if (src < 0 || (src < 2 && !gx[src]))
+                continue;
+            double *dst = src < 2 ? gx[src] : g[src - 2];
+            for (int r = 0; r < p->n; r++)
+                for (int q = 0; q < l->k[s]; q++) {
+                    double acc = 0;
+                    for (int o = 0; o < l->out; o++)
+                        acc += d[j][(size_t)r * l->out + o] * w[l->w_off + (size_t)o * K + koff + q];
+                    dst[(size_t)r * l->k[s] + q] += acc;
+                }
+        }
+    }
+    for (int j = 0; j < p->n_layers; j++)
+        free(g[j]);
+}
+
 int ref_any_nonfinite(const float *x, int n)
 {
     for (int i = 0; i < n; i++)

@@ -58,6 +58,8 @@ void ref_distort(const double *k, double u, double v, double *ud, double *vd);
 void ref_undistort(const double *k, double ud, double vd, double *u, double *v);
 /* the small MLP, layer by layer (backend.h, 4b): x the inputs, y[j] layer j's output */
 void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const double *const *x, double **y);
+void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const double *const *y, double **d,
+                       double **gx, int out_mask);
 int ref_any_nonfinite(const float *x, int n);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
