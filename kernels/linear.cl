@@ -303,6 +303,17 @@ inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, floa
         y[(size_t)(r0 + l) * out + o] = u.s[l];
 }
 
+/* the width of input s, from the layers that read it (0: unused) */
+inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
+{
+    int k = 0;
+    for (int j = 0; j < n_layers; j++)
+        for (int c = 0; c < 2; c++)
+            if (tab[NC_FUSED_TAB * j + c] == s)
+                k = tab[NC_FUSED_TAB * j + 2 + c];
+    return k;
+}
+
 __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *params,
                             __global const float *in0, __global const float *in1, __global float *y0,
                             __global float *y1, __global float *y2, __global float *y3, __global float *y4,
@@ -315,11 +326,7 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
     float16 h[NC_FUSED_ROW], xin[2][NC_FUSED_IN];
     /* the inputs' rows, transposed: xin[s][q] holds feature q of the 16 rows */
     for (int s = 0; s < 2; s++) {
-        int k = 0;
-        for (int j = 0; j < n_layers; j++)
-            for (int c = 0; c < 2; c++)
-                if (tab[NC_FUSED_TAB * j + c] == s)
-                    k = tab[NC_FUSED_TAB * j + 2 + c];
+        int k = nc_fused_in_width(tab, n_layers, s);
         __global const float *x = s == 0 ? in0 : in1;
         for (int q = 0; q < k; q++) {
             nc_f16u u;
@@ -448,11 +455,7 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         __global float *gx = s == 0 ? gx0 : gx1;
         if (!gx)
             continue;
-        int k = 0;
-        for (int j = 0; j < n_layers; j++)
-            for (int c = 0; c < 2; c++)
-                if (tab[NC_FUSED_TAB * j + c] == s)
-                    k = tab[NC_FUSED_TAB * j + 2 + c];
+        int k = nc_fused_in_width(tab, n_layers, s);
         for (int q = 0; q < k; q++) {
             nc_f16u u;
             u.v = gin[s][q];

@@ -221,13 +221,17 @@ static nc_status open_rd(const char *path, unsigned char **buf, rd *r)
     return NC_OK;
 }
 
-/* dir/name opened and its record count read (min_rec bytes each, at most max) */
-static nc_status open_file(const char *dir, const char *name, size_t min_rec, long max, char *path, size_t plen,
-                           unsigned char **buf, rd *r, long *n)
+/* dir/name opened, its record count read (min_rec bytes each, at most max)
+ * and an array of that many elem-byte records allocated (zeroed) */
+static nc_status open_file(const char *dir, const char *name, size_t min_rec, long max, size_t elem, void **arr,
+                           char *path, size_t plen, unsigned char **buf, rd *r, long *n)
 {
     snprintf(path, plen, "%s/%s", dir, name);
     NC_CHECK(open_rd(path, buf, r));
-    return read_count(r, min_rec, max, n);
+    NC_CHECK(read_count(r, min_rec, max, n));
+    if (!(*arr = calloc((size_t)(*n ? *n : 1), elem)))
+        return nc_set_error(NC_ERR_NOMEM, "%s: out of memory for %ld records", path, *n);
+    return NC_OK;
 }
 
 static nc_status read_bin(const char *dir, nc_colmap_model *m)
@@ -237,12 +241,9 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
     rd r = {0};
     long n = 0;
     nc_status st;
-    if ((st = open_file(dir, "cameras.bin", 24, 1 << 20, path, sizeof path, &buf, &r, &n)) != NC_OK)
+    if ((st = open_file(dir, "cameras.bin", 24, 1 << 20, sizeof *m->cameras, (void **)&m->cameras, path,
+                        sizeof path, &buf, &r, &n)) != NC_OK)
         goto done;
-    if (!(m->cameras = calloc((size_t)(n ? n : 1), sizeof *m->cameras))) {
-        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
-        goto done;
-    }
     for (long i = 0; i < n; i++) {
         nc_colmap_camera *c = &m->cameras[i];
         if (!need(&r, 24)) {
@@ -265,12 +266,9 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
     }
     free(buf);
     buf = NULL;
-    if ((st = open_file(dir, "images.bin", 73, 1 << 24, path, sizeof path, &buf, &r, &n)) != NC_OK)
+    if ((st = open_file(dir, "images.bin", 73, 1 << 24, sizeof *m->images, (void **)&m->images, path, sizeof path,
+                        &buf, &r, &n)) != NC_OK)
         goto done;
-    if (!(m->images = calloc((size_t)(n ? n : 1), sizeof *m->images))) {
-        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
-        goto done;
-    }
     for (long i = 0; i < n; i++) {
         nc_colmap_image *im = &m->images[i];
         if (!need(&r, 64)) {
@@ -314,13 +312,9 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
     }
     free(buf);
     buf = NULL;
-    if ((st = open_file(dir, "points3D.bin", 51, 1l << 31, path, sizeof path, &buf, &r, &n)) != NC_OK)
+    if ((st = open_file(dir, "points3D.bin", 51, 1l << 31, 3 * sizeof(double), (void **)&m->xyz, path, sizeof path,
+                        &buf, &r, &n)) != NC_OK)
         goto done;
-    m->xyz = malloc(sizeof(double) * 3 * (size_t)(n ? n : 1));
-    if (!m->xyz) {
-        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory for %ld points", path, n);
-        goto done;
-    }
     int dup;
     id_ent *ids = id_table(m->n_images, img_id, m->images, &dup);
     for (long i = 0; ids && i < n; i++) {
@@ -418,6 +412,19 @@ static int long_tok(char **s, long *v)
 }
 #define BADLINE(what) nc_set_error(NC_ERR_PARSE, "%s:%ld: malformed %s", t.path, t.line, what)
 
+/* room for record n in *arr (doubling, at most max records) */
+static nc_status grow(void **arr, int n, int *cap, size_t elem, int max, const char *path, const char *what)
+{
+    if (n < *cap)
+        return NC_OK;
+    void *nv = *cap < max ? realloc(*arr, elem * (size_t)(*cap ? 2 * *cap : 8)) : NULL;
+    if (!nv)
+        return nc_set_error(NC_ERR_PARSE, "%s: too many %s (or out of memory)", path, what);
+    *cap = *cap ? 2 * *cap : 8;
+    *arr = nv;
+    return NC_OK;
+}
+
 static nc_status read_txt(const char *dir, nc_colmap_model *m)
 {
     char path[2600];
@@ -431,15 +438,8 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
     int cap = 0;
     char *s;
     while ((s = next_line(&t, 1))) {
-        if (m->n_cameras == cap) {
-            void *nv = cap < (1 << 20) ? realloc(m->cameras, sizeof *m->cameras * (size_t)(cap = cap ? 2 * cap : 8))
-                                       : NULL;
-            if (!nv) {
-                st = nc_set_error(NC_ERR_PARSE, "%s: too many cameras (or out of memory)", path);
-                goto done;
-            }
-            m->cameras = nv;
-        }
+        if ((st = grow((void **)&m->cameras, m->n_cameras, &cap, sizeof *m->cameras, 1 << 20, path, "cameras")))
+            goto done;
         nc_colmap_camera *c = &m->cameras[m->n_cameras];
         memset(c, 0, sizeof *c);
         long id, w, h;
@@ -478,15 +478,8 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
     t = (tx){(char *)buf, path, 0};
     cap = 0;
     while ((s = next_line(&t, 1))) {
-        if (m->n_images == cap) {
-            void *nv = cap < (1 << 24) ? realloc(m->images, sizeof *m->images * (size_t)(cap = cap ? 2 * cap : 8))
-                                       : NULL;
-            if (!nv) {
-                st = nc_set_error(NC_ERR_PARSE, "%s: too many images (or out of memory)", path);
-                goto done;
-            }
-            m->images = nv;
-        }
+        if ((st = grow((void **)&m->images, m->n_images, &cap, sizeof *m->images, 1 << 24, path, "images")))
+            goto done;
         nc_colmap_image *im = &m->images[m->n_images];
         memset(im, 0, sizeof *im);
         long id, cid;
