@@ -258,7 +258,7 @@ __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, 
  * reduction over k in order (fma), then the activation; NC_FO outputs at a
  * time keep independent chains (NC_FO). */
 #define NC_FUSED_TAB 9
-#define NC_FUSED_ROW 256
+#define NC_FUSED_ROW 384
 #define NC_FUSED_IN 64
 #ifndef NC_FO
 #define NC_FO 4 /* outputs per pass: independent fma chains */

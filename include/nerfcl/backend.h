@@ -264,13 +264,13 @@ typedef struct {
  * sources (src -1: none, 0/1: inputs[0/1], 2 + l: layer l's output) of
  * widths k0, k1, has out outputs and activation act, weights at w_off
  * ([out][k0 + k1]) and bias at b_off in params (floats); every width <= 64
- * and all outputs together <= 256.  out[j] receives layer j's output
+ * and all outputs together <= 384 floats.  out[j] receives layer j's output
  * [n][out].  table is the same layer list on the device (NC_FUSED_TAB ints
  * per layer: src0 src1 k0 k1 out act w_off b_off row_off), made by
  * nc_mlp_fused_table. */
 #define NC_FUSED_MAX_LAYERS 8
 #define NC_FUSED_MAX_W 64
-#define NC_FUSED_ROW 256
+#define NC_FUSED_ROW 384
 #define NC_FUSED_TAB 9
 typedef struct {
     int src[2], k[2], out;
