@@ -22,6 +22,7 @@ typedef struct {
     float box_min[3], box_size;  /* the scene's cube: [-1.5, 1.5]^3 for the Blender split
                                     files, else half-size near around the cameras' focus */
     char box_from[32];
+    char note[512];              /* a line for the log from the loader (e.g. which COLMAP model), or "" */
     double norm_center[3], norm_scale; /* LLFF/COLMAP: world = (source - centre) x scale, then
                                           rotated to the average pose; scale 0: none */
     int forward_facing;          /* LLFF scenes whose cameras all face within 45 degrees of
@@ -57,6 +58,9 @@ typedef struct {
 void nc_llff_defaults(nc_llff_options *o);
 nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, const nc_llff_options *o,
                              nc_scene *out);
+/* The image files (.png .jpg .jpeg .tif .tiff) in dir, sorted by name,
+ * malloc'd (free each and the array); NULL and 0 if dir cannot be read. */
+char **nc_list_images(const char *dir, int *count);
 /* A 2-d little-endian float64/float32 C-order .npy (sizes checked against the file). */
 nc_status nc_npy_read(const char *path, int *rows, int *cols, double **data);
 

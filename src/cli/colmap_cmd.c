@@ -12,7 +12,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <strings.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -77,17 +76,6 @@ static int find_program(const char *name, char *out, size_t len)
     }
     return 0;
 }
-
-static int is_photo(const char *n)
-{
-    const char *e = strrchr(n, '.');
-    if (!e || n[0] == '.')
-        return 0;
-    return !strcasecmp(e, ".png") || !strcasecmp(e, ".jpg") || !strcasecmp(e, ".jpeg") || !strcasecmp(e, ".tif") ||
-           !strcasecmp(e, ".tiff");
-}
-
-static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
 typedef struct {
     char *exe;
@@ -255,27 +243,12 @@ int nc_cmd_colmap(int argc, char **argv)
                         "install colmap; or --colmap PATH)\n", prog);
         return 2;
     }
-    /* the photos */
-    DIR *d = opendir(photos);
-    if (!d) {
+    int n_photos = 0;
+    char **names = nc_list_images(photos, &n_photos);
+    if (!names) {
         fprintf(stderr, "nerfcl colmap: %s: cannot open the photo directory\n", photos);
         return 2;
     }
-    int n_photos = 0, cap = 64;
-    char **names = malloc(sizeof(char *) * (size_t)cap);
-    struct dirent *e;
-    while (names && (e = readdir(d))) {
-        if (!is_photo(e->d_name))
-            continue;
-        if (n_photos == cap) {
-            char **nv = realloc(names, sizeof(char *) * (size_t)(cap *= 2));
-            if (!nv)
-                break;
-            names = nv;
-        }
-        names[n_photos++] = strdup(e->d_name);
-    }
-    closedir(d);
     int rc = 2;
     char work[4200], log[4300], db[4300], sparse[4300], undist[4300], path[4400], model_dir[4400], note[512];
     nc_colmap_model m;
@@ -285,7 +258,6 @@ int nc_cmd_colmap(int argc, char **argv)
                 photos, n_photos);
         goto done;
     }
-    qsort(names, (size_t)n_photos, sizeof(char *), cmp_str);
     if (is_dir(out)) {
         fprintf(stderr, "nerfcl colmap: %s already exists; remove it or choose another --out\n", out);
         goto done;

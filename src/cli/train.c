@@ -432,6 +432,8 @@ int nc_cmd_train(int argc, char **argv)
     printf("scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, train.n_views,
            train.w, train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
            bounds, have_val ? "" : "; no val split");
+    if (train.note[0])
+        printf("%s\n", train.note);
     if (train.norm_scale > 0)
         printf("normalised: centred on the mean camera (%.4g %.4g %.4g), scaled by %.4g (1 / (0.75 x nearest depth)), "
                "axes of the average pose\n",

@@ -732,8 +732,6 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
         return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
     char md[2200], note[512];
     NC_CHECK(nc_colmap_find(dir, md, sizeof md, note, sizeof note));
-    if (note[0])
-        fprintf(stderr, "%s\n", note);
     nc_colmap_model m;
     NC_CHECK(nc_colmap_read(md, &m));
     const char *ext = m.binary ? "bin" : "txt";
@@ -817,6 +815,8 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
     snprintf(src, sizeof src, "%s/images.%s", md, ext);
     snprintf(from, sizeof from, "points3D depths");
     st = nc_scene_from_poses(P, m.n_images, src, from, split, downscale, o, s);
+    if (st == NC_OK)
+        snprintf(s->note, sizeof s->note, "%s", note);
 out:
     free(P);
     free(order);

@@ -108,13 +108,12 @@ static int is_image_name(const char *n)
     char x[8] = {0};
     for (int i = 0; i < 7 && e[i + 1]; i++)
         x[i] = (char)tolower((unsigned char)e[i + 1]);
-    return !strcmp(x, "png") || !strcmp(x, "jpg") || !strcmp(x, "jpeg");
+    return !strcmp(x, "png") || !strcmp(x, "jpg") || !strcmp(x, "jpeg") || !strcmp(x, "tif") || !strcmp(x, "tiff");
 }
 
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
-/* the sorted image names in dir; NULL and 0 if it does not exist */
-static char **list_images(const char *dir, int *count)
+char **nc_list_images(const char *dir, int *count)
 {
     *count = 0;
     DIR *d = opendir(dir);
@@ -159,7 +158,7 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
     char idir[2200];
     int area = downscale, n_img = 0;
     snprintf(idir, sizeof idir, "%s/images_%d", dir, downscale);
-    char **names = downscale > 1 ? list_images(idir, &n_img) : NULL;
+    char **names = downscale > 1 ? nc_list_images(idir, &n_img) : NULL;
     if (names && n_img == N) {
         area = 1;
     } else {
@@ -167,7 +166,7 @@ nc_status nc_scene_load_llff(const char *dir, const char *split, int downscale, 
             free(names[i]);
         free(names);
         snprintf(idir, sizeof idir, "%s/images", dir);
-        names = list_images(idir, &n_img);
+        names = nc_list_images(idir, &n_img);
     }
     nc_status st = NC_OK;
     nc_pose_in *P = NULL;
