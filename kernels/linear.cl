@@ -195,7 +195,7 @@ __kernel void linear_dx(int n, int ks, int koff, int K, int nout, int accum, int
  * in cache while every (o, k) block consumes them.
  * dim 0: blocks of NC_VW columns (k); dim 1: blocks of NC_TM rows (o). */
 __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global const float *dz,
-                                __global const float *x, __global float *part)
+                                __global const float *x, __global float *part, __global float *dbpart)
 {
     int c0 = get_global_id(0) * NC_VW, o0 = get_global_id(1) * NC_TM, ch = get_global_id(2);
     int r0 = ch * chunk;
@@ -217,21 +217,15 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
     __global float *pc = part + (size_t)ch * nout * ks;
     for (int m = 0; m < NC_TM && o0 + m < nout; m++)
         store_row(pc + (size_t)(o0 + m) * ks, c0, ks, acc[m], 0);
-}
-
-/* Partial column sums of dz for the bias gradient: part[c][o] over chunk c. */
-__kernel void linear_db_partial(int n, int nout, int chunk, __global const float *dz,
-                                __global float *part)
-{
-    int o = get_global_id(0), ch = get_global_id(1);
-    int r0 = ch * chunk;
-    if (o >= nout || r0 >= n)
-        return;
-    int r1 = min(r0 + chunk, n);
-    float acc = 0.0f;
-    for (int r = r0; r < r1; r++)
-        acc += dz[(size_t)r * nout + o];
-    part[(size_t)ch * nout + o] = acc;
+    /* the bias gradient's partial sums, rows in order, while the chunk's dz
+     * is in cache (dbpart[ch][o]; linear_reduce adds the chunks in order) */
+    if (dbpart && c0 == 0)
+        for (int m = 0; m < NC_TM && o0 + m < nout; m++) {
+            float s = 0.0f;
+            for (int r = 0; r < rows; r++)
+                s += dzc[(size_t)r * nout + o0 + m];
+            dbpart[(size_t)ch * nout + o0 + m] = s;
+        }
 }
 
 /* dst[i / cols * ld + off + i % cols] (+)= sum_c part[c][i], chunks in order. */

@@ -15,6 +15,7 @@ typedef struct {
     nc_buf *scratch; /* partial sums of the loss */
     nc_buf *wt;      /* transposed weights of the last linear_fwd */
     nc_buf *part;    /* per-chunk partial weight gradients */
+    nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
     size_t in_use;   /* bytes of live buffers (views excluded) */
 } clb;
@@ -138,6 +139,8 @@ static void cb_destroy(nc_backend *be)
         cb_free(b->wt);
     if (b->part)
         cb_free(b->part);
+    if (b->partb)
+        cb_free(b->partb);
     if (b->fx)
         cb_free(b->fx);
     nc_cl_ctx_destroy(b->cl);
@@ -431,41 +434,33 @@ static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
 }
 
 static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int off, int n_chunks,
-                             int accum, nc_buf *dst)
+                             int accum, nc_buf *part, nc_buf *dst)
 {
     KERNEL("linear", "linear_reduce");
-    NC_CHECK(kargs(k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, CLB(be)->part, dst));
+    NC_CHECK(kargs(k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, part, dst));
     RUN1(count);
     return NC_OK;
 }
 
+/* dw (+)= dz^T x over the chunks; db != NULL: the bias gradient too, from
+ * the same pass over dz (the first column block's work-items sum it) */
 static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *x,
-                         nc_buf *dw, int ks, int koff, int accum)
+                         nc_buf *dw, int ks, int koff, int accum, nc_buf *db)
 {
     nc_cl_tunables *t = &CLB(be)->cl->tun;
     int chunk = CLB(be)->cl->tun.kchunk, n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
     NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * ks * sizeof(float)));
+    if (db)
+        NC_CHECK(scratch(be, &CLB(be)->partb, (size_t)n_chunks * p->out * sizeof(float)));
     {
         KERNEL("linear", "linear_dw_partial");
-        NC_CHECK(kargs(k, kname_, "iiiibbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part));
+        NC_CHECK(kargs(k, kname_, "iiiibbbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part,
+                       db ? CLB(be)->partb : NULL));
         size_t it[3] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
         NC_CHECK(run_kernel(be, k, kname_, 3, it));
     }
-    return reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, dw);
-}
-
-static nc_status bias_grad(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *db,
-                           int accum)
-{
-    int chunk = CLB(be)->cl->tun.kchunk, n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
-    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * sizeof(float)));
-    {
-        KERNEL("linear", "linear_db_partial");
-        NC_CHECK(kargs(k, kname_, "iiibb", p->n, p->out, chunk, dz, CLB(be)->part));
-        size_t it[2] = {(size_t)p->out, (size_t)n_chunks};
-        NC_CHECK(run_kernel(be, k, kname_, 2, it));
-    }
-    return reduce_into(be, p->out, p->out, p->out, 0, n_chunks, accum, db);
+    NC_CHECK(reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, CLB(be)->part, dw));
+    return db ? reduce_into(be, p->out, p->out, p->out, 0, n_chunks, accum, CLB(be)->partb, db) : NC_OK;
 }
 
 static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
@@ -482,12 +477,9 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
         NC_CHECK(gemm_dx(be, p, dz, a->w, a->dx1, p->k1, 0, a->accum_dx1, a->dx_y[0], a->dx_act[0]));
     if (a->dx2 && p->k2)
         NC_CHECK(gemm_dx(be, p, dz, a->w, a->dx2, p->k2, p->k1, a->accum_dx2, a->dx_y[1], a->dx_act[1]));
-    if (p->k1)
-        NC_CHECK(gemm_dw(be, p, dz, a->x1, a->dw, p->k1, 0, a->accum_dw));
+    NC_CHECK(gemm_dw(be, p, dz, a->x1, a->dw, p->k1, 0, a->accum_dw, a->db)); /* k1 >= 1: nc_mlp's rule */
     if (p->k2)
-        NC_CHECK(gemm_dw(be, p, dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw));
-    if (a->db)
-        NC_CHECK(bias_grad(be, p, dz, a->db, a->accum_dw));
+        NC_CHECK(gemm_dw(be, p, dz, a->x2, a->dw, p->k2, p->k1, a->accum_dw, NULL));
     return NC_OK;
 }
 
