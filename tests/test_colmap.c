@@ -92,7 +92,8 @@ static void nearest_rotation(const double M[3][3], double R[3][3])
  * offsets, then scale and translation from the centres; worst centre error
  * in % of the true centres' extent (bounding-box diagonal), worst angle in
  * degrees, over the n matched cameras */
-static void align(const double (*Re)[3][4], const double (*Rt)[3][4], int n, double *worst_c, double *worst_r)
+static void align(const double (*Re)[3][4], const double (*Rt)[3][4], int n, double *worst_c, double *worst_r,
+                  double *err_c, double *err_r)
 {
     double M[3][3] = {{0}}, Ra[3][3];
     for (int i = 0; i < n; i++) /* sum Rt Re^T */
@@ -134,12 +135,15 @@ static void align(const double (*Re)[3][4], const double (*Rt)[3][4], int n, dou
         double ang = acos(fmax(-1.0, fmin(1.0, (tr - 1) / 2))) * 57.29577951308232;
         *worst_c = fmax(*worst_c, 100.0 * sqrt(e2) / ext);
         *worst_r = fmax(*worst_r, ang);
+        if (err_c)
+            err_c[i] = 100.0 * sqrt(e2) / ext, err_r[i] = ang;
     }
     free(ce);
 }
 
 /* model poses matched by name to the true ones */
-static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*Re)[3][4], double (*Rt)[3][4])
+static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*Re)[3][4], double (*Rt)[3][4],
+                       const char **names)
 {
     int n = 0;
     for (int i = 0; i < m->n_images && n < 64; i++)
@@ -147,6 +151,8 @@ static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*
             if (!strcmp(m->images[i].name, tp->name[j])) {
                 nc_colmap_c2w(m->images[i].q, m->images[i].t, Re[n]);
                 memcpy(Rt[n], tp->m[j], sizeof Rt[n]);
+                if (names)
+                    names[n] = m->images[i].name;
                 n++;
             }
     return n;
@@ -164,11 +170,15 @@ static int cmd_align(const char *model_dir, const char *transforms, int n_photos
         fprintf(stderr, "%s: cannot read the true poses\n", transforms);
         return 1;
     }
-    double Re[64][3][4], Rt[64][3][4], wc, wr;
-    int n = match_poses(&m, &tp, Re, Rt);
-    align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr);
+    double Re[64][3][4], Rt[64][3][4], wc, wr, ec[64], er[64];
+    const char *names[64];
+    int n = match_poses(&m, &tp, Re, Rt, names);
+    align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr, ec, er);
     printf("registered %d of %d (%.1f%%); worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, n_photos,
            100.0 * n / n_photos, wc, wr);
+    for (int i = 0; i < n; i++) /* the cameras past half the bounds, for the log */
+        if (ec[i] > 1.5 || er[i] > 0.5)
+            printf("  %s: centre %.2f%%, rotation %.3f deg\n", names[i], ec[i], er[i]);
     CHECK(n >= 0.95 * n_photos, "at least 95%% registered (%d of %d)", n, n_photos);
     CHECK(wc <= 3.0, "every centre within 3%% of the extent (worst %.2f%%)", wc);
     CHECK(wr <= 1.0, "every rotation within 1 degree (worst %.3f)", wr);
@@ -412,8 +422,8 @@ int main(int argc, char **argv)
         true_poses tp;
         CHECK(load_true(tpath, &tp), "%s", tpath);
         double Re[64][3][4], Rt[64][3][4], wc, wr;
-        int n = match_poses(&mb, &tp, Re, Rt);
-        align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr);
+        int n = match_poses(&mb, &tp, Re, Rt, NULL);
+        align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr, NULL, NULL);
         printf("fixture vs true poses: %d cameras, worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, wc,
                wr);
         CHECK(n == mb.n_images && wc < 3.0 && wr < 1.0,

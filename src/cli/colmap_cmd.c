@@ -160,15 +160,20 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: nerfcl colmap PHOTOS_DIR --out SCENE_DIR [--camera-model M] [--separate-cameras]\n"
             "                     [--matcher auto|exhaustive|sequential|vocab_tree] [--vocab-tree FILE]\n"
-            "                     [--focal PX [--fix-focal]] [--min-registered F] [--threads N] [--colmap PROGRAM]\n"
+            "                     [--focal PX [--fix-focal]] [--min-matches N] [--min-registered F] [--threads N]\n"
+            "                     [--colmap PROGRAM]\n"
             "Runs COLMAP (CPU SIFT, headless) on the photos: feature extraction (one shared camera\n"
             "unless --separate-cameras; model SIMPLE_RADIAL unless --camera-model), matching (auto:\n"
             "exhaustive up to 300 photos, else sequential), the mapper, and the undistorter to\n"
             "PINHOLE images, into SCENE_DIR (images/, sparse/, colmap.log, colmap/): train it with\n"
             "'nerfcl train SCENE_DIR --out RUN'.  --focal PX: the camera's focal length in pixels as\n"
             "a prior (refined unless --fix-focal); without it COLMAP starts from EXIF or 1.2 x the\n"
-            "larger side, from which a forward-facing capture can settle on a wrong focal.  Fails, keeping the work in\n"
-            "SCENE_DIR.partial/, when a stage fails or fewer than F (0.5) of the photos register.\n");
+            "larger side, from which a forward-facing capture can settle on a wrong focal.  --min-matches N\n"
+            "(100): photo pairs with fewer verified matches are left out of the mapper's view graph\n"
+            "(COLMAP's own default is 15; repetitive texture such as bricks or tiles makes wrong pairs\n"
+            "of 15-100 matches that can place a camera far off; lower it for captures with little\n"
+            "overlap).  Fails, keeping the work in SCENE_DIR.partial/, when a stage fails or fewer\n"
+            "than F (0.5) of the photos register.\n");
 }
 
 int nc_cmd_colmap(int argc, char **argv)
@@ -176,7 +181,7 @@ int nc_cmd_colmap(int argc, char **argv)
     const char *photos = NULL, *out = NULL, *model = "SIMPLE_RADIAL", *matcher = "auto", *vocab = NULL;
     const char *prog = getenv("NERFCL_COLMAP") ? getenv("NERFCL_COLMAP") : "colmap";
     double focal = 0, min_reg = 0.5;
-    int threads = -1, single = 1, fix_focal = 0;
+    int threads = -1, single = 1, fix_focal = 0, min_matches = 100;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 #define OPT(name) (!strcmp(a, name) && v && (i++, 1))
@@ -190,6 +195,8 @@ int nc_cmd_colmap(int argc, char **argv)
             vocab = v;
         else if (OPT("--focal"))
             focal = atof(v);
+        else if (OPT("--min-matches"))
+            min_matches = atoi(v);
         else if (OPT("--min-registered"))
             min_reg = atof(v);
         else if (OPT("--threads"))
@@ -233,8 +240,8 @@ int nc_cmd_colmap(int argc, char **argv)
                 vocab ? "; cannot read " : "", vocab ? vocab : "");
         return 2;
     }
-    if (!(min_reg > 0 && min_reg <= 1) || focal < 0) {
-        fprintf(stderr, "nerfcl colmap: --min-registered must be in (0, 1] and --focal positive\n");
+    if (!(min_reg > 0 && min_reg <= 1) || focal < 0 || min_matches < 1) {
+        fprintf(stderr, "nerfcl colmap: --min-registered must be in (0, 1], --focal and --min-matches positive\n");
         return 2;
     }
     char exe[4200];
@@ -328,8 +335,11 @@ int nc_cmd_colmap(int argc, char **argv)
             goto done;
     }
     {
+        char mm[32];
+        snprintf(mm, sizeof mm, "%d", min_matches);
         char *a[] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path", sparse,
-                     "--Mapper.num_threads", thr, fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
+                     "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm,
+                     fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
         mapped = run_stage(&r, 3, 4, "mapping (incremental SfM)", a, 1) == 0;
     }
     /* the model with the most registered images (the mapper fails when it
