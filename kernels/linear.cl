@@ -1,7 +1,7 @@
 /* Batched linear layers as register-blocked GEMMs.
  *
- * Every work-item owns an NC_TM x NC_VW block of the output (NC_VW = 8 or
- * 16, a float vector), runs the whole reduction in a fixed order, and writes
+ * Every work-item owns an NC_TM x NC_VN*NC_VW block of the output (NC_VW = 8
+ * or 16, a float vector; NC_VN = 1 or 2 of them), runs the whole reduction in a fixed order, and writes
  * its block once: results do not depend on the work-group size, and no
  * atomics are needed.  Loads along the block's columns are vloadn from a
  * row-major matrix; full blocks take a fast loop, the right/bottom edges a
@@ -10,7 +10,11 @@
  *   linear_fwd: y[n][o]        = act(b[o] + x1[n][:] wt[:k1][o] + x2[n][:] wt[k1:][o])
  *   linear_dx:  dx[n][k]      (+)= sum_o dz[n][o] w[o][koff + k]
  *   linear_dw:  dw[o][koff+k] (+)= sum_n dz[n][o] x[n][k]
- * wt is w transposed ([K][out]), made by linear_transpose. */
+ * The B operand of linear_fwd (w transposed) and of linear_dx (w) is first
+ * packed by linear_pack into column panels: panel cb holds B's columns
+ * cb*BW .. cb*BW + BW - 1 (BW = NC_VN * NC_VW, zero past the last column)
+ * row after row, so a work-item streams one contiguous panel instead of
+ * rows a K-float stride apart (which map onto a few L1 sets). */
 
 #ifndef NC_VW
 #define NC_VW 16
@@ -55,92 +59,176 @@ inline void store_row(__global float *p, int c0, int ncols, vt v, int accum)
     }
 }
 
-/* acc[m] += a(m, r) * b(r, c0:c0+VW) over r in [0, R): A_AT(m, r) gives the
- * scalar, B_ROW(r) the row pointer of B; FULL selects the unguarded load. */
+/* nc_act and nc_act_grad on a whole vector (the same cases, NaN kept):
+ * nc_act8/16, nc_act_grad8/16, and nc_actv / nc_act_gradv on vt */
+#define NC_DEF_ACT(T, S)                                                       \
+    inline T nc_act##S(int a, T x)                                             \
+    {                                                                          \
+        switch (a) {                                                           \
+        case 1: return select(x, (T)(0.0f), x < 0.0f);                        \
+        case 2: return 1.0f / (1.0f + exp(-x));                                \
+        case 3: return select(log1p(exp(x)), x, x > 20.0f);                    \
+        case 4: return exp(select(x, (T)(NC_EXP_CLAMP), x > NC_EXP_CLAMP));    \
+        default: return x;                                                     \
+        }                                                                      \
+    }                                                                          \
+    inline T nc_act_grad##S(int a, T y)                                        \
+    {                                                                          \
+        T r;                                                                   \
+        switch (a) {                                                           \
+        case 1: r = select((T)(0.0f), (T)(1.0f), y > 0.0f); break;             \
+        case 2: r = y * (1.0f - y); break;                                     \
+        case 3: r = -expm1(-y); break;                                         \
+        case 4: r = select((T)(0.0f), y, y < exp(NC_EXP_CLAMP)); break;        \
+        default: r = (T)(1.0f);                                                \
+        }                                                                      \
+        return select(r, y, isnan(y));                                         \
+    }
+NC_DEF_ACT(float8, 8)
+NC_DEF_ACT(float16, 16)
+#if NC_VW == 16
+#define nc_actv nc_act16
+#define nc_act_gradv nc_act_grad16
+#else
+#define nc_actv nc_act8
+#define nc_act_gradv nc_act_grad8
+#endif
+
+/* NC_REP(X, a, b): X(0, a, b) X(1, a, b) ... X(NC_TM - 1, a, b).  The
+ * NC_TM accumulators and row pointers are named variables (acc0, acc1, ...)
+ * rather than arrays: PoCL's work-item loops keep private arrays in memory,
+ * so an array accumulator costs a load and a store per fma chain step. */
+#define NC_R1(X, a, b) X(0, a, b)
+#define NC_R2(X, a, b) NC_R1(X, a, b) X(1, a, b)
+#define NC_R3(X, a, b) NC_R2(X, a, b) X(2, a, b)
+#define NC_R4(X, a, b) NC_R3(X, a, b) X(3, a, b)
+#define NC_R5(X, a, b) NC_R4(X, a, b) X(4, a, b)
+#define NC_R6(X, a, b) NC_R5(X, a, b) X(5, a, b)
+#define NC_R7(X, a, b) NC_R6(X, a, b) X(6, a, b)
+#define NC_R8(X, a, b) NC_R7(X, a, b) X(7, a, b)
+#define NC_R9(X, a, b) NC_R8(X, a, b) X(8, a, b)
+#define NC_R10(X, a, b) NC_R9(X, a, b) X(9, a, b)
+#define NC_R11(X, a, b) NC_R10(X, a, b) X(10, a, b)
+#define NC_R12(X, a, b) NC_R11(X, a, b) X(11, a, b)
+#define NC_R13(X, a, b) NC_R12(X, a, b) X(12, a, b)
+#define NC_R14(X, a, b) NC_R13(X, a, b) X(13, a, b)
+#define NC_R15(X, a, b) NC_R14(X, a, b) X(14, a, b)
+#define NC_R16(X, a, b) NC_R15(X, a, b) X(15, a, b)
+#define NC_RN_(n, X, a, b) NC_R##n(X, a, b)
+#define NC_RN(n, X, a, b) NC_RN_(n, X, a, b)
+#define NC_REP(X, a, b) NC_RN(NC_TM, X, a, b)
+
+/* NC_VN (1 or 2) vectors per block: a block is NC_TM rows x NC_VN * NC_VW
+ * columns; with 2, every broadcast scalar of A feeds two fmas (acc_m for
+ * columns c0.., acd_m for c0 + NC_VW..). */
+#ifndef NC_VN
+#define NC_VN 1
+#endif
+#if NC_VN == 2
+#define NC_ACC_INIT(m, init, init2) vt acc##m = (init), acd##m = (init2);
+#define NC_FMA_ROW(m, A_AT, _)                                              \
+    {                                                                       \
+        vt a_ = (vt)(A_AT(m, r));                                           \
+        acc##m = fma(a_, bv, acc##m);                                       \
+        acd##m = fma(a_, bw, acd##m);                                       \
+    }
+#define NC_LOAD_BW(e) vt bw = (e);
+#elif NC_VN == 1
+#define NC_ACC_INIT(m, init, _) vt acc##m = (init);
+#define NC_FMA_ROW(m, A_AT, _) acc##m = fma((vt)(A_AT(m, r)), bv, acc##m);
+#define NC_LOAD_BW(e)
+#else
+#error "NC_VN must be 1 or 2"
+#endif
+
+/* acc_m (and acd_m) += a(m, r) * b(r, c0:c0 + VN*VW) over r in [0, R), for
+ * every m < NC_TM: A_AT(m, r) gives the scalar (m a literal), B_ROW(r) the
+ * row pointer of B; full column blocks take unguarded vector loads.  Each B
+ * row is loaded once and feeds NC_TM (x NC_VN) independent fma chains; every
+ * accumulator adds its terms in order of r, so results do not depend on the
+ * block shape. */
 #define GEMM_LOOP(R, A_AT, B_ROW, NCOLS)                                   \
-    if (c0 + NC_VW <= (NCOLS)) {                                           \
-        int r = 0;                                                         \
-        for (; r + 8 <= (R); r += 8) {                                 \
-            vt bv0 = VLOAD(0, (B_ROW(r + 0)) + c0);                    \
-            vt bv1 = VLOAD(0, (B_ROW(r + 1)) + c0);                    \
-            vt bv2 = VLOAD(0, (B_ROW(r + 2)) + c0);                    \
-            vt bv3 = VLOAD(0, (B_ROW(r + 3)) + c0);                    \
-            vt bv4 = VLOAD(0, (B_ROW(r + 4)) + c0);                    \
-            vt bv5 = VLOAD(0, (B_ROW(r + 5)) + c0);                    \
-            vt bv6 = VLOAD(0, (B_ROW(r + 6)) + c0);                    \
-            vt bv7 = VLOAD(0, (B_ROW(r + 7)) + c0);                    \
-            for (int m = 0; m < NC_TM; m++) {                          \
-                acc[m] = fma((vt)(A_AT(m, r + 0)), bv0, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 1)), bv1, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 2)), bv2, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 3)), bv3, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 4)), bv4, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 5)), bv5, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 6)), bv6, acc[m]);       \
-                acc[m] = fma((vt)(A_AT(m, r + 7)), bv7, acc[m]);       \
-            }                                                          \
-        }                                                              \
-        for (; r < (R); r++) {                                             \
+    if (c0 + NC_VW * NC_VN <= (NCOLS)) {                                   \
+        for (int r = 0; r < (R); r++) {                                    \
             vt bv = VLOAD(0, (B_ROW(r)) + c0);                             \
-            for (int m = 0; m < NC_TM; m++)                                \
-                acc[m] = fma((vt)(A_AT(m, r)), bv, acc[m]);                \
+            NC_LOAD_BW(VLOAD(0, (B_ROW(r)) + c0 + NC_VW))                  \
+            NC_REP(NC_FMA_ROW, A_AT, _)                                    \
         }                                                                  \
     } else {                                                               \
         for (int r = 0; r < (R); r++) {                                    \
             vt bv = load_masked(B_ROW(r), c0, (NCOLS));                    \
-            for (int m = 0; m < NC_TM; m++)                                \
-                acc[m] = fma((vt)(A_AT(m, r)), bv, acc[m]);                \
+            NC_LOAD_BW(load_masked(B_ROW(r), c0 + NC_VW, (NCOLS)))         \
+            NC_REP(NC_FMA_ROW, A_AT, _)                                    \
         }                                                                  \
     }
 
-__kernel void linear_transpose(int rows, int cols, __global const float *src, __global float *dst)
+/* row p's NC_VN vectors at c0 (the second one, if any, from acd) */
+#if NC_VN == 2
+#define NC_STORE_ROW(p, ncols, m, F, accum)                                \
+    store_row(p, c0, ncols, F(acc##m, c0, m), accum);                          \
+    store_row(p, c0 + NC_VW, ncols, F(acd##m, c0 + NC_VW, m), accum);
+#else
+#define NC_STORE_ROW(p, ncols, m, F, accum) store_row(p, c0, ncols, F(acc##m, c0, m), accum);
+#endif
+
+#define NC_BW (NC_VN * NC_VW)
+
+/* the panels of B (rows x cols): B(r, c) = trans ? src[c * ld + off + r]
+ * : src[r * ld + off + c]; dst[(cb * rows + r) * NC_BW + j] = B(r, cb * NC_BW
+ * + j), 0 past cols.  One work-item per destination float. */
+__kernel void linear_pack(int rows, int cols, int ld, int off, int trans, __global const float *src,
+                          __global float *dst)
 {
-    int gid = get_global_id(0);
-    if (gid >= rows * cols)
+    size_t gid = get_global_id(0), ncb = ((size_t)cols + NC_BW - 1) / NC_BW;
+    if (gid >= ncb * rows * NC_BW)
         return;
-    int r = gid / cols, c = gid % cols;
-    dst[(size_t)c * rows + r] = src[gid];
+    int j = (int)(gid % NC_BW), r = (int)(gid / NC_BW % rows), cb = (int)(gid / NC_BW / rows);
+    int c = cb * NC_BW + j;
+    dst[gid] = c >= cols ? 0.0f : trans ? src[(size_t)c * ld + off + r] : src[(size_t)r * ld + off + c];
 }
 
-/* dim 0: blocks of NC_VW outputs; dim 1: blocks of NC_TM rows */
+/* GEMM_LOOP over a packed panel: row r of B at BP + r * NC_BW, never masked */
+#define GEMM_LOOP_PACKED(R, A_AT, BP)                                      \
+    for (int r = 0; r < (R); r++) {                                        \
+        vt bv = VLOAD(0, (BP) + (size_t)r * NC_BW);                        \
+        NC_LOAD_BW(VLOAD(0, (BP) + (size_t)r * NC_BW + NC_VW))             \
+        NC_REP(NC_FMA_ROW, A_AT, _)                                        \
+    }
+
+/* dim 0: blocks of NC_VN * NC_VW outputs; dim 1: blocks of NC_TM rows */
 __kernel void linear_fwd(int n, int k1, int k2, int nout, int act,
                          __global const float *x1, __global const float *x2,
-                         __global const float *wt, __global const float *b,
+                         __global const float *wp, __global const float *b,
                          __global float *y)
 {
-    int c0 = get_global_id(0) * NC_VW, n0 = get_global_id(1) * NC_TM;
+    int c0 = get_global_id(0) * NC_VW * NC_VN, n0 = get_global_id(1) * NC_TM;
     if (c0 >= nout || n0 >= n)
         return;
-    vt acc[NC_TM];
-    vt bias = b ? (c0 + NC_VW <= nout ? VLOAD(0, b + c0) : load_masked(b, 0 + c0, nout)) : (vt)(0.0f);
-    __global const float *xr1[NC_TM], *xr2[NC_TM];
-    for (int m = 0; m < NC_TM; m++) {
-        acc[m] = bias;
-        int row = min(n0 + m, n - 1);
-        xr1[m] = x1 + (size_t)row * k1;
-        xr2[m] = x2 + (size_t)row * k2;
-    }
-#define A1(m, r) xr1[m][r]
-#define A2(m, r) xr2[m][r]
-#define B1(r) (wt + (size_t)(r) * nout)
-#define B2(r) (wt + (size_t)(k1 + (r)) * nout)
-    GEMM_LOOP(k1, A1, B1, nout)
+    vt bias = b ? load_masked(b, c0, nout) : (vt)(0.0f);
+    vt bias2 = b && NC_VN == 2 ? load_masked(b, c0 + NC_VW, nout) : (vt)(0.0f);
+    NC_REP(NC_ACC_INIT, bias, bias2)
+#define ROWS(m, _a, _b)                                                                \
+    __global const float *xr1_##m = x1 + (size_t)min(n0 + m, n - 1) * k1;              \
+    __global const float *xr2_##m = x2 + (size_t)min(n0 + m, n - 1) * k2;
+    NC_REP(ROWS, _, _)
+#undef ROWS
+#define A1(m, r) xr1_##m[r]
+#define A2(m, r) xr2_##m[r]
+    __global const float *panel = wp + (size_t)get_global_id(0) * (k1 + k2) * NC_BW;
+    GEMM_LOOP_PACKED(k1, A1, panel)
     if (k2 > 0) {
-        GEMM_LOOP(k2, A2, B2, nout)
+        GEMM_LOOP_PACKED(k2, A2, panel + (size_t)k1 * NC_BW)
     }
 #undef A1
 #undef A2
-#undef B1
-#undef B2
-    for (int m = 0; m < NC_TM; m++) {
-        if (n0 + m >= n)
-            break;
-        vt_u u;
-        u.v = acc[m];
-        for (int i = 0; i < NC_VW; i++)
-            u.s[i] = nc_act(act, u.s[i]);
-        store_row(y + (size_t)(n0 + m) * nout, c0, nout, u.v, 0);
+#define ACT(v, c, m) nc_actv(act, v)
+#define STORE(m, _a, _b)                                                               \
+    if (n0 + m < n) {                                                                  \
+        NC_STORE_ROW(y + (size_t)(n0 + m) * nout, nout, m, ACT, 0)                     \
     }
+    NC_REP(STORE, _, _)
+#undef STORE
+#undef ACT
 }
 
 /* dz = dy * act'(y), elementwise; dz may be dy. */
@@ -155,68 +243,67 @@ __kernel void linear_dz(int total, int act, __global const float *y, __global co
 /* v * act'(y[c0..]) elementwise: the producer's dz (fused epilogue) */
 inline vt masked_grad(vt v, int eact, __global const float *y, int c0, int ncols)
 {
-    vt_u u, yy;
-    u.v = v;
-    yy.v = c0 + NC_VW <= ncols ? VLOAD(0, y + c0) : load_masked(y, c0, ncols);
-    for (int i = 0; i < NC_VW; i++)
-        u.s[i] *= nc_act_grad(eact, yy.s[i]);
-    return u.v;
+    return v * nc_act_gradv(eact, c0 + NC_VW <= ncols ? VLOAD(0, y + c0) : load_masked(y, c0, ncols));
 }
 
-/* dim 0: blocks of NC_VW columns of dx; dim 1: blocks of NC_TM rows.
+/* dim 0: blocks of NC_VN * NC_VW columns of dx; dim 1: blocks of NC_TM rows.
  * ey != NULL: dx gets (dz . w) * act'(ey) with activation eact. */
-__kernel void linear_dx(int n, int ks, int koff, int K, int nout, int accum, int eact,
-                        __global const float *dz, __global const float *w,
+__kernel void linear_dx(int n, int ks, int nout, int accum, int eact,
+                        __global const float *dz, __global const float *wp,
                         __global const float *ey, __global float *dx)
 {
-    int c0 = get_global_id(0) * NC_VW, n0 = get_global_id(1) * NC_TM;
+    int c0 = get_global_id(0) * NC_VW * NC_VN, n0 = get_global_id(1) * NC_TM;
     if (c0 >= ks || n0 >= n)
         return;
-    vt acc[NC_TM];
-    __global const float *dzr[NC_TM];
-    for (int m = 0; m < NC_TM; m++) {
-        acc[m] = (vt)(0.0f);
-        dzr[m] = dz + (size_t)min(n0 + m, n - 1) * nout;
-    }
-#define AD(m, r) dzr[m][r]
-#define BW(r) (w + (size_t)(r) * K + koff)
-    GEMM_LOOP(nout, AD, BW, ks)
+    NC_REP(NC_ACC_INIT, (vt)(0.0f), (vt)(0.0f))
+#define ROWS(m, _a, _b) __global const float *dzr_##m = dz + (size_t)min(n0 + m, n - 1) * nout;
+    NC_REP(ROWS, _, _)
+#undef ROWS
+#define AD(m, r) dzr_##m[r]
+    GEMM_LOOP_PACKED(nout, AD, wp + (size_t)get_global_id(0) * nout * NC_BW)
 #undef AD
-#undef BW
-    for (int m = 0; m < NC_TM && n0 + m < n; m++) {
-        vt v = ey ? masked_grad(acc[m], eact, ey + (size_t)(n0 + m) * ks, c0, ks) : acc[m];
-        store_row(dx + (size_t)(n0 + m) * ks, c0, ks, v, accum);
+#define GRAD(v, c, m) (ey ? masked_grad(v, eact, ey + (size_t)(n0 + m) * ks, c, ks) : v)
+#define STORE(m, _a, _b)                                                                            \
+    if (n0 + m < n) {                                                                               \
+        NC_STORE_ROW(dx + (size_t)(n0 + m) * ks, ks, m, GRAD, accum)                                \
     }
+    NC_REP(STORE, _, _)
+#undef STORE
+#undef GRAD
 }
 
 /* Weight gradients split over the batch: chunk c (dim 2) of chunk rows
  * writes its partial sum to p[c][o][k]; linear_reduce then adds the chunks in
  * order, so the result is deterministic and the chunk's rows of dz and x stay
  * in cache while every (o, k) block consumes them.
- * dim 0: blocks of NC_VW columns (k); dim 1: blocks of NC_TM rows (o). */
+ * dim 0: blocks of NC_VN * NC_VW columns (k); dim 1: blocks of NC_TM rows (o). */
 __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global const float *dz,
                                 __global const float *x, __global float *part, __global float *dbpart)
 {
-    int c0 = get_global_id(0) * NC_VW, o0 = get_global_id(1) * NC_TM, ch = get_global_id(2);
+    int c0 = get_global_id(0) * NC_VW * NC_VN, o0 = get_global_id(1) * NC_TM, ch = get_global_id(2);
     int r0 = ch * chunk;
     if (c0 >= ks || o0 >= nout || r0 >= n)
         return;
     int rows = min(chunk, n - r0);
-    vt acc[NC_TM];
-    int orow[NC_TM];
-    for (int m = 0; m < NC_TM; m++) {
-        acc[m] = (vt)(0.0f);
-        orow[m] = min(o0 + m, nout - 1);
-    }
+    NC_REP(NC_ACC_INIT, (vt)(0.0f), (vt)(0.0f))
+#define ROWS(m, _a, _b) int orow_##m = min(o0 + m, nout - 1);
+    NC_REP(ROWS, _, _)
+#undef ROWS
     __global const float *dzc = dz + (size_t)r0 * nout, *xc = x + (size_t)r0 * ks;
-#define AZ(m, r) dzc[(size_t)(r) * nout + orow[m]]
+#define AZ(m, r) dzc[(size_t)(r) * nout + orow_##m]
 #define BX(r) (xc + (size_t)(r) * ks)
     GEMM_LOOP(rows, AZ, BX, ks)
 #undef AZ
 #undef BX
     __global float *pc = part + (size_t)ch * nout * ks;
-    for (int m = 0; m < NC_TM && o0 + m < nout; m++)
-        store_row(pc + (size_t)(o0 + m) * ks, c0, ks, acc[m], 0);
+#define SAME(v, c, m) (v)
+#define STORE(m, _a, _b)                                                                            \
+    if (o0 + m < nout) {                                                                            \
+        NC_STORE_ROW(pc + (size_t)(o0 + m) * ks, ks, m, SAME, 0)                                    \
+    }
+    NC_REP(STORE, _, _)
+#undef STORE
+#undef SAME
     /* the bias gradient's partial sums, rows in order, while the chunk's dz
      * is in cache (dbpart[ch][o]; linear_reduce adds the chunks in order) */
     if (dbpart && c0 == 0)
@@ -262,32 +349,6 @@ typedef union {
     float16 v;
     float s[16];
 } nc_f16u;
-
-/* nc_act on 16 lanes at once (the same cases, NaN kept) */
-inline float16 nc_act16(int a, float16 x)
-{
-    switch (a) {
-    case 1: return select(x, (float16)(0.0f), x < 0.0f);
-    case 2: return 1.0f / (1.0f + exp(-x));
-    case 3: return select(log1p(exp(x)), x, x > 20.0f);
-    case 4: return exp(select(x, (float16)(NC_EXP_CLAMP), x > NC_EXP_CLAMP));
-    default: return x;
-    }
-}
-
-/* nc_act_grad on 16 lanes (NaN kept) */
-inline float16 nc_act_grad16(int a, float16 y)
-{
-    float16 r;
-    switch (a) {
-    case 1: r = select((float16)(0.0f), (float16)(1.0f), y > 0.0f); break;
-    case 2: r = y * (1.0f - y); break;
-    case 3: r = -expm1(-y); break;
-    case 4: r = select((float16)(0.0f), y, y < exp(NC_EXP_CLAMP)); break;
-    default: r = (float16)(1.0f);
-    }
-    return select(r, y, isnan(y));
-}
 
 inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, float16 v)
 {

@@ -10,6 +10,17 @@ foreach op : ['encode_fwd', 'encode_bwd', 'linear_fwd', 'linear_bwd', 'rays', 's
               'adam', 'nonfinite', 'hash_fwd', 'hash_bwd', 'occ_points', 'occ_update', 'march']
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach
+# the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
+# odd row counts, 8-wide vectors, two vectors per block, other work-groups,
+# so every tile path and its tails meets the reference
+foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8-vn2', '3,8,4,4,2']]
+  tile_env = environment()
+  tile_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+  tile_env.set('NERFCL_TUNE', tile[1])
+  foreach op : ['linear_fwd', 'linear_bwd']
+    test('ops-' + op + '-' + tile[0], test_ops, args : [op], env : tile_env, suite : 'ops', timeout : 900)
+  endforeach
+endforeach
 
 test('grad', executable('test_grad', 'test_grad.c', dependencies : harness_dep),
      env : test_env, suite : 'grad', timeout : 600)

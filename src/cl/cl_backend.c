@@ -13,7 +13,7 @@ typedef struct {
     nc_cl_ctx *cl;
     size_t wg_override;
     nc_buf *scratch; /* partial sums of the loss */
-    nc_buf *wt;      /* transposed weights of the last linear_fwd */
+    nc_buf *wt;      /* the packed B panels of the last linear_fwd / linear_dx */
     nc_buf *part;    /* per-chunk partial weight gradients */
     nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
@@ -404,32 +404,41 @@ static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes)
     return cb_alloc(be, bytes, slot);
 }
 
+/* B's column panels (linear_pack): B(r, c) = trans ? src[c * ld + off + r]
+ * : src[r * ld + off + c], rows x cols, into the grow-only scratch *slot */
+static nc_status pack_panels(nc_backend *be, nc_buf **slot, int rows, int cols, int ld, int off, int trans,
+                             nc_buf *src)
+{
+    nc_cl_tunables *t = &CLB(be)->cl->tun;
+    size_t bw = (size_t)(t->VW * t->VN), floats = cdiv((size_t)cols, bw) * bw * (size_t)rows;
+    NC_CHECK(scratch(be, slot, floats * sizeof(float)));
+    KERNEL("linear", "linear_pack");
+    NC_CHECK(kargs(k, kname_, "iiiiibb", rows, cols, ld, off, trans, src, *slot));
+    RUN1(floats);
+    return NC_OK;
+}
+
 static nc_status cb_linear_fwd(nc_backend *be, const nc_linear_params *p,
                                const nc_linear_fwd_args *a)
 {
     nc_cl_tunables *t = &CLB(be)->cl->tun;
     int K = p->k1 + p->k2;
-    NC_CHECK(scratch(be, &CLB(be)->wt, (size_t)K * p->out * sizeof(float)));
-    {
-        KERNEL("linear", "linear_transpose");
-        NC_CHECK(kargs(k, kname_, "iibb", p->out, K, a->w, CLB(be)->wt));
-        RUN1((size_t)K * p->out);
-    }
+    NC_CHECK(pack_panels(be, &CLB(be)->wt, K, p->out, K, 0, 1, a->w)); /* B = w^T */
     KERNEL("linear", "linear_fwd");
     NC_CHECK(kargs(k, kname_, "iiiiibbbbb", p->n, p->k1, p->k2, p->out, (int)p->act, a->x1,
                    p->k2 ? a->x2 : NULL, CLB(be)->wt, a->b, a->y));
-    size_t it[2] = {cdiv((size_t)p->out, (size_t)t->VW), cdiv((size_t)p->n, (size_t)t->TM)};
+    size_t it[2] = {cdiv((size_t)p->out, (size_t)(t->VW * t->VN)), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
 }
 
 static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, nc_buf *w,
                          nc_buf *dx, int ks, int koff, int accum, nc_buf *ey, nc_act eact)
 {
-    KERNEL("linear", "linear_dx");
     nc_cl_tunables *t = &CLB(be)->cl->tun;
-    NC_CHECK(kargs(k, kname_, "iiiiiiibbbb", p->n, ks, koff, p->k1 + p->k2, p->out, accum, (int)eact,
-                   dz, w, ey, dx));
-    size_t it[2] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->n, (size_t)t->TM)};
+    NC_CHECK(pack_panels(be, &CLB(be)->wt, p->out, ks, p->k1 + p->k2, koff, 0, w)); /* B = w[:, koff:] */
+    KERNEL("linear", "linear_dx");
+    NC_CHECK(kargs(k, kname_, "iiiiibbbb", p->n, ks, p->out, accum, (int)eact, dz, CLB(be)->wt, ey, dx));
+    size_t it[2] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
 }
 
@@ -456,7 +465,7 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
         KERNEL("linear", "linear_dw_partial");
         NC_CHECK(kargs(k, kname_, "iiiibbbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part,
                        db ? CLB(be)->partb : NULL));
-        size_t it[3] = {cdiv((size_t)ks, (size_t)t->VW), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
+        size_t it[3] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
         NC_CHECK(run_kernel(be, k, kname_, 3, it));
     }
     NC_CHECK(reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, CLB(be)->part, dw));

@@ -160,6 +160,7 @@ static void default_tunables(nc_cl_ctx *c)
     if (c->type & CL_DEVICE_TYPE_GPU) {
         c->tun.TM = 4;
         c->tun.VW = 8;
+        c->tun.VN = 1;
         c->tun.wg1d = 64;
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 4;
@@ -168,6 +169,7 @@ static void default_tunables(nc_cl_ctx *c)
         /* PoCL: work-items of a group become the vectorized loop */
         c->tun.TM = 16; /* bench/run tune: best of 8..16 on Zen 5 with PoCL 3.1 */
         c->tun.VW = 16;
+        c->tun.VN = 1;
         c->tun.wg1d = 256; /* large: PoCL pays a fixed cost per work-group */
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 1;
@@ -176,7 +178,7 @@ static void default_tunables(nc_cl_ctx *c)
 }
 
 /* Per-device tunables written by bench/run tune: $NERFCL_TUNE_FILE, else
- * ~/.cache/nerfcl/tune.json: {"<device name>": {"TM": 16, "VW": 16, "wg": [16, 1],
+ * ~/.cache/nerfcl/tune.json: {"<device name>": {"TM": 16, "VW": 16, "VN": 1, "wg": [16, 1],
  * "kchunk": 1024}}.  A missing file or device keeps the built-in defaults. */
 static void load_tune_file(nc_cl_ctx *c)
 {
@@ -203,6 +205,8 @@ static void load_tune_file(nc_cl_ctx *c)
             c->tun.TM = v->valueint;
         if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "VW")))
             c->tun.VW = v->valueint;
+        if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "VN")))
+            c->tun.VN = v->valueint;
         if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "kchunk")))
             c->tun.kchunk = v->valueint;
         v = cJSON_GetObjectItemCaseSensitive(d, "wg");
@@ -252,8 +256,10 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
     if (getenv("NERFCL_KCHUNK"))
         c->tun.kchunk = atoi(getenv("NERFCL_KCHUNK")) > 0 ? atoi(getenv("NERFCL_KCHUNK")) : 1024;
     const char *e = getenv("NERFCL_TUNE");
-    if (e) /* "TM,VW[,WG0,WG1]": override the GEMM tunables (bench/tuning) */
-        sscanf(e, "%d,%d,%zu,%zu", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1]);
+    if (e) /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
+        sscanf(e, "%d,%d,%zu,%zu,%d", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1], &c->tun.VN);
+    if (c->tun.VN != 1 && c->tun.VN != 2)
+        c->tun.VN = 1;
     if (c->tun.VW != 8 && c->tun.VW != 16)
         c->tun.VW = 16;
     if (c->tun.TM < 1 || c->tun.TM > 16)
@@ -321,8 +327,8 @@ static char *load_source(const char *name)
 static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
 {
     char opts[512];
-    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_VW=%d %s", c->tun.TM, c->tun.VW,
-             c->extra_build);
+    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_VW=%d -DNC_VN=%d %s", c->tun.TM, c->tun.VW,
+             c->tun.VN, c->extra_build);
     for (int i = 0; i < c->n_programs; i++)
         if (strcmp(c->programs[i].file, file) == 0 && strcmp(c->programs[i].options, opts) == 0) {
             *out = c->programs[i].program;

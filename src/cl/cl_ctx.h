@@ -14,7 +14,7 @@
 #define NC_CL_MAX_KERNELS 64
 
 typedef struct {
-    int TM, VW;     /* GEMM register block: TM rows x VW columns (VW = 8 or 16) */
+    int TM, VW, VN; /* GEMM register block: TM rows x VN vectors of VW columns (VW = 8 or 16, VN = 1 or 2) */
     size_t wg1d;    /* work-group size of 1D kernels */
     size_t wg_fused; /* of the fused small-MLP kernels (16 rows per work-item); 0: the
                         device takes the layer-by-layer GEMMs instead */
