@@ -286,14 +286,21 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
         return;
     int rows = min(chunk, n - r0);
     NC_REP(NC_ACC_INIT, (vt)(0.0f), (vt)(0.0f))
-#define ROWS(m, _a, _b) int orow_##m = min(o0 + m, nout - 1);
-    NC_REP(ROWS, _, _)
-#undef ROWS
     __global const float *dzc = dz + (size_t)r0 * nout, *xc = x + (size_t)r0 * ks;
-#define AZ(m, r) dzc[(size_t)(r) * nout + orow_##m]
 #define BX(r) (xc + (size_t)(r) * ks)
-    GEMM_LOOP(rows, AZ, BX, ks)
+    if (o0 + NC_TM <= nout) { /* a full block: dz's NC_TM values of row r at constant offsets */
+        __global const float *dzo = dzc + o0;
+#define AZ(m, r) dzo[(size_t)(r) * nout + m]
+        GEMM_LOOP(rows, AZ, BX, ks)
 #undef AZ
+    } else { /* the last block: rows past nout repeat the last (not stored) */
+#define ROWS(m, _a, _b) int orow_##m = min(o0 + m, nout - 1);
+        NC_REP(ROWS, _, _)
+#undef ROWS
+#define AZ(m, r) dzc[(size_t)(r) * nout + orow_##m]
+        GEMM_LOOP(rows, AZ, BX, ks)
+#undef AZ
+    }
 #undef BX
     __global float *pc = part + (size_t)ch * nout * ks;
 #define SAME(v, c, m) (v)
