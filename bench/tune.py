@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
 """bench/run tune [--out FILE] [--reps N]
 
-Sweeps the GEMM tunables (register block TM x VW, work-group size, weight-
-gradient chunk) on the linear layer's training shape (65536 x 256 -> 256),
+Sweeps the GEMM tunables (register block TM x VN vectors of VW, work-group
+size, weight-gradient chunk) on the linear layer's training shape (65536 x 256 -> 256),
 forward plus backward, and writes the fastest per device into the tuning file
 nerfcl reads at start ($NERFCL_TUNE_FILE, default ~/.cache/nerfcl/tune.json).
 Every variant stays under the kernel-vs-reference tests: run them with
-NERFCL_TUNE=TM,VW,WG0,WG1 to check a setting."""
+NERFCL_TUNE=TM,VW,WG0,WG1,VN to check a setting."""
 import argparse
 import json
 import os
@@ -39,14 +39,18 @@ def main():
     best = None
     for tm in (4, 8, 12, 16):
         for vw in (8, 16):
-            for wg in ((16, 1), (8, 1), (16, 4)):
-                tune = '%d,%d,%d,%d' % (tm, vw, wg[0], wg[1])
-                ms = measure({'NERFCL_TUNE': tune}, a.reps)
-                print('TM %2d VW %2d wg %2dx%d: fwd+bwd %8.1f ms' % (tm, vw, wg[0], wg[1], ms), flush=True)
-                if best is None or ms < best[0]:
-                    best = (ms, tm, vw, wg)
-    ms, tm, vw, wg = best
-    tune = '%d,%d,%d,%d' % (tm, vw, wg[0], wg[1])
+            for vn in (1, 2):
+                if tm * vn > 16:  # more accumulators than vector registers
+                    continue
+                for wg in ((16, 1), (8, 1), (16, 4)):
+                    tune = '%d,%d,%d,%d,%d' % (tm, vw, wg[0], wg[1], vn)
+                    ms = measure({'NERFCL_TUNE': tune}, a.reps)
+                    print('TM %2d VW %2d VN %d wg %2dx%d: fwd+bwd %8.1f ms' % (tm, vw, vn, wg[0], wg[1], ms),
+                          flush=True)
+                    if best is None or ms < best[0]:
+                        best = (ms, tm, vw, vn, wg)
+    ms, tm, vw, vn, wg = best
+    tune = '%d,%d,%d,%d,%d' % (tm, vw, wg[0], wg[1], vn)
     bestk = None
     for kc in (256, 512, 1024, 2048):
         t = measure({'NERFCL_TUNE': tune, 'NERFCL_KCHUNK': str(kc)}, a.reps)
@@ -59,12 +63,13 @@ def main():
             table = json.load(open(a.out))
         except ValueError:
             table = {}
-    table[device] = {'TM': tm, 'VW': vw, 'wg': list(wg), 'kchunk': bestk[1], 'fwd_bwd_ms': round(bestk[0], 1)}
+    table[device] = {'TM': tm, 'VW': vw, 'VN': vn, 'wg': list(wg), 'kchunk': bestk[1],
+                     'fwd_bwd_ms': round(bestk[0], 1)}
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, 'w') as f:
         json.dump(table, f, indent=1)
         f.write('\n')
-    print('%s: TM %d VW %d wg %dx%d kchunk %d -> %s' % (device, tm, vw, wg[0], wg[1], bestk[1], a.out))
+    print('%s: TM %d VW %d VN %d wg %dx%d kchunk %d -> %s' % (device, tm, vw, vn, wg[0], wg[1], bestk[1], a.out))
 
 
 if __name__ == '__main__':
