@@ -170,6 +170,11 @@ NC_DEF_ACT(float16, 16)
 #else
 #define NC_STORE_ROW(p, ncols, m, F, accum) store_row(p, c0, ncols, F(acc##m, c0, m), accum);
 #endif
+/* block row m (output row R0 + m of a matrix P with LD columns) if it exists */
+#define NC_STORE_IF(m, P, LD, R0, NR, F, accum)                            \
+    if ((R0) + m < (NR)) {                                                 \
+        NC_STORE_ROW((P) + (size_t)((R0) + m) * (LD), LD, m, F, accum)     \
+    }
 
 #define NC_BW (NC_VN * NC_VW)
 
@@ -222,10 +227,7 @@ __kernel void linear_fwd(int n, int k1, int k2, int nout, int act,
 #undef A1
 #undef A2
 #define ACT(v, c, m) nc_actv(act, v)
-#define STORE(m, _a, _b)                                                               \
-    if (n0 + m < n) {                                                                  \
-        NC_STORE_ROW(y + (size_t)(n0 + m) * nout, nout, m, ACT, 0)                     \
-    }
+#define STORE(m, _a, _b) NC_STORE_IF(m, y, nout, n0, n, ACT, 0)
     NC_REP(STORE, _, _)
 #undef STORE
 #undef ACT
@@ -263,10 +265,7 @@ __kernel void linear_dx(int n, int ks, int nout, int accum, int eact,
     GEMM_LOOP_PACKED(nout, AD, wp + (size_t)get_global_id(0) * nout * NC_BW)
 #undef AD
 #define GRAD(v, c, m) (ey ? masked_grad(v, eact, ey + (size_t)(n0 + m) * ks, c, ks) : v)
-#define STORE(m, _a, _b)                                                                            \
-    if (n0 + m < n) {                                                                               \
-        NC_STORE_ROW(dx + (size_t)(n0 + m) * ks, ks, m, GRAD, accum)                                \
-    }
+#define STORE(m, _a, _b) NC_STORE_IF(m, dx, ks, n0, n, GRAD, accum)
     NC_REP(STORE, _, _)
 #undef STORE
 #undef GRAD
@@ -304,10 +303,7 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
 #undef BX
     __global float *pc = part + (size_t)ch * nout * ks;
 #define SAME(v, c, m) (v)
-#define STORE(m, _a, _b)                                                                            \
-    if (o0 + m < nout) {                                                                            \
-        NC_STORE_ROW(pc + (size_t)(o0 + m) * ks, ks, m, SAME, 0)                                    \
-    }
+#define STORE(m, _a, _b) NC_STORE_IF(m, pc, ks, o0, nout, SAME, 0)
     NC_REP(STORE, _, _)
 #undef STORE
 #undef SAME
