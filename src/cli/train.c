@@ -528,10 +528,9 @@ int nc_cmd_train(int argc, char **argv)
                 break;
             }
             continue; /* its loss may be NaN: it changed nothing, and logs nothing */
-        } else {
-            skipped_run = 0;
         }
-        if (!n->last_skipped && (!isfinite(mc) || !isfinite(mf))) {
+        skipped_run = 0;
+        if (!isfinite(mc) || !isfinite(mf)) {
             fprintf(stderr, "%snerfcl: the loss became %s at step %ld; stopping (last checkpoint %s/ckpt.safetensors kept)\n",
                     tty ? "\n" : "", isnan(mf) || isnan(mc) ? "NaN" : "infinite", step + 1, out);
             rc_exit = 3;

@@ -102,6 +102,21 @@ static id_ent *id_table(int n, long (*get)(const void *, int), const void *arr, 
 static long cam_id(const void *a, int i) { return ((const nc_colmap_camera *)a)[i].id; }
 static long img_id(const void *a, int i) { return ((const nc_colmap_image *)a)[i].id; }
 
+/* the images' (id, index) table for the tracks of points3D; a duplicate
+ * image id is an error (images_path names the file) */
+static nc_status image_ids(const nc_colmap_model *m, const char *images_path, id_ent **ids)
+{
+    int dup;
+    if (!(*ids = id_table(m->n_images, img_id, m->images, &dup)))
+        return nc_set_error(NC_ERR_NOMEM, "%s: out of memory", images_path);
+    if (dup >= 0) {
+        free(*ids);
+        *ids = NULL;
+        return nc_set_error(NC_ERR_PARSE, "%s: image id %d appears twice", images_path, m->images[dup].id);
+    }
+    return NC_OK;
+}
+
 /* ---- record checks shared by both formats -------------------------------- */
 
 static nc_status check_camera(const char *path, nc_colmap_camera *c, long w, long h, int np)
@@ -312,12 +327,15 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
     }
     free(buf);
     buf = NULL;
-    if ((st = open_file(dir, "points3D.bin", 51, 1l << 31, 3 * sizeof(double), (void **)&m->xyz, path, sizeof path,
-                        &buf, &r, &n)) != NC_OK)
+    id_ent *ids = NULL;
+    if ((st = image_ids(m, path, &ids)) != NC_OK)
         goto done;
-    int dup;
-    id_ent *ids = id_table(m->n_images, img_id, m->images, &dup);
-    for (long i = 0; ids && i < n; i++) {
+    if ((st = open_file(dir, "points3D.bin", 51, 1l << 31, 3 * sizeof(double), (void **)&m->xyz, path, sizeof path,
+                        &buf, &r, &n)) != NC_OK) {
+        free(ids);
+        goto done;
+    }
+    for (long i = 0; i < n; i++) {
         if (!need(&r, 51)) {
             st = TRUNC("point", i);
             break;
@@ -354,8 +372,6 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
         }
         m->n_points++;
     }
-    if (!ids && st == NC_OK)
-        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
     free(ids);
 done:
     free(buf);
@@ -513,15 +529,19 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
         next_line(&t, 0); /* its 2-d points (the depths come from points3D's tracks) */
     }
     free(buf);
+    buf = NULL;
+    id_ent *ids = NULL;
+    if ((st = image_ids(m, path, &ids)) != NC_OK)
+        return st;
 
     snprintf(path, sizeof path, "%s/points3D.txt", dir);
-    if (!(buf = nc_read_file(path, (size_t)4 << 30, &size, &st)))
+    if (!(buf = nc_read_file(path, (size_t)4 << 30, &size, &st))) {
+        free(ids);
         return st;
+    }
     t = (tx){(char *)buf, path, 0};
-    int dup;
-    id_ent *ids = id_table(m->n_images, img_id, m->images, &dup);
     long pcap = 0;
-    while (ids && st == NC_OK && (s = next_line(&t, 1))) {
+    while (st == NC_OK && (s = next_line(&t, 1))) {
         if (m->n_points == pcap) {
             double *nv = realloc(m->xyz, sizeof(double) * 3 * (size_t)(pcap = pcap ? 2 * pcap : 1024));
             if (!nv) {
@@ -575,8 +595,6 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
             st = BADLINE("track (pairs of IMAGE_ID POINT2D_IDX)");
         m->n_points++;
     }
-    if (!ids && st == NC_OK)
-        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", path);
     free(ids);
 done:
     free(buf);
@@ -603,7 +621,7 @@ nc_status nc_colmap_read(const char *dir, nc_colmap_model *m)
     m->mean_error = m->n_error ? m->mean_error / m->n_error : 0;
     const char *ext = m->binary ? "bin" : "txt";
     int dup = -1;
-    if (st == NC_OK) { /* ids unique; image cameras exist (cam: id -> index) */
+    if (st == NC_OK) { /* camera ids unique (image ids: checked by the readers); image cameras exist (cam: id -> index) */
         id_ent *cams = id_table(m->n_cameras, cam_id, m->cameras, &dup);
         if (!cams)
             st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", dir);
@@ -618,10 +636,6 @@ nc_status nc_colmap_read(const char *dir, nc_colmap_model *m)
             m->images[i].cam = ci;
         }
         free(cams);
-        id_ent *imgs = st == NC_OK ? id_table(m->n_images, img_id, m->images, &dup) : NULL;
-        if (st == NC_OK && imgs && dup >= 0)
-            st = nc_set_error(NC_ERR_PARSE, "%s/images.%s: image id %d appears twice", dir, ext, m->images[dup].id);
-        free(imgs);
     }
     if (st != NC_OK)
         nc_colmap_free(m);
@@ -811,10 +825,9 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
             P[i].bounds[0] = gmin;
             P[i].bounds[1] = gmax;
         }
-    char src[2300], from[32];
+    char src[2300];
     snprintf(src, sizeof src, "%s/images.%s", md, ext);
-    snprintf(from, sizeof from, "points3D depths");
-    st = nc_scene_from_poses(P, m.n_images, src, from, split, downscale, o, s);
+    st = nc_scene_from_poses(P, m.n_images, src, "points3D depths", split, downscale, o, s);
     if (st == NC_OK)
         snprintf(s->note, sizeof s->note, "%s", note);
 out:
