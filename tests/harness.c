@@ -27,7 +27,13 @@ nc_backend *th_open_ref(void)
     return be;
 }
 
-int th_run_case(nc_backend *be, nc_op_case *c, unsigned char pattern, void **out)
+static void fill_words(unsigned char *h, size_t bytes, uint32_t w)
+{
+    for (size_t k = 0; k + 4 <= bytes; k += 4)
+        memcpy(h + k, &w, 4);
+}
+
+int th_run_case(nc_backend *be, nc_op_case *c, uint32_t fill, void **out)
 {
     nc_buf *bufs[NC_CASE_MAX_T] = {0};
     int ok = 1;
@@ -35,7 +41,7 @@ int th_run_case(nc_backend *be, nc_op_case *c, unsigned char pattern, void **out
         const nc_tensor *t = &c->t[i];
         size_t bytes = (t->count + GUARD_ELEMS) * 4;
         unsigned char *h = malloc(bytes);
-        memset(h, pattern, bytes);
+        fill_words(h, bytes, fill);
         if (t->role != NC_OUT)
             memcpy(h, t->host, t->count * 4);
         if (be->buf_alloc(be, bytes, &bufs[i]) != NC_OK || be->buf_write(bufs[i], 0, bytes, h) != NC_OK) {
@@ -56,13 +62,16 @@ int th_run_case(nc_backend *be, nc_op_case *c, unsigned char pattern, void **out
         size_t bytes = (t->count + GUARD_ELEMS) * 4;
         unsigned char *h = malloc(bytes);
         be->buf_read(bufs[i], 0, bytes, h);
-        for (size_t k = t->count * 4; k < bytes; k++)
-            if (h[k] != pattern) {
+        for (size_t k = t->count; k < t->count + GUARD_ELEMS; k++) {
+            uint32_t w;
+            memcpy(&w, h + 4 * k, 4);
+            if (w != fill) {
                 fprintf(stderr, "FAIL %s on %s: write past the end of %s (element %zu)\n",
-                        c->op->name, be->name, t->name, k / 4);
+                        c->op->name, be->name, t->name, k);
                 ok = 0;
                 break;
             }
+        }
         if (t->role == NC_IN && memcmp(h, t->host, t->count * 4) != 0) {
             fprintf(stderr, "FAIL %s on %s: input %s was modified\n", c->op->name, be->name, t->name);
             ok = 0;
@@ -76,6 +85,30 @@ done:
     for (int i = 0; i < c->n_t; i++)
         if (bufs[i])
             be->buf_free(bufs[i]);
+    return ok ? 0 : -1;
+}
+
+int th_run_twice(nc_backend *be, nc_op_case *c, uint32_t fill_a, uint32_t fill_b, void **out)
+{
+    void *second[NC_CASE_MAX_T] = {0};
+    int ok = th_run_case(be, c, fill_a, out) == 0;
+    ok &= th_run_case(be, c, fill_b, second) == 0;
+    for (int i = 0; ok && i < c->n_t; i++) {
+        const nc_tensor *t = &c->t[i];
+        if (t->role == NC_IN)
+            continue;
+        const uint32_t *x = out[i], *y = second[i];
+        for (size_t k = 0; k < t->count; k++)
+            if (x[k] != y[k]) {
+                fprintf(stderr,
+                        "FAIL %s on %s: %s[%zu] differs between two runs with different fills (%08x vs %08x): "
+                        "not written, or not deterministic\n",
+                        c->op->name, be->name, t->name, k, x[k], y[k]);
+                ok = 0;
+                break;
+            }
+    }
+    th_free_outputs(c, second);
     return ok ? 0 : -1;
 }
 

@@ -4,6 +4,7 @@
 #ifndef NERFCL_TEST_HARNESS_H
 #define NERFCL_TEST_HARNESS_H
 
+#include <stdint.h>
 #include <stdio.h>
 
 #include "nerfcl/backend.h"
@@ -33,11 +34,26 @@ extern th_counts th_total;
 nc_backend *th_open_cl(const char *extra, size_t wg_override);
 nc_backend *th_open_ref(void);
 
-/* Run case c on be: outputs pre-filled with `pattern` (guard bytes), GUARD_ELEMS
- * guard elements after every buffer.  out[i] receives tensor i's contents
- * (malloc'd, count elements) for OUT/INOUT tensors.  Returns 0 when the run
- * succeeded and no guard was touched. */
-int th_run_case(nc_backend *be, nc_op_case *c, unsigned char pattern, void **out);
+/* Fill words for outputs and guards: NaNs with a payload of their own per
+ * backend and per run, so an element a backend did not write is NaN where
+ * the other backend's is a number (the class check fails), and differs
+ * between that backend's two runs (th_run_twice fails). */
+#define TH_FILL_CL_A 0x7fc0c1a1u
+#define TH_FILL_CL_B 0xffa0c1b2u /* negative, signalling: another class of NaN */
+#define TH_FILL_REF_A 0x7fc0fe01u
+#define TH_FILL_REF_B 0xff90fe02u
+
+/* Run case c on be: every element of the OUT tensors and GUARD_ELEMS guard
+ * elements after every buffer pre-filled with the 32-bit word `fill`.
+ * out[i] receives tensor i's contents (malloc'd, count elements) for
+ * OUT/INOUT tensors.  Returns 0 when the run succeeded, no guard was touched
+ * and no input changed. */
+int th_run_case(nc_backend *be, nc_op_case *c, uint32_t fill, void **out);
+/* Run case c twice on be, outputs pre-filled with fill_a, then fill_b; the
+ * two runs' outputs must be bit-identical (an unwritten element is not).
+ * out receives the first run's outputs.  Returns 0 when both runs succeeded
+ * and agree. */
+int th_run_twice(nc_backend *be, nc_op_case *c, uint32_t fill_a, uint32_t fill_b, void **out);
 void th_free_outputs(nc_op_case *c, void **out);
 
 /* Compare float arrays a (candidate) with b (reference).  Prints the worst

@@ -5,9 +5,19 @@ test_env = environment()
 test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
-foreach op : ['encode_fwd', 'encode_bwd', 'linear_fwd', 'linear_bwd', 'rays', 'sample',
-              'points', 'mlp_fused_fwd', 'mlp_fused_bwd', 'composite_fwd', 'composite_bwd', 'resample', 'gather', 'mse',
-              'adam', 'nonfinite', 'hash_fwd', 'hash_bwd', 'occ_points', 'occ_update', 'march']
+# one test per op, from the op list that also builds nc_op_descs[]
+fs = import('fs')
+all_ops = []
+foreach line : fs.read(meson.project_source_root() / 'include' / 'nerfcl' / 'op_list.h').split('\n')
+  l = line.strip()
+  if l.startswith('X(')
+    all_ops += l.substring(2).split(')')[0]
+  endif
+endforeach
+test('march-props', executable('test_march', 'test_march.c', dependencies : harness_dep), env : test_env, suite : 'ops')
+test('cl-args', executable('test_cl', 'test_cl.c', dependencies : harness_dep), env : test_env, suite : 'ops')
+test('ops-list', test_ops, args : ['--expect'] + all_ops, env : test_env, suite : 'ops')
+foreach op : all_ops
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach
 # the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
@@ -35,8 +45,9 @@ test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
+imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 test('train', find_program('test_train.sh'),
-     args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
+     args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 900)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
 

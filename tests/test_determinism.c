@@ -1,7 +1,7 @@
-/* Determinism: the same op twice gives bit-identical results; changing the
- * work-group size leaves results within tolerance (by construction they are
- * bit-identical too: every output is summed by one work-item in a fixed
- * order, the loss in fixed chunks).  Also: Philox known answers, and the
+/* Determinism: the same op twice gives bit-identical results, and so do
+ * work-group sizes 8, 32 and the default (by construction: every output is
+ * summed by one work-item in a fixed order, the loss in fixed chunks, the
+ * hash gradient in integers).  Also: Philox known answers, and the
  * kernel's generator equals the host's bit for bit. */
 #include <stdlib.h>
 #include <string.h>
@@ -62,8 +62,8 @@ int main(void)
         nc_op_shape_str(&c, name, sizeof name);
         op->setup(&c, &c.shape, 99);
         void *a[NC_CASE_MAX_T] = {0}, *b[NC_CASE_MAX_T] = {0}, *w8[NC_CASE_MAX_T] = {0}, *w32[NC_CASE_MAX_T] = {0};
-        int ok = th_run_case(cl, &c, 0x88, a) == 0 && th_run_case(cl, &c, 0x88, b) == 0 &&
-                 th_run_case(wg8, &c, 0x88, w8) == 0 && th_run_case(wg32, &c, 0x88, w32) == 0;
+        int ok = th_run_case(cl, &c, TH_FILL_CL_A, a) == 0 && th_run_case(cl, &c, TH_FILL_CL_B, b) == 0 &&
+                 th_run_case(wg8, &c, TH_FILL_CL_B, w8) == 0 && th_run_case(wg32, &c, TH_FILL_CL_A, w32) == 0;
         CHECK(ok, "%s: runs", name);
         if (ok) {
             int ident = 1, wg_ident = 1;
@@ -73,9 +73,7 @@ int main(void)
                     wg_ident &= memcmp(a[t], w8[t], c.t[t].count * 4) == 0 && memcmp(a[t], w32[t], c.t[t].count * 4) == 0;
                 }
             CHECK(ident, "%s: two runs are bit-identical", name);
-            CHECK(th_compare_case(&c, w8, a) && th_compare_case(&c, w32, a),
-                  "%s: work-group sizes 8 and 32 agree with the default within tolerance", name);
-            printf("%s: work-group sizes 8/32/default %s\n", name, wg_ident ? "bit-identical" : "within tolerance");
+            CHECK(wg_ident, "%s: work-group sizes 8, 32 and the default give bit-identical outputs", name);
         }
         th_free_outputs(&c, a);
         th_free_outputs(&c, b);

@@ -513,13 +513,18 @@ static void test_mse(void)
     fd(mse_loss, &c, c.pred, 37, 1e-6, fdg);
     ref_mse(&c.p, c.pred, c.target, &L, g);
     CHECK(cmp_d("grad", g, fdg, 37, 1e-8, 1e-6), "reference MSE gradient vs FD");
-    nc_buf *p = up(cl, c.pred, 37), *t = up(cl, c.target, 37), *l = th_upload(cl, NULL, 4), *gb = th_upload(cl, NULL, 37 * 4);
-    nc_mse_args a = {p, t, l, gb};
-    CHECK(cl->mse(cl, &c.p, &a) == NC_OK, "%s", nc_last_error());
-    float *r = down(gb, 37);
-    CHECK(cmp_f("grad", r, fdg, 37, 1e-7, 1e-5), "OpenCL MSE gradient vs FD");
-    free(r);
-    nc_buf_release(p); nc_buf_release(t); nc_buf_release(l); nc_buf_release(gb);
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        nc_buf *p = up(be, c.pred, 37), *t = up(be, c.target, 37), *l = th_upload(be, NULL, 4);
+        nc_buf *gb = th_upload(be, NULL, 37 * 4);
+        nc_mse_args a = {p, t, l, gb};
+        CHECK(be->mse(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
+        float *r = down(gb, 37);
+        CHECK(cmp_f("grad", r, fdg, 37, 1e-7, 1e-5), "%s MSE gradient vs FD", k ? "reference backend" : "OpenCL");
+        free(r);
+        nc_buf_release(p); nc_buf_release(t); nc_buf_release(l); nc_buf_release(gb);
+    }
     free(c.pred);
     free(c.target);
 }

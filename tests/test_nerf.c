@@ -72,9 +72,20 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     cfg.beta2 = 0.99f;
     cfg.adam_eps = 1e-15f;
     cfg.seed = 5;
+    /* the occupancy grid, as the fast preset: refreshed at step 0 (a slice
+     * of 3072 of the 4096 cells probed; about half of them fall below the
+     * threshold), then marched through */
+    cfg.occ_res = 16;
+    cfg.occ_every = 1;
+    cfg.occ_decay = 0.95f;
+    cfg.occ_thickness = 0.06f; /* threshold sigma 1 = dt: about the median density at init */
+    cfg.march_dt = 0.06f;
+    cfg.n_coarse = 64; /* the per-ray cap */
     nc_nerf *n[2];
     double loss[2];
     float *gg[2], *gt[2], *gm[2];
+    int32_t *occ[2];
+    double vis[2], smp[2];
     size_t nt = 0, np = 0;
     for (int k = 0; k < 2; k++) {
         CHECK(nc_nerf_create(bes[k], &cfg, &n[k]) == NC_OK, "fast: %s", nc_last_error());
@@ -87,7 +98,23 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         gg[k] = read_all(n[k]->net[0].grid.grad, nt);
         gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
+        occ[k] = malloc(4 * 4096);
+        th_download(n[k]->occ, occ[k], 4 * 4096);
+        vis[k] = n[k]->stat_visited;
+        smp[k] = n[k]->stat_samples;
     }
+    int occupied = 0, same = 1;
+    for (int q = 0; q < 4096; q++) {
+        occupied += occ[1][q] != 0;
+        same &= occ[0][q] == occ[1][q];
+    }
+    printf("fast: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference)\n", occupied,
+           vis[0], smp[0], vis[1], smp[1]);
+    CHECK(same, "fast: the occupancy mask after the step-0 refresh is the reference's");
+    CHECK(occupied > 1024 + 500 && occupied < 4096 - 500, "fast: the refresh emptied some probed cells (%d occupied)", occupied);
+    CHECK(smp[0] == smp[1] && smp[0] > 0 && smp[0] < 0.9 * (vis[0] < 64 * 48 ? vis[0] : 64 * 48),
+          "fast: marching skipped the empty cells, the same samples on both backends (%.0f vs %.0f of %.0f steps)",
+          smp[0], smp[1], vis[0]);
     CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "fast: loss %.8g vs reference %.8g", loss[0], loss[1]);
     size_t nz = 0;
     for (size_t e = 0; e < nt; e++)
@@ -109,6 +136,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         free(gg[k]);
         free(gt[k]);
         free(gm[k]);
+        free(occ[k]);
         nc_nerf_destroy(n[k]);
     }
 }

@@ -305,9 +305,23 @@ static void extremes_activations(int k)
             }
             /* denormal results may flush to zero on a DAZ device: atol just above FLT_MIN */
             CHECK(near_f(y[i], e, 1.2e-38) , "%s: %s(%g) = %g, expected %g", be_label[k], nc_act_name((nc_act)a), x, y[i], e);
-            /* gradients: finite for every finite input, NaN for NaN */
-            int fin = isfinite(x) ? isfinite(dz[i]) : 1;
-            CHECK(isnan(x) ? isnan(dz[i]) : fin, "%s: %s'(%g) = %g", be_label[k], nc_act_name((nc_act)a), x, dz[i]);
+            /* gradients (dy = 1): the derivative's true value, also at +-inf
+             * (relu 1/0, sigmoid and the clamped exp 0, softplus 1/0), NaN
+             * for NaN; values below FLT_MIN may be 0 (atol) */
+            double g;
+            switch (a) {
+            case NC_ACT_RELU: g = isnan(x) ? NAN : x > 0 ? 1 : 0; break;
+            case NC_ACT_SIGMOID: g = isnan(x) ? NAN : isinf(x) ? 0 : exp(-fabs(x)) / ((1 + exp(-fabs(x))) * (1 + exp(-fabs(x)))); break;
+            case NC_ACT_SOFTPLUS: g = isnan(x) ? NAN : x > 20 ? 1 : 1.0 / (1.0 + exp(-x)); break;
+            case NC_ACT_EXP: g = isnan(x) ? NAN : x > 15 ? 0 : exp(x); break;
+            default: g = isnan(x) ? NAN : 1;
+            }
+            /* the clamp's own point x = 15 may take either side's derivative */
+            int edge = a == NC_ACT_EXP && x == 15.0 && dz[i] == 0.0f;
+            /* sigmoid's y (1 - y) carries y's rounding: half an ulp of 1 */
+            double gatol = a == NC_ACT_SIGMOID ? 6e-8 : 1.2e-38;
+            CHECK(edge || near_f(dz[i], g, gatol), "%s: %s'(%g) = %g, expected %g", be_label[k],
+                  nc_act_name((nc_act)a), x, dz[i], g);
         }
         nc_buf *all[] = {bx, bw, bb, by, bdy, bdz, bdx, bdw, bdb};
         for (int i = 0; i < 9; i++)

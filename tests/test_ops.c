@@ -1,13 +1,31 @@
 /* Every op on the OpenCL device against the scalar reference, on each of its
- * descriptor's test shapes.  usage: test_ops [OP_NAME...] (default: all). */
+ * descriptor's test shapes, each backend run twice with different NaN fills.
+ * usage: test_ops [--max-work W] [OP_NAME...]  (default: all ops; a name that
+ *        is no descriptor's fails)
+ *        --max-work W: only the shapes whose flops + bytes are at most W, and
+ *        always the cheapest one of each op (the subset for slow devices such
+ *        as Oclgrind's simulator)
+ *        test_ops --expect NAME...: the descriptors' names must be exactly
+ *        these (meson's list, read from include/nerfcl/op_list.h) */
 #include <stdlib.h>
 #include <string.h>
 
 #include "harness.h"
 
-static void run_op(nc_backend *cl, nc_backend *ref, const nc_op_desc *op)
+static double work(const nc_op_desc *op, int s)
 {
+    return op->flops(&op->test_shapes[s]) + op->bytes(&op->test_shapes[s]);
+}
+
+static void run_op(nc_backend *cl, nc_backend *ref, const nc_op_desc *op, double max_work)
+{
+    int cheapest = 0;
+    for (int s = 1; s < op->n_test_shapes; s++)
+        if (work(op, s) < work(op, cheapest))
+            cheapest = s;
     for (int s = 0; s < op->n_test_shapes; s++) {
+        if (max_work > 0 && s != cheapest && work(op, s) > max_work)
+            continue;
         nc_op_case c = {0};
         c.op = op;
         c.shape = op->test_shapes[s];
@@ -18,9 +36,9 @@ static void run_op(nc_backend *cl, nc_backend *ref, const nc_op_desc *op)
             continue;
         }
         void *a[NC_CASE_MAX_T] = {0}, *b[NC_CASE_MAX_T] = {0};
-        int ra = th_run_case(cl, &c, 0x88, a);
-        int rb = th_run_case(ref, &c, 0x77, b);
-        CHECK(ra == 0 && rb == 0, "%s: run or guard failure", name);
+        int ra = th_run_twice(cl, &c, TH_FILL_CL_A, TH_FILL_CL_B, a);
+        int rb = th_run_twice(ref, &c, TH_FILL_REF_A, TH_FILL_REF_B, b);
+        CHECK(ra == 0 && rb == 0, "%s: run, guard, input or second-run failure", name);
         if (ra == 0 && rb == 0)
             CHECK(th_compare_case(&c, a, b), "%s: OpenCL differs from the reference", name);
         th_free_outputs(&c, a);
@@ -30,17 +48,57 @@ static void run_op(nc_backend *cl, nc_backend *ref, const nc_op_desc *op)
     }
 }
 
+static int expect(int n, char **names)
+{
+    int ok = 1, count = 0;
+    for (int i = 0; nc_op_descs[i]; i++, count++) {
+        int found = 0;
+        for (int k = 0; k < n; k++)
+            found |= strcmp(names[k], nc_op_descs[i]->name) == 0;
+        if (!found)
+            fprintf(stderr, "FAIL: descriptor %s has no test in meson's list\n", nc_op_descs[i]->name);
+        ok &= found;
+    }
+    for (int k = 0; k < n; k++) {
+        int found = 0;
+        for (int i = 0; nc_op_descs[i]; i++)
+            found |= strcmp(names[k], nc_op_descs[i]->name) == 0;
+        if (!found)
+            fprintf(stderr, "FAIL: meson's list names %s, which is no descriptor\n", names[k]);
+        ok &= found;
+    }
+    CHECK(ok && n == count, "the %d descriptors are exactly meson's %d test names", count, n);
+    return th_finish("test_ops --expect");
+}
+
 int main(int argc, char **argv)
 {
+    if (argc > 1 && strcmp(argv[1], "--expect") == 0)
+        return expect(argc - 2, argv + 2);
+    double max_work = 0;
+    int first = 1;
+    if (argc > 2 && strcmp(argv[1], "--max-work") == 0) {
+        max_work = atof(argv[2]);
+        first = 3;
+    }
+    for (int k = first; k < argc; k++) {
+        int known = 0;
+        for (int i = 0; nc_op_descs[i]; i++)
+            known |= strcmp(argv[k], nc_op_descs[i]->name) == 0;
+        if (!known) {
+            fprintf(stderr, "test_ops: no op is named '%s'\n", argv[k]);
+            return 1;
+        }
+    }
     nc_backend *cl = th_open_cl(getenv("NERFCL_TEST_BUILD_OPTIONS"), 0);
     nc_backend *ref = th_open_ref();
     printf("device: %s\n", cl->name);
     for (int i = 0; nc_op_descs[i]; i++) {
-        int want = argc < 2;
-        for (int k = 1; k < argc; k++)
+        int want = argc <= first;
+        for (int k = first; k < argc; k++)
             want |= strcmp(argv[k], nc_op_descs[i]->name) == 0;
         if (want)
-            run_op(cl, ref, nc_op_descs[i]);
+            run_op(cl, ref, nc_op_descs[i], max_work);
     }
     nc_backend_destroy(cl);
     nc_backend_destroy(ref);

@@ -2,7 +2,7 @@
 # nerfcl train / render end to end on a tiny copy of data/objects:
 # an interrupted-and-resumed run equals an uninterrupted one bit for bit,
 # render writes its images and metrics, and bad inputs give one line, exit 2.
-nerfcl="$1"; data="$2"; tmp="$3/train-test"
+nerfcl="$1"; data="$2"; tmp="$3/train-test"; imgcmp="$4"
 rm -rf "$tmp"; mkdir -p "$tmp"
 pass=0; fail=0
 check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
@@ -38,6 +38,13 @@ check "nan_policy skip: step 5 skipped, the run finishes (exit $rc: $(cat $tmp/n
 check "after a skipped step the weights are finite and render (exit $rc)" "[ $rc -eq 0 ] && grep -q 'psnr [0-9][0-9.]* dB' $tmp/nanskip.eval && ! grep -qi 'psnr -*nan' $tmp/nanskip.eval"
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
+# before the first held-out evaluation the progress line shows "-", not "nan"
+"$nerfcl" train "$data" --out "$tmp/noval" $tiny --set eval_every=1000 --iters 2 > "$tmp/noval.log" 2>&1; rc=$?
+check "no held-out PSNR yet reads 'val -' (exit $rc)" "[ $rc -eq 0 ] && grep -q 'val -  ' $tmp/noval.log && ! grep -qi 'nan' $tmp/noval.log"
+# eval with depth and opacity maps: the side-by-side's left third is the
+# plain render, pixel for pixel (the maps once overwrote it as scratch)
+"$nerfcl" eval "$tmp/a" --limit 1 --depth --opacity > "$tmp/ed.log" 2>&1; rc=$?
+check "eval --depth --opacity: the side-by-side's render is the plain render (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/a/eval_test/r_0_depth.png ] && \"$imgcmp\" $tmp/a/eval_test/r_0.png $tmp/a/render_test/r_0.png 0"
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
 check "the reference backend trains too (exit $rc)" "[ $rc -eq 0 ]"
 # no collapse to a constant colour: 500 steps of the small preset on the

@@ -149,9 +149,14 @@ static void cb_destroy(nc_backend *be)
 }
 
 /* Set kernel args from a format: i int, u uint, f float, k uint2 key (from a
- * uint64_t), b nc_buf* (NULL allowed: a NULL pointer in the kernel). */
-static nc_status kargs(cl_kernel k, const char *name, const char *fmt, ...)
+ * uint64_t), R int16 (from a const int[16]), b nc_buf* (NULL allowed: a NULL
+ * pointer in the kernel).  The format is checked against the kernel's own
+ * declaration (nc_cl_check_args) the first time it is used with that kernel,
+ * so a missing, extra, swapped or mistyped argument is an error, not
+ * undefined behaviour. */
+static nc_status kargs(nc_backend *be, cl_kernel k, const char *name, const char *fmt, ...)
 {
+    NC_CHECK(nc_cl_check_args(CLB(be)->cl, k, name, fmt));
     va_list ap;
     va_start(ap, fmt);
     cl_int e = CL_SUCCESS;
@@ -177,6 +182,14 @@ static nc_status kargs(cl_kernel k, const char *name, const char *fmt, ...)
             cl_uint2 v;
             v.s[0] = (cl_uint)s;
             v.s[1] = (cl_uint)(s >> 32);
+            e = clSetKernelArg(k, i, sizeof v, &v);
+            break;
+        }
+        case 'R': {
+            const int *src = va_arg(ap, const int *);
+            cl_int16 v;
+            for (int l = 0; l < 16; l++)
+                v.s[l] = src[l];
             e = clSetKernelArg(k, i, sizeof v, &v);
             break;
         }
@@ -261,12 +274,12 @@ static nc_status cb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf
         if (p->dim != 3 || p->n_freqs < 1 || p->n_freqs > 4)
             return nc_set_error(NC_ERR_INVALID, "encode_fwd: SH needs 3-d directions and degree 1..4");
         KERNEL("encode", "encode_sh");
-        NC_CHECK(kargs(k, kname_, "iibb", p->n, p->n_freqs, in, out));
+        NC_CHECK(kargs(be, k, kname_, "iibb", p->n, p->n_freqs, in, out));
         RUN1((size_t)p->n);
         return NC_OK;
     }
     KERNEL("encode", "encode_fwd");
-    NC_CHECK(kargs(k, kname_, "iiiiibb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
+    NC_CHECK(kargs(be, k, kname_, "iiiiibb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
                    in, out));
     RUN1((size_t)p->n * p->dim);
     return NC_OK;
@@ -278,7 +291,7 @@ static nc_status cb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf
     if (p->kind != NC_ENC_FREQ)
         return nc_set_error(NC_ERR_UNSUPPORTED, "encode_bwd: only the frequency encoding has a backward");
     KERNEL("encode", "encode_bwd");
-    NC_CHECK(kargs(k, kname_, "iiiiibbb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
+    NC_CHECK(kargs(be, k, kname_, "iiiiibbb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
                    in, dy, dx));
     RUN1((size_t)p->n * p->dim);
     return NC_OK;
@@ -296,35 +309,22 @@ static nc_status hash_check(const nc_hash_params *p)
     return NC_OK;
 }
 
-/* the hash kernels' shared leading arguments (n, levels, feats, log2_size, res, box) */
-static nc_status hash_args(cl_kernel k, const char *name, const nc_hash_params *p)
+/* the hash kernels' leading arguments (n, levels, feats, log2_size, res, box) */
+static void hash_res(const nc_hash_params *p, int r[16])
 {
-    cl_int16 r;
     for (int l = 0; l < 16; l++)
-        r.s[l] = l < p->levels ? p->res[l] : 0;
-    cl_int e = clSetKernelArg(k, 4, sizeof r, &r);
-    if (e != CL_SUCCESS)
-        return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg 4): %s", name, nc_cl_errstr(e));
-    int v[4] = {p->n, p->levels, p->feats, p->log2_size};
-    for (cl_uint i = 0; i < 4; i++)
-        if ((e = clSetKernelArg(k, i, sizeof(cl_int), &v[i])) != CL_SUCCESS)
-            return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg %u): %s", name, i, nc_cl_errstr(e));
-    float f[4] = {p->box_min[0], p->box_min[1], p->box_min[2], p->box_size};
-    for (cl_uint i = 0; i < 4; i++)
-        if ((e = clSetKernelArg(k, 5 + i, sizeof(cl_float), &f[i])) != CL_SUCCESS)
-            return nc_set_error(NC_ERR_CL, "clSetKernelArg(%s, arg %u): %s", name, 5 + i, nc_cl_errstr(e));
-    return NC_OK;
+        r[l] = l < p->levels ? p->res[l] : 0;
 }
+#define HASH_ARGS(p, r) (p)->n, (p)->levels, (p)->feats, (p)->log2_size, (r), (double)(p)->box_min[0], \
+                        (double)(p)->box_min[1], (double)(p)->box_min[2], (double)(p)->box_size
 
 static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
 {
     NC_CHECK(hash_check(p));
     KERNEL("hash", "hash_fwd");
-    NC_CHECK(hash_args(k, kname_, p));
-    cl_mem m[3] = {MEM(a->x), MEM(a->table), MEM(a->out)};
-    for (cl_uint i = 0; i < 3; i++)
-        if (clSetKernelArg(k, 9 + i, sizeof(cl_mem), &m[i]) != CL_SUCCESS)
-            return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_fwd, arg %u)", 9 + i);
+    int r[16];
+    hash_res(p, r);
+    NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbb", HASH_ARGS(p, r), a->x, a->table, a->out));
     RUN1((size_t)p->n * p->levels);
     return NC_OK;
 }
@@ -343,22 +343,18 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     int flag_at = (int)(2 * nt);
     {
         KERNEL("hash", "hash_zero");
-        NC_CHECK(kargs(k, kname_, "ib", flag_at + 1, fx));
+        NC_CHECK(kargs(be, k, kname_, "ib", flag_at + 1, fx));
         RUN1((size_t)flag_at + 1);
     }
     {
         KERNEL("hash", "hash_bwd_scatter");
-        NC_CHECK(hash_args(k, kname_, p));
-        cl_mem m[3] = {MEM(a->x), MEM(a->dout), MEM(fx)};
-        for (cl_uint i = 0; i < 3; i++)
-            if (clSetKernelArg(k, 9 + i, sizeof(cl_mem), &m[i]) != CL_SUCCESS)
-                return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_bwd_scatter, arg %u)", 9 + i);
-        if (clSetKernelArg(k, 12, sizeof(cl_int), &flag_at) != CL_SUCCESS)
-            return nc_set_error(NC_ERR_CL, "clSetKernelArg(hash_bwd_scatter, arg 12)");
+        int r[16];
+        hash_res(p, r);
+        NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbbi", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at));
         RUN1((size_t)p->n * p->levels);
     }
     KERNEL("hash", "hash_bwd_finish");
-    NC_CHECK(kargs(k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));
+    NC_CHECK(kargs(be, k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));
     RUN1(nt);
     return NC_OK;
 }
@@ -366,7 +362,7 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
 static nc_status cb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc_buf *xyz)
 {
     KERNEL("occ", "occ_points");
-    NC_CHECK(kargs(k, kname_, "iiiiffffkub", p->G, p->first_cell, p->n_cells, p->jitter, (double)p->box_min[0],
+    NC_CHECK(kargs(be, k, kname_, "iiiiffffkub", p->G, p->first_cell, p->n_cells, p->jitter, (double)p->box_min[0],
                    (double)p->box_min[1], (double)p->box_min[2], (double)p->box_size, p->seed, p->step, xyz));
     RUN1((size_t)p->n_cells);
     return NC_OK;
@@ -375,7 +371,7 @@ static nc_status cb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc
 static nc_status cb_occ_update(nc_backend *be, const nc_occ_update_params *p, const nc_occ_update_args *a)
 {
     KERNEL("occ", "occ_update");
-    NC_CHECK(kargs(k, kname_, "iiffbbb", p->first_cell, p->n_cells, (double)p->decay, (double)p->threshold,
+    NC_CHECK(kargs(be, k, kname_, "iiffbbb", p->first_cell, p->n_cells, (double)p->decay, (double)p->threshold,
                    a->sigma, a->density, a->occ));
     RUN1((size_t)p->n_cells);
     return NC_OK;
@@ -384,7 +380,7 @@ static nc_status cb_occ_update(nc_backend *be, const nc_occ_update_params *p, co
 static nc_status cb_march(nc_backend *be, const nc_march_params *p, const nc_march_args *a)
 {
     KERNEL("occ", "march");
-    NC_CHECK(kargs(k, kname_, "iiiiifffffkubbbbbbbbbb", p->n_rays, p->max_samples, p->G, p->write, p->jitter,
+    NC_CHECK(kargs(be, k, kname_, "iiiiifffffkubbbbbbbbbb", p->n_rays, p->max_samples, p->G, p->write, p->jitter,
                    (double)p->box_min[0], (double)p->box_min[1], (double)p->box_min[2], (double)p->cell_scale,
                    (double)p->dt, p->seed, p->step, a->origins, a->dirs, a->near, a->far, a->occ,
                    p->write ? a->start : NULL, p->write ? NULL : a->count, p->write ? NULL : a->visited,
@@ -413,7 +409,7 @@ static nc_status pack_panels(nc_backend *be, nc_buf **slot, int rows, int cols, 
     size_t bw = (size_t)(t->VW * t->VN), floats = cdiv((size_t)cols, bw) * bw * (size_t)rows;
     NC_CHECK(scratch(be, slot, floats * sizeof(float)));
     KERNEL("linear", "linear_pack");
-    NC_CHECK(kargs(k, kname_, "iiiiibb", rows, cols, ld, off, trans, src, *slot));
+    NC_CHECK(kargs(be, k, kname_, "iiiiibb", rows, cols, ld, off, trans, src, *slot));
     RUN1(floats);
     return NC_OK;
 }
@@ -425,7 +421,7 @@ static nc_status cb_linear_fwd(nc_backend *be, const nc_linear_params *p,
     int K = p->k1 + p->k2;
     NC_CHECK(pack_panels(be, &CLB(be)->wt, K, p->out, K, 0, 1, a->w)); /* B = w^T */
     KERNEL("linear", "linear_fwd");
-    NC_CHECK(kargs(k, kname_, "iiiiibbbbb", p->n, p->k1, p->k2, p->out, (int)p->act, a->x1,
+    NC_CHECK(kargs(be, k, kname_, "iiiiibbbbb", p->n, p->k1, p->k2, p->out, (int)p->act, a->x1,
                    p->k2 ? a->x2 : NULL, CLB(be)->wt, a->b, a->y));
     size_t it[2] = {cdiv((size_t)p->out, (size_t)(t->VW * t->VN)), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
@@ -437,7 +433,7 @@ static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
     nc_cl_tunables *t = &CLB(be)->cl->tun;
     NC_CHECK(pack_panels(be, &CLB(be)->wt, p->out, ks, p->k1 + p->k2, koff, 0, w)); /* B = w[:, koff:] */
     KERNEL("linear", "linear_dx");
-    NC_CHECK(kargs(k, kname_, "iiiiibbbb", p->n, ks, p->out, accum, (int)eact, dz, CLB(be)->wt, ey, dx));
+    NC_CHECK(kargs(be, k, kname_, "iiiiibbbb", p->n, ks, p->out, accum, (int)eact, dz, CLB(be)->wt, ey, dx));
     size_t it[2] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->n, (size_t)t->TM)};
     return run_kernel(be, k, kname_, 2, it);
 }
@@ -446,7 +442,7 @@ static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int of
                              int accum, nc_buf *part, nc_buf *dst)
 {
     KERNEL("linear", "linear_reduce");
-    NC_CHECK(kargs(k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, part, dst));
+    NC_CHECK(kargs(be, k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, part, dst));
     RUN1(count);
     return NC_OK;
 }
@@ -463,7 +459,7 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
         NC_CHECK(scratch(be, &CLB(be)->partb, (size_t)n_chunks * p->out * sizeof(float)));
     {
         KERNEL("linear", "linear_dw_partial");
-        NC_CHECK(kargs(k, kname_, "iiiibbbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part,
+        NC_CHECK(kargs(be, k, kname_, "iiiibbbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part,
                        db ? CLB(be)->partb : NULL));
         size_t it[3] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
         NC_CHECK(run_kernel(be, k, kname_, 3, it));
@@ -478,7 +474,7 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
     nc_buf *dz = a->dy;
     if (!a->dy_is_dz) {
         KERNEL("linear", "linear_dz");
-        NC_CHECK(kargs(k, kname_, "iibbb", p->n * p->out, (int)p->act, a->y, a->dy, a->dz));
+        NC_CHECK(kargs(be, k, kname_, "iibbb", p->n * p->out, (int)p->act, a->y, a->dy, a->dz));
         RUN1((size_t)p->n * p->out);
         dz = a->dz;
     }
@@ -495,7 +491,7 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
 static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
 {
     KERNEL("rays", "rays_gen");
-    NC_CHECK(kargs(k, kname_, "iiiiiuukfffffbbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
+    NC_CHECK(kargs(be, k, kname_, "iiiiiuukfffffbbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
                    (int)p->mode, p->first, p->step, p->seed, (double)p->near, (double)p->far,
                    (double)p->pixel_offset, (double)p->crop, (double)p->ndc_near, a->cams, a->pix_in, a->origins,
                    a->dirs, a->near, a->far, a->pix_out, a->viewdir));
@@ -506,7 +502,7 @@ static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_
 static nc_status cb_sample(nc_backend *be, const nc_sample_params *p, const nc_sample_args *a)
 {
     KERNEL("rays", "sample_stratified");
-    NC_CHECK(kargs(k, kname_, "iiiikufbbbbbb", p->n_rays, p->n_samples, p->deterministic,
+    NC_CHECK(kargs(be, k, kname_, "iiiikufbbbbbb", p->n_rays, p->n_samples, p->deterministic,
                    p->lindisp, p->seed, p->step, (double)p->last_delta, a->near, a->far, a->t,
                    a->delta, a->ray_start, a->ray_count));
     RUN1((size_t)p->n_rays * p->n_samples);
@@ -516,7 +512,7 @@ static nc_status cb_sample(nc_backend *be, const nc_sample_params *p, const nc_s
 static nc_status cb_points(nc_backend *be, const nc_points_params *p, const nc_points_args *a)
 {
     KERNEL("rays", "sample_points");
-    NC_CHECK(kargs(k, kname_, "ibbbbbbbb", p->n_rays, a->origins, a->dirs, a->ray_start,
+    NC_CHECK(kargs(be, k, kname_, "ibbbbbbbb", p->n_rays, a->origins, a->dirs, a->ray_start,
                    a->ray_count, a->t, a->xyz, a->viewdir, a->ray_viewdir));
     RUN1(p->n_rays);
     return NC_OK;
@@ -526,7 +522,7 @@ static nc_status cb_composite_fwd(nc_backend *be, const nc_composite_params *p,
                                   const nc_composite_fwd_args *a)
 {
     KERNEL("composite", "composite_fwd");
-    NC_CHECK(kargs(k, kname_, "iffffbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+    NC_CHECK(kargs(be, k, kname_, "iffffbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
                    (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
                    a->rgb, a->delta, a->t, a->bg, a->out_rgb, a->out_acc, a->out_depth,
                    a->weights));
@@ -538,7 +534,7 @@ static nc_status cb_composite_bwd(nc_backend *be, const nc_composite_params *p,
                                   const nc_composite_bwd_args *a)
 {
     KERNEL("composite", "composite_bwd");
-    NC_CHECK(kargs(k, kname_, "iffffbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+    NC_CHECK(kargs(be, k, kname_, "iffffbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
                    (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
                    a->rgb, a->delta, a->t, a->bg, a->g_rgb, a->g_acc, a->g_depth, a->d_sigma,
                    a->d_rgb));
@@ -552,7 +548,7 @@ static nc_status cb_resample(nc_backend *be, const nc_resample_params *p,
     if (p->n_coarse < 3 || p->n_fine < 1)
         return nc_set_error(NC_ERR_INVALID, "resample: need n_coarse >= 3 and n_fine >= 1");
     KERNEL("resample", "resample");
-    NC_CHECK(kargs(k, kname_, "iiiiikufbbbbb", p->n_rays, p->n_coarse, p->n_fine,
+    NC_CHECK(kargs(be, k, kname_, "iiiiikufbbbbb", p->n_rays, p->n_coarse, p->n_fine,
                    p->deterministic, p->merge, p->seed, p->step, (double)p->last_delta,
                    a->t_coarse, a->w_coarse, a->u, a->t_out, a->delta_out));
     RUN1(p->n_rays);
@@ -562,7 +558,7 @@ static nc_status cb_resample(nc_backend *be, const nc_resample_params *p,
 static nc_status cb_gather(nc_backend *be, const nc_gather_params *p, const nc_gather_args *a)
 {
     KERNEL("rays", "gather_target");
-    NC_CHECK(kargs(k, kname_, "iiifffkubbbb", p->n_rays, p->channels, p->random_bg,
+    NC_CHECK(kargs(be, k, kname_, "iiifffkubbbb", p->n_rays, p->channels, p->random_bg,
                    (double)p->bg[0], (double)p->bg[1], (double)p->bg[2], p->seed, p->step,
                    a->images, a->pix, a->target, a->bg_out));
     RUN1(p->n_rays);
@@ -583,13 +579,13 @@ static nc_status cb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_arg
     }
     {
         KERNEL("optim", "mse_partial");
-        NC_CHECK(kargs(k, kname_, "iifbbbb", p->n, p->accum, (double)(p->scale * 2.0f / (float)p->n),
+        NC_CHECK(kargs(be, k, kname_, "iifbbbb", p->n, p->accum, (double)(p->scale * 2.0f / (float)p->n),
                        a->pred, a->target, a->grad, b->scratch));
         RUN1(np);
     }
     {
         KERNEL("optim", "mse_final");
-        NC_CHECK(kargs(k, kname_, "iifbb", (int)np, p->n, (double)p->scale, b->scratch, a->loss));
+        NC_CHECK(kargs(be, k, kname_, "iifbb", (int)np, p->n, (double)p->scale, b->scratch, a->loss));
         RUN1(1);
     }
     return NC_OK;
@@ -600,7 +596,7 @@ static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
     KERNEL("optim", "adam_step");
     double c1 = 1.0 / (1.0 - pow((double)p->beta1, p->step));
     double c2 = 1.0 / (1.0 - pow((double)p->beta2, p->step));
-    NC_CHECK(kargs(k, kname_, "iffffffbbbbib", p->n, (double)p->lr, (double)p->beta1, (double)p->beta2,
+    NC_CHECK(kargs(be, k, kname_, "iffffffbbbbib", p->n, (double)p->lr, (double)p->beta1, (double)p->beta2,
                    (double)p->eps, c1, c2, a->param, a->grad, a->m, a->v, a->skip != NULL,
                    a->skip ? a->skip : a->param));
     RUN1(p->n);
@@ -629,7 +625,7 @@ static nc_status cb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, 
     nc_buf *y[NC_FUSED_MAX_LAYERS];
     for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++)
         y[j] = j < p->n_layers ? a->out[j] : a->out[0]; /* unused slots: any valid buffer */
-    NC_CHECK(kargs(k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, a->params,
+    NC_CHECK(kargs(be, k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, a->params,
                    a->inputs[0] ? a->inputs[0] : a->params, a->inputs[1] ? a->inputs[1] : a->params, y[0], y[1],
                    y[2], y[3], y[4], y[5], y[6], y[7]));
     NC_CHECK(run_fused(be, k, kname_, p->n));
@@ -646,7 +642,7 @@ static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
         y[j] = j < p->n_layers ? a->y[j] : a->y[0];
         d[j] = j < p->n_layers ? a->d[j] : a->d[0];
     }
-    NC_CHECK(kargs(k, kname_, "iiibbbbbbbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, a->table, a->params,
+    NC_CHECK(kargs(be, k, kname_, "iiibbbbbbbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, a->table, a->params,
                    a->gx[0], a->gx[1], y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], d[0], d[1], d[2], d[3], d[4],
                    d[5], d[6], d[7]));
     NC_CHECK(run_fused(be, k, kname_, p->n));
@@ -658,7 +654,7 @@ static nc_status cb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, cons
     if (p->n <= 0)
         return NC_OK;
     KERNEL("optim", "nonfinite_flag");
-    NC_CHECK(kargs(k, kname_, "ibb", p->n, a->x, a->flag));
+    NC_CHECK(kargs(be, k, kname_, "ibb", p->n, a->x, a->flag));
     RUN1(p->n);
     return NC_OK;
 }

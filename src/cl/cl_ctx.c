@@ -327,7 +327,7 @@ static char *load_source(const char *name)
 static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
 {
     char opts[512];
-    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -DNC_TM=%d -DNC_VW=%d -DNC_VN=%d %s", c->tun.TM, c->tun.VW,
+    snprintf(opts, sizeof opts, "-cl-std=CL1.2 -cl-kernel-arg-info -DNC_TM=%d -DNC_VW=%d -DNC_VN=%d %s", c->tun.TM, c->tun.VW,
              c->tun.VN, c->extra_build);
     for (int i = 0; i < c->n_programs; i++)
         if (strcmp(c->programs[i].file, file) == 0 && strcmp(c->programs[i].options, opts) == 0) {
@@ -397,5 +397,61 @@ nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kern
     snprintf(c->kernels[c->n_kernels].name, sizeof c->kernels[0].name, "%s", name);
     c->kernels[c->n_kernels++].kernel = k;
     *out = k;
+    return NC_OK;
+}
+
+static const char *arg_letter_type(char f)
+{
+    switch (f) {
+    case 'i': return "int";
+    case 'u': return "uint";
+    case 'f': return "float";
+    case 'k': return "uint2";
+    case 'R': return "int16";
+    case 'b': return "a global pointer";
+    default: return "an unknown format letter";
+    }
+}
+
+nc_status nc_cl_check_args(nc_cl_ctx *c, cl_kernel k, const char *name, const char *fmt)
+{
+    int slot = -1;
+    for (int i = 0; i < c->n_kernels; i++)
+        if (c->kernels[i].kernel == k)
+            slot = i;
+    if (slot >= 0 && strcmp(c->kernels[slot].checked, fmt) == 0)
+        return NC_OK;
+    cl_uint n = 0;
+    if (clGetKernelInfo(k, CL_KERNEL_NUM_ARGS, sizeof n, &n, NULL) != CL_SUCCESS)
+        return NC_OK;
+    if (strlen(fmt) != n)
+        return nc_set_error(NC_ERR_CL, "kernel %s takes %u arguments; its launcher passes %zu (\"%s\")", name, n,
+                            strlen(fmt), fmt);
+    for (cl_uint i = 0; i < n; i++) {
+        char type[64] = "";
+        cl_kernel_arg_address_qualifier aq = 0;
+        cl_int e = clGetKernelArgInfo(k, i, CL_KERNEL_ARG_TYPE_NAME, sizeof type - 1, type, NULL);
+        if (e == CL_KERNEL_ARG_INFO_NOT_AVAILABLE)
+            return NC_OK;
+        if (e != CL_SUCCESS ||
+            clGetKernelArgInfo(k, i, CL_KERNEL_ARG_ADDRESS_QUALIFIER, sizeof aq, &aq, NULL) != CL_SUCCESS)
+            return nc_set_error(NC_ERR_CL, "kernel %s: clGetKernelArgInfo(arg %u) failed", name, i);
+        size_t len = strlen(type);
+        while (len && type[len - 1] == ' ')
+            type[--len] = 0;
+        int pointer = len && type[len - 1] == '*';
+        int ok;
+        if (fmt[i] == 'b')
+            ok = pointer && (aq == CL_KERNEL_ARG_ADDRESS_GLOBAL || aq == CL_KERNEL_ARG_ADDRESS_CONSTANT);
+        else if (fmt[i] == 'u')
+            ok = !pointer && (!strcmp(type, "uint") || !strcmp(type, "unsigned int"));
+        else
+            ok = !pointer && !strcmp(type, arg_letter_type(fmt[i]));
+        if (!ok)
+            return nc_set_error(NC_ERR_CL, "kernel %s: argument %u is declared '%s'; its launcher passes %s ('%c' in \"%s\")",
+                                name, i, type, arg_letter_type(fmt[i]), fmt[i], fmt);
+    }
+    if (slot >= 0 && strlen(fmt) < sizeof c->kernels[0].checked)
+        snprintf(c->kernels[slot].checked, sizeof c->kernels[0].checked, "%s", fmt);
     return NC_OK;
 }

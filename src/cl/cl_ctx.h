@@ -41,6 +41,7 @@ typedef struct {
         cl_program program;
         char name[64];
         cl_kernel kernel;
+        char checked[64]; /* the argument format last checked against the kernel's declaration */
         long calls;     /* NERFCL_PROFILE=1: per-kernel device time */
         double seconds;
     } kernels[NC_CL_MAX_KERNELS];
@@ -56,6 +57,13 @@ void nc_cl_ctx_destroy(nc_cl_ctx *c);
 /* Kernel `name` from kernels/<file>.cl (common.cl prepended), built with the
  * device's tunables plus extra options; cached. */
 nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kernel *out);
+/* Check an argument format (see kargs in cl_backend.c: i int, u uint, f
+ * float, k uint2, R int16, b a global or constant pointer) against kernel
+ * k's declaration, read with clGetKernelArgInfo (programs are built with
+ * -cl-kernel-arg-info): the count and each argument's type must match.  The
+ * result is remembered per kernel, so each (kernel, format) is queried once.
+ * A driver that keeps no argument info is not checked. */
+nc_status nc_cl_check_args(nc_cl_ctx *c, cl_kernel k, const char *name, const char *fmt);
 /* Print every platform and device the ICD loader sees; returns the count. */
 int nc_cl_list_devices(FILE *f);
 

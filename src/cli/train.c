@@ -568,9 +568,12 @@ int nc_cmd_train(int argc, char **argv)
             for (int b = 0; b < 20; b++)
                 bar[b] = b < fill ? '#' : '.';
             bar[20] = 0;
-            printf("%s[%s] it %d/%d  %.2f it/s  %.0f rays/s  loss %.5f  psnr %.2f  val %.2f dB  %.0fs  eta %.0fs%s",
+            char vtxt[32] = "-"; /* "-" until the first held-out evaluation, never "nan" */
+            if (!isnan(val_psnr))
+                snprintf(vtxt, sizeof vtxt, "%.2f dB", val_psnr);
+            printf("%s[%s] it %d/%d  %.2f it/s  %.0f rays/s  loss %.5f  psnr %.2f  val %s  %.0fs  eta %.0fs%s",
                    tty ? "\r" : "", bar, done, rc.iters, its, its * rc.nerf.n_rays, mf, nc_psnr_from_mse(mf),
-                   val_psnr, el, eta > 0 ? eta : 0, tty ? "   " : "\n");
+                   vtxt, el, eta > 0 ? eta : 0, tty ? "   " : "\n");
             fflush(stdout);
         }
     }
@@ -872,7 +875,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     }
     size_t np = (size_t)sc.w * sc.h;
     float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4), *side = malloc(np * 9 * 4);
-    float *dep = malloc(np * 4), *acc = malloc(np * 4);
+    float *dep = malloc(np * 4), *acc = malloc(np * 4), *aux = malloc(np * 3 * 4); /* depth/opacity scratch */
     int nv = limit > 0 && limit < sc.n_views ? limit : sc.n_views;
     double sum = 0, ssum = 0, t0 = now(), trender = 0;
     char metrics[65536];
@@ -908,7 +911,7 @@ static int render_or_eval(int argc, char **argv, int eval)
                     }
         }
         if ((want_depth || want_acc) &&
-            write_depth_acc(path, sc.w, sc.h, dep, acc, rc.nerf.near, rc.nerf.far, want_depth, want_acc, side) != NC_OK)
+            write_depth_acc(path, sc.w, sc.h, dep, acc, rc.nerf.near, rc.nerf.far, want_depth, want_acc, aux) != NC_OK)
             return fail(NULL);
         if (nc_image_write(tmp, eval ? 3 * sc.w : sc.w, sc.h, 3, eval ? side : img) != NC_OK || rename(tmp, path) != 0)
             return fail(NULL);
@@ -962,6 +965,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     free(img);
     free(gt);
     free(side);
+    free(aux);
     free(dep);
     free(acc);
     nc_scene_free(&sc);

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "nerfcl/op_list.h"
 #include "nerfcl/rng.h"
 #include "../ref/ref_ops.h"
 #include "../core/vec3.h"
@@ -932,8 +933,32 @@ static const nc_op_desc op_occ_update = {
     {{{4, 0, 64}}, {{16, 100, 1000}}, {{64, 32768, 32768}}, {{128, 0, 2097152}}},
     {{128, 0, 2097152}}, occ_update_setup, occ_update_run, occ_update_flops, occ_update_bytes};
 
+/* Whether ray r's steps all keep clear of cell faces and of its far end by
+ * more than float rounding can move them (the kernel computes positions in
+ * float, the reference in double: a point within rounding of a face may
+ * fall in either cell, which is no defect of either).  The float error of
+ * (x - box_min) G/size is a few ulps of |o| + t|d| <= 10, times G/size. */
+static int march_ray_clear(const nc_march_params *p, const float *o, const float *d, float nr, float fr, int r)
+{
+    double off = p->jitter ? (double)nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5;
+    double m = 8e-6 * p->cell_scale;
+    for (int k = 0;; k++) {
+        double tk = (double)nr + (k + off) * (double)p->dt;
+        if (fabs(tk - fr) < 1e-5 * fr)
+            return 0;
+        if (tk >= fr)
+            return 1;
+        for (int a = 0; a < 3; a++) {
+            double u = ((double)o[a] + tk * (double)d[a] - (double)p->box_min[a]) * (double)p->cell_scale;
+            if (fabs(u - floor(u + 0.5)) < m)
+                return 0;
+        }
+    }
+}
+
 /* rays from a sphere of radius 3.5-4.5 towards points near the origin,
- * through a grid about 30% occupied */
+ * through a grid about 30% occupied, each drawn again (up to 64 times)
+ * until it keeps clear of cell faces (march_ray_clear) */
 static nc_status march_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_march_params *p = &c->p.march;
@@ -952,21 +977,25 @@ static nc_status march_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     float *o = add(c, "origins", NC_F32, NC_IN, 3 * R), *d = add(c, "dirs", NC_F32, NC_IN, 3 * R);
     float *nr = add(c, "near", NC_F32, NC_IN, R), *fr = add(c, "far", NC_F32, NC_IN, R);
     for (size_t r = 0; r < R; r++) {
-        float u[6];
-        nc_fill_uniform(u, 6, seed, (uint32_t)(1000 + r), -1.0f, 1.0f);
-        double th = 3.14159265 * u[0], z = u[1], rad = 4.0 + 0.5 * u[2], q = sqrt(1 - z * z);
-        double pos[3] = {rad * q * cos(th), rad * q * sin(th), rad * z}, tg[3] = {0.5 * u[3], 0.5 * u[4], 0.5 * u[5]};
-        double dir[3], n = 0;
-        for (int a = 0; a < 3; a++) {
-            dir[a] = tg[a] - pos[a];
-            n += dir[a] * dir[a];
-        }
-        for (int a = 0; a < 3; a++) {
-            o[3 * r + a] = (float)pos[a];
-            d[3 * r + a] = (float)(dir[a] / sqrt(n));
-        }
         nr[r] = 2.0f;
         fr[r] = 6.0f;
+        for (uint32_t try = 0; try < 64; try++) {
+            float u[6];
+            nc_fill_uniform(u, 6, seed, (uint32_t)(1000 + r + R * try), -1.0f, 1.0f);
+            double th = 3.14159265 * u[0], z = u[1], rad = 4.0 + 0.5 * u[2], q = sqrt(1 - z * z);
+            double pos[3] = {rad * q * cos(th), rad * q * sin(th), rad * z}, tg[3] = {0.5 * u[3], 0.5 * u[4], 0.5 * u[5]};
+            double dir[3], n = 0;
+            for (int a = 0; a < 3; a++) {
+                dir[a] = tg[a] - pos[a];
+                n += dir[a] * dir[a];
+            }
+            for (int a = 0; a < 3; a++) {
+                o[3 * r + a] = (float)pos[a];
+                d[3 * r + a] = (float)(dir[a] / sqrt(n));
+            }
+            if (march_ray_clear(p, o + 3 * r, d + 3 * r, nr[r], fr[r], (int)r))
+                break;
+        }
     }
     int32_t *occ = add(c, "occ", NC_I32, NC_IN, nc);
     for (size_t i = 0; i < nc; i++)
@@ -1015,8 +1044,6 @@ static const nc_op_desc op_march = {
      {{1024, 64, 256, 1, 20}}, {{4096, 128, 64, 1, 30}}},
     {{65536, 64, 128, 1, 20}}, march_setup, march_run, march_flops, march_bytes};
 
-const nc_op_desc *const nc_op_descs[] = {
-    &op_encode_fwd, &op_encode_bwd, &op_linear_fwd, &op_linear_bwd, &op_rays,
-    &op_sample, &op_points, &op_composite_fwd, &op_composite_bwd, &op_resample,
-    &op_gather, &op_mse, &op_adam, &op_nonfinite, &op_mlp_fused_fwd, &op_mlp_fused_bwd, &op_hash_fwd, &op_hash_bwd,
-    &op_occ_points, &op_occ_update, &op_march, NULL};
+#define NC_OP_PTR(name) &op_##name,
+const nc_op_desc *const nc_op_descs[] = {NC_OP_LIST(NC_OP_PTR) NULL};
+#undef NC_OP_PTR

@@ -31,7 +31,10 @@ double ref_act_grad_from_y(nc_act a, double y)
     case NC_ACT_RELU: return y > 0.0 ? 1.0 : 0.0;
     case NC_ACT_SIGMOID: return y * (1.0 - y);
     case NC_ACT_SOFTPLUS: return -expm1(-y); /* sigmoid(x) = 1 - exp(-softplus(x)) */
-    case NC_ACT_EXP: return y < exp((double)NC_EXP_CLAMP) ? y : 0.0;
+    /* clamped where y reached exp(clamp) as a float holds it (y may come
+     * from a float buffer: exp(15) rounds down to 3269017.25 there, below
+     * the double exp(15), which once let every clamped input through) */
+    case NC_ACT_EXP: return y < (double)(float)exp((double)NC_EXP_CLAMP) ? y : 0.0;
     }
     return 1.0;
 }
@@ -230,40 +233,41 @@ void ref_occ_update(const nc_occ_update_params *p, const double *sigma, double *
     }
 }
 
-/* The cell of each step is computed in float exactly as the kernels do (a
- * different cell is a different set of samples, not a rounding error). */
+/* From the definition (backend.h, 9), in double: step k sits at
+ * t_k = near + (k + o) dt while t_k < far; it is a sample when the point
+ * o + t_k d lies in the box and its cell (floor of (x - box_min) G / size per
+ * axis) is occupied; a ray stops at max_samples samples.  In double a point
+ * within float rounding of a cell face may take the other cell than the
+ * float kernel: the op test keeps its rays clear of faces (op_desc.c). */
 void ref_march(const nc_march_params *p, const float *o, const float *d, const float *near, const float *far,
                const int32_t *occ, const int32_t *start, int32_t *count, int32_t *visited, double *t, double *delta)
 {
     for (int r = 0; r < p->n_rays; r++) {
-        float off = p->jitter ? nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5f;
-        int n = 0, k = 0;
-        for (;; k++) {
-            float tk = near[r] + ((float)k + off) * p->dt;
-            if (!(tk < far[r]) || n >= p->max_samples)
+        double off = p->jitter ? (double)nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5;
+        int samples = 0, k;
+        for (k = 0; samples < p->max_samples; k++) {
+            double tk = (double)near[r] + (k + off) * (double)p->dt;
+            if (!(tk < (double)far[r]))
                 break;
-            int inside = 1;
-            long cell = 0, mul = 1;
+            long idx[3];
+            int in_box = 1;
             for (int a = 0; a < 3; a++) {
-                float x = o[3 * r + a] + tk * d[3 * r + a];
-                float u = (x - p->box_min[a]) * p->cell_scale;
-                if (!(u >= 0.0f && u < (float)p->G)) {
-                    inside = 0;
-                    break;
-                }
-                cell += (long)u * mul;
-                mul *= p->G;
+                double x = (double)o[3 * r + a] + tk * (double)d[3 * r + a];
+                double u = floor((x - (double)p->box_min[a]) * (double)p->cell_scale);
+                if (!(u >= 0 && u < p->G))
+                    in_box = 0;
+                idx[a] = in_box ? (long)u : 0;
             }
-            if (!inside || !occ[cell])
+            if (!in_box || !occ[idx[0] + p->G * (idx[1] + (long)p->G * idx[2])])
                 continue;
             if (p->write) {
-                t[start[r] + n] = tk;
-                delta[start[r] + n] = p->dt;
+                t[start[r] + samples] = tk;
+                delta[start[r] + samples] = p->dt;
             }
-            n++;
+            samples++;
         }
         if (!p->write) {
-            count[r] = n;
+            count[r] = samples;
             if (visited)
                 visited[r] = k;
         }

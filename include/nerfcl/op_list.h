@@ -1,0 +1,32 @@
+/* The one list of backend ops that have a descriptor (src/ops/op_desc.c
+ * defines op_NAME for each).  It builds nc_op_descs[], and tests/meson.build
+ * reads this file to make one `ops-NAME` test per line, so an op added here
+ * is tested and an op missing here fails `ops-list` (test_ops --expect
+ * compares the descriptors' names with meson's list).  One X(name) a line. */
+#ifndef NERFCL_OP_LIST_H
+#define NERFCL_OP_LIST_H
+
+#define NC_OP_LIST(X) \
+X(encode_fwd) \
+X(encode_bwd) \
+X(linear_fwd) \
+X(linear_bwd) \
+X(rays) \
+X(sample) \
+X(points) \
+X(composite_fwd) \
+X(composite_bwd) \
+X(resample) \
+X(gather) \
+X(mse) \
+X(adam) \
+X(nonfinite) \
+X(mlp_fused_fwd) \
+X(mlp_fused_bwd) \
+X(hash_fwd) \
+X(hash_bwd) \
+X(occ_points) \
+X(occ_update) \
+X(march)
+
+#endif
