@@ -16,10 +16,23 @@ foreach line : fs.read(meson.project_source_root() / 'include' / 'nerfcl' / 'op_
 endforeach
 test('march-props', executable('test_march', 'test_march.c', dependencies : harness_dep), env : test_env, suite : 'ops')
 test('cl-args', executable('test_cl', 'test_cl.c', dependencies : harness_dep), env : test_env, suite : 'ops')
+executable('oclgrind_repro', 'oclgrind_repro.c', dependencies : opencl_dep)
 test('ops-list', test_ops, args : ['--expect'] + all_ops, env : test_env, suite : 'ops')
 foreach op : all_ops
   test('ops-' + op, test_ops, args : [op], env : test_env, suite : 'ops', timeout : 900)
 endforeach
+# a second, strict OpenCL implementation: every op's small shapes under
+# Oclgrind (out-of-bounds, races, uninitialised values; tests/oclgrind.sh),
+# and PoCL's single-threaded `basic` device (another work-group scheduler)
+oclgrind_sh = find_program('oclgrind.sh')
+foreach op : all_ops
+  test('oclgrind-' + op, oclgrind_sh, args : [test_ops, op], env : test_env, suite : 'oclgrind', timeout : 900)
+endforeach
+basic_env = environment()
+basic_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+basic_env.set('POCL_DEVICES', 'basic')
+basic_env.set('NERFCL_TEST_DEVICE_IS', 'basic')
+test('pocl-basic-ops', test_ops, env : basic_env, suite : 'pocl-basic', timeout : 900)
 # the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
 # odd row counts, 8-wide vectors, two vectors per block, other work-groups,
 # so every tile path and its tails meets the reference

@@ -394,10 +394,12 @@ static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes)
 {
     if (*slot && (*slot)->bytes >= bytes)
         return NC_OK;
+    nc_buf *nb = NULL;
+    NC_CHECK(cb_alloc(be, bytes, &nb));
     if (*slot)
         cb_free(*slot);
-    *slot = NULL;
-    return cb_alloc(be, bytes, slot);
+    *slot = nb;
+    return NC_OK;
 }
 
 /* B's column panels (linear_pack): B(r, c) = trans ? src[c * ld + off + r]
@@ -571,12 +573,7 @@ static nc_status cb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_arg
 {
     clb *b = CLB(be);
     size_t np = cdiv((size_t)p->n, MSE_CHUNK);
-    if (!b->scratch || b->scratch->bytes < np * sizeof(float)) {
-        if (b->scratch)
-            cb_free(b->scratch);
-        b->scratch = NULL;
-        NC_CHECK(cb_alloc(be, np * sizeof(float), &b->scratch));
-    }
+    NC_CHECK(scratch(be, &b->scratch, np * sizeof(float)));
     {
         KERNEL("optim", "mse_partial");
         NC_CHECK(kargs(be, k, kname_, "iifbbbb", p->n, p->accum, (double)(p->scale * 2.0f / (float)p->n),
