@@ -69,6 +69,9 @@ __kernel void resample(int n_rays, int Nc, int Nf, int det, int merge, uint2 key
         }
         to[k] = v;
     }
+    if (bad) /* every depth of the ray NaN, merged or not */
+        for (int k = 0; k < No; k++)
+            to[k] = NAN;
     for (int k = 0; k < No; k++)
         cdf[k] = k + 1 < No ? to[k + 1] - to[k] : last_delta;
 }

@@ -195,11 +195,11 @@ static void extremes_nan(int k)
 }
 
 /* ---- resampling extremes ---------------------------------------------------------- */
-static void resample_host(nc_backend *be, int n_rays, int Nc, int Nf, const float *tc, const float *wc,
-                          const float *u, float *out)
+static void resample_host_m(nc_backend *be, int n_rays, int Nc, int Nf, const float *tc, const float *wc,
+                            const float *u, float *out, int merge)
 {
-    nc_resample_params p = {n_rays, Nc, Nf, 1, 1, 5, 0, 1e10f};
-    size_t No = (size_t)n_rays * (Nc + Nf);
+    nc_resample_params p = {n_rays, Nc, Nf, 1, merge, 5, 0, 1e10f};
+    size_t No = (size_t)n_rays * (merge ? Nc + Nf : Nf);
     nc_buf *bt = th_upload(be, tc, 4 * (size_t)n_rays * Nc), *bw = th_upload(be, wc, 4 * (size_t)n_rays * Nc);
     nc_buf *bu = u ? th_upload(be, u, 4 * (size_t)n_rays * Nf) : NULL;
     nc_buf *bo = th_upload(be, NULL, 4 * No), *bd = th_upload(be, NULL, 4 * No);
@@ -210,6 +210,37 @@ static void resample_host(nc_backend *be, int n_rays, int Nc, int Nf, const floa
     }
     th_download(bo, out, 4 * No);
     nc_buf_release(bt); nc_buf_release(bw); nc_buf_release(bu); nc_buf_release(bo); nc_buf_release(bd);
+}
+
+static void resample_host(nc_backend *be, int n_rays, int Nc, int Nf, const float *tc, const float *wc,
+                          const float *u, float *out)
+{
+    resample_host_m(be, n_rays, Nc, Nf, tc, wc, u, out, 1);
+}
+
+/* Pinned to the released code's sample_pdf: the expected depths were
+ * computed with exact fractions by tests/data/sample_pdf_cases.py, a line by
+ * line transcription of sample_pdf that uses nothing of nerfcl (none of
+ * these cases meets the one guard nerfcl changes). */
+static void pinned_sample_pdf(int k)
+{
+    static const float z1[] = {2, 3, 4, 5, 6}, w1[] = {0, 0.2f, 0.5f, 0.3f, 0}, u1[] = {0.05f, 0.3f, 0.6f, 0.9f};
+    static const double e1[] = {2.749995000, 3.699994000, 4.300000000, 5.166667778};
+    static const float z2[] = {2, 2.5f, 3.7f, 4.1f, 5.9f, 6}, w2[] = {0.1f, 0, 0.8f, 0.1f, 0.3f, 0.2f};
+    static const float u2[] = {0.1f, 0.25f, 0.5f, 0.75f, 0.99f};
+    static const double e2[] = {3.219992500, 3.399996250, 3.700002500, 5.000000000, 5.912000000};
+    static const float z3[] = {1, 2, 3, 4, 5, 6, 7}, w3[] = {0, 0, 0, 1, 0, 0, 0};
+    static const float u3[] = {0.01f, 1.0f / 3, 0.5f, 2.0f / 3, 0.99f};
+    static const double e3[] = {3.509980400, 3.833326667, 4.000000000, 4.166673333, 4.490019600};
+    const struct { const float *z, *w, *u; const double *e; int nc, nf; } cs[3] = {
+        {z1, w1, u1, e1, 5, 4}, {z2, w2, u2, e2, 6, 5}, {z3, w3, u3, e3, 7, 5}};
+    for (int c = 0; c < 3; c++) {
+        float out[8];
+        resample_host_m(bes[k], 1, cs[c].nc, cs[c].nf, cs[c].z, cs[c].w, cs[c].u, out, 0);
+        for (int j = 0; j < cs[c].nf; j++)
+            CHECK(fabs(out[j] - cs[c].e[j]) <= 2e-6, "%s: sample_pdf case %d, u = %g: %.9g, the released code gives %.9g",
+                  be_label[k], c + 1, cs[c].u[j], out[j], cs[c].e[j]);
+    }
 }
 
 static int sorted_in(const float *x, int n, float lo, float hi)
@@ -245,7 +276,7 @@ static void extremes_resample(int k)
     int n_nan = 0;
     for (int j = 0; j < NO; j++)
         n_nan += isnan(out[2 * NO + j]);
-    CHECK(n_nan == NF, "%s: NaN weights give NaN fine depths (%d of %d), the ray's pixel turns NaN", be_label[k], n_nan, NF);
+    CHECK(n_nan == NO, "%s: NaN weights make every depth of the ray NaN (%d of %d), so its pixel turns NaN", be_label[k], n_nan, NO);
     CHECK(sorted_in(out + 3 * NO, NO, 2, 6), "%s: a CDF ending below 1 still gives samples in range", be_label[k]);
     /* u at 0 and 1 - ulp through the u buffer */
     for (int r = 0; r < R; r++)
@@ -420,6 +451,7 @@ int main(void)
         extremes_long_ray(k);
         extremes_nan(k);
         extremes_resample(k);
+        pinned_sample_pdf(k);
         extremes_activations(k);
     }
     for (int k = 0; k < NB; k++)

@@ -200,7 +200,8 @@ typedef struct {
  * normalized, n_fine draws with u_j = (j + r)/N (r Philox) or (j + 0.5)/N
  * (deterministic), or u from the optional buffer.  merge: output the sorted
  * union [n_rays][n_coarse + n_fine], else [n_rays][n_fine]; deltas as in
- * sampling.  A ray whose weights are not finite gets NaN depths.
+ * sampling.  A ray whose weights are not finite gets NaN for every depth
+ * (coarse ones too when merged).
  * Differs from the released code in one guard: it replaces a CDF step below
  * 1e-5 by 1, but an empty bin's step is 1e-5/sum(w), right at that threshold,
  * so float rounding decided the branch; nerfcl guards true degeneracy only

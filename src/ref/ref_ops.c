@@ -518,145 +518,190 @@ static const double *bg_of(const nc_composite_params *p, const double *bg, int r
     return tmp;
 }
 
+/* One ray's weights from the definitions (backend.h, 5): T_i =
+ * exp(-(tau_0 + .. + tau_{i-1})), alpha_i = 1 - exp(-tau_i), w_i = T_i alpha_i,
+ * and w_i = 0 from the first sample with T_i < t_eps on (dead[i] = 1).
+ * T has n + 1 entries (T[n]: after the last sample). */
+static void ray_weights(const nc_composite_params *p, const double *sigma, const double *delta, int n, double *T,
+                        double *w, int *dead)
+{
+    double sum = 0.0;
+    int ended = 0;
+    for (int i = 0; i <= n; i++) {
+        T[i] = exp(-sum);
+        if (i == n)
+            break;
+        double tau = tau_of(sigma[i], delta[i]);
+        ended |= p->t_eps > 0 && T[i] < p->t_eps;
+        dead[i] = ended;
+        w[i] = ended ? 0.0 : T[i] * -expm1(-tau);
+        sum += tau;
+    }
+}
+
+static int max_count(const int32_t *count, int n_rays)
+{
+    int m = 0;
+    for (int r = 0; r < n_rays; r++)
+        m = count[r] > m ? count[r] : m;
+    return m;
+}
+
 void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, double *out_rgb, double *out_acc,
                        double *out_depth, double *weights)
 {
+    int m = max_count(count, p->n_rays);
+    double *T = malloc(sizeof(double) * (m + 1));
+    int *dead = malloc(sizeof(int) * (m + 1));
     for (int r = 0; r < p->n_rays; r++) {
-        double c[3] = {0, 0, 0}, acc = 0, depth = 0, S = 0;
-        int alive = 1;
-        for (int s = start[r]; s < start[r] + count[r]; s++) {
-            double T = exp(-S);
-            if (p->t_eps > 0 && T < p->t_eps)
-                alive = 0;
-            double tau = tau_of(sigma[s], delta[s]);
-            double w = alive ? T * -expm1(-tau) : 0.0;
-            weights[s] = w;
-            for (int i = 0; i < 3; i++)
-                c[i] += w * rgb[(size_t)s * 3 + i];
-            acc += w;
-            depth += w * t[s];
-            S += tau;
+        int s0 = start[r], n = count[r];
+        ray_weights(p, sigma + s0, delta + s0, n, T, weights + s0, dead);
+        double acc = 0.0, depth = 0.0;
+        for (int i = 0; i < n; i++) {
+            acc += weights[s0 + i];
+            depth += weights[s0 + i] * t[s0 + i];
         }
         double tmp[3];
         const double *b = bg_of(p, bg, r, tmp);
-        for (int i = 0; i < 3; i++)
-            out_rgb[r * 3 + i] = c[i] + (1.0 - acc) * b[i];
+        for (int ch = 0; ch < 3; ch++) {
+            double c = 0.0;
+            for (int i = 0; i < n; i++)
+                c += weights[s0 + i] * rgb[(size_t)(s0 + i) * 3 + ch];
+            out_rgb[(size_t)r * 3 + ch] = c + (1.0 - acc) * b[ch];
+        }
         out_acc[r] = acc;
         out_depth[r] = depth;
     }
+    free(T);
+    free(dead);
 }
 
+/* The loss through a ray is L = sum_i w_i v_i with v_i = g.c_i + g_acc +
+ * g_depth t_i - g.bg (rgb = sum w c + (1 - sum w) bg).  w_i depends on tau_k
+ * for k <= i: dw_k/dtau_k = T_k exp(-tau_k) = T_{k+1}, and for i > k
+ * dw_i/dtau_k = -w_i (T_i holds exp(-tau_k)), so
+ * dL/dtau_k = T_{k+1} v_k - sum_{i>k} w_i v_i, summed here term by term
+ * (O(n^2) a ray); dL/dsigma_k = delta_k dL/dtau_k (0 where dL/dtau_k is 0, so
+ * an infinite delta that carries no gradient gives 0, not NaN); terminated
+ * samples get 0.  dL/dc_i = w_i g. */
 void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, const double *g_rgb,
                        const double *g_acc, const double *g_depth, double *d_sigma,
                        double *d_rgb)
 {
+    int m = max_count(count, p->n_rays);
+    double *T = malloc(sizeof(double) * (m + 1)), *w = malloc(sizeof(double) * (m + 1));
+    double *v = malloc(sizeof(double) * (m + 1));
+    int *dead = malloc(sizeof(int) * (m + 1));
     for (int r = 0; r < p->n_rays; r++) {
+        int s0 = start[r], n = count[r];
+        ray_weights(p, sigma + s0, delta + s0, n, T, w, dead);
         double tmp[3];
         const double *b = bg_of(p, bg, r, tmp);
-        const double *g = g_rgb + r * 3;
-        /* out = sum w (g.c + ga + gd t) - acc g.bg: the value each weight carries */
-        double ga = (g_acc ? g_acc[r] : 0.0) - (g[0] * b[0] + g[1] * b[1] + g[2] * b[2]);
-        double gd = g_depth ? g_depth[r] : 0.0;
-        int s0 = start[r], s1 = start[r] + count[r];
-        /* first pass: total of w_i v_i over live samples */
-        double total = 0.0, S = 0.0;
-        int end = s1;
-        for (int s = s0; s < s1; s++) {
-            double T = exp(-S);
-            if (p->t_eps > 0 && T < p->t_eps) {
-                end = s;
-                break;
-            }
-            double tau = tau_of(sigma[s], delta[s]);
-            double w = T * -expm1(-tau);
-            double v = g[0] * rgb[(size_t)s * 3] + g[1] * rgb[(size_t)s * 3 + 1] +
-                       g[2] * rgb[(size_t)s * 3 + 2] + ga + gd * t[s];
-            total += w * v;
-            S += tau;
+        const double *g = g_rgb + (size_t)r * 3;
+        for (int i = 0; i < n; i++) {
+            const double *c = rgb + (size_t)(s0 + i) * 3;
+            v[i] = g[0] * (c[0] - b[0]) + g[1] * (c[1] - b[1]) + g[2] * (c[2] - b[2]) + (g_acc ? g_acc[r] : 0.0) +
+                   (g_depth ? g_depth[r] * t[s0 + i] : 0.0);
         }
-        double prefix = 0.0;
-        S = 0.0;
-        for (int s = s0; s < s1; s++) {
-            if (s >= end) {
-                d_sigma[s] = 0.0;
-                d_rgb[(size_t)s * 3] = d_rgb[(size_t)s * 3 + 1] = d_rgb[(size_t)s * 3 + 2] = 0.0;
+        for (int k = 0; k < n; k++) {
+            for (int ch = 0; ch < 3; ch++)
+                d_rgb[(size_t)(s0 + k) * 3 + ch] = w[k] * g[ch];
+            if (dead[k]) {
+                d_sigma[s0 + k] = 0.0;
                 continue;
             }
-            double T = exp(-S);
-            double tau = tau_of(sigma[s], delta[s]);
-            double w = T * -expm1(-tau);
-            double v = g[0] * rgb[(size_t)s * 3] + g[1] * rgb[(size_t)s * 3 + 1] +
-                       g[2] * rgb[(size_t)s * 3 + 2] + ga + gd * t[s];
-            prefix += w * v;
-            S += tau;
-            double dtau = exp(-S) * v - (total - prefix);
-            d_sigma[s] = dtau == 0.0 ? 0.0 : dtau * delta[s];
-            for (int i = 0; i < 3; i++)
-                d_rgb[(size_t)s * 3 + i] = w * g[i];
+            double dtau = T[k + 1] * v[k];
+            for (int i = k + 1; i < n; i++)
+                dtau -= w[i] * v[i];
+            d_sigma[s0 + k] = dtau == 0.0 ? 0.0 : dtau * delta[s0 + k];
         }
     }
+    free(T);
+    free(w);
+    free(v);
+    free(dead);
 }
 
 /* ---- inverse-CDF resampling ------------------------------------------------ */
+/* searchsorted(a[0..n-1], x, side='right'): the number of entries <= x
+ * (a nondecreasing), by bisection */
+static int searchsorted_right(const double *a, int n, double x)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (a[mid] <= x)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* The released code's sample_pdf step by step (bins = midpoints of the
+ * coarse depths, weights[1:-1] + 1e-5, pdf, cdf = [0, cumsum(pdf)],
+ * searchsorted right, below/above clamped, t = (u - cdf_below)/denom,
+ * sample = bin_below + t (bin_above - bin_below)), with nerfcl's one change
+ * (backend.h, 6: denom < 1e-10 is set to 1, not < 1e-5); merged with the
+ * coarse depths by sorting their union.  Not finite weights: NaN depths. */
 void ref_resample(const nc_resample_params *p, const double *t_coarse, const double *w_coarse,
                   const double *u_in, double *t_out, double *delta_out)
 {
-    int Nc = p->n_coarse, Nf = p->n_fine, B = Nc - 2; /* B bins, B+1 edges */
+    int Nc = p->n_coarse, Nf = p->n_fine, B = Nc - 2;
     int No = p->merge ? Nc + Nf : Nf;
-    double bins[1024], cdf[1024], fine[1024];
+    double *bins = malloc(sizeof(double) * (Nc + 1)), *pdf = malloc(sizeof(double) * (Nc + 1));
+    double *cdf = malloc(sizeof(double) * (Nc + 1)), *all = malloc(sizeof(double) * (No + 1));
     for (int r = 0; r < p->n_rays; r++) {
         const double *tc = t_coarse + (size_t)r * Nc, *wc = w_coarse + (size_t)r * Nc;
         double *to = t_out + (size_t)r * No, *dout = delta_out + (size_t)r * No;
-        for (int i = 0; i <= B; i++)
-            bins[i] = 0.5 * (tc[i] + tc[i + 1]);
-        double sum = 0.0;
+        for (int i = 0; i + 1 < Nc; i++)
+            bins[i] = 0.5 * (tc[i + 1] + tc[i]);
+        double total = 0.0;
+        for (int i = 0; i < B; i++) {
+            pdf[i] = wc[1 + i] + 1e-5;
+            total += pdf[i];
+        }
         for (int i = 0; i < B; i++)
-            sum += wc[i + 1] + 1e-5;
+            pdf[i] /= total;
         cdf[0] = 0.0;
         for (int i = 0; i < B; i++)
-            cdf[i + 1] = cdf[i] + (wc[i + 1] + 1e-5) / sum;
-        int bad = !isfinite(sum);
+            cdf[i + 1] = cdf[i] + pdf[i];
+        int n = 0;
+        if (p->merge)
+            for (int i = 0; i < Nc; i++)
+                all[n++] = tc[i];
         for (int j = 0; j < Nf; j++) {
-            double u;
-            if (u_in)
-                u = u_in[(size_t)r * Nf + j];
-            else if (p->deterministic)
-                u = (j + 0.5) / Nf;
-            else
-                u = (j + nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)j, NC_RNG_RESAMPLE,
-                                        p->step)) / Nf;
-            /* searchsorted(cdf, u, right): idx = number of cdf entries <= u */
-            int idx = 0;
-            while (idx <= B && cdf[idx] <= u)
-                idx++;
-            int below = idx - 1 < 0 ? 0 : idx - 1;
-            int above = idx > B ? B : idx;
+            double u = u_in ? u_in[(size_t)r * Nf + j]
+                       : p->deterministic ? (j + 0.5) / Nf
+                       : (j + (double)nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)j, NC_RNG_RESAMPLE, p->step)) / Nf;
+            int inds = searchsorted_right(cdf, B + 1, u);
+            int below = inds - 1 > 0 ? inds - 1 : 0, above = inds < B ? inds : B;
             double denom = cdf[above] - cdf[below];
             if (denom < 1e-10)
                 denom = 1.0;
-            double f = (u - cdf[below]) / denom;
-            f = f < 0.0 ? 0.0 : (f > 1.0 ? 1.0 : f);
-            fine[j] = bad ? NAN : bins[below] + f * (bins[above] - bins[below]);
+            double tt = (u - cdf[below]) / denom;
+            all[n++] = bins[below] + tt * (bins[above] - bins[below]);
         }
-        if (p->merge) {
-            int a = 0, b = 0;
-            for (int k = 0; k < No; k++) {
-                if (b >= Nf || (a < Nc && tc[a] <= fine[b]))
-                    to[k] = tc[a++];
-                else
-                    to[k] = fine[b++];
+        for (int i = 1; i < n; i++) /* insertion sort of the union */
+            for (int k = i; k > 0 && all[k - 1] > all[k]; k--) {
+                double x = all[k];
+                all[k] = all[k - 1];
+                all[k - 1] = x;
             }
-        } else {
-            for (int k = 0; k < Nf; k++)
-                to[k] = fine[k];
-        }
+        int bad = !isfinite(total);
+        for (int k = 0; k < No; k++)
+            to[k] = bad ? NAN : all[k];
         for (int k = 0; k < No; k++)
             dout[k] = k + 1 < No ? to[k + 1] - to[k] : p->last_delta;
     }
+    free(bins);
+    free(pdf);
+    free(cdf);
+    free(all);
 }
 
 /* ---- target colours ---------------------------------------------------------- */
