@@ -240,6 +240,20 @@ static double lin_loss(void *v)
     return L;
 }
 
+/* the linear loss as a function of x1's pre-activation (x1 = sigmoid(pre)) */
+typedef struct {
+    lin_ctx *c;
+    double *pre;
+    size_t n;
+} pre_ctx;
+static double pre_loss(void *v)
+{
+    pre_ctx *pc = v;
+    for (size_t i = 0; i < pc->n; i++)
+        pc->c->x1[i] = 1.0 / (1.0 + exp(-pc->pre[i]));
+    return lin_loss(pc->c);
+}
+
 static void test_linear(nc_act act)
 {
     lin_ctx c = {{6, 4, 3, 5, act}, 0, 0, 0, 0, 0};
@@ -305,6 +319,71 @@ static void test_linear(nc_act act)
         for (int i = 0; i < 10; i++)
             nc_buf_release(all[i]);
     }
+    /* the option flags, each against the same FD gradients:
+     * accum: dx1, dx2, dw, db start from known values and must gain exactly
+     * the gradient; dy_is_dz: dy is given as dz = dy act'(y) already;
+     * fused epilogue: x1 is a producer's output sigmoid(x1pre), and dx1 must
+     * come out as the producer's dz, the FD gradient w.r.t. x1pre */
+    double *pre = malloc(n1 * 8), *fpre = malloc(n1 * 8);
+    for (size_t i = 0; i < n1; i++)
+        pre[i] = c.x1[i];
+    lin_ctx ce = c;
+    ce.x1 = malloc(n1 * 8);
+    for (size_t i = 0; i < n1; i++)
+        ce.x1[i] = 1.0 / (1.0 + exp(-pre[i]));
+    pre_ctx pc = {&ce, pre, n1};
+    fd(pre_loss, &pc, pre, n1, 1e-6, fpre);
+    for (size_t i = 0; i < n1; i++) /* fd left the last element perturbed */
+        ce.x1[i] = 1.0 / (1.0 + exp(-pre[i]));
+    double *ye = malloc(ny * 8);
+    ref_linear_fwd(&ce.p, ce.x1, ce.x2, ce.w, ce.b, ye);
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        for (int mode = 0; mode < 3; mode++) {
+            double *acc0 = malloc((n1 + n2 + nw + 5) * 8);
+            rand_f(acc0, n1 + n2 + nw + 5, 70 + mode, -2, 2);
+            const double *x1 = mode == 2 ? ce.x1 : c.x1, *yy = mode == 2 ? ye : y;
+            double *dyin = malloc(ny * 8);
+            for (size_t i = 0; i < ny; i++) /* dy_is_dz: hand in dz = g act'(y) */
+                dyin[i] = mode == 1 ? c.g[i] * ref_act_grad_from_y(act, y[i]) : c.g[i];
+            nc_buf *bx1 = up(be, x1, n1), *bx2 = up(be, c.x2, n2), *bw = up(be, c.w, nw), *by = up(be, yy, ny);
+            nc_buf *bg = up(be, dyin, ny), *bdz = th_upload(be, NULL, ny * 4);
+            nc_buf *bd1 = mode == 0 ? up(be, acc0, n1) : th_upload(be, NULL, n1 * 4);
+            nc_buf *bd2 = mode == 0 ? up(be, acc0 + n1, n2) : th_upload(be, NULL, n2 * 4);
+            nc_buf *bdw = mode == 0 ? up(be, acc0 + n1 + n2, nw) : th_upload(be, NULL, nw * 4);
+            nc_buf *bdb = mode == 0 ? up(be, acc0 + n1 + n2 + nw, 5) : th_upload(be, NULL, 5 * 4);
+            nc_linear_bwd_args a = {.x1 = bx1, .x2 = bx2, .w = bw, .y = by, .dy = bg, .dz = bdz, .dx1 = bd1,
+                                    .dx2 = bd2, .dw = bdw, .db = bdb};
+            const char *mname[3] = {"accum", "dy_is_dz", "fused dx epilogue"};
+            if (mode == 0)
+                a.accum_dx1 = a.accum_dx2 = a.accum_dw = 1;
+            if (mode == 1)
+                a.dy_is_dz = 1;
+            if (mode == 2) {
+                a.dx_y[0] = bx1;
+                a.dx_act[0] = NC_ACT_SIGMOID;
+            }
+            CHECK(be->linear_bwd(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
+            float *r1 = down(bd1, n1), *r2 = down(bd2, n2), *rw = down(bdw, nw), *rb = down(bdb, 5);
+            if (mode == 0) {
+                for (size_t i = 0; i < n1; i++) r1[i] -= (float)acc0[i];
+                for (size_t i = 0; i < n2; i++) r2[i] -= (float)acc0[n1 + i];
+                for (size_t i = 0; i < nw; i++) rw[i] -= (float)acc0[n1 + n2 + i];
+                for (size_t i = 0; i < 5; i++) rb[i] -= (float)acc0[n1 + n2 + nw + i];
+            }
+            if (mode == 2)
+                CHECK(cmp_f("dx1pre", r1, fpre, n1, 1e-5, 1e-4), "%s linear backward (%s, %s): dx1 is the producer's dz", be->name, an, mname[mode]);
+            else
+                CHECK(cmp_f("dx1", r1, f1, n1, 1e-5, 1e-4) && cmp_f("dx2", r2, f2, n2, 1e-5, 1e-4) &&
+                          cmp_f("dw", rw, fw, nw, 1e-5, 1e-4) && cmp_f("db", rb, fb, 5, 1e-5, 1e-4),
+                      "%s linear backward (%s, %s) vs FD", be->name, an, mname[mode]);
+            free(r1); free(r2); free(rw); free(rb); free(acc0); free(dyin);
+            nc_buf *all[] = {bx1, bx2, bw, by, bg, bdz, bd1, bd2, bdw, bdb};
+            for (int i = 0; i < 10; i++)
+                nc_buf_release(all[i]);
+        }
+    }
+    free(pre); free(fpre); free(ce.x1); free(ye);
     free(c.x1); free(c.x2); free(c.w); free(c.b); free(c.g); free(y);
     free(f1); free(f2); free(fw); free(fb); free(dz); free(d1); free(d2); free(dw); free(db);
 }
@@ -349,16 +428,26 @@ static double mlp_loss(void *v)
     return L;
 }
 
-static void test_mlp_skip(void)
+/* layered: NERFCL_NO_FUSED=1, so OpenCL takes the layer-by-layer GEMM path
+ * of src/model/mlp.c (shared by both backends: only FD can see its
+ * mistakes); width 80 is past the fused kernels' limit of 64 anyway.
+ * accum: the parameter gradients start from known values and must gain
+ * exactly the gradient. */
+static void test_mlp_skip(int width, int layered, int accum)
 {
-    nc_nerf_net_config nc = {4, 12, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS, 0, 0};
+    nc_nerf_net_config nc = {4, width, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS, 0, 0};
     nc_mlp_desc d;
     CHECK(nc_mlp_desc_nerf(&nc, &d) == NC_OK, "%s", nc_last_error());
     int n = 5;
     nc_mlp *m[2];
     nc_backend *bes[2] = {cl, rf};
+    if (layered)
+        setenv("NERFCL_NO_FUSED", "1", 1);
     for (int k = 0; k < 2; k++)
         CHECK(nc_mlp_create(bes[k], &d, n, 7, 1, &m[k]) == NC_OK, "%s", nc_last_error());
+    unsetenv("NERFCL_NO_FUSED");
+    const char *path = layered || width > 64 ? "layered" : "fused";
+    CHECK(m[0]->fused == (strcmp(path, "fused") == 0), "width %d: OpenCL takes the %s path", width, path);
     size_t np = m[1]->n_params;
     /* the double context uses the ref backend's layout */
     mlp_ctx c = {m[1], malloc(np * 8), {0}, {0}, n};
@@ -389,21 +478,33 @@ static void test_mlp_skip(void)
             be->buf_write(nc_mlp_output_grad(m[k], o), 0, nout[o] * 4, g);
             free(g);
         }
-        CHECK(nc_mlp_backward(m[k], inb, n, 0) == NC_OK, "%s", nc_last_error());
+        size_t ng = m[k]->n_params;
+        float *g0 = malloc(ng * 4 + 4);
+        for (size_t i = 0; i < ng; i++)
+            g0[i] = accum ? (float)(0.25 * sin(0.37 * (double)i)) : 0.0f;
+        if (accum)
+            be->buf_write(m[k]->grads, 0, ng * 4, g0);
+        CHECK(nc_mlp_backward(m[k], inb, n, accum) == NC_OK, "%s", nc_last_error());
         /* compare layer by layer (layouts can differ by the view alignment) */
         int ok = 1;
         for (int j = 0; j < d.n_layers; j++) {
             size_t wn = (size_t)nc_mlp_layer_in_dim(&d, j) * d.layers[j].out, bn = (size_t)d.layers[j].out;
             float *w = down(m[k]->dw[j], wn), *b = down(m[k]->db[j], bn);
+            for (size_t i = 0; i < wn; i++)
+                w[i] -= g0[m[k]->w_off[j] + i];
+            for (size_t i = 0; i < bn; i++)
+                b[i] -= g0[m[k]->b_off[j] + i];
             ok &= cmp_f("dw", w, gfd + m[1]->w_off[j], wn, 1e-5, 1e-3);
             ok &= cmp_f("db", b, gfd + m[1]->b_off[j], bn, 1e-5, 1e-3);
             free(w);
             free(b);
         }
-        CHECK(ok, "%s MLP (skip + direction branch) parameter grads vs FD", be->name);
+        free(g0);
+        CHECK(ok, "%s MLP (skip + direction branch, width %d, %s%s) parameter grads vs FD", be->name, width, path,
+              accum ? ", accumulating" : "");
         for (int i = 0; i < 2; i++) {
             float *di = down(m[k]->dinput[i], nin[i]);
-            CHECK(cmp_f("dinput", di, gin[i], nin[i], 1e-5, 1e-3), "%s MLP input %d grads vs FD (the skip adds two paths)", be->name, i);
+            CHECK(cmp_f("dinput", di, gin[i], nin[i], 1e-5, 1e-3), "%s MLP input %d grads vs FD (the skip adds two paths; %s)", be->name, i, path);
             free(di);
             nc_buf_release(inb[i]);
         }
@@ -539,7 +640,10 @@ int main(void)
     test_hash_deterministic();
     for (int a = 0; a < NC_ACT_COUNT; a++)
         test_linear((nc_act)a);
-    test_mlp_skip();
+    test_mlp_skip(12, 0, 0); /* fused on OpenCL */
+    test_mlp_skip(12, 1, 0); /* the same graph layer by layer */
+    test_mlp_skip(12, 1, 1);
+    test_mlp_skip(80, 0, 0); /* too wide to fuse */
     test_composite(0.0f, 3.0);
     test_composite(1e-4f, 40.0); /* most rays terminate early */
     test_mse();
