@@ -37,6 +37,72 @@ static void make_data(float *cams, int n_cams, int w, int h, float *img)
     nc_fill_uniform(img, (size_t)n_cams * w * h * 4, 3, 0, 0.0f, 1.0f);
 }
 
+/* the largest |a - b| over the tensor, in units of the reference's RMS */
+static double max_err_rms(const float *a, const float *b, size_t n, double *rms_out)
+{
+    double ss = 0, mx = 0;
+    for (size_t i = 0; i < n; i++) {
+        ss += (double)b[i] * b[i];
+        double d = fabs((double)a[i] - b[i]);
+        mx = d > mx ? d : mx;
+    }
+    double rms = sqrt(ss / (n ? n : 1));
+    if (rms_out)
+        *rms_out = rms;
+    return rms > 0 ? mx / rms : mx;
+}
+
+/* Per element |a - b| <= frac * rms(b) + rtol |b|: the tolerance of a
+ * gradient tensor in units of its own scale (each caller says why). */
+static int cmp_rms(const char *what, const float *a, const float *b, size_t n, double frac, double rtol, double nmse)
+{
+    double rms;
+    max_err_rms(a, b, n, &rms);
+    return th_compare_f32(what, a, b, n, frac * rms + 1e-30, rtol, nmse);
+}
+
+/* Adam's first step on one backend, from that backend's own gradient:
+ * m_hat = g, v_hat = g^2, so p1 = p0 - lr g / (|g| + eps) element by
+ * element (float: the update to 1e-5 of lr, p to 2 ulp). */
+static int adam_first_step(const char *what, const float *p0, const float *g, const float *p1, size_t n, double lr,
+                           double eps)
+{
+    size_t bad = 0, worst = 0;
+    for (size_t i = 0; i < n; i++) {
+        double e = p0[i] - lr * g[i] / (fabs((double)g[i]) + eps);
+        if (!(fabs(p1[i] - e) <= 2.4e-7 * fabs(e) + 1e-5 * lr + 1e-30) && bad++ == 0)
+            worst = i;
+    }
+    if (bad)
+        fprintf(stderr, "  %s: %zu of %zu parameters are not p0 - lr g/(|g| + eps); first [%zu]: p0 %.9g g %.3g p1 %.9g\n",
+                what, bad, n, worst, p0[worst], g[worst], p1[worst]);
+    return bad == 0;
+}
+
+/* After the first step on both backends, from the same p0: the parameters
+ * differ by no more than their steps lr g/(|g| + eps) do (each step is
+ * checked on its own above), and a step of the other sign only where the
+ * reference's gradient is below `noise` (float noise around 0). */
+static int adam_across(const char *what, const float *p0_cl, const float *p0_ref, const float *p_cl,
+                       const float *p_ref, const float *g_cl, const float *g_ref, size_t n, double lr, double eps,
+                       double noise)
+{
+    size_t flipped = 0, bad = 0;
+    for (size_t i = 0; i < n; i++) {
+        double s_cl = g_cl[i] / (fabs((double)g_cl[i]) + eps), s_ref = g_ref[i] / (fabs((double)g_ref[i]) + eps);
+        int ok = p0_cl[i] == p0_ref[i] && fabs(p_cl[i] - p_ref[i]) <= lr * fabs(s_cl - s_ref) + 2.4e-7 * fabs(p_ref[i]) + 2e-5 * lr;
+        if (s_cl * s_ref < 0) {
+            flipped++;
+            ok &= fabs(g_ref[i]) <= noise;
+        }
+        bad += !ok;
+    }
+    if (bad)
+        fprintf(stderr, "  %s: %zu of %zu parameters differ beyond their steps, or flip where the gradient is above %.3g (%zu flips)\n",
+                what, bad, n, noise, flipped);
+    return bad == 0;
+}
+
 static float *read_all(nc_buf *b, size_t n)
 {
     float *h = malloc(n * 4 + 4);
@@ -83,7 +149,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     cfg.n_coarse = 64; /* the per-ray cap */
     nc_nerf *n[2];
     double loss[2];
-    float *gg[2], *gt[2], *gm[2];
+    float *gg[2], *gt[2], *gm[2], *t0[2], *m0p[2], *m1p[2];
     int32_t *occ[2];
     double vis[2], smp[2];
     size_t nt = 0, np = 0;
@@ -92,9 +158,12 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         if (!n[k])
             return;
         CHECK(nc_nerf_set_data(n[k], cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
-        CHECK(nc_nerf_train_step(n[k], 0, 1e-2f, NULL, &loss[k]) == NC_OK, "fast: %s", nc_last_error());
         nt = nc_hash_table_floats(&n[k]->hash);
         np = n[k]->coarse->n_params;
+        t0[k] = read_all(n[k]->net[0].grid.table, nt);
+        m0p[k] = read_all(n[k]->coarse->params, np);
+        CHECK(nc_nerf_train_step(n[k], 0, 1e-2f, NULL, &loss[k]) == NC_OK, "fast: %s", nc_last_error());
+        m1p[k] = read_all(n[k]->coarse->params, np);
         gg[k] = read_all(n[k]->net[0].grid.grad, nt);
         gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
@@ -120,11 +189,24 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     for (size_t e = 0; e < nt; e++)
         nz += gg[1][e] != 0.0f;
     CHECK(nz > nt / 20, "fast: the grid gets gradient (%zu of %zu entries)", nz, nt);
-    CHECK(th_compare_f32("grid grad", gg[0], gg[1], nt, 1e-9, 1e-3, 1e-6), "fast: hash grid gradient vs reference");
-    CHECK(th_compare_f32("mlp grad", gm[0], gm[1], np, 1e-9, 1e-3, 1e-6), "fast: MLP gradient vs reference");
-    /* Adam's first step is lr * sign(g) (eps 1e-15): up to 2 lr apart where
-     * g is float noise around 0 */
-    CHECK(th_compare_f32("grid", gt[0], gt[1], nt, 2e-2 + 1e-6, 0, 1e-3), "fast: grid after Adam vs reference");
+    /* per element to 2e-4 of the tensor's rms + 1e-3 relative: measured worst
+     * 2.2e-5 (grid: 64-bit fixed-point sums of float products) and 1.1e-5
+     * (MLP) of rms at this seed */
+    double rg, rm;
+    max_err_rms(gg[0], gg[1], nt, &rg);
+    max_err_rms(gm[0], gm[1], np, &rm);
+    CHECK(cmp_rms("grid grad", gg[0], gg[1], nt, 2e-4, 1e-3, 1e-6), "fast: hash grid gradient vs reference");
+    CHECK(cmp_rms("mlp grad", gm[0], gm[1], np, 2e-4, 1e-3, 1e-6), "fast: MLP gradient vs reference");
+    /* Adam (eps 1e-15): each backend's own first step element by element,
+     * then across backends with sign flips only within the noise */
+    for (int k = 0; k < 2; k++) {
+        CHECK(adam_first_step("grid", t0[k], gg[k], gt[k], nt, 1e-2, 1e-15), "fast: %s grid after Adam's first step", bes[k]->name);
+        CHECK(adam_first_step("mlp", m0p[k], gm[k], m1p[k], np, 1e-2, 1e-15), "fast: %s MLP after Adam's first step", bes[k]->name);
+    }
+    CHECK(adam_across("grid", t0[0], t0[1], gt[0], gt[1], gg[0], gg[1], nt, 1e-2, 1e-15, 2e-4 * rg),
+          "fast: grid after Adam vs reference");
+    CHECK(adam_across("mlp", m0p[0], m0p[1], m1p[0], m1p[1], gm[0], gm[1], np, 1e-2, 1e-15, 2e-4 * rm),
+          "fast: MLP after Adam vs reference");
     float *rgb[2];
     for (int k = 0; k < 2; k++) {
         rgb[k] = malloc(sizeof(float) * w * h * 3);
@@ -137,6 +219,9 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         free(gt[k]);
         free(gm[k]);
         free(occ[k]);
+        free(t0[k]);
+        free(m0p[k]);
+        free(m1p[k]);
         nc_nerf_destroy(n[k]);
     }
 }
@@ -154,7 +239,7 @@ int main(void)
     make_data(cams, NCAM, W, H, img);
     nc_nerf *n[2];
     double lc[2][2], lf[2][2];
-    float *grad_c[2], *grad_f[2], *par_c[2], *par_f[2];
+    float *grad_c[2], *grad_f[2], *par_c[2], *par_f[2], *p0_c[2], *p0_f[2];
     for (int k = 0; k < 2; k++) {
         CHECK(nc_nerf_create(bes[k], &cfg, &n[k]) == NC_OK, "%s", nc_last_error());
         CHECK(nc_nerf_set_data(n[k], cams, NCAM, W, H, 4, img) == NC_OK, "%s", nc_last_error());
@@ -163,8 +248,10 @@ int main(void)
         float sb = 0.5f;
         bes[k]->buf_write(n[k]->coarse->b[n[k]->coarse->desc.outputs[0]], 0, 4, &sb);
         bes[k]->buf_write(n[k]->fine->b[n[k]->fine->desc.outputs[0]], 0, 4, &sb);
-        CHECK(nc_nerf_train_step(n[k], 0, 5e-4f, &lc[k][0], &lf[k][0]) == NC_OK, "%s", nc_last_error());
         size_t np = n[k]->coarse->n_params;
+        p0_c[k] = read_all(n[k]->coarse->params, np);
+        p0_f[k] = read_all(n[k]->fine->params, np);
+        CHECK(nc_nerf_train_step(n[k], 0, 5e-4f, &lc[k][0], &lf[k][0]) == NC_OK, "%s", nc_last_error());
         grad_c[k] = read_all(n[k]->coarse->grads, np);
         grad_f[k] = read_all(n[k]->fine->grads, np);
         par_c[k] = read_all(n[k]->coarse->params, np);
@@ -186,22 +273,40 @@ int main(void)
     for (int j = 0; j < d->n_layers; j++) {
         size_t wn = (size_t)nc_mlp_layer_in_dim(d, j) * d->layers[j].out, bn = (size_t)d->layers[j].out;
         for (int net = 0; net < 2; net++) {
-            float **g = net ? grad_f : grad_c, **p = net ? par_f : par_c;
+            float **g = net ? grad_f : grad_c, **p = net ? par_f : par_c, **p0 = net ? p0_f : p0_c;
             nc_mlp *m0 = net ? n[0]->fine : n[0]->coarse, *m1 = net ? n[1]->fine : n[1]->coarse;
-            /* The heads match to float (NMSE ~1e-7); the trunk below the skip
-             * much less, and by conditioning, not by a fault: at torch init the
-             * back-propagated gradient W^T dz cancels strongly (layer 6 -> 5
-             * turns an NMSE of 1e-6 into 5e-4, on both backends consistently
-             * with their own inputs, checked to 1e-14), so float noise is
-             * amplified.  Each layer's backward is held tightly in ops-linear_bwd,
-             * grad and mlp; here the bound is the pipeline's. */
-            double bound = j >= 8 ? 1e-5 : 3e-3; /* heads : trunk */
-            okg &= th_compare_f32("dw", g[0] + m0->w_off[j], g[1] + m1->w_off[j], wn, 1.0, 0.0, bound);
-            okg &= th_compare_f32("db", g[0] + m0->b_off[j], g[1] + m1->b_off[j], bn, 1.0, 0.0, bound);
-            /* Adam's first step moves every weight by lr * sign(g): where g is
-             * float noise around 0 the sign may differ, so up to 2 lr apart */
-            okp &= th_compare_f32("w", p[0] + m0->w_off[j], p[1] + m1->w_off[j], wn, 2 * 5e-4 + 1e-6, 1e-5, 1e-6);
-            okp &= th_compare_f32("b", p[0] + m0->b_off[j], p[1] + m1->b_off[j], bn, 2 * 5e-4 + 1e-6, 1e-5, 1e-6);
+            /* Per element, |a - b| <= f rms(b) + 1e-3 |b|, f by how much float
+             * noise each part of the net amplifies (measured at this seed, worst
+             * element over the tensor, in rms of the tensor; bound = ~3x that):
+             * - layers 9-11, the colour branch and output heads: 1e-5 of rms
+             *   (f 1e-4): float rounding of short dot products;
+             * - layer 8, the first layer after the trunk: 1e-3 (f 1e-2);
+             * - the trunk, layers 0-7: 0.02-0.1 of rms, and 0.78 at the fine
+             *   net's skip layer 5 (f 2): at torch init the back-propagated
+             *   W^T dz cancels strongly (layer 6 -> 5 turns an NMSE of 1e-6 into
+             *   5e-4, on both backends consistently with their own inputs,
+             *   checked to 1e-14), so float noise is amplified, not a fault.
+             * Each layer's backward is held tightly by ops-linear_bwd, grad and
+             * mlp; here the bounds are the pipeline's.  NMSE as before. */
+            double f = j >= 9 ? 1e-4 : j == 8 ? 1e-2 : 2.0, bound = j >= 8 ? 1e-5 : 3e-3;
+            okg &= cmp_rms("dw", g[0] + m0->w_off[j], g[1] + m1->w_off[j], wn, f, 1e-3, bound);
+            okg &= cmp_rms("db", g[0] + m0->b_off[j], g[1] + m1->b_off[j], bn, f, 1e-3, bound);
+            /* Adam: each backend's first step from its own gradient, element
+             * by element (a wrong sign or scale fails here), then across the
+             * backends: equal where the gradients' signs agree; a flip only
+             * where the reference's gradient is within the tensor's noise */
+            double rms_w, rms_b;
+            max_err_rms(g[0] + m0->w_off[j], g[1] + m1->w_off[j], wn, &rms_w);
+            max_err_rms(g[0] + m0->b_off[j], g[1] + m1->b_off[j], bn, &rms_b);
+            for (int k = 0; k < 2; k++) {
+                nc_mlp *mk = k ? m1 : m0;
+                okp &= adam_first_step("w", p0[k] + mk->w_off[j], g[k] + mk->w_off[j], p[k] + mk->w_off[j], wn, 5e-4, 1e-7);
+                okp &= adam_first_step("b", p0[k] + mk->b_off[j], g[k] + mk->b_off[j], p[k] + mk->b_off[j], bn, 5e-4, 1e-7);
+            }
+            okp &= adam_across("w", p0[0] + m0->w_off[j], p0[1] + m1->w_off[j], p[0] + m0->w_off[j], p[1] + m1->w_off[j],
+                               g[0] + m0->w_off[j], g[1] + m1->w_off[j], wn, 5e-4, 1e-7, f * rms_w);
+            okp &= adam_across("b", p0[0] + m0->b_off[j], p0[1] + m1->b_off[j], p[0] + m0->b_off[j], p[1] + m1->b_off[j],
+                               g[0] + m0->b_off[j], g[1] + m1->b_off[j], bn, 5e-4, 1e-7, f * rms_b);
         }
     }
     CHECK(okg, "gradients of both networks (step 0): OpenCL vs reference");
@@ -218,6 +323,7 @@ int main(void)
     test_fast(bes, cams, NCAM, W, H, img);
     for (int k = 0; k < 2; k++) {
         free(rgb[k]); free(dep[k]); free(grad_c[k]); free(grad_f[k]); free(par_c[k]); free(par_f[k]);
+        free(p0_c[k]); free(p0_f[k]);
         nc_nerf_destroy(n[k]);
         nc_backend_destroy(bes[k]);
     }
