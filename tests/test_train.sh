@@ -13,6 +13,16 @@ check "train runs (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/ckpt.safetensors ] &
 "$nerfcl" train --resume "$tmp/b" > "$tmp/b2.log" 2>&1; rc=$?
 check "resume runs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 2' $tmp/b2.log"
 check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.safetensors $tmp/b/ckpt.safetensors"
+# the hash-grid presets resume exactly too: the hash tables and their Adam
+# moments, the occupancy density and its probe schedule (every 16 steps; 45
+# steps stopped at 21 cross two probes on each side)
+for preset in fast preview; do
+    hp="--preset $preset --downscale 8 --set n_rays=256 --set eval_every=0"
+    "$nerfcl" train "$data" --out "$tmp/$preset-a" $hp --iters 45 > "$tmp/$preset-a.log" 2>&1
+    "$nerfcl" train "$data" --out "$tmp/$preset-b" $hp --iters 45 --steps 21 > "$tmp/$preset-b.log" 2>&1
+    "$nerfcl" train --resume "$tmp/$preset-b" > "$tmp/$preset-b2.log" 2>&1; rc=$?
+    check "$preset: interrupted at 21 + resumed = uninterrupted 45 steps, bit for bit (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 21' $tmp/$preset-b2.log && cmp -s $tmp/$preset-a/ckpt.safetensors $tmp/$preset-b/ckpt.safetensors"
+done
 "$nerfcl" render "$tmp/a" --limit 2 > "$tmp/r.log" 2>&1; rc=$?
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
 "$nerfcl" render "$tmp/a" --cameras orbit --frames 2 > "$tmp/o.log" 2>&1; rc=$?
