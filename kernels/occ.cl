@@ -1,6 +1,7 @@
 /* Occupancy grid and ray marching (include/nerfcl/backend.h, 9).  Cell
- * lookups use only + and * without contraction, so every device and the
- * reference pick the same cells. */
+ * lookups use only + and * without contraction, so every device picks the
+ * same cells (the double reference may take the other cell within float
+ * rounding of a face: the op test's rays keep clear of faces). */
 #pragma OPENCL FP_CONTRACT OFF
 
 #define NC_RNG_MARCH 6u

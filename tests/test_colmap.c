@@ -640,7 +640,9 @@ int main(int argc, char **argv)
                     }
                     printf("%-12.12s %-9s: worst reprojection of %d pixel rays %.2g px\n", models[mi],
                            b ? "OpenCL" : "reference", R, worst);
-                    CHECK(worst < 2e-3, "%s (%s): rays reproject onto their pixels, worst %.2g px", models[mi],
+                    /* float32 directions carry about 2e-5 px here (measured worst
+                     * 5.1e-5 px over the four models and both backends) */
+                    CHECK(worst < 1e-4, "%s (%s): rays reproject onto their pixels, worst %.2g px (bound 1e-4)", models[mi],
                           b ? "OpenCL" : "reference", worst);
                     free(dirs);
                     nc_buf *all[] = {cams, bo, bd, bn, bf, bp};

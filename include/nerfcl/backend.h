@@ -323,7 +323,8 @@ typedef struct {
  *   NULL) = steps taken; write pass: t and delta (= dt) at start[r] ..  The
  *   caller scans the counts into starts in between (nc_pack_starts).
  *   Positions use only +, * (no division, no contraction), so every device
- *   and the reference pick the same cells. */
+ *   picks the same cells (the double reference may take the other cell
+ *   within float rounding of a face). */
 typedef struct {
     int G, first_cell, n_cells, jitter;
     float box_min[3], box_size;
