@@ -10,6 +10,7 @@ m_dep = cc.find_library('m', required : false)
 opencl_dep = dependency('OpenCL')
 oiio_dep = dependency('OpenImageIO')
 cjson_dep = dependency('libcjson')
+sqlite_dep = dependency('sqlite3')
 thread_dep = dependency('threads')
 
 # Kernels are compiled by the OpenCL driver without -cl-fast-relaxed-math;
@@ -34,6 +35,7 @@ core_src = files(
   'src/io/scene.c',
   'src/io/llff.c',
   'src/io/colmap.c',
+  'src/io/colmap_db.c',
   'src/io/checkpoint.c',
   'src/io/metrics.c',
   'src/io/plot.c',
@@ -41,10 +43,10 @@ core_src = files(
 
 nerfcl_lib = static_library('nerfcl', core_src, kernels_c,
   include_directories : [inc, include_directories('src/cl')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, m_dep, thread_dep])
 nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, m_dep, thread_dep])
 
 nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/run_config.c', 'src/cli/colmap_cmd.c',
   dependencies : nerfcl_dep, install : true)

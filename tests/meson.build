@@ -59,6 +59,7 @@ test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, su
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
 imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
+imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 900)
@@ -98,5 +99,5 @@ test('colmap', test_colmap,
      suite : 'io')
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
-             meson.current_build_dir()],
+             meson.current_build_dir(), imgdown],
      env : test_env, suite : 'colmap', timeout : 900)

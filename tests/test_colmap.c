@@ -20,15 +20,18 @@
 #include "harness.h"
 #include "nerfcl/backend.h"
 #include "nerfcl/colmap.h"
+#include "nerfcl/colmap_db.h"
 #include "nerfcl/image.h"
 #include "nerfcl/scene.h"
 
 /* ---- the true poses (transforms.json: OpenGL camera-to-world) ------------ */
 
+#define TC_MAX 256 /* photos the alignment handles */
+
 typedef struct {
     int n;
-    char name[64][128];
-    double m[64][3][4];
+    char name[TC_MAX][128];
+    double m[TC_MAX][3][4];
 } true_poses;
 
 static int load_true(const char *path, true_poses *tp)
@@ -46,7 +49,7 @@ static int load_true(const char *path, true_poses *tp)
         return 0;
     cJSON_ArrayForEach(it, fr)
     {
-        if (tp->n == 64)
+        if (tp->n == TC_MAX)
             break;
         const char *fp = cJSON_GetStringValue(cJSON_GetObjectItem(it, "file_path"));
         cJSON *tm = cJSON_GetObjectItem(it, "transform_matrix");
@@ -146,7 +149,7 @@ static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*
                        const char **names)
 {
     int n = 0;
-    for (int i = 0; i < m->n_images && n < 64; i++)
+    for (int i = 0; i < m->n_images && n < TC_MAX; i++)
         for (int j = 0; j < tp->n; j++)
             if (!strcmp(m->images[i].name, tp->name[j])) {
                 nc_colmap_c2w(m->images[i].q, m->images[i].t, Re[n]);
@@ -158,7 +161,10 @@ static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*
     return n;
 }
 
-static int cmd_align(const char *model_dir, const char *transforms, int n_photos)
+/* bounds: at least min_frac of the photos registered, every centre within
+ * centre_pct % of the cameras' extent and every rotation within rot_deg */
+static int cmd_align(const char *model_dir, const char *transforms, int n_photos, double min_frac, double centre_pct,
+                     double rot_deg)
 {
     nc_colmap_model m;
     true_poses tp;
@@ -170,8 +176,8 @@ static int cmd_align(const char *model_dir, const char *transforms, int n_photos
         fprintf(stderr, "%s: cannot read the true poses\n", transforms);
         return 1;
     }
-    double Re[64][3][4], Rt[64][3][4], wc, wr, ec[64], er[64];
-    const char *names[64];
+    double Re[TC_MAX][3][4], Rt[TC_MAX][3][4], wc, wr, ec[TC_MAX], er[TC_MAX];
+    const char *names[TC_MAX];
     int n = match_poses(&m, &tp, Re, Rt, names);
     align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr, ec, er);
     printf("registered %d of %d (%.1f%%); worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, n_photos,
@@ -179,9 +185,9 @@ static int cmd_align(const char *model_dir, const char *transforms, int n_photos
     for (int i = 0; i < n; i++) /* the cameras past half the bounds, for the log */
         if (ec[i] > 1.5 || er[i] > 0.5)
             printf("  %s: centre %.2f%%, rotation %.3f deg\n", names[i], ec[i], er[i]);
-    CHECK(n >= 0.95 * n_photos, "at least 95%% registered (%d of %d)", n, n_photos);
-    CHECK(wc <= 3.0, "every centre within 3%% of the extent (worst %.2f%%)", wc);
-    CHECK(wr <= 1.0, "every rotation within 1 degree (worst %.3f)", wr);
+    CHECK(n >= min_frac * n_photos, "at least %.0f%% registered (%d of %d)", 100 * min_frac, n, n_photos);
+    CHECK(wc <= centre_pct, "every centre within %g%% of the extent (worst %.2f%%)", centre_pct, wc);
+    CHECK(wr <= rot_deg, "every rotation within %g degree (worst %.3f)", rot_deg, wr);
     nc_colmap_free(&m);
     return th_finish("colmap-align");
 }
@@ -291,6 +297,46 @@ static int cmp_xyz(const void *a, const void *b)
 
 static int rel_close(double a, double b, double rtol) { return fabs(a - b) <= rtol * fmax(1.0, fabs(b)); }
 
+/* ---- the view-graph threshold chosen from the matches ---------------------- */
+static void view_graph_choice(void)
+{
+    enum { N = 40 };
+    nc_colmap_pair pairs[N * N];
+    nc_colmap_view_graph g = {N, 0, pairs};
+    char why[512];
+    /* a well-textured capture: every pair of neighbours 4 apart has 150+ matches */
+    for (int a = 0; a < N; a++)
+        for (int b = a + 1; b < N && b <= a + 4; b++)
+            pairs[g.n_pairs++] = (nc_colmap_pair){a, b, 150 + a};
+    CHECK(nc_view_graph_choose(&g, why, sizeof why) == 100, "strong pairs keep the strictest threshold: %s", why);
+    /* soft texture: 40-60 matches a pair: 100 and 70 leave every photo without pairs */
+    for (int k = 0; k < g.n_pairs; k++)
+        pairs[k].inliers = 40 + k % 20;
+    int t = nc_view_graph_choose(&g, why, sizeof why);
+    CHECK(t == 35, "40-60 matches a pair relax it to 35 (chose %d): %s", t, why);
+    /* 30% of the photos with strong pairs only among themselves, the rest weak: the connected part decides */
+    for (int k = 0; k < g.n_pairs; k++)
+        pairs[k].inliers = pairs[k].a < 12 && pairs[k].b < 12 ? 300 : 27;
+    t = nc_view_graph_choose(&g, why, sizeof why);
+    CHECK(t == 25, "a strong corner does not hold the threshold up for the rest (chose %d): %s", t, why);
+    /* two halves with no pair between them: nothing connects 95%: COLMAP's 15, and it says so */
+    g.n_pairs = 0;
+    for (int a = 0; a < N; a++)
+        for (int b = a + 1; b < N && b <= a + 4; b++)
+            if ((a < N / 2) == (b < N / 2))
+                pairs[g.n_pairs++] = (nc_colmap_pair){a, b, 500};
+    t = nc_view_graph_choose(&g, why, sizeof why);
+    CHECK(t == 15 && strstr(why, "no candidate") && strstr(why, "largest connected part 20 of 40"),
+          "a split capture falls back to 15 and names the largest part (chose %d): %s", t, why);
+    nc_view_graph_stats vs;
+    nc_view_graph_stats_at(&g, 15, 3, &vs);
+    CHECK(vs.largest_part == 20 && vs.weak_photos == 0 && vs.pairs_kept == g.n_pairs, "stats of the split graph");
+    int seq[8], n = 0;
+    for (int c = 100; c && n < 8; c = nc_view_graph_next(c))
+        seq[n++] = c;
+    CHECK(n == 6 && seq[0] == 100 && seq[5] == 15, "the fallbacks run 100 .. 15 (%d steps)", n);
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 4 && !strcmp(argv[1], "--make-noise")) { /* photos nothing can match */
@@ -311,11 +357,14 @@ int main(int argc, char **argv)
         return 0;
     }
     if (argc == 5 && !strcmp(argv[1], "--align"))
-        return cmd_align(argv[2], argv[3], atoi(argv[4]));
+        return cmd_align(argv[2], argv[3], atoi(argv[4]), 0.95, 3.0, 1.0);
+    if (argc == 8 && !strcmp(argv[1], "--align"))
+        return cmd_align(argv[2], argv[3], atoi(argv[4]), atof(argv[5]), atof(argv[6]), atof(argv[7]));
     if (argc < 4) {
-        fprintf(stderr, "usage: test_colmap SCRATCH DATA FIXTURES | --align MODEL TRANSFORMS N\n");
+        fprintf(stderr, "usage: test_colmap SCRATCH DATA FIXTURES | --align MODEL TRANSFORMS N [MIN_FRAC CENTRE_PCT ROT_DEG]\n");
         return 2;
     }
+    view_graph_choice();
     const char *data = argv[2];
     char fix[1024], scratch[1024];
     if (!realpath(argv[1], scratch))
@@ -421,7 +470,7 @@ int main(int argc, char **argv)
     {
         true_poses tp;
         CHECK(load_true(tpath, &tp), "%s", tpath);
-        double Re[64][3][4], Rt[64][3][4], wc, wr;
+        double Re[TC_MAX][3][4], Rt[TC_MAX][3][4], wc, wr;
         int n = match_poses(&mb, &tp, Re, Rt, NULL);
         align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr, NULL, NULL);
         printf("fixture vs true poses: %d cameras, worst centre %.2f%% of the extent, worst rotation %.3f deg\n", n, wc,

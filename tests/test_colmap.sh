@@ -6,8 +6,11 @@
 # trains; COLMAP missing, failing, or registering nothing gives one clear
 # line, a non-zero exit and no scene directory.  Also: the same model scaled
 # by 1e-3 / 1e3 and shifted by 1e4 trains to the same PSNR (0.5 dB).
-#   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD
-nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"
+# The view-graph threshold is chosen from the matches (printed); a copy of
+# the forward photos at half resolution (128x96: fewer features) goes from
+# photos to a trained scene with no option given.
+#   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD IMGDOWN
+nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"; imgdown="$6"
 rm -rf "$tmp"; mkdir -p "$tmp"
 pass=0; fail=0
 check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
@@ -21,11 +24,29 @@ command -v colmap >/dev/null 2>&1 || echo "colmap is not installed (apt-get inst
 cat "$tmp/fwd.log"
 check "nerfcl colmap on the forward photos (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/fwd/sparse/images.bin ] && [ -d $tmp/fwd/images ] && [ ! -e $tmp/fwd.partial ]"
 check "it reports the registration and the reprojection error" "grep -q 'registered 4[0-9] of 48 photos.*reprojection error' $tmp/fwd.log"
+check "it says which view-graph threshold it chose and why" "grep -q '^view graph: [0-9]* verified pairs of 48 photos; --min-matches [0-9]* keeps' $tmp/fwd.log"
 "$tc" --align "$tmp/fwd/sparse" "$data/forward/transforms.json" 48 > "$tmp/align.log" 2>&1; rc=$?
 cat "$tmp/align.log"
 check "poses agree with the true ones after a similarity (exit $rc)" "[ $rc -eq 0 ]"
 "$nerfcl" train "$tmp/fwd" --out "$tmp/run" --preset preview --iters 30 > "$tmp/run.log" 2>&1; rc=$?
 check "the COLMAP scene trains, NDC chosen, every 8th photo held out (exit $rc)" "[ $rc -eq 0 ] && grep -q 'NDC' $tmp/run.log && grep -q '42 training views' $tmp/run.log && grep -q 'normalised:' $tmp/run.log"
+
+# half resolution, no option at all: at the old fixed --min-matches 100 no
+# photo registered; the threshold chosen from the matches registers >= 95%
+# and the scene trains.  Its poses are printed against the truth, not
+# bounded: 4 runs here put the worst camera 5.0-11.9% of the extent and
+# 0.8-1.9 degrees off (the README's table), outside what the full-resolution
+# photos hold.  A failure must be one line naming the cause.
+mkdir -p "$tmp/half"
+"$imgdown" "$data/forward/images" "$tmp/half" 2
+"$nerfcl" colmap "$tmp/half" --out "$tmp/fwd_half" > "$tmp/half.log" 2> "$tmp/half.err"; rc=$?
+cat "$tmp/half.log" "$tmp/half.err"
+check "half resolution, no option: a scene (exit $rc), or one line naming the cause" "[ $rc -eq 0 ] || { one_line \"\$(cat $tmp/half.err)\" && grep -q 'view graph kept' $tmp/half.err; }"
+check "half resolution: at least 95% of the 48 photos registered, below the old fixed 100" "grep -q 'registered 4[6-8] of 48 photos at --min-matches \(70\|50\|35\|25\|15\),' $tmp/half.log"
+"$tc" --align "$tmp/fwd_half/sparse" "$data/forward/transforms.json" 48 0.95 100 180 > "$tmp/align_half.log" 2>&1
+head -1 "$tmp/align_half.log"
+"$nerfcl" train "$tmp/fwd_half" --out "$tmp/run_half" --preset preview --iters 30 > "$tmp/run_half.log" 2>&1; rc=$?
+check "the half-resolution scene trains (exit $rc)" "[ $rc -eq 0 ] && grep -q 'NDC' $tmp/run_half.log"
 
 # failures: one line on stderr, exit != 0, no scene presented
 err=$("$nerfcl" colmap "$data/forward/images" --out "$tmp/none" --colmap /nonexistent/colmap 2>&1 >/dev/null); rc=$?

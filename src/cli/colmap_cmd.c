@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "nerfcl/colmap.h"
+#include "nerfcl/colmap_db.h"
 #include "nerfcl/image.h"
 
 static double now_s(void)
@@ -168,12 +169,13 @@ static void usage(FILE *f)
             "PINHOLE images, into SCENE_DIR (images/, sparse/, colmap.log, colmap/): train it with\n"
             "'nerfcl train SCENE_DIR --out RUN'.  --focal PX: the camera's focal length in pixels as\n"
             "a prior (refined unless --fix-focal); without it COLMAP starts from EXIF or 1.2 x the\n"
-            "larger side, from which a forward-facing capture can settle on a wrong focal.  --min-matches N\n"
-            "(100): photo pairs with fewer verified matches are left out of the mapper's view graph\n"
-            "(COLMAP's own default is 15; repetitive texture such as bricks or tiles makes wrong pairs\n"
-            "of 15-100 matches that can place a camera far off; lower it for captures with little\n"
-            "overlap).  Fails, keeping the work in SCENE_DIR.partial/, when a stage fails or fewer\n"
-            "than F (0.5) of the photos register.\n");
+            "larger side, from which a forward-facing capture can settle on a wrong focal.  --min-matches N:\n"
+            "photo pairs with fewer verified matches are left out of the mapper's view graph; by default\n"
+            "it is chosen from the matches (printed): the strictest of 100, 70, 50, 35, 25, 15 that keeps\n"
+            "95%% of the photos with 3+ pairs and connected (strict drops the wrong pairs repeated texture\n"
+            "such as bricks makes; loose keeps small or soft-textured photos), relaxed step by step while\n"
+            "fewer than F of the photos register; a given N is used as it is.  Fails, keeping the work in\n"
+            "SCENE_DIR.partial/, when a stage fails or fewer than F (0.5) of the photos register.\n");
 }
 
 int nc_cmd_colmap(int argc, char **argv)
@@ -181,7 +183,7 @@ int nc_cmd_colmap(int argc, char **argv)
     const char *photos = NULL, *out = NULL, *model = "SIMPLE_RADIAL", *matcher = "auto", *vocab = NULL;
     const char *prog = getenv("NERFCL_COLMAP") ? getenv("NERFCL_COLMAP") : "colmap";
     double focal = 0, min_reg = 0.5;
-    int threads = -1, single = 1, fix_focal = 0, min_matches = 100;
+    int threads = -1, single = 1, fix_focal = 0, min_matches = 0; /* 0: chosen from the view graph */
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 #define OPT(name) (!strcmp(a, name) && v && (i++, 1))
@@ -240,7 +242,7 @@ int nc_cmd_colmap(int argc, char **argv)
                 vocab ? "; cannot read " : "", vocab ? vocab : "");
         return 2;
     }
-    if (!(min_reg > 0 && min_reg <= 1) || focal < 0 || min_matches < 1) {
+    if (!(min_reg > 0 && min_reg <= 1) || focal < 0 || min_matches < 0) {
         fprintf(stderr, "nerfcl colmap: --min-registered must be in (0, 1], --focal and --min-matches positive\n");
         return 2;
     }
@@ -334,31 +336,68 @@ int nc_cmd_colmap(int argc, char **argv)
         if (run_stage(&r, 2, 4, "feature matching", a, 0) != 0)
             goto done;
     }
-    {
-        char mm[32];
-        snprintf(mm, sizeof mm, "%d", min_matches);
-        char *a[] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path", sparse,
-                     "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm,
-                     fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
-        mapped = run_stage(&r, 3, 4, "mapping (incremental SfM)", a, 1) == 0;
-    }
-    /* the model with the most registered images (the mapper fails when it
-     * could not make any: that is "registered no photos") */
-    snprintf(path, sizeof path, "%s/colmap", work);
-    if (nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) != NC_OK) {
-        char last[400];
-        last_log_line(log, last, sizeof last);
-        fprintf(stderr, "nerfcl colmap: mapping registered none of the %d photos (%s; see %s, last line: %s): the "
-                        "photos may overlap too little; try --matcher exhaustive or --focal\n", n_photos,
-                mapped ? "no model" : "colmap mapper failed", log, last);
-        goto done;
-    }
-    if (note[0])
-        printf("%s\n", note);
-    if (nc_colmap_read(model_dir, &m) != NC_OK) {
+    /* the view-graph threshold from the verified matches, unless given */
+    nc_colmap_view_graph vg = {0};
+    int chosen = min_matches > 0 ? 0 : 1;
+    if (nc_colmap_db_read(db, &vg) != NC_OK) {
         fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
         goto done;
     }
+    char why[512];
+    if (chosen) {
+        min_matches = nc_view_graph_choose(&vg, why, sizeof why);
+        printf("%s\n", why);
+    }
+    for (;;) {
+        nc_view_graph_stats vs;
+        nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
+        char mm[32], stage[96];
+        snprintf(mm, sizeof mm, "%d", min_matches);
+        snprintf(stage, sizeof stage, "mapping (incremental SfM, --min-matches %d)", min_matches);
+        if (remove_tree(sparse) != 0 || mkdir(sparse, 0755) != 0) {
+            fprintf(stderr, "nerfcl colmap: %s: cannot reset: %s\n", sparse, strerror(errno));
+            goto done;
+        }
+        char *a[] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path", sparse,
+                     "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm,
+                     fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
+        mapped = run_stage(&r, 3, 4, stage, a, 1) == 0;
+        /* the model with the most registered images (the mapper fails when
+         * it could not make any: that is "registered no photos") */
+        snprintf(path, sizeof path, "%s/colmap", work);
+        int have = nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) == NC_OK;
+        nc_colmap_free(&m);
+        if (have && nc_colmap_read(model_dir, &m) != NC_OK) {
+            fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
+            goto done;
+        }
+        int enough = have && m.n_images >= 2 && m.n_images >= min_reg * n_photos;
+        int next = chosen ? nc_view_graph_next(min_matches) : 0;
+        if (enough || !next) {
+            if (!have) {
+                char last[400];
+                last_log_line(log, last, sizeof last);
+                fprintf(stderr,
+                        "nerfcl colmap: mapping registered none of the %d photos (%s; see %s, last line: %s): "
+                        "at --min-matches %d the view graph kept %d of %d verified pairs, %d photo(s) had fewer "
+                        "than 3, the largest connected part %d photos%s%s\n",
+                        n_photos, mapped ? "no model" : "colmap mapper failed", log, last, min_matches,
+                        vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part,
+                        vg.n_pairs < n_photos ? "; too few matching pairs: the photos overlap too little or have "
+                                                "too little texture"
+                                              : "",
+                        focal > 0 ? "" : "; --focal PX may help photos without EXIF");
+                nc_colmap_view_graph_free(&vg);
+                goto done;
+            }
+            break;
+        }
+        printf("registered %d of %d photos at --min-matches %d (below --min-registered %g); relaxing to %d\n",
+               have ? m.n_images : 0, n_photos, min_matches, min_reg, next);
+        min_matches = next;
+    }
+    if (note[0])
+        printf("%s\n", note);
     {
         int missing = 0;
         for (int i = 0; i < n_photos; i++) {
@@ -370,16 +409,23 @@ int nc_cmd_colmap(int argc, char **argv)
         }
         if (missing)
             printf("\n");
-        printf("registered %d of %d photos, %ld points, mean reprojection error %.3f px\n", m.n_images, n_photos,
-               m.n_points, m.mean_error);
+        printf("registered %d of %d photos at --min-matches %d, %ld points, mean reprojection error %.3f px\n",
+               m.n_images, n_photos, min_matches, m.n_points, m.mean_error);
         fflush(stdout);
         if (m.n_images < 2 || m.n_images < min_reg * n_photos) {
-            fprintf(stderr, "nerfcl colmap: only %d of %d photos registered (--min-registered %g); see %s: take "
-                            "photos with more overlap, try --matcher exhaustive or --focal; the work is in %s\n",
-                    m.n_images, n_photos, min_reg, log, work);
+            nc_view_graph_stats vs;
+            nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
+            fprintf(stderr,
+                    "nerfcl colmap: only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
+                    "the view graph kept %d of %d verified pairs, %d photo(s) with fewer than 3, the largest "
+                    "connected part %d photos; see %s; the work is in %s\n",
+                    m.n_images, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
+                    vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, log, work);
+            nc_colmap_view_graph_free(&vg);
             goto done;
         }
     }
+    nc_colmap_view_graph_free(&vg);
     {
         char *a[] = {exe, "image_undistorter", "--image_path", (char *)photos, "--input_path", model_dir,
                      "--output_path", undist, "--output_type", "COLMAP", NULL};
