@@ -592,6 +592,59 @@ static void test_composite(float t_eps, double sigma_hi)
     free(fs); free(fc); free(ds); free(dc);
 }
 
+/* ---- scene contraction ----------------------------------------------------------- */
+typedef struct {
+    nc_contract_params p;
+    double *x, *g;
+} contract_ctx;
+static double contract_loss(void *v)
+{
+    contract_ctx *c = v;
+    size_t n = 3 * (size_t)c->p.n;
+    double *y = malloc(n * 8), L = 0;
+    ref_contract_fwd(&c->p, c->x, y);
+    for (size_t i = 0; i < n; i++)
+        L += c->g[i] * y[i];
+    free(y);
+    return L;
+}
+/* points inside, just outside (|x| = 1.01 .. 1.5), far (10 .. 1e4), in
+ * random directions, for the ball and the cube (the cube's largest axis kept
+ * unique by construction: no ties) */
+static void test_contract(int norm)
+{
+    enum { N = 24 };
+    contract_ctx c = {{N, norm}, malloc(3 * N * 8), malloc(3 * N * 8)};
+    for (int i = 0; i < N; i++) {
+        double d[3], r = i < 6 ? 0.3 + 0.1 * i : i < 14 ? 1.01 + 0.06 * (i - 6) : pow(10.0, 1 + (i - 14) * 0.3);
+        rand_f(d, 3, 80 + i, -1, 1);
+        d[i % 3] += d[i % 3] >= 0 ? 1.0 : -1.0; /* one clearly largest axis */
+        double len = norm == 2 ? sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+                               : fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
+        for (int a = 0; a < 3; a++)
+            c.x[3 * i + a] = (float)(r * d[a] / len);
+    }
+    rand_f(c.g, 3 * N, 90, -1, 1);
+    double fdg[3 * N], g[3 * N];
+    fd(contract_loss, &c, c.x, 3 * N, 1e-6, fdg);
+    ref_contract_bwd(&c.p, c.x, c.g, g);
+    const char *nn = norm == 2 ? "ball" : "cube";
+    CHECK(cmp_d("dx", g, fdg, 3 * N, 1e-8, 1e-6), "reference contraction backward (%s) vs FD", nn);
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_backend *be = bes[k];
+        nc_buf *bx = up(be, c.x, 3 * N), *bg = up(be, c.g, 3 * N), *bd = th_upload(be, NULL, 3 * N * 4);
+        nc_contract_bwd_args a = {bx, bg, bd};
+        CHECK(be->contract_bwd(be, &c.p, &a) == NC_OK, "%s", nc_last_error());
+        float *r = down(bd, 3 * N);
+        CHECK(cmp_f("dx", r, fdg, 3 * N, 1e-6, 1e-5), "%s contraction backward (%s) vs FD", be->name, nn);
+        free(r);
+        nc_buf_release(bx); nc_buf_release(bg); nc_buf_release(bd);
+    }
+    free(c.x);
+    free(c.g);
+}
+
 /* ---- loss ------------------------------------------------------------------------ */
 typedef struct {
     nc_mse_params p;
@@ -647,6 +700,8 @@ int main(void)
     test_composite(0.0f, 3.0);
     test_composite(1e-4f, 40.0); /* most rays terminate early */
     test_mse();
+    test_contract(2);
+    test_contract(0);
     nc_backend_destroy(cl);
     nc_backend_destroy(rf);
     return th_finish("test_grad");

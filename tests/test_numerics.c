@@ -360,6 +360,60 @@ static void extremes_activations(int k)
     }
 }
 
+/* ---- scene contraction: worked values and the extremes ------------------------- */
+static void golden_contract(int k)
+{
+    nc_backend *be = bes[k];
+    enum { N = 10 };
+    const float x[N][3] = {{2, 0, 0}, {0.5f, 0.5f, 0.5f}, {3, 4, 0}, {1e6f, 0, 0}, {INFINITY, 0, 0},
+                           {-INFINITY, INFINITY, 5}, {NAN, 0, 0}, {0.6f, 0.8f, 0}, {0, 0, -1e30f}, {0, 0, 0}};
+    /* by hand: (2 - 1/r) x / r; ball then cube */
+    const double e[2][N][3] = {
+        {{1.5, 0, 0}, {0.5, 0.5, 0.5}, {1.08, 1.44, 0}, {2 - 1e-6, 0, 0}, {2, 0, 0}, {-1.4142135623730951, 1.4142135623730951, 0},
+         {NAN, NAN, NAN}, {0.6, 0.8, 0}, {0, 0, -2}, {0, 0, 0}},
+        {{1.5, 0, 0}, {0.5, 0.5, 0.5}, {1.3125, 1.75, 0}, {2 - 1e-6, 0, 0}, {2, 0, 0}, {-2, 2, 0},
+         {NAN, NAN, NAN}, {0.6, 0.8, 0}, {0, 0, -2}, {0, 0, 0}}};
+    float dy[N][3];
+    for (int i = 0; i < N; i++)
+        for (int a = 0; a < 3; a++)
+            dy[i][a] = 0.25f * (a + 1);
+    for (int v = 0; v < 2; v++) {
+        nc_contract_params p = {N, v == 0 ? 2 : 0};
+        float y[N][3], dx[N][3];
+        nc_buf *bx = th_upload(be, x, sizeof x), *by = th_upload(be, NULL, sizeof y), *bg = th_upload(be, dy, sizeof dy);
+        nc_buf *bd = th_upload(be, NULL, sizeof dx);
+        nc_contract_fwd_args fa = {bx, by};
+        nc_contract_bwd_args ba = {bx, bg, bd};
+        CHECK(be->contract_fwd(be, &p, &fa) == NC_OK && be->contract_bwd(be, &p, &ba) == NC_OK, "%s", nc_last_error());
+        th_download(by, y, sizeof y);
+        th_download(bd, dx, sizeof dx);
+        const char *vn = v ? "cube" : "ball";
+        for (int i = 0; i < N; i++)
+            for (int a = 0; a < 3; a++)
+                CHECK(near_f(y[i][a], e[v][i][a], 2e-7), "%s: contract (%s) of (%g, %g, %g)[%d] = %.9g, expected %.9g",
+                      be_label[k], vn, x[i][0], x[i][1], x[i][2], a, y[i][a], e[v][i][a]);
+        /* inside the unit ball or cube, and on its surface, the map is the
+         * identity: dx = dy; at infinity nothing moves: 0; NaN: NaN */
+        int inside[] = {1, 7, 9};
+        for (int q = 0; q < 3; q++)
+            for (int a = 0; a < 3; a++)
+                /* (0.6, 0.8, 0) is on the sphere to float: within rounding of it, J = I + O(r - 1) */
+                CHECK(near_f(dx[inside[q]][a], dy[inside[q]][a], 1e-6), "%s: contract' (%s) inside/on the surface is 1 (%g)",
+                      be_label[k], vn, dx[inside[q]][a]);
+        for (int a = 0; a < 3; a++) {
+            CHECK(dx[4][a] == 0.0f && dx[5][a] == 0.0f, "%s: contract' (%s) at infinity is 0 (%g, %g)", be_label[k], vn,
+                  dx[4][a], dx[5][a]);
+            CHECK(isnan(dx[6][a]), "%s: contract' (%s) of NaN is NaN", be_label[k], vn);
+            CHECK(fabsf(dx[8][a]) <= 1e-30f, "%s: contract' (%s) at 1e30 is 0 to float (%g)", be_label[k], vn, dx[8][a]);
+        }
+        /* (2, 0, 0): y = (2 - 1/x, 0, 0): dy/dx = 1/x^2 = 0.25 along x, (2 - 1/r)/r = 0.75 across */
+        CHECK(near_f(dx[0][0], 0.25 * dy[0][0], 1e-7) && near_f(dx[0][1], 0.75 * dy[0][1], 1e-7) &&
+                  near_f(dx[0][2], 0.75 * dy[0][2], 1e-7),
+              "%s: contract' (%s) at (2, 0, 0): %g %g %g", be_label[k], vn, dx[0][0], dx[0][1], dx[0][2]);
+        nc_buf_release(bx); nc_buf_release(by); nc_buf_release(bg); nc_buf_release(bd);
+    }
+}
+
 /* ---- other golden values ------------------------------------------------------------ */
 static void golden_misc(int k)
 {
@@ -452,6 +506,7 @@ int main(void)
         extremes_nan(k);
         extremes_resample(k);
         pinned_sample_pdf(k);
+        golden_contract(k);
         extremes_activations(k);
     }
     for (int k = 0; k < NB; k++)

@@ -307,6 +307,27 @@ typedef struct {
     nc_buf *x, *flag;
 } nc_nonfinite_args;
 
+/* ---- 8c. scene contraction (mip-NeRF 360) ----------------------------------
+ * Unbounded space into a ball of radius 2: y = x for |x| <= 1, else
+ * y = (2 - 1/|x|) x/|x|, with |x| the Euclidean norm (norm = 2, mip-NeRF
+ * 360) or the largest |x_k| (norm = 0, nerfacto's cube).  Points at
+ * infinity land on the outer surface along their direction (the signs of
+ * their infinite components); NaN anywhere in a point makes all of it NaN.
+ * Backward: dx = J^T dy, with J = s I + s'(r) x (dr/dx)^T outside, s(r) =
+ * 2/r - 1/r^2, s'(r) = 2/r^3 - 2/r^2; dr/dx = x/r (Euclidean) or sign(x_m)
+ * e_m for the first axis m holding the largest |x_k| (cube); inside J = I;
+ * a point at infinity gets 0, NaN gets NaN. */
+typedef struct {
+    int n;    /* points */
+    int norm; /* 2: Euclidean ball, 0: L-infinity cube */
+} nc_contract_params;
+typedef struct {
+    nc_buf *x, *y;
+} nc_contract_fwd_args;
+typedef struct {
+    nc_buf *x, *dy, *dx;
+} nc_contract_bwd_args;
+
 /* ---- 9. occupancy grid and ray marching --------------------------------------
  * A G^3 grid over the cube box_min + [0, box_size]^3; cell (i, j, k) has
  * index i + G (j + G k) and covers box_min + box_size/G ([i, i+1] x ...).
@@ -385,6 +406,8 @@ struct nc_backend {
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);
     nc_status (*adam)(nc_backend *, const nc_adam_params *, const nc_adam_args *);
     nc_status (*nonfinite)(nc_backend *, const nc_nonfinite_params *, const nc_nonfinite_args *);
+    nc_status (*contract_fwd)(nc_backend *, const nc_contract_params *, const nc_contract_fwd_args *);
+    nc_status (*contract_bwd)(nc_backend *, const nc_contract_params *, const nc_contract_bwd_args *);
     nc_status (*mlp_fused_fwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_args *);
     nc_status (*mlp_fused_bwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_bwd_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);

@@ -48,6 +48,7 @@ typedef struct nc_op_case {
         nc_mse_params mse;
         nc_adam_params adam;
         nc_nonfinite_params nonfinite;
+        nc_contract_params contract;
         nc_mlp_fused_params fused;
         nc_hash_params hash;
         nc_occ_points_params occ_points;

@@ -21,6 +21,8 @@ X(gather) \
 X(mse) \
 X(adam) \
 X(nonfinite) \
+X(contract_fwd) \
+X(contract_bwd) \
 X(mlp_fused_fwd) \
 X(mlp_fused_bwd) \
 X(hash_fwd) \

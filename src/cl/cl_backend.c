@@ -646,6 +646,22 @@ static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
     return NC_OK;
 }
 
+static nc_status cb_contract_fwd(nc_backend *be, const nc_contract_params *p, const nc_contract_fwd_args *a)
+{
+    KERNEL("contract", "contract_fwd");
+    NC_CHECK(kargs(be, k, kname_, "iibb", p->n, p->norm, a->x, a->y));
+    RUN1(p->n);
+    return NC_OK;
+}
+
+static nc_status cb_contract_bwd(nc_backend *be, const nc_contract_params *p, const nc_contract_bwd_args *a)
+{
+    KERNEL("contract", "contract_bwd");
+    NC_CHECK(kargs(be, k, kname_, "iibbb", p->n, p->norm, a->x, a->dy, a->dx));
+    RUN1(p->n);
+    return NC_OK;
+}
+
 static nc_status cb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
 {
     if (p->n <= 0)
@@ -704,6 +720,8 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->mse = cb_mse;
     be->adam = cb_adam;
     be->nonfinite = cb_nonfinite;
+    be->contract_fwd = cb_contract_fwd;
+    be->contract_bwd = cb_contract_bwd;
     be->mlp_fused_fwd = cb_mlp_fused_fwd;
     be->fused_mlp = cl->tun.wg_fused > 0;
     be->mlp_fused_bwd = cb_mlp_fused_bwd;

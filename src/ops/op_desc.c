@@ -801,6 +801,69 @@ static const nc_op_desc op_nonfinite = {
      {{600000, -1, 0, 0}}, {{600000, 599999, 0, 0}}},
     {{2200000, -1, 0, 0}}, nonfinite_setup, nonfinite_run, nonfinite_flops, nonfinite_bytes};
 
+/* ---- scene contraction -------------------------------------------------------- */
+/* points at radii spread over 1e-3 .. 1e7 (log-uniform) in random
+ * directions; with extremes (d[2] = 1) every 8th point is one of: on the unit
+ * sphere or cube surface, along an axis, at 1e6 and 1e30, with an infinite or
+ * a NaN component */
+static nc_status contract_setup_common(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
+{
+    c->p.contract = (nc_contract_params){s->d[0], s->d[1]};
+    size_t n = (size_t)s->d[0];
+    float *x = add(c, "x", NC_F32, NC_IN, 3 * n);
+    for (size_t i = 0; i < n; i++) {
+        float u[4];
+        nc_fill_uniform(u, 4, seed, (uint32_t)(10 + i), -1.0f, 1.0f);
+        double d[3] = {u[0], u[1], u[2]}, len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) + 1e-9;
+        double r = pow(10.0, 2.0 + 5.0 * u[3]); /* 1e-3 .. 1e7 */
+        for (int k = 0; k < 3; k++)
+            x[3 * i + k] = (float)(r * d[k] / len);
+        if (s->d[2] && i % 8 == 7) {
+            static const float ext[][3] = {{1, 0, 0}, {0, -1, 0}, {0.6f, 0.8f, 0}, {1, 1, 1}, {1e6f, 0, 0},
+                                           {0, 0, -1e30f}, {3e30f, -2e30f, 1e30f}, {INFINITY, 0, 0},
+                                           {-INFINITY, INFINITY, 5}, {1, NAN, 0}, {0, 0, 0}, {1e-30f, 0, 2}};
+            memcpy(x + 3 * i, ext[(i / 8) % (sizeof ext / sizeof *ext)], 12);
+        }
+    }
+    if (bwd) {
+        nc_fill_uniform(add(c, "dy", NC_F32, NC_IN, 3 * n), 3 * n, seed, 1, -1.0f, 1.0f);
+        add(c, "dx", NC_F32, NC_OUT, 3 * n);
+    } else {
+        add(c, "y", NC_F32, NC_OUT, 3 * n);
+    }
+    /* a few ulps of values up to 2 (forward) or of s and s' r times |dy| */
+    tol(c, 1e-6, 2e-6, 1e-12);
+    return NC_OK;
+}
+static nc_status contract_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return contract_setup_common(c, s, seed, 0);
+}
+static nc_status contract_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return contract_setup_common(c, s, seed, 1);
+}
+static nc_status contract_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_contract_fwd_args a = {b[0], b[1]};
+    return be->contract_fwd(be, &c->p.contract, &a);
+}
+static nc_status contract_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_contract_bwd_args a = {b[0], b[1], b[2]};
+    return be->contract_bwd(be, &c->p.contract, &a);
+}
+static double contract_flops(const nc_shape *s) { return 20.0 * s->d[0]; }
+static double contract_bytes(const nc_shape *s) { return 24.0 * s->d[0]; }
+#define CONTRACT_SHAPES \
+    {{{1, 2, 0}}, {{7, 0, 1}}, {{93, 2, 1}}, {{93, 0, 1}}, {{4096, 2, 1}}, {{65536, 0, 0}}, {{262144, 2, 1}}}
+static const nc_op_desc op_contract_fwd = {
+    "contract_fwd", "n points, norm (2 ball, 0 cube), extremes", 7, CONTRACT_SHAPES,
+    {{1048576, 2, 0}}, contract_fwd_setup, contract_fwd_run, contract_flops, contract_bytes};
+static const nc_op_desc op_contract_bwd = {
+    "contract_bwd", "n points, norm (2 ball, 0 cube), extremes", 7, CONTRACT_SHAPES,
+    {{1048576, 2, 0}}, contract_bwd_setup, contract_bwd_run, contract_flops, contract_bytes};
+
 /* ---- hash encoding -------------------------------------------------------------- */
 /* growth 1.5 per level from base_res: the early levels are dense, the later
  * ones hashed (both paths in every multi-level shape) */

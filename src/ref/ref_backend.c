@@ -441,6 +441,29 @@ static nc_status rb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, cons
     return NC_OK;
 }
 
+static nc_status rb_contract_fwd(nc_backend *be, const nc_contract_params *p, const nc_contract_fwd_args *a)
+{
+    (void)be;
+    size_t n = 3 * (size_t)p->n;
+    double *x = din(a->x, n), *y = calloc(n ? n : 1, sizeof *y);
+    ref_contract_fwd(p, x, y);
+    free(x);
+    dout(a->y, y, n);
+    return NC_OK;
+}
+
+static nc_status rb_contract_bwd(nc_backend *be, const nc_contract_params *p, const nc_contract_bwd_args *a)
+{
+    (void)be;
+    size_t n = 3 * (size_t)p->n;
+    double *x = din(a->x, n), *g = din(a->dy, n), *d = calloc(n ? n : 1, sizeof *d);
+    ref_contract_bwd(p, x, g, d);
+    free(x);
+    free(g);
+    dout(a->dx, d, n);
+    return NC_OK;
+}
+
 static nc_status rb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
 {
     (void)be;
@@ -532,6 +555,8 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->mse = rb_mse;
     be->adam = rb_adam;
     be->nonfinite = rb_nonfinite;
+    be->contract_fwd = rb_contract_fwd;
+    be->contract_bwd = rb_contract_bwd;
     be->mlp_fused_fwd = rb_mlp_fused_fwd;
     be->mlp_fused_bwd = rb_mlp_fused_bwd;
     be->hash_fwd = rb_hash_fwd;

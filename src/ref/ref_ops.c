@@ -809,3 +809,84 @@ void ref_adam(const nc_adam_params *p, double *param, const double *grad, double
         param[i] -= p->lr * (m[i] * c1) / (sqrt(v[i] * c2) + p->eps);
     }
 }
+
+/* ---- scene contraction ------------------------------------------------------ */
+/* the norm of one point: Euclidean or the largest |x_k|; m: the first axis
+ * holding the largest |x_k| */
+static double contract_norm(int norm, const double *x, int *m)
+{
+    double r = 0.0;
+    *m = 0;
+    for (int k = 0; k < 3; k++)
+        if (fabs(x[k]) > fabs(x[*m]))
+            *m = k;
+    if (norm == 2)
+        r = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+    else
+        r = fabs(x[*m]);
+    return r;
+}
+
+/* a point with an infinite component: its direction from the infinite
+ * components' signs alone (the limit along that ray), on the outer surface */
+static void contract_at_infinity(int norm, const double *x, double *y)
+{
+    double d[3], n = 0.0;
+    for (int k = 0; k < 3; k++) {
+        d[k] = isinf(x[k]) ? (x[k] > 0 ? 1.0 : -1.0) : 0.0;
+        n = norm == 2 ? n + d[k] * d[k] : fmax(n, fabs(d[k]));
+    }
+    n = norm == 2 ? sqrt(n) : n;
+    for (int k = 0; k < 3; k++)
+        y[k] = 2.0 * d[k] / n;
+}
+
+void ref_contract_fwd(const nc_contract_params *p, const double *x, double *y)
+{
+    for (int i = 0; i < p->n; i++) {
+        const double *xi = x + 3 * (size_t)i;
+        double *yi = y + 3 * (size_t)i;
+        if (isnan(xi[0]) || isnan(xi[1]) || isnan(xi[2])) {
+            yi[0] = yi[1] = yi[2] = NAN;
+            continue;
+        }
+        if (isinf(xi[0]) || isinf(xi[1]) || isinf(xi[2])) {
+            contract_at_infinity(p->norm, xi, yi);
+            continue;
+        }
+        int m;
+        double r = contract_norm(p->norm, xi, &m);
+        for (int k = 0; k < 3; k++)
+            yi[k] = r <= 1.0 ? xi[k] : (2.0 - 1.0 / r) * xi[k] / r;
+    }
+}
+
+void ref_contract_bwd(const nc_contract_params *p, const double *x, const double *dy, double *dx)
+{
+    for (int i = 0; i < p->n; i++) {
+        const double *xi = x + 3 * (size_t)i, *g = dy + 3 * (size_t)i;
+        double *o = dx + 3 * (size_t)i;
+        if (isnan(xi[0]) || isnan(xi[1]) || isnan(xi[2])) {
+            o[0] = o[1] = o[2] = NAN;
+            continue;
+        }
+        if (isinf(xi[0]) || isinf(xi[1]) || isinf(xi[2])) {
+            o[0] = o[1] = o[2] = 0.0;
+            continue;
+        }
+        int m;
+        double r = contract_norm(p->norm, xi, &m);
+        if (r <= 1.0) {
+            for (int k = 0; k < 3; k++)
+                o[k] = g[k];
+            continue;
+        }
+        /* y_i = s(r) x_i: dy_i/dx_j = s delta_ij + s'(r) x_i dr/dx_j */
+        double s = 2.0 / r - 1.0 / (r * r), ds = 2.0 / (r * r * r) - 2.0 / (r * r);
+        double xg = xi[0] * g[0] + xi[1] * g[1] + xi[2] * g[2];
+        for (int j = 0; j < 3; j++) {
+            double drdx = p->norm == 2 ? xi[j] / r : (j == m ? (xi[m] > 0 ? 1.0 : -1.0) : 0.0);
+            o[j] = s * g[j] + ds * drdx * xg;
+        }
+    }
+}

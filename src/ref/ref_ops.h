@@ -61,6 +61,8 @@ void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const doub
 void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const double *const *y, double **d,
                        double **gx, int out_mask);
 int ref_any_nonfinite(const float *x, int n);
+void ref_contract_fwd(const nc_contract_params *p, const double *x, double *y);
+void ref_contract_bwd(const nc_contract_params *p, const double *x, const double *dy, double *dx);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
 #endif
