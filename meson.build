@@ -48,7 +48,7 @@ nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
   dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, m_dep, thread_dep])
 
-nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/run_config.c', 'src/cli/colmap_cmd.c',
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/run_config.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
   dependencies : nerfcl_dep, install : true)
 
 subdir('tests')

@@ -27,6 +27,13 @@ done
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
 "$nerfcl" render "$tmp/a" --cameras orbit --frames 2 > "$tmp/o.log" 2>&1; rc=$?
 check "orbit render writes its frames (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_orbit/orbit_0001.png ]"
+# the video step runs ffmpeg with an argument vector (no shell): a fake
+# ffmpeg on PATH records its arguments; a quote in the output path arrives
+# intact as one argument
+mkdir -p "$tmp/bin"
+printf '#!/bin/sh\nfor a in "$@"; do printf "%%s\\n" "$a"; done > "%s/ffmpeg.args"\n' "$tmp" > "$tmp/bin/ffmpeg"; chmod +x "$tmp/bin/ffmpeg"
+PATH="$tmp/bin:$PATH" "$nerfcl" render "$tmp/a" --cameras orbit --frames 2 --out "$tmp/it's here" > "$tmp/ff.log" 2>&1; rc=$?
+check "ffmpeg gets the frame pattern and the video path as whole arguments (exit $rc)" "[ $rc -eq 0 ] && grep -qx \"$tmp/it's here/orbit_%04d.png\" $tmp/ffmpeg.args && grep -qx \"$tmp/it's here/orbit.mp4\" $tmp/ffmpeg.args && grep -q 'video ' $tmp/ff.log"
 "$nerfcl" render "$tmp/a" --cameras spiral --frames 2 --depth --opacity > "$tmp/sp.log" 2>&1; rc=$?
 check "spiral render with depth (PNG + EXR) and opacity maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/a/render_spiral/spiral_0001.png ] && [ -s $tmp/a/render_spiral/spiral_0001_depth.png ] && [ -s $tmp/a/render_spiral/spiral_0001_depth.exr ] && [ -s $tmp/a/render_spiral/spiral_0001_opacity.png ]"
 check "the run has its training curve" "[ -s $tmp/a/curve.png ] && [ \$(wc -l < $tmp/a/metrics.csv) -ge 2 ]"

@@ -19,6 +19,7 @@
 
 #include "nerfcl/colmap.h"
 #include "nerfcl/colmap_db.h"
+#include "proc.h"
 #include "nerfcl/image.h"
 
 static double now_s(void)
@@ -57,25 +58,6 @@ static int remove_tree(const char *p)
         return rc | rmdir(p);
     }
     return unlink(p);
-}
-
-/* the executable: an explicit path, else the first "colmap" on PATH */
-static int find_program(const char *name, char *out, size_t len)
-{
-    if (strchr(name, '/')) {
-        snprintf(out, len, "%s", name);
-        return access(out, X_OK) == 0;
-    }
-    const char *path = getenv("PATH");
-    while (path && *path) {
-        const char *e = strchr(path, ':');
-        size_t n = e ? (size_t)(e - path) : strlen(path);
-        snprintf(out, len, "%.*s/%s", (int)n, path, name);
-        if (n && access(out, X_OK) == 0)
-            return 1;
-        path = e ? e + 1 : NULL;
-    }
-    return 0;
 }
 
 typedef struct {
@@ -119,24 +101,8 @@ static int run_stage(const runner *r, int stage, int n_stages, const char *what,
         fprintf(lf, "\n");
         fclose(lf);
     }
-    pid_t pid = fork();
-    if (pid == 0) {
-        int fd = open(r->log, O_WRONLY | O_APPEND | O_CREAT, 0644);
-        if (fd >= 0) {
-            dup2(fd, 1);
-            dup2(fd, 2);
-            close(fd);
-        }
-        int nul = open("/dev/null", O_RDONLY);
-        if (nul >= 0)
-            dup2(nul, 0);
-        setenv("QT_QPA_PLATFORM", "offscreen", 1); /* headless: no display needed */
-        execv(r->exe, args);
-        fprintf(stderr, "cannot run %s: %s\n", r->exe, strerror(errno));
-        _exit(127);
-    }
-    int status = 0;
-    if (pid < 0 || waitpid(pid, &status, 0) < 0) {
+    int status = nc_run_program(r->exe, args, r->log);
+    if (status < 0) {
         printf(" failed\n");
         return -1;
     }
@@ -247,7 +213,7 @@ int nc_cmd_colmap(int argc, char **argv)
         return 2;
     }
     char exe[4200];
-    if (!find_program(prog, exe, sizeof exe)) {
+    if (!nc_find_program(prog, exe, sizeof exe)) {
         fprintf(stderr, "nerfcl colmap: the COLMAP program '%s' is not installed or not executable (Debian: apt-get "
                         "install colmap; or --colmap PATH)\n", prog);
         return 2;

@@ -4,6 +4,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <sys/wait.h>
 #include <string.h>
 #include <dirent.h>
 #include <sys/stat.h>
@@ -16,6 +17,7 @@
 #include "nerfcl/metrics.h"
 #include "nerfcl/nerf.h"
 #include "nerfcl/scene.h"
+#include "proc.h"
 #include "run_config.h"
 #include "core/vec3.h"
 
@@ -952,10 +954,18 @@ static int render_or_eval(int argc, char **argv, int eval)
         return fail(NULL);
     if (orbit) {
         printf("%d %s frames at step %ld: %.2f s per %dx%d frame, %.0f rays/s\n", nv, split, step, trender / nv, sc.w, sc.h, rays_s);
-        char cmd[4600];
-        snprintf(cmd, sizeof cmd, "command -v ffmpeg >/dev/null 2>&1 && ffmpeg -y -loglevel error -framerate 30 -i '%s/%s_%%04d.png' -pix_fmt yuv420p '%s/%s.mp4'", odir, split, odir, split);
-        if (system(cmd) == 0)
-            printf("video %s/%s.mp4\n", odir, split);
+        char ff[4200], in[4600], mp4[4600];
+        snprintf(in, sizeof in, "%s/%s_%%04d.png", odir, split);
+        snprintf(mp4, sizeof mp4, "%s/%s.mp4", odir, split);
+        char *argv_ff[] = {"ffmpeg", "-y", "-loglevel", "error", "-framerate", "30", "-i", in,
+                           "-pix_fmt", "yuv420p", mp4, NULL};
+        if (nc_find_program("ffmpeg", ff, sizeof ff)) { /* an argument vector: no shell quoting of the paths */
+            int st = nc_run_program(ff, argv_ff, NULL);
+            if (st >= 0 && WIFEXITED(st) && WEXITSTATUS(st) == 0)
+                printf("video %s\n", mp4);
+            else
+                fprintf(stderr, "nerfcl: ffmpeg could not make %s from the frames; they are in %s\n", mp4, odir);
+        }
     } else if (eval)
         printf("%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                step, sum / nv, ssum / nv, mpath, trender / nv, sc.w, sc.h, rays_s);
