@@ -1,6 +1,6 @@
 /* Multiresolution hash encoding (see include/nerfcl/backend.h, 1b).
- * Forward: one work-item per (point, level).  Backward: the same work-items
- * scatter into a 64-bit fixed-point accumulator made of two 32-bit words per
+ * Forward: one work-item per (point, level).  Backward: one per (level, run
+ * of consecutive points), scattering into a 64-bit fixed-point accumulator made of two 32-bit words per
  * table float (core OpenCL 1.1 integer atomics only, no float atomics):
  * integer addition is associative, so the sum does not depend on the order
  * the adds land in.  A finish pass converts to float. */
@@ -84,33 +84,87 @@ inline void nc_fx_add(volatile __global uint *a, long q)
         atomic_add(a + 1, hi);
 }
 
+/* at most this many features a level are summed privately (the fast presets
+ * have 2); more take the per-sample path */
+#define NC_HASH_MERGE_FEATS 4
+
+/* v * 2^40 as an integer, or the NaN flag raised for a contribution that is
+ * not finite or not below 2^22 */
+inline long nc_fx_of(float v, volatile __global uint *bad)
+{
+    if (!(fabs(v) < NC_FX_LIMIT)) {
+        atomic_or(bad, 1u);
+        return 0;
+    }
+    return convert_long_rte(v * NC_FX_SCALE);
+}
+
+/* One work-item per (level, run of `run` consecutive samples).  Samples are
+ * packed ray by ray, so consecutive ones often fall in the same cell of a
+ * coarse level: their fixed-point contributions are summed privately while
+ * the cell stays the same and added once when it changes.  Integer sums are
+ * associative (mod 2^64, as the accumulator itself), so the result is the
+ * same bits as one add per sample, on any device and work-group size. */
 __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by,
                                float bz, float bsize, __global const float *x, __global const float *dout,
-                               volatile __global uint *acc, int flag_at)
+                               volatile __global uint *acc, int flag_at, int run)
 {
     volatile __global uint *bad = acc + flag_at;
-    int gid = get_global_id(0);
-    if (gid >= n * levels)
+    int runs = (n + run - 1) / run, gid = get_global_id(0);
+    if (gid >= runs * levels)
         return;
-    int l = gid / n, i = gid % n; /* level-major: neighbouring samples share cells (cache) */
-    uint c[3];
-    float f[3];
-    int res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
-    __global const float *g = dout + (size_t)i * levels * feats + l * feats;
-    for (int j = 0; j < 8; j++) {
-        size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1), c[2] + (j >> 2 & 1));
-        float w = nc_corner_w(j, f);
-        for (int q = 0; q < feats; q++) {
-            float v = w * g[q];
-            if (!(fabs(v) < NC_FX_LIMIT)) { /* NaN, inf or out of range */
-                atomic_or(bad, 1u);
-                continue;
+    int l = gid / runs, i0 = (gid % runs) * run, i1 = min(i0 + run, n); /* level-major, as the forward */
+    long sum[8 * NC_HASH_MERGE_FEATS];
+    uint cur[3] = {0, 0, 0};
+    int have = 0, res = 0;
+    for (int i = i0; i < i1; i++) {
+        uint c[3];
+        float f[3];
+        res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
+        __global const float *g = dout + (size_t)i * levels * feats + l * feats;
+        if (feats > NC_HASH_MERGE_FEATS) { /* one add per sample and corner */
+            for (int j = 0; j < 8; j++) {
+                size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1),
+                                        c[2] + (j >> 2 & 1));
+                float w = nc_corner_w(j, f);
+                for (int q = 0; q < feats; q++) {
+                    long fx = nc_fx_of(w * g[q], bad);
+                    if (fx != 0) /* most samples in empty space round to 0: no atomics */
+                        nc_fx_add(acc + 2 * (s + q), fx);
+                }
             }
-            long fx = convert_long_rte(v * NC_FX_SCALE);
-            if (fx != 0) /* most samples in empty space round to 0: no atomics */
-                nc_fx_add(acc + 2 * (s + q), fx);
+            continue;
+        }
+        if (have && (c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2])) {
+            for (int j = 0; j < 8; j++) {
+                size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1),
+                                        cur[2] + (j >> 2 & 1));
+                for (int q = 0; q < feats; q++)
+                    if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
+                        nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
+            }
+            have = 0;
+        }
+        if (!have) {
+            for (int e = 0; e < 8 * NC_HASH_MERGE_FEATS; e++)
+                sum[e] = 0;
+            cur[0] = c[0], cur[1] = c[1], cur[2] = c[2];
+            have = 1;
+        }
+        for (int j = 0; j < 8; j++) {
+            float w = nc_corner_w(j, f);
+            for (int q = 0; q < feats; q++)
+                sum[j * NC_HASH_MERGE_FEATS + q] += nc_fx_of(w * g[q], bad);
         }
     }
+    if (have)
+        for (int j = 0; j < 8; j++) {
+            size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1),
+                                    cur[2] + (j >> 2 & 1));
+            for (int q = 0; q < feats; q++)
+                if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
+                    nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
+        }
 }
 
 __kernel void hash_bwd_finish(int count, int accum, __global const uint *acc, int flag_at,

@@ -46,12 +46,55 @@ static void kernel_rng_matches_host(nc_backend *cl)
     free(nr); free(fr); free(t);
 }
 
+/* The hash backward sums a run of samples that share a cell privately
+ * (NERFCL_HASH_RUN, 16 by default) before its atomic adds: integer sums, so
+ * the same bits as one add per sample, for any run length. */
+static void hash_runs_identical(void)
+{
+    const nc_op_desc *op = NULL;
+    for (int i = 0; nc_op_descs[i]; i++)
+        if (!strcmp(nc_op_descs[i]->name, "hash_bwd"))
+            op = nc_op_descs[i];
+    const char *runs[3] = {"1", "7", "64"};
+    nc_backend *be[4];
+    be[0] = th_open_cl(NULL, 0);
+    for (int k = 0; k < 3; k++) {
+        setenv("NERFCL_HASH_RUN", runs[k], 1);
+        be[k + 1] = th_open_cl(NULL, 0);
+    }
+    unsetenv("NERFCL_HASH_RUN");
+    for (int s = 0; s < op->n_test_shapes; s++) {
+        nc_op_case c = {0};
+        c.op = op;
+        c.shape = op->test_shapes[s];
+        op->setup(&c, &c.shape, 5);
+        void *o[4][NC_CASE_MAX_T] = {{0}};
+        int ok = 1;
+        for (int k = 0; k < 4; k++)
+            ok &= th_run_case(be[k], &c, TH_FILL_CL_A, o[k]) == 0;
+        int same = ok;
+        for (int k = 1; k < 4 && ok; k++)
+            for (int t = 0; t < c.n_t; t++)
+                if (c.t[t].role != NC_IN)
+                    same &= memcmp(o[0][t], o[k][t], c.t[t].count * 4) == 0;
+        char name[256];
+        nc_op_shape_str(&c, name, sizeof name);
+        CHECK(same, "%s: runs of 16 (default), 1, 7 and 64 samples give the same bits", name);
+        for (int k = 0; k < 4; k++)
+            th_free_outputs(&c, o[k]);
+        nc_op_case_free(&c);
+    }
+    for (int k = 0; k < 4; k++)
+        nc_backend_destroy(be[k]);
+}
+
 int main(void)
 {
     philox_kat();
     nc_backend *cl = th_open_cl(NULL, 0);
     nc_backend *wg8 = th_open_cl(NULL, 8), *wg32 = th_open_cl(NULL, 32);
     kernel_rng_matches_host(cl);
+    hash_runs_identical();
     for (int i = 0; nc_op_descs[i]; i++) {
         const nc_op_desc *op = nc_op_descs[i];
         /* a mid-sized shape with tails: the third test shape */

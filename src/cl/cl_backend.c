@@ -350,8 +350,9 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
         KERNEL("hash", "hash_bwd_scatter");
         int r[16];
         hash_res(p, r);
-        NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbbi", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at));
-        RUN1((size_t)p->n * p->levels);
+        int run = CLB(be)->cl->tun.hash_run;
+        NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbbii", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at, run));
+        RUN1(cdiv((size_t)p->n, (size_t)run) * p->levels);
     }
     KERNEL("hash", "hash_bwd_finish");
     NC_CHECK(kargs(be, k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));

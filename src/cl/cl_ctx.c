@@ -251,10 +251,15 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
                             nc_cl_errstr(err));
     }
     c->tun.kchunk = 1024;
+    c->tun.hash_run = 16;
     default_tunables(c);
     load_tune_file(c);
     if (getenv("NERFCL_KCHUNK"))
         c->tun.kchunk = atoi(getenv("NERFCL_KCHUNK")) > 0 ? atoi(getenv("NERFCL_KCHUNK")) : 1024;
+    if (getenv("NERFCL_HASH_RUN")) /* 1 .. 256: the hash backward's run (bench, tests) */
+        c->tun.hash_run = atoi(getenv("NERFCL_HASH_RUN"));
+    if (c->tun.hash_run < 1 || c->tun.hash_run > 256)
+        c->tun.hash_run = 16;
     const char *e = getenv("NERFCL_TUNE");
     if (e) /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
         sscanf(e, "%d,%d,%zu,%zu,%d", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1], &c->tun.VN);

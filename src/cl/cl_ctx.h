@@ -20,6 +20,8 @@ typedef struct {
                         device takes the layer-by-layer GEMMs instead */
     size_t wg2d[2]; /* work-group size of the GEMM kernels */
     int kchunk;     /* batch rows per weight-gradient partial sum */
+    int hash_run;   /* consecutive samples per work-item of the hash backward (summed privately
+                       while they share a cell; 1: one work-item per sample) */
 } nc_cl_tunables;
 
 typedef struct {

@@ -884,6 +884,14 @@ static nc_status hash_setup_common(nc_op_case *c, const nc_shape *s, uint64_t se
     size_t nx = 3 * (size_t)p->n, nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats;
     float *x = add(c, "x", NC_F32, NC_IN, nx);
     nc_fill_uniform(x, nx, seed, 0, -1.7f, 1.7f); /* some points outside the box: clamped */
+    if (s->d[6]) /* as marching makes them: runs of 48 steps of 0.01 along random rays */
+        for (size_t i = 0; i < (size_t)p->n; i++) {
+            size_t r = i / 48, k = i % 48;
+            float o[6];
+            nc_fill_uniform(o, 6, seed, (uint32_t)(50 + r), -1.2f, 1.2f);
+            for (int a = 0; a < 3; a++)
+                x[3 * i + a] = o[a] + 0.01f * (float)k * o[3 + a];
+        }
     for (size_t i = 0; i < nx && i < 6; i++) /* the box's corners exactly */
         x[i] = p->box_min[i % 3] + (i < 3 ? 0.0f : p->box_size);
     /* float rounding of the cell position (about 1.2e-7 relative, times the
@@ -926,12 +934,13 @@ static double hash_flops(const nc_shape *s) { return (double)s->d[0] * s->d[1] *
 static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1] * s->d[2] * 9.0); }
 #define HASH_SHAPES                                                                                    \
     {{{1, 1, 2, 10, 4, 0}}, {{7, 4, 2, 12, 8, 1}}, {{93, 8, 4, 14, 16, 1}}, {{93, 2, 8, 8, 3, 0}},      \
-     {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}}}
+     {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}},                 \
+     {{1000, 8, 2, 12, 4, 1, 1}}, {{12288, 16, 2, 16, 16, 0, 1}}}
 static const nc_op_desc op_hash_fwd = {
-    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -", 7, HASH_SHAPES,
+    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, points along rays", 9, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_fwd_setup, hash_fwd_run, hash_flops, hash_bytes};
 static const nc_op_desc op_hash_bwd = {
-    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum", 7, HASH_SHAPES,
+    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, points along rays", 9, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
 
 /* ---- occupancy grid ----------------------------------------------------------- */
