@@ -99,6 +99,18 @@ inline long nc_fx_of(float v, volatile __global uint *bad)
     return convert_long_rte(v * NC_FX_SCALE);
 }
 
+/* add the private sums of cell cur's 8 corners at level l */
+inline void nc_fx_flush(volatile __global uint *acc, const long *sum, int l, int res, int log2_size, int feats,
+                        const uint *cur)
+{
+    for (int j = 0; j < 8; j++) {
+        size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1), cur[2] + (j >> 2 & 1));
+        for (int q = 0; q < feats; q++)
+            if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
+                nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
+    }
+}
+
 /* One work-item per (level, run of `run` consecutive samples).  Samples are
  * packed ray by ray, so consecutive ones often fall in the same cell of a
  * coarse level: their fixed-point contributions are summed privately while
@@ -136,13 +148,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
             continue;
         }
         if (have && (c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2])) {
-            for (int j = 0; j < 8; j++) {
-                size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1),
-                                        cur[2] + (j >> 2 & 1));
-                for (int q = 0; q < feats; q++)
-                    if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
-                        nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
-            }
+            nc_fx_flush(acc, sum, l, res, log2_size, feats, cur);
             have = 0;
         }
         if (!have) {
@@ -158,13 +164,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
         }
     }
     if (have)
-        for (int j = 0; j < 8; j++) {
-            size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1),
-                                    cur[2] + (j >> 2 & 1));
-            for (int q = 0; q < feats; q++)
-                if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
-                    nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
-        }
+        nc_fx_flush(acc, sum, l, res, log2_size, feats, cur);
 }
 
 __kernel void hash_bwd_finish(int count, int accum, __global const uint *acc, int flag_at,
