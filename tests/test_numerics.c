@@ -415,6 +415,35 @@ static void golden_contract(int k)
 }
 
 /* ---- other golden values ------------------------------------------------------------ */
+/* mip-NeRF 360's spacing (lindisp 2), 4 deterministic samples: by hand from
+ * g(t) = t/2 below 1 and 1 - 1/(2t) above: near 0.5, far 1e3, and far = inf */
+static void golden_piecewise(int k)
+{
+    nc_backend *be = bes[k];
+    float nr[2] = {0.5f, 0.2f}, fr[2] = {1000.0f, INFINITY}, t[8], d[8];
+    int32_t st[2], ct[2];
+    const double e[8] = {0.687375000, 1.066240171, 1.775804661, 5.308560053,
+                         0.425, 0.875, 1.481481481, 4.444444444};
+    nc_sample_params p = {2, 4, 1, 2, 0, 0, 1e10f};
+    nc_buf *bn = th_upload(be, nr, 8), *bf = th_upload(be, fr, 8), *bt = th_upload(be, NULL, 32);
+    nc_buf *bd = th_upload(be, NULL, 32), *bs = th_upload(be, NULL, 8), *bc = th_upload(be, NULL, 8);
+    nc_sample_args a = {bn, bf, bt, bd, bs, bc};
+    CHECK(be->sample(be, &p, &a) == NC_OK, "%s", nc_last_error());
+    th_download(bt, t, 32);
+    th_download(bd, d, 32);
+    th_download(bs, st, 8);
+    th_download(bc, ct, 8);
+    for (int i = 0; i < 8; i++)
+        CHECK(near_f(t[i], e[i], 2e-7 * e[i]), "%s: piecewise spacing sample %d = %.9g, expected %.9g", be_label[k], i,
+              t[i], e[i]);
+    CHECK(d[3] == 1e10f && d[7] == 1e10f && near_f(d[0], e[1] - e[0], 1e-6), "%s: piecewise deltas", be_label[k]);
+    nc_buf *all[] = {bn, bf, bt, bd, bs, bc};
+    for (int i = 0; i < 6; i++)
+        nc_buf_release(all[i]);
+    (void)st;
+    (void)ct;
+}
+
 static void golden_misc(int k)
 {
     nc_backend *be = bes[k];
@@ -507,6 +536,7 @@ int main(void)
         extremes_resample(k);
         pinned_sample_pdf(k);
         golden_contract(k);
+        golden_piecewise(k);
         extremes_activations(k);
     }
     for (int k = 0; k < NB; k++)

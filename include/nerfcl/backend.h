@@ -149,7 +149,10 @@ typedef struct {
 /* ---- 4. stratified sampling ----------------------------------------------
  * n_samples bins between near and far per ray, one sample per bin at
  * (i + u)/N with u Philox(seed, ray, i, STRATIFIED, step), or 0.5 when
- * deterministic; lindisp spaces bins linearly in disparity.  delta_i =
+ * deterministic; lindisp 1 spaces bins linearly in disparity; lindisp 2
+ * as mip-NeRF 360 does for unbounded scenes: uniform in g(t) = t/2 below
+ * t = 1 and 1 - 1/(2t) beyond (linear in depth inside the unit region,
+ * in disparity outside; far may be inf).  delta_i =
  * t_{i+1} - t_i, the last one last_delta (1e10 in the paper).  Writes the
  * packed layout too (start = r*N, count = N). */
 typedef struct {

@@ -350,22 +350,25 @@ static const nc_op_desc op_rays = {
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */
-static void near_far(nc_op_case *c, int n, uint64_t seed)
+/* near in [1, 3), far near + [1, 5); unbounded: near in [0.05, 0.5), far
+ * 100 .. 1e4 (log-uniform), so the ray crosses t = 1 */
+static void near_far_range(nc_op_case *c, int n, uint64_t seed, int unbounded)
 {
     float *nr = add(c, "near", NC_F32, NC_IN, (size_t)n);
     float *fr = add(c, "far", NC_F32, NC_IN, (size_t)n);
-    nc_fill_uniform(nr, (size_t)n, seed, 10, 1.0f, 3.0f);
+    nc_fill_uniform(nr, (size_t)n, seed, 10, unbounded ? 0.05f : 1.0f, unbounded ? 0.5f : 3.0f);
     nc_fill_uniform(fr, (size_t)n, seed, 11, 1.0f, 5.0f);
     for (int i = 0; i < n; i++)
-        fr[i] += nr[i];
+        fr[i] = unbounded ? powf(10.0f, 2.0f + 0.5f * (fr[i] - 1.0f)) : fr[i] + nr[i];
 }
+
 
 static nc_status sample_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_sample_params *p = &c->p.sample;
     *p = (nc_sample_params){s->d[0], s->d[1], s->d[2], s->d[3], seed, 11, 1e10f};
     size_t S = (size_t)p->n_rays * p->n_samples;
-    near_far(c, p->n_rays, seed);
+    near_far_range(c, p->n_rays, seed, s->d[3] == 2);
     add(c, "t", NC_F32, NC_OUT, S);
     tol(c, 2e-6, 2e-6, 1e-12);
     add(c, "delta", NC_F32, NC_OUT, S);
@@ -382,9 +385,9 @@ static nc_status sample_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double sample_flops(const nc_shape *s) { return 20.0 * s->d[0] * s->d[1]; }
 static double sample_bytes(const nc_shape *s) { return 8.0 * s->d[0] * s->d[1]; }
 static const nc_op_desc op_sample = {
-    "sample", "n_rays, n_samples, deterministic, lindisp", 6,
+    "sample", "n_rays, n_samples, deterministic, lindisp (2: mip-NeRF 360, near < 1 < far)", 9,
     {{{1, 1, 0, 0}}, {{7, 64, 0, 0}}, {{93, 7, 1, 0}}, {{93, 64, 0, 1}}, {{93, 193, 1, 1}},
-     {{65536, 256, 0, 0}}},
+     {{65536, 256, 0, 0}}, {{7, 5, 1, 2}}, {{93, 64, 0, 2}}, {{4096, 128, 0, 2}}},
     {{65536, 64, 0, 0}}, sample_setup, sample_run, sample_flops, sample_bytes};
 
 /* ---- packed layouts (points, compositing) ---------------------------------- */

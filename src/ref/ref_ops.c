@@ -457,8 +457,15 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
 }
 
 /* ---- stratified sampling ------------------------------------------------- */
+/* mode 2: s uniform in g(t), g(t) = t/2 for t < 1 and 1 - 1/(2t) beyond (linear in
+ * depth up to 1, in disparity after), inverted piece by piece */
 static double lerp_depth(int lindisp, double near, double far, double s)
 {
+    if (lindisp == 2) {
+        double gn = near < 1 ? near / 2 : 1 - 1 / (2 * near), gf = far < 1 ? far / 2 : 1 - 1 / (2 * far);
+        double g = gn + s * (gf - gn);
+        return g < 0.5 ? 2 * g : 1 / (2 * (1 - g));
+    }
     if (lindisp)
         return 1.0 / (1.0 / near * (1.0 - s) + 1.0 / far * s);
     return near * (1.0 - s) + far * s;
