@@ -113,7 +113,10 @@ static float *read_all(nc_buf *b, size_t n)
 /* The fast model's path (hash grid, SH directions, the tiny MLP with a
  * 2-layer colour branch, trunc-exp density, one net, early termination,
  * Adam eps 1e-15): one step on both backends, then a render */
-static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
+/* contract: the unbounded variant instead of the occupancy grid: points
+ * contracted into the ball of radius 2 before the grid, stratified samples
+ * in disparity out to far 1e4 (the rays reach the contracted shell) */
+static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img, int contract)
 {
     nc_nerf_config cfg;
     nc_nerf_config_paper(&cfg);
@@ -147,6 +150,18 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     cfg.occ_thickness = 0.06f; /* threshold sigma 1 = dt: about the median density at init */
     cfg.march_dt = 0.06f;
     cfg.n_coarse = 64; /* the per-ray cap */
+    if (contract) {
+        cfg.occ_res = 0;
+        cfg.contract = 2;
+        cfg.lindisp = 1;
+        cfg.near = 1.0f;
+        cfg.far = 1e4f;
+        cfg.n_coarse = 32;
+        for (int k = 0; k < 3; k++)
+            cfg.box_min[k] = -2.0f;
+        cfg.box_size = 4.0f;
+    }
+    const char *tag = contract ? "fast, contracted" : "fast";
     nc_nerf *n[2];
     double loss[2];
     float *gg[2], *gt[2], *gm[2], *t0[2], *m0p[2], *m1p[2];
@@ -167,8 +182,22 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         gg[k] = read_all(n[k]->net[0].grid.grad, nt);
         gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
-        occ[k] = malloc(4 * 4096);
-        th_download(n[k]->occ, occ[k], 4 * 4096);
+        if (contract) { /* the last sample points the grid saw: contracted, all within radius 2, the far ones near it */
+            float *xyz = read_all(n[k]->xyz, 3 * 48 * 32);
+            double rmax = 0, rmin = 1e30;
+            for (int q = 0; q < 48 * 32; q++) {
+                double r = sqrt((double)xyz[3 * q] * xyz[3 * q] + (double)xyz[3 * q + 1] * xyz[3 * q + 1] +
+                                (double)xyz[3 * q + 2] * xyz[3 * q + 2]);
+                rmax = r > rmax ? r : rmax;
+                rmin = r < rmin ? r : rmin;
+            }
+            CHECK(rmax <= 2.0 + 1e-6 && rmax > 1.99 && rmin < 1.9, "%s: sample points contracted into radius 2 "
+                  "(%s: radii %.4f .. %.6f)", tag, bes[k]->name, rmin, rmax);
+            free(xyz);
+        }
+        occ[k] = calloc(4096, 4);
+        if (!contract)
+            th_download(n[k]->occ, occ[k], 4 * 4096);
         vis[k] = n[k]->stat_visited;
         smp[k] = n[k]->stat_samples;
     }
@@ -179,12 +208,14 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     }
     printf("fast: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference)\n", occupied,
            vis[0], smp[0], vis[1], smp[1]);
+    if (!contract) {
     CHECK(same, "fast: the occupancy mask after the step-0 refresh is the reference's");
     CHECK(occupied > 1024 + 500 && occupied < 4096 - 500, "fast: the refresh emptied some probed cells (%d occupied)", occupied);
     CHECK(smp[0] == smp[1] && smp[0] > 0 && smp[0] < 0.9 * (vis[0] < 64 * 48 ? vis[0] : 64 * 48),
           "fast: marching skipped the empty cells, the same samples on both backends (%.0f vs %.0f of %.0f steps)",
           smp[0], smp[1], vis[0]);
-    CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "fast: loss %.8g vs reference %.8g", loss[0], loss[1]);
+    }
+    CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "%s: loss %.8g vs reference %.8g", tag, loss[0], loss[1]);
     size_t nz = 0;
     for (size_t e = 0; e < nt; e++)
         nz += gg[1][e] != 0.0f;
@@ -195,8 +226,8 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     double rg, rm;
     max_err_rms(gg[0], gg[1], nt, &rg);
     max_err_rms(gm[0], gm[1], np, &rm);
-    CHECK(cmp_rms("grid grad", gg[0], gg[1], nt, 2e-4, 1e-3, 1e-6), "fast: hash grid gradient vs reference");
-    CHECK(cmp_rms("mlp grad", gm[0], gm[1], np, 2e-4, 1e-3, 1e-6), "fast: MLP gradient vs reference");
+    CHECK(cmp_rms("grid grad", gg[0], gg[1], nt, 2e-4, 1e-3, 1e-6), "%s: hash grid gradient vs reference", tag);
+    CHECK(cmp_rms("mlp grad", gm[0], gm[1], np, 2e-4, 1e-3, 1e-6), "%s: MLP gradient vs reference", tag);
     /* Adam (eps 1e-15): each backend's own first step element by element,
      * then across backends with sign flips only within the noise */
     for (int k = 0; k < 2; k++) {
@@ -212,7 +243,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         rgb[k] = malloc(sizeof(float) * w * h * 3);
         CHECK(nc_nerf_render(n[k], cams, w, h, rgb[k], NULL, NULL) == NC_OK, "%s", nc_last_error());
     }
-    CHECK(th_compare_f32("fast render", rgb[0], rgb[1], (size_t)w * h * 3, 1e-3, 1e-3, 1e-7), "fast: rendered view vs reference");
+    CHECK(th_compare_f32("fast render", rgb[0], rgb[1], (size_t)w * h * 3, 1e-3, 1e-3, 1e-7), "%s: rendered view vs reference", tag);
     for (int k = 0; k < 2; k++) {
         free(rgb[k]);
         free(gg[k]);
@@ -320,7 +351,8 @@ int main(void)
     }
     CHECK(th_compare_f32("render rgb", rgb[0], rgb[1], W * H * 3, 1e-4, 1e-3, 1e-8), "rendered view: OpenCL vs reference");
     CHECK(th_compare_f32("render depth", dep[0], dep[1], W * H, 1e-3, 1e-3, 1e-8), "rendered depth: OpenCL vs reference");
-    test_fast(bes, cams, NCAM, W, H, img);
+    test_fast(bes, cams, NCAM, W, H, img, 0);
+    test_fast(bes, cams, NCAM, W, H, img, 1);
     for (int k = 0; k < 2; k++) {
         free(rgb[k]); free(dep[k]); free(grad_c[k]); free(grad_f[k]); free(par_c[k]); free(par_f[k]);
         free(p0_c[k]); free(p0_f[k]);

@@ -56,6 +56,9 @@ typedef struct {
      * then sees NDC positions and the world view directions) */
     float ndc_near;
     int lindisp;             /* stratified samples linear in disparity (unbounded depth without NDC) */
+    int contract;            /* unbounded scenes: sample points contracted before the hash grid
+                                (0 off, 2 ball, 1 cube; the grid's box is then [-2, 2]^3; needs
+                                the hash encoding and no occupancy grid) */
     int nan_skip;            /* 1: a step whose gradients hold a NaN/inf is skipped (checked on the
                                 device, read with the loss); 0: applied (the trainer then stops) */
 } nc_nerf_config;

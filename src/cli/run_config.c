@@ -129,6 +129,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "ndc_near", c->ndc_near);
     cJSON_AddNumberToObject(o, "lindisp", c->lindisp);
     cJSON_AddStringToObject(o, "nan_policy", c->nan_skip ? "skip" : "stop");
+    cJSON_AddStringToObject(o, "contract", c->contract == 2 ? "ball" : c->contract == 1 ? "cube" : "off");
     cJSON_AddNumberToObject(o, "occ_res", c->occ_res);
     if (c->occ_res > 0) {
         cJSON_AddNumberToObject(o, "occ_every", c->occ_every);
@@ -252,6 +253,11 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         if (strcmp(k, "pos_enc") == 0 && cJSON_IsString(it) &&
             (!strcmp(it->valuestring, "hash") || !strcmp(it->valuestring, "freq"))) {
             c->pos_enc = !strcmp(it->valuestring, "hash") ? NC_POS_HASH : NC_ENC_FREQ;
+            continue;
+        }
+        if (strcmp(k, "contract") == 0 && cJSON_IsString(it) &&
+            (!strcmp(it->valuestring, "off") || !strcmp(it->valuestring, "ball") || !strcmp(it->valuestring, "cube"))) {
+            c->contract = !strcmp(it->valuestring, "ball") ? 2 : !strcmp(it->valuestring, "cube") ? 1 : 0;
             continue;
         }
         if (strcmp(k, "nan_policy") == 0 && cJSON_IsString(it) &&

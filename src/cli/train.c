@@ -173,6 +173,11 @@ static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
 static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
 {
     const char *from = "the config";
+    if (c->contract && c->box_size <= 0) { /* contracted space is the ball or cube of radius 2 */
+        c->box_min[0] = c->box_min[1] = c->box_min[2] = -2.0f;
+        c->box_size = 4.0f;
+        printf("scene box [-2 -2 -2] + 4 (contracted space: |x| > 1 is mapped into radius 2)\n");
+    }
     if (c->ndc_near > 0 && c->box_size <= 0) { /* NDC space is the cube [-1, 1]^3 */
         c->box_min[0] = c->box_min[1] = c->box_min[2] = -1.0f;
         c->box_size = 2.0f;

@@ -211,6 +211,11 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         BUF(grad_bad, 4);
     if (c->ndc_near > 0)
         BUF(ray_viewdir, 12 * R);
+    if (c->contract && (c->pos_enc != NC_POS_HASH || c->occ_res > 0)) {
+        s = nc_set_error(NC_ERR_INVALID, "nerf: contract needs pos_enc hash and occ_res 0 (marching in "
+                                         "contracted space is not built yet)");
+        goto fail;
+    }
     if (c->occ_res > 0) {
         if (c->n_fine || c->occ_res > 256 || !(c->box_size > 0) || c->occ_every < 1 || !(c->occ_decay > 0)) {
             s = nc_set_error(NC_ERR_INVALID, "nerf: the occupancy grid needs n_fine = 0, occ_res <= 256, "
@@ -307,6 +312,17 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
     return NC_OK;
 }
 
+/* unbounded scenes: the S sample points contracted in place (the op reads a
+ * point before it writes it) */
+static nc_status contract_points(nc_nerf *n, int S)
+{
+    if (!n->cfg.contract)
+        return NC_OK;
+    nc_contract_params cp = {S, n->cfg.contract == 2 ? 2 : 0};
+    nc_contract_fwd_args ca = {n->xyz, n->xyz};
+    return n->be->contract_fwd(n->be, &cp, &ca);
+}
+
 /* One net's forward over the packed samples (t, layout) of the current rays;
  * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
 static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, nc_buf *delta,
@@ -322,6 +338,7 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, 
     nc_points_params pp = {rays};
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
+    NC_CHECK(contract_points(n, S));
     nc_encode_params e1 = enc_pos(n, S), e2 = enc_dir(n, S);
     if (n->cfg.pos_enc == NC_POS_HASH) {
         nc_hash_params hp = n->hash;
@@ -365,6 +382,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
     nc_points_params pp = {rays};
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
+    NC_CHECK(contract_points(n, S));
     nc_hash_params hp = n->hash;
     hp.n = S;
     hp.accum = accum;
