@@ -228,6 +228,8 @@ int nc_cmd_colmap(int argc, char **argv)
     char work[4200], log[4300], db[4300], sparse[4300], undist[4300], path[4400], model_dir[4400], note[512];
     nc_colmap_model m;
     memset(&m, 0, sizeof m);
+    nc_colmap_view_graph vg = {0}; /* freed at done */
+    nc_view_graph_stats vs = {0};  /* of the view graph at the threshold last mapped */
     if (n_photos < 2) {
         fprintf(stderr, "nerfcl colmap: %s: %d photos (.png/.jpg/.tif) found; COLMAP needs at least 2, better 20+\n",
                 photos, n_photos);
@@ -303,7 +305,6 @@ int nc_cmd_colmap(int argc, char **argv)
             goto done;
     }
     /* the view-graph threshold from the verified matches, unless given */
-    nc_colmap_view_graph vg = {0};
     int chosen = min_matches > 0 ? 0 : 1;
     if (nc_colmap_db_read(db, &vg) != NC_OK) {
         fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
@@ -315,7 +316,6 @@ int nc_cmd_colmap(int argc, char **argv)
         printf("%s\n", why);
     }
     for (;;) {
-        nc_view_graph_stats vs;
         nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
         char mm[32], stage[96];
         snprintf(mm, sizeof mm, "%d", min_matches);
@@ -353,7 +353,6 @@ int nc_cmd_colmap(int argc, char **argv)
                                                 "too little texture"
                                               : "",
                         focal > 0 ? "" : "; --focal PX may help photos without EXIF");
-                nc_colmap_view_graph_free(&vg);
                 goto done;
             }
             break;
@@ -379,19 +378,15 @@ int nc_cmd_colmap(int argc, char **argv)
                m.n_images, n_photos, min_matches, m.n_points, m.mean_error);
         fflush(stdout);
         if (m.n_images < 2 || m.n_images < min_reg * n_photos) {
-            nc_view_graph_stats vs;
-            nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
             fprintf(stderr,
                     "nerfcl colmap: only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
                     "the view graph kept %d of %d verified pairs, %d photo(s) with fewer than 3, the largest "
                     "connected part %d photos; see %s; the work is in %s\n",
                     m.n_images, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
                     vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, log, work);
-            nc_colmap_view_graph_free(&vg);
             goto done;
         }
     }
-    nc_colmap_view_graph_free(&vg);
     {
         char *a[] = {exe, "image_undistorter", "--image_path", (char *)photos, "--input_path", model_dir,
                      "--output_path", undist, "--output_type", "COLMAP", NULL};
@@ -429,6 +424,7 @@ int nc_cmd_colmap(int argc, char **argv)
     rc = 0;
 done:
     nc_colmap_free(&m);
+    nc_colmap_view_graph_free(&vg);
     for (int i = 0; names && i < n_photos; i++)
         free(names[i]);
     free(names);

@@ -18,6 +18,20 @@ static nc_status db_fail(sqlite3 *db, const char *path, const char *what)
     return s;
 }
 
+/* the index of id in the sorted ids[0..n), or -1 */
+static int id_index(const long long *ids, int n, long long id)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (ids[mid] < id)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo < n && ids[lo] == id ? lo : -1;
+}
+
 nc_status nc_colmap_db_read(const char *path, nc_colmap_view_graph *g)
 {
     memset(g, 0, sizeof *g);
@@ -54,13 +68,7 @@ nc_status nc_colmap_db_read(const char *path, nc_colmap_view_graph *g)
     int pc = 0;
     while (sqlite3_step(st) == SQLITE_ROW) {
         long long pid = sqlite3_column_int64(st, 0), i1 = pid / NC_COLMAP_PAIR_BASE, i2 = pid % NC_COLMAP_PAIR_BASE;
-        int a = -1, b = -1;
-        for (int k = 0; k < n; k++) { /* ids are few: a scan is plain and enough */
-            if (ids[k] == i1)
-                a = k;
-            if (ids[k] == i2)
-                b = k;
-        }
+        int a = id_index(ids, n, i1), b = id_index(ids, n, i2);
         if (a < 0 || b < 0)
             continue; /* a pair of an image that is not in the images table */
         if (g->n_pairs == pc) {
