@@ -33,6 +33,7 @@ core_src = files(
   'src/model/nerf.c',
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
+  'src/io/scene_kind.c',
   'src/io/llff.c',
   'src/io/colmap.c',
   'src/io/colmap_db.c',

@@ -65,3 +65,72 @@ inline float nc_act_grad(int a, float y)
     default: return 1.0f;
     }
 }
+
+/* ---- shared by the sampling (rays.cl), marching (occ.cl) and contraction
+ * (contract.cl) programs ---- */
+/* mip-NeRF 360's spacing (backend.h, 4): g(t) = t/2 below 1, 1 - 1/(2t) above;
+ * its complement 1 - g(t) is kept apart, so that t = 1/(2 (1 - g)) near far
+ * does not take the rounding of 1 - g (g within 1e-4 of 1 at far = 1e4) */
+inline float nc_piecewise_g(float t) { return t < 1.0f ? 0.5f * t : 1.0f - 0.5f / t; }
+inline float nc_piecewise_gc(float t) { return t < 1.0f ? 1.0f - 0.5f * t : 0.5f / t; }
+
+/* s in [0, 1) and sc = 1 - s computed apart (mode 2 is steep in s near far) */
+inline float nc_depth_at(int lindisp, float near, float far, float s, float sc)
+{
+    if (lindisp == 2) {
+        float w = nc_piecewise_g(near) * sc + nc_piecewise_g(far) * s;
+        float wc = nc_piecewise_gc(near) * sc + nc_piecewise_gc(far) * s;
+        return w < 0.5f ? 2.0f * w : 0.5f / wc;
+    }
+    if (lindisp)
+        return 1.0f / ((1.0f / near) * (1.0f - s) + (1.0f / far) * s);
+    return near * (1.0f - s) + far * s;
+}
+
+/* the point's norm (Euclidean, scaled so that no square overflows, or the
+ * largest |x_k|) and the first axis holding the largest |x_k| */
+inline float nc_contract_norm(int norm, const float *x, int *m)
+{
+    *m = 0;
+    for (int k = 1; k < 3; k++)
+        if (fabs(x[k]) > fabs(x[*m]))
+            *m = k;
+    float a = fabs(x[*m]);
+    if (norm != 2 || a == 0.0f)
+        return a;
+    float u = x[0] / a, v = x[1] / a, w = x[2] / a;
+    return a * sqrt(u * u + v * v + w * w);
+}
+
+/* 0: finite, 1: an infinite component (and no NaN), 2: NaN */
+inline int nc_contract_class(const float *x)
+{
+    if (isnan(x[0]) || isnan(x[1]) || isnan(x[2]))
+        return 2;
+    return isinf(x[0]) || isinf(x[1]) || isinf(x[2]) ? 1 : 0;
+}
+
+/* contract(x) (backend.h, 8c): x inside the unit ball (norm 2) or cube
+ * (norm 0), (2 - 1/|x|) x/|x| beyond; infinite components on the outer
+ * surface along them, NaN to NaN */
+inline void nc_contract_point(int norm, const float *p, float *o)
+{
+    int cls = nc_contract_class(p);
+    if (cls == 2) {
+        o[0] = o[1] = o[2] = NAN;
+    } else if (cls == 1) { /* on the outer surface along the infinite components */
+        float d[3], len = 0.0f;
+        for (int k = 0; k < 3; k++) {
+            d[k] = isinf(p[k]) ? copysign(1.0f, p[k]) : 0.0f;
+            len = norm == 2 ? len + d[k] * d[k] : fmax(len, fabs(d[k]));
+        }
+        len = norm == 2 ? sqrt(len) : len;
+        for (int k = 0; k < 3; k++)
+            o[k] = 2.0f * d[k] / len;
+    } else {
+        int m;
+        float r = nc_contract_norm(norm, p, &m);
+        for (int k = 0; k < 3; k++)
+            o[k] = r <= 1.0f ? p[k] : (2.0f - 1.0f / r) * (p[k] / r);
+    }
+}

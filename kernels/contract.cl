@@ -1,52 +1,12 @@
 /* Scene contraction (include/nerfcl/backend.h, 8c), one work-item per point. */
 
-/* the point's norm (Euclidean, scaled so that no square overflows, or the
- * largest |x_k|) and the first axis holding the largest |x_k| */
-inline float nc_contract_norm(int norm, const float *x, int *m)
-{
-    *m = 0;
-    for (int k = 1; k < 3; k++)
-        if (fabs(x[k]) > fabs(x[*m]))
-            *m = k;
-    float a = fabs(x[*m]);
-    if (norm != 2 || a == 0.0f)
-        return a;
-    float u = x[0] / a, v = x[1] / a, w = x[2] / a;
-    return a * sqrt(u * u + v * v + w * w);
-}
-
-/* 0: finite, 1: an infinite component (and no NaN), 2: NaN */
-inline int nc_contract_class(const float *x)
-{
-    if (isnan(x[0]) || isnan(x[1]) || isnan(x[2]))
-        return 2;
-    return isinf(x[0]) || isinf(x[1]) || isinf(x[2]) ? 1 : 0;
-}
-
 __kernel void contract_fwd(int n, int norm, __global const float *x, __global float *y)
 {
     int i = get_global_id(0);
     if (i >= n)
         return;
     float p[3] = {x[3 * i], x[3 * i + 1], x[3 * i + 2]}, o[3];
-    int cls = nc_contract_class(p);
-    if (cls == 2) {
-        o[0] = o[1] = o[2] = NAN;
-    } else if (cls == 1) { /* on the outer surface along the infinite components */
-        float d[3], len = 0.0f;
-        for (int k = 0; k < 3; k++) {
-            d[k] = isinf(p[k]) ? copysign(1.0f, p[k]) : 0.0f;
-            len = norm == 2 ? len + d[k] * d[k] : fmax(len, fabs(d[k]));
-        }
-        len = norm == 2 ? sqrt(len) : len;
-        for (int k = 0; k < 3; k++)
-            o[k] = 2.0f * d[k] / len;
-    } else {
-        int m;
-        float r = nc_contract_norm(norm, p, &m);
-        for (int k = 0; k < 3; k++)
-            o[k] = r <= 1.0f ? p[k] : (2.0f - 1.0f / r) * (p[k] / r);
-    }
+    nc_contract_point(norm, p, o);
     for (int k = 0; k < 3; k++)
         y[3 * i + k] = o[k];
 }

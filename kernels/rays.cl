@@ -100,25 +100,6 @@ __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, u
     pix_out[r] = id;
 }
 
-/* mip-NeRF 360's spacing (backend.h, 4): g(t) = t/2 below 1, 1 - 1/(2t) above;
- * its complement 1 - g(t) is kept apart, so that t = 1/(2 (1 - g)) near far
- * does not take the rounding of 1 - g (g within 1e-4 of 1 at far = 1e4) */
-inline float nc_piecewise_g(float t) { return t < 1.0f ? 0.5f * t : 1.0f - 0.5f / t; }
-inline float nc_piecewise_gc(float t) { return t < 1.0f ? 1.0f - 0.5f * t : 0.5f / t; }
-
-/* s in [0, 1) and sc = 1 - s computed apart (mode 2 is steep in s near far) */
-inline float nc_depth_at(int lindisp, float near, float far, float s, float sc)
-{
-    if (lindisp == 2) {
-        float w = nc_piecewise_g(near) * sc + nc_piecewise_g(far) * s;
-        float wc = nc_piecewise_gc(near) * sc + nc_piecewise_gc(far) * s;
-        return w < 0.5f ? 2.0f * w : 0.5f / wc;
-    }
-    if (lindisp)
-        return 1.0f / ((1.0f / near) * (1.0f - s) + (1.0f / far) * s);
-    return near * (1.0f - s) + far * s;
-}
-
 inline float nc_strat_t(int r, int i, int N, int det, int lindisp, uint2 key, uint step,
                         float near, float far)
 {

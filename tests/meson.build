@@ -101,3 +101,5 @@ test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
      env : test_env, suite : 'colmap', timeout : 900)
+test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io')

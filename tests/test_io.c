@@ -69,7 +69,11 @@ int main(int argc, char **argv)
           f);
     fclose(f);
     nc_scene sc;
-    CHECK(nc_scene_load(sdir, "train", 1, &sc) == NC_OK, "%s", nc_last_error());
+    nc_llff_options obj; /* an object scene, all three views (its kind: test_scene_kind) */
+    nc_llff_defaults(&obj);
+    obj.holdout = 0;
+    obj.kind = NC_KIND_OBJECT;
+    CHECK(nc_scene_load_opts(sdir, "train", 1, &obj, &sc) == NC_OK, "%s", nc_last_error());
     if (sc.images) {
         ok = sc.channels == 3 && sc.n_views == 3 && sc.w == W2;
         for (int i = 0; ok && i < W2 * H2; i++)
@@ -86,7 +90,7 @@ int main(int argc, char **argv)
     }
     /* gray + alpha becomes RGBA */
     CHECK(nc_image_write_typed(p16, W2, H2, 2, g, NC_PIX_U16) == NC_OK, "%s", nc_last_error());
-    CHECK(nc_scene_load(sdir, "train", 2, &sc) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_scene_load_opts(sdir, "train", 2, &obj, &sc) == NC_OK, "%s", nc_last_error());
     if (sc.images) {
         double want = (g[0] + g[2] + g[2 * W2] + g[2 * W2 + 2]) / 4.0, wa = (g[1] + g[3] + g[2 * W2 + 1] + g[2 * W2 + 3]) / 4.0;
         CHECK(sc.channels == 4 && sc.w == W2 / 2 && fabs(sc.images[0] - want) < 1e-4 && fabs(sc.images[2] - want) < 1e-4 &&
@@ -119,7 +123,7 @@ int main(int argc, char **argv)
         char fdir[1024];
         snprintf(fdir, sizeof fdir, "%s/forward", argv[2]);
         nc_scene a, b;
-        nc_llff_options o = {0, 0, 0.0};
+        nc_llff_options o = {0, 0, 0.0, NC_KIND_AUTO};
         CHECK(nc_scene_load_llff(fdir, "train", 1, &o, &a) == NC_OK, "%s", nc_last_error());
         /* transforms.json alone (a directory without poses_bounds.npy) */
         char tdir[1100], cmd[8000];
@@ -127,7 +131,7 @@ int main(int argc, char **argv)
         snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s' && cp '%s/transforms.json' '%s/' && ln -s '%s/images' '%s/images'",
                  tdir, tdir, fdir, tdir, fdir, tdir);
         CHECK(system(cmd) == 0, "%s", cmd);
-        CHECK(nc_scene_load(tdir, "train", 1, &b) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_scene_load_opts(tdir, "train", 1, &o, &b) == NC_OK, "%s", nc_last_error());
         if (a.cams && b.cams) {
             double worst = 0;
             for (int v = 0; v < a.n_views && v < b.n_views; v++)

@@ -116,6 +116,55 @@ static int check_props(const char *what, const nc_march_params *p, const rays_t 
     return bad;
 }
 
+/* mip-NeRF 360's g(t) and its inverse (backend.h, 4) */
+static double g360(double t) { return t < 1 ? t / 2 : 1 - 1 / (2 * t); }
+static double g360_inv(double g) { return g < 0.5 ? 2 * g : 1 / (2 * (1 - g)); }
+
+/* contracted marching's properties: every sample on the candidate lattice
+ * g(t) = g(near) + (k + o)/n (g(far) - g(near)), delta the next candidate's
+ * t minus t (last_delta for the last), increasing, its contracted point in
+ * an occupied cell of the [-2, 2]^3 grid */
+static int check_props_contracted(const char *what, const nc_march_params *p, const rays_t *r, const march_out *m)
+{
+    int bad = 0;
+    for (int i = 0; i < r->R; i++) {
+        double off = p->jitter ? (double)nc_rng_uniform(p->seed, (uint32_t)i, 0, NC_RNG_MARCH, p->step) : 0.5;
+        double gn = g360(r->nr[i]), gf = g360(r->fr[i]);
+        if (m->count[i] < 0 || m->count[i] > p->max_samples || m->count[i] > p->n_cand) {
+            if (bad++ < 5)
+                fprintf(stderr, "  %s: ray %d has %d samples\n", what, i, m->count[i]);
+            continue;
+        }
+        for (int j = 0; j < m->count[i]; j++) {
+            long s = m->start[i] + j;
+            double t = m->t[s], k = (g360(t) - gn) / (gf - gn) * p->n_cand - off, x[3], rho = 0, u[3];
+            long kk = lround(k);
+            double next = kk + 1 < p->n_cand ? g360_inv(gn + (kk + 1 + off) / p->n_cand * (gf - gn)) - t : p->last_delta;
+            for (int a = 0; a < 3; a++) {
+                x[a] = (double)r->o[3 * i + a] + t * r->d[3 * i + a];
+                rho = p->contract == 2 ? rho + x[a] * x[a] : fmax(rho, fabs(x[a]));
+            }
+            rho = p->contract == 2 ? sqrt(rho) : rho;
+            for (int a = 0; a < 3; a++) /* contract(x) by its definition */
+                u[a] = ((rho <= 1 ? x[a] : (2 - 1 / rho) * x[a] / rho) + 2.0) * p->cell_scale;
+            const char *why = NULL;
+            if (!(t >= r->nr[i] && t < r->fr[i]))
+                why = "outside [near, far)";
+            else if (fabs(k - kk) > 1e-3 || kk < 0 || kk >= p->n_cand)
+                why = "off the candidate lattice";
+            else if (!(fabs(m->delta[s] - next) <= 1e-4 * next + 1e-6))
+                why = "delta is not the next candidate's t - t";
+            else if (j > 0 && !(t > m->t[s - 1]))
+                why = "not after the previous sample";
+            else if (!occupied_near(p, r->occ, u, 1e-3))
+                why = "its contracted point is in an empty cell";
+            if (why && bad++ < 5)
+                fprintf(stderr, "  %s: ray %d sample %d at t = %.7g: %s\n", what, i, j, t, why);
+        }
+    }
+    return bad;
+}
+
 static void ray(rays_t *r, int i, double ox, double oy, double oz, double dx, double dy, double dz, float nr, float fr)
 {
     double n = sqrt(dx * dx + dy * dy + dz * dz);
@@ -152,7 +201,7 @@ static void test_backend(nc_backend *be)
             r.occ[c] = nc_rng_uniform(78, (uint32_t)c, 0, NC_RNG_TEST, 1) < 0.3f;
         int caps[3] = {1000, 40, 3};
         for (int ci = 0; ci < 3; ci++) {
-            nc_march_params p = {R, caps[ci], G, 0, 1, {-1.0f, -1.0f, -1.0f}, G / 2.0f, 0.013f, 99, 4};
+            nc_march_params p = {R, caps[ci], G, 0, 1, {-1.0f, -1.0f, -1.0f}, G / 2.0f, 0.013f, 99, 4, 0, 0, 0.0f};
             march_out m = run_march(be, p, &r);
             char what[96];
             snprintf(what, sizeof what, "%s: random rays, cap %d", bn, caps[ci]);
@@ -176,7 +225,7 @@ static void test_backend(nc_backend *be)
         ray(&r, 1, -5.02, 0.55, 0.55, -1, 0, 0, 0.0f, 10.0f);  /* points away from it */
         ray(&r, 2, -5.02, 0.55, 0.55, 1, 0, 0, 0.0f, 10.0f);   /* through it along +x */
         ray(&r, 3, -5.02, 0.55, 0.55, 1, 0, 0, 0.0f, 3.9f);    /* stops before it */
-        nc_march_params p = {R, 1000, G, 0, 0, {-1.0f, -1.0f, -1.0f}, G / 2.0f, 0.1f, 1, 1};
+        nc_march_params p = {R, 1000, G, 0, 0, {-1.0f, -1.0f, -1.0f}, G / 2.0f, 0.1f, 1, 1, 0, 0, 0.0f};
         march_out m = run_march(be, p, &r); /* empty grid */
         CHECK(m.total == 0, "%s: an empty grid gives no sample (%ld)", bn, m.total);
         CHECK(m.visited[0] == 100 && m.visited[2] == 100 && m.visited[3] == 39,
@@ -208,6 +257,56 @@ static void test_backend(nc_backend *be)
         m = run_march(be, p, &r);
         CHECK(m.count[2] == 3 && fabs(m.t[m.start[2]] - 5.05) < 1e-5 && fabs(m.t[m.start[2] + 2] - 5.25) < 1e-5,
               "%s: one occupied cell gets exactly its three steps (%d)", bn, m.count[2]);
+        free_out(&m);
+        free_rays(&r);
+    }
+    /* 3. contracted space: rays from inside the unit ball to far = inf (or
+     * 30), a random 30% grid over [-2, 2]^3, ball and cube */
+    for (int norm = 1; norm <= 2; norm++) {
+        enum { R = 256, G = 32 };
+        rays_t r = alloc_rays(R, G);
+        for (int i = 0; i < R; i++) {
+            float u[6];
+            nc_fill_uniform(u, 6, 91, (uint32_t)i, -1.0f, 1.0f);
+            ray(&r, i, 0.5 * u[0], 0.5 * u[1], 0.5 * u[2], u[3], u[4], u[5] + 0.01, 0.05f, i % 3 ? INFINITY : 30.0f);
+        }
+        for (int c = 0; c < G * G * G; c++)
+            r.occ[c] = nc_rng_uniform(92, (uint32_t)c, 0, NC_RNG_TEST, 1) < 0.3f;
+        int caps[2] = {1000, 20};
+        for (int ci = 0; ci < 2; ci++) {
+            nc_march_params p = {R, caps[ci], G, 0, 1, {-2.0f, -2.0f, -2.0f}, G / 4.0f, 0.0f, 5, 6, norm, 200, 1e10f};
+            march_out m = run_march(be, p, &r);
+            char what[128];
+            snprintf(what, sizeof what, "%s: contracted (%s) marching, cap %d", bn, norm == 2 ? "ball" : "cube", caps[ci]);
+            long far_samples = 0;
+            for (int i = 0; i < R; i++)
+                for (int j = 0; j < m.count[i]; j++)
+                    far_samples += m.t[m.start[i] + j] > 10;
+            CHECK(check_props_contracted(what, &p, &r, &m) == 0, "%s: every sample keeps the properties", what);
+            CHECK(m.total > 10 * R, "%s: samples are made (%ld)", what, m.total);
+            if (ci == 0)
+                CHECK(far_samples > R, "%s: samples beyond t = 10 too (%ld: the background is sampled)", what, far_samples);
+            free_out(&m);
+        }
+        /* empty grid: none, every candidate visited; full grid: every candidate, the last delta last_delta */
+        memset(r.occ, 0, 4 * G * G * G);
+        nc_march_params p = {R, 1000, G, 0, 0, {-2.0f, -2.0f, -2.0f}, G / 4.0f, 0.0f, 5, 6, norm, 64, 1e10f};
+        march_out m = run_march(be, p, &r);
+        int all_visited = 1;
+        for (int i = 0; i < R; i++)
+            all_visited &= m.visited[i] == 64;
+        CHECK(m.total == 0 && all_visited, "%s: contracted, empty grid: no sample, 64 candidates visited (%ld)", bn,
+              m.total);
+        free_out(&m);
+        for (int c = 0; c < G * G * G; c++)
+            r.occ[c] = 1;
+        m = run_march(be, p, &r);
+        int full = 1;
+        for (int i = 0; i < R; i++)
+            full &= m.count[i] == 64 && m.delta[m.start[i] + 63] == 1e10f &&
+                    fabs(m.t[m.start[i]] - g360_inv(g360(0.05) + 0.5 / 64 * (g360(r.fr[i]) - g360(0.05)))) < 1e-6;
+        CHECK(full && check_props_contracted("full", &p, &r, &m) == 0,
+              "%s: contracted, full grid: all 64 candidates from the first at s = 0.5/64, the last delta 1e10", bn);
         free_out(&m);
         free_rays(&r);
     }

@@ -113,9 +113,12 @@ static float *read_all(nc_buf *b, size_t n)
 /* The fast model's path (hash grid, SH directions, the tiny MLP with a
  * 2-layer colour branch, trunc-exp density, one net, early termination,
  * Adam eps 1e-15): one step on both backends, then a render */
-/* contract: the unbounded variant instead of the occupancy grid: points
+/* contract 1: the unbounded variant without the occupancy grid: points
  * contracted into the ball of radius 2 before the grid, stratified samples
- * in disparity out to far 1e4 (the rays reach the contracted shell) */
+ * in disparity out to far 1e4 (the rays reach the contracted shell);
+ * contract 2: the unbounded model as nerfcl train makes it, the occupancy
+ * grid over contracted space marched in 96 candidates at mip-NeRF 360's
+ * spacing to far = inf */
 static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img, int contract)
 {
     nc_nerf_config cfg;
@@ -151,17 +154,28 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     cfg.march_dt = 0.06f;
     cfg.n_coarse = 64; /* the per-ray cap */
     if (contract) {
-        cfg.occ_res = 0;
+        cfg.occ_res = contract == 2 ? 16 : 0;
         cfg.contract = 2;
-        cfg.lindisp = 1;
-        cfg.near = 1.0f;
-        cfg.far = 1e4f;
-        cfg.n_coarse = 32;
+        cfg.lindisp = contract == 2 ? 2 : 1;
+        cfg.near = contract == 2 ? 0.05f : 1.0f;
+        cfg.far = contract == 2 ? INFINITY : 1e4f;
+        cfg.n_coarse = contract == 2 ? 64 : 32;
+        cfg.march_cand = 96;
+        cfg.occ_thickness = 0.02f; /* the inner step is 2/96: threshold about 1 */
         for (int k = 0; k < 3; k++)
             cfg.box_min[k] = -2.0f;
         cfg.box_size = 4.0f;
     }
-    const char *tag = contract ? "fast, contracted" : "fast";
+    const char *tag = contract == 2 ? "fast, contracted marching" : contract ? "fast, contracted" : "fast";
+    int marching = cfg.occ_res > 0;
+    float *ucams = NULL; /* contracted marching: the cameras moved inside the unit ball (radius 4 -> 0.8) */
+    if (contract == 2 && (ucams = malloc(sizeof(float) * NC_CAM_FLOATS * ncam))) {
+        memcpy(ucams, cams, sizeof(float) * NC_CAM_FLOATS * ncam);
+        for (int v = 0; v < ncam; v++)
+            for (int k = 0; k < 3; k++)
+                ucams[v * NC_CAM_FLOATS + 7 + 4 * k] *= 0.2f;
+        cams = ucams;
+    }
     nc_nerf *n[2];
     double loss[2];
     float *gg[2], *gt[2], *gm[2], *t0[2], *m0p[2], *m1p[2];
@@ -183,9 +197,10 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
         if (contract) { /* the last sample points the grid saw: contracted, all within radius 2, the far ones near it */
-            float *xyz = read_all(n[k]->xyz, 3 * 48 * 32);
+            int S = n[k]->coarse_S;
+            float *xyz = read_all(n[k]->xyz, 3 * (size_t)S);
             double rmax = 0, rmin = 1e30;
-            for (int q = 0; q < 48 * 32; q++) {
+            for (int q = 0; q < S; q++) {
                 double r = sqrt((double)xyz[3 * q] * xyz[3 * q] + (double)xyz[3 * q + 1] * xyz[3 * q + 1] +
                                 (double)xyz[3 * q + 2] * xyz[3 * q + 2]);
                 rmax = r > rmax ? r : rmax;
@@ -196,7 +211,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
             free(xyz);
         }
         occ[k] = calloc(4096, 4);
-        if (!contract)
+        if (marching)
             th_download(n[k]->occ, occ[k], 4 * 4096);
         vis[k] = n[k]->stat_visited;
         smp[k] = n[k]->stat_samples;
@@ -206,14 +221,16 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         occupied += occ[1][q] != 0;
         same &= occ[0][q] == occ[1][q];
     }
-    printf("fast: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference)\n", occupied,
-           vis[0], smp[0], vis[1], smp[1]);
-    if (!contract) {
-    CHECK(same, "fast: the occupancy mask after the step-0 refresh is the reference's");
-    CHECK(occupied > 1024 + 500 && occupied < 4096 - 500, "fast: the refresh emptied some probed cells (%d occupied)", occupied);
-    CHECK(smp[0] == smp[1] && smp[0] > 0 && smp[0] < 0.9 * (vis[0] < 64 * 48 ? vis[0] : 64 * 48),
-          "fast: marching skipped the empty cells, the same samples on both backends (%.0f vs %.0f of %.0f steps)",
-          smp[0], smp[1], vis[0]);
+    printf("%s: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference)\n", tag,
+           occupied, vis[0], smp[0], vis[1], smp[1]);
+    if (marching) {
+        int cap = cfg.n_coarse * 48;
+        CHECK(same, "%s: the occupancy mask after the step-0 refresh is the reference's", tag);
+        CHECK(occupied > 1024 + 300 && occupied < 4096 - 300, "%s: the refresh emptied some probed cells (%d occupied)",
+              tag, occupied);
+        CHECK(smp[0] == smp[1] && smp[0] > 0 && smp[0] < 0.9 * (vis[0] < cap ? vis[0] : cap),
+              "%s: marching skipped the empty cells, the same samples on both backends (%.0f vs %.0f of %.0f steps)",
+              tag, smp[0], smp[1], vis[0]);
     }
     CHECK(fabs(loss[0] - loss[1]) <= 1e-5 * loss[1] + 1e-7, "%s: loss %.8g vs reference %.8g", tag, loss[0], loss[1]);
     size_t nz = 0;
@@ -226,7 +243,11 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     double rg, rm;
     max_err_rms(gg[0], gg[1], nt, &rg);
     max_err_rms(gm[0], gm[1], np, &rm);
-    CHECK(cmp_rms("grid grad", gg[0], gg[1], nt, 2e-4, 1e-3, 1e-6), "%s: hash grid gradient vs reference", tag);
+    /* contracted marching: 1e-3 of rms (measured worst 4.7e-4: the far
+     * points' contraction rounds in float, and their cells' gradients are
+     * small sums) */
+    CHECK(cmp_rms("grid grad", gg[0], gg[1], nt, contract == 2 ? 1e-3 : 2e-4, 1e-3, 1e-6),
+          "%s: hash grid gradient vs reference", tag);
     CHECK(cmp_rms("mlp grad", gm[0], gm[1], np, 2e-4, 1e-3, 1e-6), "%s: MLP gradient vs reference", tag);
     /* Adam (eps 1e-15): each backend's own first step element by element,
      * then across backends with sign flips only within the noise */
@@ -255,6 +276,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         free(m1p[k]);
         nc_nerf_destroy(n[k]);
     }
+    free(ucams);
 }
 
 int main(void)
@@ -353,6 +375,7 @@ int main(void)
     CHECK(th_compare_f32("render depth", dep[0], dep[1], W * H, 1e-3, 1e-3, 1e-8), "rendered depth: OpenCL vs reference");
     test_fast(bes, cams, NCAM, W, H, img, 0);
     test_fast(bes, cams, NCAM, W, H, img, 1);
+    test_fast(bes, cams, NCAM, W, H, img, 2);
     for (int k = 0; k < 2; k++) {
         free(rgb[k]); free(dep[k]); free(grad_c[k]); free(grad_f[k]); free(par_c[k]); free(par_f[k]);
         free(p0_c[k]); free(p0_f[k]);

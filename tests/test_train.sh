@@ -103,7 +103,7 @@ bad "non-numeric pose" "not a finite number" "$nerfcl" train "$tmp/s1" --out "$t
 bad "bad --bkgd" "white, black or random" "$nerfcl" train "$data" --out "$tmp/x" --bkgd green
 bad "unknown config field" "ill-typed field" "$nerfcl" train "$data" --out "$tmp/x" --set bogus=1
 bad "out-of-range config value" "out of range" "$nerfcl" train "$data" --out "$tmp/x" --set iters=1e12
-bad "contraction with the occupancy grid (not built yet)" "contract needs pos_enc hash and occ_res 0" "$nerfcl" train "$data" --out "$tmp/x" --preset fast --set contract=ball --downscale 8 --iters 1
+bad "contraction with NDC rays" "contract and NDC rays exclude each other" "$nerfcl" train "$data" --out "$tmp/x" --preset fast --set contract=ball --ndc on --downscale 8 --iters 1
 bad "unknown preset" "cannot read preset 'nosuch'" "$nerfcl" train "$data" --out "$tmp/x" --preset nosuch
 # resource limits: a full disk (the checkpoint's temp file is /dev/full)
 # keeps the last checkpoint; a batch larger than the device says how much

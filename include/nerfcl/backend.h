@@ -339,7 +339,8 @@ typedef struct {
  *   (seed, cell, axis, OCC, step) - 0.5 when jitter, else 0 (the centre).
  * occ_update: density[c] = max(density[c] * decay, sigma[c - first_cell])
  *   (a never-updated cell holds -1 and takes sigma), occ[c] = density[c] >
- *   threshold (int32 0/1); cells outside the range are untouched.
+ *   threshold (int32 0/1; per cell in contracted space, see the params);
+ *   cells outside the range are untouched.
  * march: per ray, steps t_k = near + (k + o) dt for t_k < far, o = Philox
  *   (seed, ray, 0, MARCH, step) when jitter, else 0.5; the point o + t_k d in
  *   an occupied cell (outside the box: empty) is a sample, up to max_samples
@@ -348,7 +349,14 @@ typedef struct {
  *   caller scans the counts into starts in between (nc_pack_starts).
  *   Positions use only +, * (no division, no contraction), so every device
  *   picks the same cells (the double reference may take the other cell
- *   within float rounding of a face). */
+ *   within float rounding of a face).
+ *   Unbounded scenes (contract 1 cube, 2 ball): the grid is over contracted
+ *   space (box [-2, 2]^3) and the steps are n_cand candidates k = 0 ..
+ *   n_cand - 1 at t_k = the stratified depth of mode lindisp 2 (4) at
+ *   s = (k + o) / n_cand, looked up at contract(o + t_k d) (8c); a sample's
+ *   delta is t_{k+1} - t_k (last_delta for the last candidate).  The
+ *   contraction's division and square root may round differently on
+ *   another device (a cell face apart, as above). */
 typedef struct {
     int G, first_cell, n_cells, jitter;
     float box_min[3], box_size;
@@ -358,6 +366,12 @@ typedef struct {
 typedef struct {
     int G, first_cell, n_cells;
     float decay, threshold;
+    /* contracted space (1 cube, 2 ball; 0: none): cell c's threshold is
+     * threshold x (2 - rho)^2 where its centre lies at contracted radius
+     * 1 < rho < 2 (norm of the contraction), the step of marching there
+     * being (1 / (2 - rho))^2 as long (4: dt = 2 t^2 ds beyond t = 1) */
+    int contract;
+    float box_min[3], box_size;
 } nc_occ_update_params;
 typedef struct {
     nc_buf *sigma, *density, *occ;
@@ -368,6 +382,8 @@ typedef struct {
     float dt;
     uint64_t seed;
     uint32_t step;
+    int contract, n_cand; /* 0: none; 1 cube, 2 ball: n_cand candidates in contracted space */
+    float last_delta;
 } nc_march_params;
 typedef struct {
     nc_buf *origins, *dirs, *near, *far, *occ, *start, *count, *visited, *t, *delta;

@@ -56,9 +56,11 @@ typedef struct {
      * then sees NDC positions and the world view directions) */
     float ndc_near;
     int lindisp;             /* stratified samples linear in disparity (unbounded depth without NDC) */
-    int contract;            /* unbounded scenes: sample points contracted before the hash grid
-                                (0 off, 2 ball, 1 cube; the grid's box is then [-2, 2]^3; needs
-                                the hash encoding and no occupancy grid) */
+    int contract;            /* unbounded scenes: sample points contracted before the encoding
+                                (0 off, 2 ball, 1 cube; the box is then [-2, 2]^3, the
+                                occupancy grid over contracted space, marched in march_cand
+                                candidates at mip-NeRF 360's spacing: backend.h, 9) */
+    int march_cand;          /* contracted marching's candidates per ray (0: n_coarse) */
     int nan_skip;            /* 1: a step whose gradients hold a NaN/inf is skipped (checked on the
                                 device, read with the loss); 0: applied (the trainer then stops) */
 } nc_nerf_config;
@@ -100,6 +102,7 @@ typedef struct nc_nerf {
     int coarse_S;            /* samples of the current coarse pass */
     int occ_probe, occ_slices;
     float march_dt;
+    int march_cand;
     double stat_samples, stat_visited, stat_rays; /* marching totals since the last reset */
     long debug_nan_step;           /* testing: a NaN gradient at this step (-1: never;
                                       nerfcl train reads NERFCL_DEBUG_NAN_STEP) */

@@ -372,8 +372,9 @@ static nc_status cb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc
 static nc_status cb_occ_update(nc_backend *be, const nc_occ_update_params *p, const nc_occ_update_args *a)
 {
     KERNEL("occ", "occ_update");
-    NC_CHECK(kargs(be, k, kname_, "iiffbbb", p->first_cell, p->n_cells, (double)p->decay, (double)p->threshold,
-                   a->sigma, a->density, a->occ));
+    NC_CHECK(kargs(be, k, kname_, "iiffiiffffbbb", p->first_cell, p->n_cells, (double)p->decay, (double)p->threshold,
+                   p->contract, p->G, (double)p->box_min[0], (double)p->box_min[1], (double)p->box_min[2],
+                   (double)p->box_size, a->sigma, a->density, a->occ));
     RUN1((size_t)p->n_cells);
     return NC_OK;
 }
@@ -381,9 +382,9 @@ static nc_status cb_occ_update(nc_backend *be, const nc_occ_update_params *p, co
 static nc_status cb_march(nc_backend *be, const nc_march_params *p, const nc_march_args *a)
 {
     KERNEL("occ", "march");
-    NC_CHECK(kargs(be, k, kname_, "iiiiifffffkubbbbbbbbbb", p->n_rays, p->max_samples, p->G, p->write, p->jitter,
+    NC_CHECK(kargs(be, k, kname_, "iiiiifffffiifkubbbbbbbbbb", p->n_rays, p->max_samples, p->G, p->write, p->jitter,
                    (double)p->box_min[0], (double)p->box_min[1], (double)p->box_min[2], (double)p->cell_scale,
-                   (double)p->dt, p->seed, p->step, a->origins, a->dirs, a->near, a->far, a->occ,
+                   (double)p->dt, p->contract, p->n_cand, (double)p->last_delta, p->seed, p->step, a->origins, a->dirs, a->near, a->far, a->occ,
                    p->write ? a->start : NULL, p->write ? NULL : a->count, p->write ? NULL : a->visited,
                    p->write ? a->t : NULL, p->write ? a->delta : NULL));
     RUN1((size_t)p->n_rays);

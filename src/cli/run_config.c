@@ -83,6 +83,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "lr1", rc->lr1);
     cJSON_AddNumberToObject(o, "downscale", rc->downscale);
     cJSON_AddNumberToObject(o, "holdout", rc->holdout);
+    cJSON_AddStringToObject(o, "scene_kind", nc_scene_kind_name(rc->scene_kind));
     cJSON_AddNumberToObject(o, "eval_every", rc->eval_every);
     cJSON_AddNumberToObject(o, "ckpt_every", rc->ckpt_every);
     cJSON_AddNumberToObject(o, "log_every", rc->log_every);
@@ -99,7 +100,10 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "view_width", c->net.view_width);
     cJSON_AddStringToObject(o, "sigma_act", nc_act_name(c->net.sigma_act));
     cJSON_AddNumberToObject(o, "near", c->near);
-    cJSON_AddNumberToObject(o, "far", c->far);
+    if (isinf(c->far)) /* unbounded scenes; JSON has no infinity */
+        cJSON_AddStringToObject(o, "far", "inf");
+    else
+        cJSON_AddNumberToObject(o, "far", c->far);
     cJSON *bg = cJSON_CreateFloatArray(c->bg, 3);
     cJSON_AddItemToObject(o, "bg", bg);
     cJSON_AddNumberToObject(o, "random_bg", c->random_bg);
@@ -136,6 +140,8 @@ char *nc_run_config_to_json(const nc_run_config *rc)
         cJSON_AddNumberToObject(o, "occ_decay", c->occ_decay);
         cJSON_AddNumberToObject(o, "occ_thickness", c->occ_thickness);
         cJSON_AddNumberToObject(o, "march_dt", c->march_dt);
+        if (c->contract)
+            cJSON_AddNumberToObject(o, "march_cand", c->march_cand);
         if (c->pos_enc != NC_POS_HASH) {
             cJSON_AddItemToObject(o, "box_min", cJSON_CreateFloatArray(c->box_min, 3));
             cJSON_AddNumberToObject(o, "box_size", c->box_size);
@@ -178,6 +184,10 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         const char *k = it->string;
         double v = cJSON_IsNumber(it) ? it->valuedouble : 0;
         int isnum = cJSON_IsNumber(it);
+        if (strcmp(k, "far") == 0 && cJSON_IsString(it) && !strcmp(it->valuestring, "inf")) {
+            c->far = INFINITY; /* unbounded scenes */
+            continue;
+        }
 /* a number cast to int must fit one; a float field, a float; the seed, 2^53 */
 #define INT(name, dst)                                                                          \
     if (strcmp(k, name) == 0 && !(fabs(v) <= 2e9)) {                                            \
@@ -247,6 +257,7 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("occ_decay", c->occ_decay = (float)v)
         NUM("occ_thickness", c->occ_thickness = (float)v)
         NUM("march_dt", c->march_dt = (float)v)
+        INT("march_cand", c->march_cand = (int)v)
 #undef NUM
 #undef INT
 #undef NUM_LIMIT
@@ -258,6 +269,10 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         if (strcmp(k, "contract") == 0 && cJSON_IsString(it) &&
             (!strcmp(it->valuestring, "off") || !strcmp(it->valuestring, "ball") || !strcmp(it->valuestring, "cube"))) {
             c->contract = !strcmp(it->valuestring, "ball") ? 2 : !strcmp(it->valuestring, "cube") ? 1 : 0;
+            continue;
+        }
+        if (strcmp(k, "scene_kind") == 0 && cJSON_IsString(it) && nc_scene_kind_from_name(it->valuestring) >= 0) {
+            rc->scene_kind = (nc_scene_kind)nc_scene_kind_from_name(it->valuestring);
             continue;
         }
         if (strcmp(k, "nan_policy") == 0 && cJSON_IsString(it) &&

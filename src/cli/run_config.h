@@ -4,6 +4,7 @@
 #define NERFCL_RUN_CONFIG_H
 
 #include "nerfcl/nerf.h"
+#include "nerfcl/scene.h"
 
 typedef struct {
     char preset[32];
@@ -14,6 +15,7 @@ typedef struct {
     float lr0, lr1;   /* exponential decay from lr0 to lr1 over iters */
     int downscale;
     int holdout;      /* LLFF/COLMAP scenes: every holdout-th image is held out (0: none) */
+    nc_scene_kind scene_kind; /* as trained (the loader normalises the cameras by it); AUTO: decide */
     int eval_every, ckpt_every, log_every;
     char description[160]; /* a preset's one line on what it trades */
 } nc_run_config;

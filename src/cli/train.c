@@ -169,6 +169,26 @@ static void gt_rgb(const nc_scene *s, int i, const float bg[3], float *out)
         }
 }
 
+/* What an unbounded capture needs (mip-NeRF 360): points contracted into
+ * radius 2 before the encoding (a cube with contract=cube), samples uniform
+ * in g(t) = t/2 below 1 and 1 - 1/(2t) beyond, to far = inf, the last
+ * sample taking the sky; a preset's occupancy grid covers contracted space. */
+static void unbounded_model(nc_nerf_config *c)
+{
+    if (!c->contract)
+        c->contract = 2;
+    c->lindisp = 2;
+    c->ndc_near = 0;
+    printf("unbounded model: points contracted (%s, |x| > 1 into radius 2), samples spaced as mip-NeRF 360 "
+           "(linear to t = 1, then in disparity) to far = inf", c->contract == 2 ? "ball" : "cube");
+    if (c->occ_res > 0)
+        printf("; occupancy grid %d^3 over contracted space, %d candidates per ray, at most %d samples", c->occ_res,
+               c->march_cand > 0 ? c->march_cand : c->n_coarse, c->n_coarse);
+    else
+        printf("; %d stratified samples per ray", c->n_coarse);
+    printf("\n");
+}
+
 /* near/far of the config, or the scene's where the config leaves them 0 */
 static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
 {
@@ -250,13 +270,16 @@ static void usage_train(FILE *f)
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
             "                    [--holdout N] [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
-            "                    [--ndc on|off|auto] [--device D|ref]\n"
+            "                    [--ndc on|off|auto] [--scene-kind object|forward|unbounded|auto] [--device D|ref]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped;\n"
             "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/);\n"
-            "--ndc auto uses NDC rays for forward-facing LLFF/COLMAP captures;\n"
-            "--holdout 8 holds out every 8th image of an LLFF or COLMAP scene (0: none).\n"
+            "--scene-kind: the capture's kind is read from its cameras and images (printed with the\n"
+            "reason): object (transparent backgrounds: a box around it), forward (all cameras within\n"
+            "45 degrees of one direction: NDC rays), unbounded (opaque, from around: contraction);\n"
+            "--ndc auto uses NDC rays for forward-facing captures;\n"
+            "--holdout 8 holds out every 8th image of a capture without split files (0: none).\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
     const char *names[] = {"paper", "small", "fast", "preview"};
@@ -287,7 +310,7 @@ static void usage_train(FILE *f)
 int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
-    const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto";
+    const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto", *kind = NULL;
     const char *sets[64];
     int n_sets = 0, iters = -1, downscale = -1, steps = -1, holdout = -1;
     double minutes = -1;
@@ -322,6 +345,8 @@ int nc_cmd_train(int argc, char **argv)
             resume = v;
         else if (OPT("--ndc"))
             ndc = v;
+        else if (OPT("--scene-kind"))
+            kind = v;
         else if (OPT("--snapshots"))
             snapshots = v;
         else if (OPT("--bkgd"))
@@ -415,24 +440,41 @@ int nc_cmd_train(int argc, char **argv)
         fprintf(stderr, "nerfcl: %s: cannot create the run directory: %s\n", out, strerror(errno));
         return 2;
     }
-    nc_scene train, val;
-    if (nc_scene_load_ex(data, "train", rc.downscale, rc.holdout, &train) != NC_OK)
-        return fail(NULL);
-    int have_val = nc_scene_load_ex(data, "val", rc.downscale, rc.holdout, &val) == NC_OK;
-    if (!resume) {
-        if (strcmp(ndc, "on") && strcmp(ndc, "off") && strcmp(ndc, "auto")) {
-            fprintf(stderr, "nerfcl train: --ndc must be on, off or auto, not '%s'\n", ndc);
+    if (!resume && kind) {
+        int k = nc_scene_kind_from_name(kind);
+        if (k < 0) {
+            fprintf(stderr, "nerfcl train: --scene-kind must be object, forward, unbounded or auto, not '%s'\n", kind);
             return 2;
         }
-        if (!strcmp(ndc, "on") || (!strcmp(ndc, "auto") && train.forward_facing && rc.nerf.ndc_near <= 0))
+        rc.scene_kind = (nc_scene_kind)k;
+    }
+    if (!resume && strcmp(ndc, "on") && strcmp(ndc, "off") && strcmp(ndc, "auto")) {
+        fprintf(stderr, "nerfcl train: --ndc must be on, off or auto, not '%s'\n", ndc);
+        return 2;
+    }
+    nc_scene train, val;
+    nc_llff_options lo;
+    nc_llff_defaults(&lo);
+    lo.holdout = rc.holdout;
+    lo.kind = rc.scene_kind;
+    if (nc_scene_load_opts(data, "train", rc.downscale, &lo, &train) != NC_OK)
+        return fail(NULL);
+    lo.kind = train.kind; /* the held-out views in the training views' frame */
+    int have_val = nc_scene_load_opts(data, "val", rc.downscale, &lo, &val) == NC_OK;
+    printf("scene kind: %s (%s)\n", nc_scene_kind_name(train.kind), train.kind_why);
+    if (!resume) {
+        rc.scene_kind = train.kind;
+        if (!strcmp(ndc, "on") || (!strcmp(ndc, "auto") && train.kind == NC_KIND_FORWARD && rc.nerf.ndc_near <= 0))
             rc.nerf.ndc_near = 1.0f;
         if (!strcmp(ndc, "off"))
             rc.nerf.ndc_near = 0.0f;
-        if (rc.nerf.ndc_near <= 0 && train.forward_facing) /* unbounded in depth without NDC */
+        if (rc.nerf.ndc_near <= 0 && train.kind == NC_KIND_FORWARD) /* unbounded in depth without NDC */
             rc.nerf.lindisp = 1;
+        if (train.kind == NC_KIND_UNBOUNDED)
+            unbounded_model(&rc.nerf);
         if (rc.nerf.ndc_near > 0)
             printf("rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc.nerf.ndc_near);
-        else if (rc.nerf.lindisp)
+        else if (rc.nerf.lindisp == 1)
             printf("rays: samples linear in disparity (forward-facing, NDC off)\n");
     }
     const char *bounds = scene_bounds(&rc.nerf, &train);
@@ -441,10 +483,8 @@ int nc_cmd_train(int argc, char **argv)
            bounds, have_val ? "" : "; no val split");
     if (train.note[0])
         printf("%s\n", train.note);
-    if (train.norm_scale > 0)
-        printf("normalised: centred on the mean camera (%.4g %.4g %.4g), scaled by %.4g (1 / (0.75 x nearest depth)), "
-               "axes of the average pose\n",
-               train.norm_center[0], train.norm_center[1], train.norm_center[2], train.norm_scale);
+    if (train.norm_desc[0])
+        printf("normalised: %s\n", train.norm_desc);
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK) {
         nc_scene_free(&train);
@@ -766,8 +806,9 @@ static nc_status write_aux(const char *path, const char *suffix, const char *ext
 }
 
 /* depth: expected termination depth of the rays that hit (sum w t / sum w)
- * as float EXR, and colormapped PNG (near red .. far blue, faded by the
- * opacity); opacity: the accumulated alpha as a gray PNG */
+ * as float EXR, and colormapped PNG (near red .. far blue, in disparity when
+ * far > 20 near, faded by the opacity); opacity: the accumulated alpha as a
+ * gray PNG */
 static nc_status write_depth_acc(const char *path, int w, int h, const float *depth, const float *acc,
                                  float near, float far, int want_depth, int want_acc, float *scratch)
 {
@@ -776,9 +817,14 @@ static nc_status write_depth_acc(const char *path, int w, int h, const float *de
         for (size_t q = 0; q < np; q++)
             scratch[q] = acc[q] > 1e-6f ? depth[q] / acc[q] : 0.0f;
         NC_CHECK(write_aux(path, "depth", "exr", w, h, 1, scratch, NC_PIX_F32));
+        int wide = near > 0 && !(far < 20.0f * near);
         for (size_t q = np; q-- > 0;) {
             float rgb[3], a = acc[q] < 0 ? 0 : acc[q] > 1 ? 1 : acc[q];
-            turbo(1.0 - (scratch[q] - near) / (far - near), rgb);
+            /* in disparity where the depth range is wide (unbounded: far = inf), so
+             * that the background reads; linear in depth otherwise */
+            double x = wide ? (near / fmax(scratch[q], near) - near / far) / (1.0 - near / far)
+                            : 1.0 - (scratch[q] - near) / (far - near);
+            turbo(x, rgb);
             for (int k = 0; k < 3; k++)
                 scratch[3 * q + k] = rgb[k] * a;
         }
@@ -863,8 +909,12 @@ static int render_or_eval(int argc, char **argv, int eval)
         fprintf(stderr, "nerfcl eval: the %s path has no ground truth; use --split test|val|train\n", split);
         return 2;
     }
-    if (nc_scene_load_ex(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale,
-                         rc.holdout, &sc) != NC_OK)
+    nc_llff_options lo;
+    nc_llff_defaults(&lo);
+    lo.holdout = rc.holdout;
+    lo.kind = rc.scene_kind; /* the training run's frame */
+    if (nc_scene_load_opts(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale,
+                           &lo, &sc) != NC_OK)
         return fail(NULL);
     scene_bounds(&rc.nerf, &sc);
     if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)

@@ -15,13 +15,13 @@
 #include "nerfcl/backend.h"
 #include "nerfcl/scene.h"
 #include "scene_internal.h"
-#include "../core/vec3.h"
 
 void nc_llff_defaults(nc_llff_options *o)
 {
     o->holdout = 8;
     o->recenter = 1;
     o->bd_factor = 0.75;
+    o->kind = NC_KIND_AUTO;
 }
 
 /* .npy of float64/float32, C order, 2-d; every size checked against the file */
@@ -211,78 +211,34 @@ out:
     return st;
 }
 
-/* Shared by LLFF and COLMAP scenes: the bd_factor rescale, recentring,
- * hold-out, intrinsics to the loaded size, bounds and box. */
+/* Shared by LLFF and COLMAP scenes: hold-out, images, intrinsics to the
+ * loaded size, then the kind and its normalisation (nc_scene_finish). */
 nc_status nc_scene_from_poses(const nc_pose_in *P, int N, const char *src, const char *bounds_from, const char *split,
                               int area, const nc_llff_options *o, nc_scene *s)
 {
     memset(s, 0, sizeof *s);
     nc_status st = NC_OK;
-    double (*M)[3][4] = malloc(sizeof *M * (size_t)N), bmin = INFINITY, bmax = 0;
-    if (!M)
-        return nc_set_error(NC_ERR_NOMEM, "%s: out of memory", src);
-    for (int i = 0; i < N; i++) {
-        memcpy(M[i], P[i].c2w, sizeof M[i]);
-        bmin = fmin(bmin, fmin(P[i].bounds[0], P[i].bounds[1]));
-        bmax = fmax(bmax, fmax(P[i].bounds[0], P[i].bounds[1]));
-        if (!(P[i].iw >= 1 && P[i].ih >= 1 && P[i].fx > 0 && P[i].fy > 0 && isfinite(P[i].cx) && isfinite(P[i].cy))) {
-            free(M);
+    for (int i = 0; i < N; i++)
+        if (!(P[i].iw >= 1 && P[i].ih >= 1 && P[i].fx > 0 && P[i].fy > 0 && isfinite(P[i].cx) && isfinite(P[i].cy)))
             return nc_set_error(NC_ERR_PARSE, "%s: image %d: bad intrinsics (%dx%d, focal %g %g)", src, i, P[i].iw,
                                 P[i].ih, P[i].fx, P[i].fy);
-        }
-    }
-    if (!(bmin > 0 && bmax >= bmin && bmax < 1e30)) {
-        free(M);
-        return nc_set_error(NC_ERR_PARSE, "%s: depth bounds must be positive and finite (min %g, max %g)", src, bmin,
-                            bmax);
-    }
-    double sc = o->bd_factor > 0 ? 1.0 / (bmin * o->bd_factor) : 1.0;
-    for (int i = 0; i < N; i++)
-        for (int r = 0; r < 3; r++)
-            M[i][r][3] *= sc;
-    double ctr[3] = {0};
-    if (o->recenter) { /* poses = inverse(average pose) @ poses */
-        double z[3] = {0}, up[3] = {0}, x[3], y[3];
-        for (int i = 0; i < N; i++)
-            for (int r = 0; r < 3; r++) {
-                ctr[r] += M[i][r][3] / N;
-                z[r] += M[i][r][2];
-                up[r] += M[i][r][1];
-            }
-        nc_normalize3(z);
-        nc_cross3(up, z, x);
-        nc_normalize3(x);
-        nc_cross3(z, x, y);
-        nc_normalize3(y);
-        double *ax[3] = {x, y, z};
-        for (int i = 0; i < N; i++) {
-            double R[3][4];
-            for (int a = 0; a < 3; a++) /* row a of inverse = axis a transposed */
-                for (int c = 0; c < 4; c++) {
-                    double v = 0;
-                    for (int k = 0; k < 3; k++)
-                        v += ax[a][k] * (M[i][k][c] - (c == 3 ? ctr[k] : 0.0));
-                    R[a][c] = v;
-                }
-            memcpy(M[i], R, sizeof R);
-        }
-    }
-    for (int k = 0; k < 3; k++)
-        s->norm_center[k] = ctr[k] / sc;
-    s->norm_scale = sc;
     int test = strcmp(split, "train") != 0, n = 0;
     for (int i = 0; i < N; i++)
         n += o->holdout <= 0 || ((i % o->holdout == 0) == test);
-    if (n == 0) {
-        free(M);
+    if (n == 0)
         return nc_set_error(NC_ERR_PARSE, "%s: the %s split is empty (holdout %d of %d images)", src, split,
                             o->holdout, N);
-    }
+    double *ref = malloc(sizeof(double) * 12 * (size_t)N), *bounds = malloc(sizeof(double) * 2 * (size_t)N);
+    double *view = malloc(sizeof(double) * 12 * (size_t)n);
     s->n_views = n;
     s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
     s->names = calloc((size_t)n, sizeof(char *));
-    if (!s->cams || !s->names)
+    if (!s->cams || !s->names || !ref || !bounds || !view)
         st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", src);
+    for (int i = 0; st == NC_OK && i < N; i++) {
+        memcpy(ref + 12 * (size_t)i, P[i].c2w, sizeof P[i].c2w);
+        memcpy(bounds + 2 * (size_t)i, P[i].bounds, sizeof P[i].bounds);
+    }
     for (int i = 0, v = 0; i < N && st == NC_OK; i++) {
         if (!(o->holdout <= 0 || ((i % o->holdout == 0) == test)))
             continue;
@@ -296,40 +252,22 @@ nc_status nc_scene_from_poses(const nc_pose_in *P, int N, const char *src, const
         cm[1] = (float)(P[i].fy * ky);
         cm[2] = (float)(P[i].cx * kx);
         cm[3] = (float)(P[i].cy * ky);
-        for (int r = 0; r < 3; r++)
-            for (int c = 0; c < 4; c++)
-                cm[4 + 4 * r + c] = (float)M[i][r][c];
         if (P[i].distorted) { /* on normalised coordinates: unchanged by the downscale */
             cm[16] = 1.0f;
             for (int k = 0; k < 8; k++)
                 cm[17 + k] = (float)P[i].dist[k];
         }
+        memcpy(view + 12 * (size_t)v, P[i].c2w, sizeof P[i].c2w);
         v++;
     }
-    free(M);
-    if (st != NC_OK) {
+    if (st == NC_OK) {
+        nc_scene_frames f = {ref, N, bounds, 0.9, 1, bounds_from, view, 0, src};
+        st = nc_scene_finish(s, &f, o);
+    }
+    free(ref);
+    free(bounds);
+    free(view);
+    if (st != NC_OK)
         nc_scene_free(s);
-        return st;
-    }
-    s->near = (float)(0.9 * bmin * sc);
-    s->far = (float)(bmax * sc);
-    snprintf(s->bounds_from, sizeof s->bounds_from, "%s", bounds_from);
-    float fc[3], cn, cf;
-    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, fc);
-    for (int k = 0; k < 3; k++)
-        s->box_min[k] = fc[k] - s->far;
-    s->box_size = 2.0f * s->far;
-    snprintf(s->box_from, sizeof s->box_from, "%s", "the cameras and bounds");
-    double mz[3] = {0};
-    for (int v = 0; v < s->n_views; v++)
-        for (int k = 0; k < 3; k++)
-            mz[k] += s->cams[(size_t)v * NC_CAM_FLOATS + 6 + 4 * k];
-    nc_normalize3(mz);
-    s->forward_facing = 1;
-    for (int v = 0; v < s->n_views; v++) {
-        const float *m = s->cams + (size_t)v * NC_CAM_FLOATS + 4;
-        if (m[2] * mz[0] + m[6] * mz[1] + m[10] * mz[2] < 0.7071)
-            s->forward_facing = 0;
-    }
-    return NC_OK;
+    return st;
 }

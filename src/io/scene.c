@@ -120,63 +120,63 @@ nc_status nc_scene_put_image(nc_scene *s, int i, int n, const char *ip, int *W, 
     return NC_OK;
 }
 
-/* Solve the 3x3 system A x = b (Cramer); 0 when A is near singular. */
-static int solve3(double A[3][3], const double b[3], double x[3])
+/* frame i's transform_matrix: finite, rigid (R^T R = I within 1e-3), into m (3x4) */
+static nc_status frame_matrix(cJSON *fr, int i, const char *jpath, double m[12])
 {
-    double d = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
-               A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
-    double scale = A[0][0] + A[1][1] + A[2][2];
-    if (!(fabs(d) > 1e-6 * scale * scale * scale))
-        return 0;
-    for (int k = 0; k < 3; k++) {
-        double M[3][3];
-        memcpy(M, A, sizeof M);
-        for (int r = 0; r < 3; r++)
-            M[r][k] = b[r];
-        x[k] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-                M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / d;
+    cJSON *fp = cJSON_GetObjectItemCaseSensitive(fr, "file_path");
+    cJSON *tm = cJSON_GetObjectItemCaseSensitive(fr, "transform_matrix");
+    if (!cJSON_IsString(fp) || !cJSON_IsArray(tm) || cJSON_GetArraySize(tm) < 3)
+        return nc_set_error(NC_ERR_PARSE, "%s: frame %d needs file_path and a 4x4 transform_matrix", jpath, i);
+    for (int r = 0; r < 3; r++) {
+        cJSON *row = cJSON_GetArrayItem(tm, r);
+        for (int c = 0; c < 4; c++) {
+            cJSON *v = cJSON_IsArray(row) ? cJSON_GetArrayItem(row, c) : NULL;
+            if (!cJSON_IsNumber(v) || !(fabs(v->valuedouble) <= 1e9))
+                return nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix[%d][%d] is not a finite number",
+                                    jpath, i, fp->valuestring, r, c);
+            m[4 * r + c] = v->valuedouble;
+        }
     }
-    return 1;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double d = m[a] * m[b] + m[4 + a] * m[4 + b] + m[8 + a] * m[8 + b] - (a == b);
+            if (fabs(d) > 1e-3)
+                return nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix is not a rigid motion", jpath,
+                                    i, fp->valuestring);
+        }
+    return NC_OK;
 }
 
-void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far, float center[3])
+/* A JSON file's root object; errors name the file */
+static cJSON *read_json(const char *jpath, nc_status *st)
 {
-    /* the point nearest to every optical axis (least squares), or the cameras'
-     * centroid when the axes are parallel */
-    double A[3][3] = {{0}}, b[3] = {0}, c[3] = {0};
+    char *txt = read_text(jpath, st);
+    if (!txt)
+        return NULL;
+    cJSON *root = cJSON_Parse(txt);
+    if (!root) /* the error pointer points into txt */
+        *st = nc_set_error(NC_ERR_PARSE, "%s: malformed JSON near '%.24s'", jpath,
+                           cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+    free(txt);
+    return root;
+}
+
+/* every frame's matrix of a transforms file (n x 12 doubles, malloc'd) */
+static nc_status frame_matrices(cJSON *frames, const char *jpath, double **out)
+{
+    int n = cJSON_GetArraySize(frames);
+    double *m = malloc(sizeof(double) * 12 * (size_t)(n > 0 ? n : 1));
+    if (!m)
+        return nc_set_error(NC_ERR_NOMEM, "%s: out of memory", jpath);
     for (int i = 0; i < n; i++) {
-        const float *m = cams + (size_t)i * NC_CAM_FLOATS + 4;
-        double o[3] = {m[3], m[7], m[11]}, d[3] = {-m[2], -m[6], -m[10]};
-        double dn = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        for (int r = 0; r < 3; r++) {
-            c[r] += o[r] / n;
-            d[r] /= dn > 0 ? dn : 1;
+        nc_status st = frame_matrix(cJSON_GetArrayItem(frames, i), i, jpath, m + 12 * (size_t)i);
+        if (st != NC_OK) {
+            free(m);
+            return st;
         }
-        for (int r = 0; r < 3; r++)
-            for (int k = 0; k < 3; k++) {
-                double P = (r == k) - d[r] * d[k];
-                A[r][k] += P;
-                b[r] += P * o[k];
-            }
     }
-    double x[3];
-    if (!solve3(A, b, x))
-        memcpy(x, c, sizeof x);
-    double dmin = INFINITY, dmax = 0;
-    for (int i = 0; i < n; i++) {
-        const float *m = cams + (size_t)i * NC_CAM_FLOATS + 4;
-        double dx = m[3] - x[0], dy = m[7] - x[1], dz = m[11] - x[2], dd = sqrt(dx * dx + dy * dy + dz * dz);
-        dmin = dd < dmin ? dd : dmin;
-        dmax = dd > dmax ? dd : dmax;
-    }
-    if (!(dmax > 0))
-        dmin = dmax = 1;
-    /* the object fills at most half the distance to the nearest camera; the
-     * Blender scenes (cameras at 4.03) give 2.0 and 6.0, their format's values */
-    *near = (float)(0.5 * dmin);
-    *far = (float)(1.5 * dmax);
-    for (int k = 0; k < 3; k++)
-        center[k] = (float)x[k];
+    *out = m;
+    return NC_OK;
 }
 
 nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_scene *s)
@@ -186,6 +186,14 @@ nc_status nc_scene_load(const char *dir, const char *split, int downscale, nc_sc
 
 nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, int holdout, nc_scene *s)
 {
+    nc_llff_options o;
+    nc_llff_defaults(&o);
+    o.holdout = holdout;
+    return nc_scene_load_opts(dir, split, downscale, &o, s);
+}
+
+nc_status nc_scene_load_opts(const char *dir, const char *split, int downscale, const nc_llff_options *o, nc_scene *s)
+{
     memset(s, 0, sizeof *s);
     if (downscale < 1)
         return nc_set_error(NC_ERR_INVALID, "--downscale must be >= 1");
@@ -193,56 +201,71 @@ nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, in
     snprintf(jpath, sizeof jpath, "%s/transforms_%s.json", dir, split);
     char np[2100];
     snprintf(np, sizeof np, "%s/poses_bounds.npy", dir);
-    if (!exists(jpath) && exists(np)) { /* an LLFF scene (preferred over a single transforms.json) */
-        nc_llff_options o;
-        nc_llff_defaults(&o);
-        o.holdout = holdout;
-        return nc_scene_load_llff(dir, split, downscale, &o, s);
-    }
+    if (!exists(jpath) && exists(np)) /* an LLFF scene (preferred over a single transforms.json) */
+        return nc_scene_load_llff(dir, split, downscale, o, s);
     if (!exists(jpath))
         snprintf(jpath, sizeof jpath, "%s/transforms.json", dir);
     snprintf(np, sizeof np, "%s/sparse", dir);
-    if (!exists(jpath) && exists(np)) { /* a COLMAP scene */
-        nc_llff_options o;
-        nc_llff_defaults(&o);
-        o.holdout = holdout;
-        return nc_scene_load_colmap(dir, split, downscale, &o, s);
-    }
+    if (!exists(jpath) && exists(np)) /* a COLMAP scene */
+        return nc_scene_load_colmap(dir, split, downscale, o, s);
     if (!exists(jpath))
         return nc_set_error(NC_ERR_IO,
                             "%s/transforms_%s.json: missing (and no transforms.json, poses_bounds.npy or COLMAP sparse/)",
                             dir, split);
     nc_status st = NC_OK;
-    char *txt = read_text(jpath, &st);
-    if (!txt)
+    cJSON *root = read_json(jpath, &st), *troot = NULL;
+    if (!root)
         return st;
-    cJSON *root = cJSON_Parse(txt);
-    if (!root) { /* the error pointer points into txt */
-        st = nc_set_error(NC_ERR_PARSE, "%s: malformed JSON near '%.24s'", jpath,
-                          cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
-        free(txt);
-        return st;
-    }
-    free(txt);
     cJSON *frames = cJSON_GetObjectItemCaseSensitive(root, "frames");
-    int n = cJSON_IsArray(frames) ? cJSON_GetArraySize(frames) : 0;
-    if (n == 0) {
+    int N = cJSON_IsArray(frames) ? cJSON_GetArraySize(frames) : 0;
+    if (N == 0) {
         cJSON_Delete(root);
         return nc_set_error(NC_ERR_PARSE, "%s: no frames (empty split)", jpath);
     }
     double cam_x = num(root, "camera_angle_x", NAN);
+    /* the split files are split already; a single transforms.json holds out every holdout-th frame */
+    int blender = strstr(jpath, "/transforms.json") == NULL, test = strcmp(split, "train") != 0, n = 0;
+#define IN_SPLIT(i) (blender || o->holdout <= 0 || (((i) % o->holdout == 0) == test))
+    for (int i = 0; i < N; i++)
+        n += IN_SPLIT(i);
+    double *all = NULL, *ref = NULL, *view = NULL, *bounds = NULL;
+    int n_ref = N;
+    if (n == 0) {
+        st = nc_set_error(NC_ERR_PARSE, "%s: the %s split is empty (holdout %d of %d frames)", jpath, split,
+                          o->holdout, N);
+        goto fail;
+    }
+    if ((st = frame_matrices(frames, jpath, &all)) != NC_OK)
+        goto fail;
+    ref = all;
+    if (blender && test) { /* the kind and frame come from the training split's cameras, as in training */
+        char tp[2100];
+        snprintf(tp, sizeof tp, "%s/transforms_train.json", dir);
+        cJSON *tf = exists(tp) && (troot = read_json(tp, &st)) ? cJSON_GetObjectItemCaseSensitive(troot, "frames") : NULL;
+        if (troot && (!cJSON_IsArray(tf) || cJSON_GetArraySize(tf) == 0)) {
+            st = nc_set_error(NC_ERR_PARSE, "%s: no frames (empty split)", tp);
+            goto fail;
+        }
+        if (st != NC_OK || (tf && (st = frame_matrices(tf, tp, &ref)) != NC_OK))
+            goto fail;
+        if (tf)
+            n_ref = cJSON_GetArraySize(tf);
+        else
+            ref = all; /* no training split: this one */
+    }
     s->n_views = n;
     s->cams = calloc((size_t)n * NC_CAM_FLOATS, sizeof(float));
     s->names = calloc((size_t)n, sizeof(char *));
-    int blender = strstr(jpath, "/transforms.json") == NULL; /* the split files: Blender's bounds */
-    for (int i = 0; i < n; i++) {
+    view = malloc(sizeof(double) * 12 * (size_t)n);
+    if (!s->cams || !s->names || !view) {
+        st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", jpath);
+        goto fail;
+    }
+    for (int i = 0, v = 0; i < N; i++) {
+        if (!IN_SPLIT(i))
+            continue;
         cJSON *fr = cJSON_GetArrayItem(frames, i);
         cJSON *fp = cJSON_GetObjectItemCaseSensitive(fr, "file_path");
-        cJSON *tm = cJSON_GetObjectItemCaseSensitive(fr, "transform_matrix");
-        if (!cJSON_IsString(fp) || !cJSON_IsArray(tm) || cJSON_GetArraySize(tm) < 3) {
-            st = nc_set_error(NC_ERR_PARSE, "%s: frame %d needs file_path and a 4x4 transform_matrix", jpath, i);
-            goto fail;
-        }
         /* image path: relative to dir, extension optional */
         char ip[2200];
         const char *rel = fp->valuestring;
@@ -255,9 +278,9 @@ nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, in
             if (!exists(ip))
                 ip[L] = 0;
         }
-        s->names[i] = strdup(ip);
+        s->names[v] = strdup(ip);
         int W = (int)num(fr, "w", num(root, "w", -1)), H = (int)num(fr, "h", num(root, "h", -1));
-        if ((st = put_image(s, i, n, ip, &W, &H, downscale)) != NC_OK)
+        if ((st = put_image(s, v, n, ip, &W, &H, downscale)) != NC_OK)
             goto fail;
         /* intrinsics */
         double fx = num(fr, "fl_x", num(root, "fl_x", NAN)), fy = num(fr, "fl_y", num(root, "fl_y", NAN));
@@ -272,72 +295,36 @@ nc_status nc_scene_load_ex(const char *dir, const char *split, int downscale, in
         if (isnan(fy))
             fy = fx;
         double cx = num(fr, "cx", num(root, "cx", 0.5 * W)), cy = num(fr, "cy", num(root, "cy", 0.5 * H));
-        float *cm = s->cams + (size_t)i * NC_CAM_FLOATS;
+        float *cm = s->cams + (size_t)v * NC_CAM_FLOATS;
         cm[0] = (float)(fx / downscale);
         cm[1] = (float)(fy / downscale);
         cm[2] = (float)(cx / downscale);
         cm[3] = (float)(cy / downscale);
-        double R[3][3];
-        for (int r = 0; r < 3; r++) {
-            cJSON *row = cJSON_GetArrayItem(tm, r);
-            for (int c = 0; c < 4; c++) {
-                cJSON *v = cJSON_IsArray(row) ? cJSON_GetArrayItem(row, c) : NULL;
-                if (!cJSON_IsNumber(v) || !(fabs(v->valuedouble) <= 1e9)) {
-                    st = nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix[%d][%d] is not a finite number",
-                                      jpath, i, fp->valuestring, r, c);
-                    goto fail;
-                }
-                cm[4 + 4 * r + c] = (float)v->valuedouble;
-                if (c < 3)
-                    R[r][c] = v->valuedouble;
-            }
+        memcpy(view + 12 * (size_t)v, all + 12 * (size_t)i, sizeof(double) * 12);
+        v++;
+    }
+#undef IN_SPLIT
+    double fnear = num(root, "near", NAN), ffar = num(root, "far", NAN);
+    if (isfinite(fnear) && isfinite(ffar)) { /* the file's near/far for every camera */
+        bounds = malloc(sizeof(double) * 2 * (size_t)n_ref);
+        if (!bounds) {
+            st = nc_set_error(NC_ERR_NOMEM, "%s: out of memory", jpath);
+            goto fail;
         }
-        /* rigid: R^T R = I within 1e-3 */
-        for (int a = 0; a < 3; a++)
-            for (int b = 0; b < 3; b++) {
-                double d = R[0][a] * R[0][b] + R[1][a] * R[1][b] + R[2][a] * R[2][b] - (a == b);
-                if (fabs(d) > 1e-3) {
-                    st = nc_set_error(NC_ERR_PARSE, "%s: frame %d (%s): transform_matrix is not a rigid motion",
-                                      jpath, i, fp->valuestring);
-                    goto fail;
-                }
-            }
+        for (int i = 0; i < n_ref; i++)
+            bounds[2 * i] = fnear, bounds[2 * i + 1] = ffar;
     }
-    float ctr[3], cn, cf;
-    nc_scene_bounds_from_cameras(s->cams, s->n_views, &cn, &cf, ctr);
-    if (blender) { /* the NeRF-synthetic scenes' object box (instant-ngp's aabb for them) */
-        for (int k = 0; k < 3; k++)
-            s->box_min[k] = -1.5f;
-        s->box_size = 3.0f;
-        snprintf(s->box_from, sizeof s->box_from, "%s", "the Blender format");
-    } else { /* a cube of half-size near around the point the cameras look at */
-        for (int k = 0; k < 3; k++)
-            s->box_min[k] = ctr[k] - cn;
-        s->box_size = 2.0f * cn;
-        snprintf(s->box_from, sizeof s->box_from, "%s", "the camera positions");
-    }
-    if (isfinite(num(root, "near", NAN)) && isfinite(num(root, "far", NAN))) {
-        s->near = (float)num(root, "near", 0);
-        s->far = (float)num(root, "far", 0);
-        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the file's near/far");
-    } else if (blender) {
-        s->near = 2.0f;
-        s->far = 6.0f;
-        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the Blender format");
-    } else {
-        s->near = cn;
-        s->far = cf;
-        snprintf(s->bounds_from, sizeof s->bounds_from, "%s", "the camera positions");
-    }
-    if (!(s->near > 0 && s->far > s->near && isfinite(s->far))) {
-        st = nc_set_error(NC_ERR_PARSE, "%s: unusable scene bounds near %g far %g", jpath, (double)s->near,
-                          (double)s->far);
-        goto fail;
-    }
-    cJSON_Delete(root);
-    return NC_OK;
+    nc_scene_frames f = {ref, n_ref, bounds, 1.0, 0, "the file's near/far", view, blender, jpath};
+    st = nc_scene_finish(s, &f, o);
 fail:
+    if (ref != all)
+        free(ref);
+    free(all);
+    free(view);
+    free(bounds);
     cJSON_Delete(root);
-    nc_scene_free(s);
+    cJSON_Delete(troot);
+    if (st != NC_OK)
+        nc_scene_free(s);
     return st;
 }

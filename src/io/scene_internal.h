@@ -28,6 +28,30 @@ typedef struct {
 nc_status nc_scene_from_poses(const nc_pose_in *p, int n, const char *src, const char *bounds_from, const char *split,
                               int area, const nc_llff_options *o, nc_scene *s);
 
+/* What nc_scene_finish needs besides the loaded views (names, images,
+ * intrinsics in cams[0..3] and any distortion already in s). */
+typedef struct {
+    const double *ref;  /* n_ref camera-to-world 3x4 (12 doubles, source frame): all the
+                           capture's cameras, which decide the kind and normalisation */
+    int n_ref;
+    const double *bounds; /* n_ref x (near, far) in source units, or NULL (none known) */
+    double near_factor;   /* near = near_factor x smallest bound (0.9 for depth percentiles) */
+    int depth_bounds;     /* bounds are LLFF/COLMAP depth percentiles: forward and object
+                             scenes get the LLFF normalisation */
+    const char *bounds_from;
+    const double *view; /* s->n_views camera-to-world 3x4 of the loaded views (source frame) */
+    int blender;        /* Blender split files: object scenes keep their frame, [-1.5, 1.5]^3, 2..6 */
+    const char *src;    /* the file, for errors */
+} nc_scene_frames;
+/* Kind (o->kind or nc_scene_classify), normalisation, cameras, near/far and
+ * box of the loaded views (include/nerfcl/scene.h says what each kind gets). */
+nc_status nc_scene_finish(nc_scene *s, const nc_scene_frames *f, const nc_llff_options *o);
+
+/* The point nearest every optical axis of n cameras (3x4 camera-to-world,
+ * 12 doubles each), least squares; the cameras' centroid (returning 0) when
+ * the axes are near parallel or n < 2. */
+int nc_axes_focus(const double *c2w, int n, double x[3]);
+
 /* A whole file (at most max bytes), malloc'd with a NUL after it. */
 unsigned char *nc_read_file(const char *path, size_t max, size_t *size, nc_status *st);
 

@@ -211,9 +211,8 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         BUF(grad_bad, 4);
     if (c->ndc_near > 0)
         BUF(ray_viewdir, 12 * R);
-    if (c->contract && (c->pos_enc != NC_POS_HASH || c->occ_res > 0)) {
-        s = nc_set_error(NC_ERR_INVALID, "nerf: contract needs pos_enc hash and occ_res 0 (marching in "
-                                         "contracted space is not built yet)");
+    if (c->contract && c->ndc_near > 0) {
+        s = nc_set_error(NC_ERR_INVALID, "nerf: contract and NDC rays exclude each other (NDC space is bounded)");
         goto fail;
     }
     if (c->occ_res > 0) {
@@ -224,6 +223,12 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         }
         size_t G3 = (size_t)c->occ_res * c->occ_res * c->occ_res;
         n->march_dt = c->march_dt > 0 ? c->march_dt : c->box_size * 1.7320508f / 256.0f;
+        /* contracted: march_cand candidates (0: n_coarse, so that the cap never cuts a ray short of
+         * the background) at mip-NeRF 360's
+         * spacing; the inner ball's step, 2 / candidates, sets the threshold */
+        n->march_cand = c->march_cand > 0 ? c->march_cand : c->n_coarse;
+        if (c->contract)
+            n->march_dt = 2.0f / (float)n->march_cand;
         BUF(occ_density, 4 * G3);
         BUF(occ, 4 * G3);
         BUF(visited, 4 * R);
@@ -398,7 +403,8 @@ static nc_status march_pass(nc_nerf *n, int rays, uint32_t step, int det)
     nc_backend *be = n->be;
     const nc_nerf_config *c = &n->cfg;
     nc_march_params mp = {rays, c->n_coarse, c->occ_res, 0, !det, {c->box_min[0], c->box_min[1], c->box_min[2]},
-                          (float)c->occ_res / c->box_size, n->march_dt, c->seed, step};
+                          (float)c->occ_res / c->box_size, n->march_dt, c->seed, step, c->contract,
+                          n->march_cand, c->last_delta};
     nc_march_args ma = {n->origins, n->dirs, n->near, n->far, n->occ, n->net[0].start, n->net[0].count, n->visited,
                         n->net[0].t, n->net[0].delta};
     NC_CHECK(be->march(be, &mp, &ma));
@@ -470,7 +476,8 @@ static nc_status occ_refresh(nc_nerf *n, uint32_t step)
     }
     nc_buf *in[2] = {n->net[0].enc_pos, n->net[0].enc_dir};
     NC_CHECK(nc_mlp_forward(n->coarse, in, cells));
-    nc_occ_update_params up = {G, (int)first, cells, c->occ_decay, c->occ_thickness / n->march_dt};
+    nc_occ_update_params up = {G, (int)first, cells, c->occ_decay, c->occ_thickness / n->march_dt, c->contract,
+                               {c->box_min[0], c->box_min[1], c->box_min[2]}, c->box_size};
     nc_occ_update_args ua = {nc_mlp_output(n->coarse, 0), n->occ_density, n->occ};
     return be->occ_update(be, &up, &ua);
 }
@@ -481,11 +488,25 @@ nc_status nc_nerf_occ_reload(nc_nerf *n)
         return NC_OK;
     int G = n->cfg.occ_res;
     size_t G3 = (size_t)G * G * G;
-    float *d = malloc(4 * G3), thr = n->cfg.occ_thickness / n->march_dt;
+    const nc_nerf_config *c = &n->cfg;
+    float *d = malloc(4 * G3), thr = c->occ_thickness / n->march_dt;
     int32_t *o = malloc(4 * G3);
     nc_status s = d && o ? n->be->buf_read(n->occ_density, 0, 4 * G3, d) : NC_ERR_NOMEM;
-    for (size_t q = 0; s == NC_OK && q < G3; q++)
-        o[q] = d[q] < 0.0f || d[q] > thr; /* as occ_update decides, never-probed cells occupied */
+    for (size_t q = 0; s == NC_OK && q < G3; q++) {
+        float tq = thr; /* as occ_update decides (backend.h, 9), never-probed cells occupied */
+        if (c->contract) {
+            float x[3], rho = 0;
+            size_t idx[3] = {q % (size_t)G, q / (size_t)G % (size_t)G, q / ((size_t)G * G)};
+            for (int a = 0; a < 3; a++) {
+                x[a] = c->box_min[a] + ((float)idx[a] + 0.5f) * (c->box_size / (float)G);
+                rho = c->contract == 2 ? rho + x[a] * x[a] : fmaxf(rho, fabsf(x[a]));
+            }
+            rho = c->contract == 2 ? sqrtf(rho) : rho;
+            if (rho > 1.0f && rho < 2.0f)
+                tq = thr * (2.0f - rho) * (2.0f - rho);
+        }
+        o[q] = d[q] < 0.0f || d[q] > tq;
+    }
     if (s == NC_OK)
         s = n->be->buf_write(n->occ, 0, 4 * G3, o);
     free(d);

@@ -983,7 +983,7 @@ static const nc_op_desc op_occ_points = {
 static nc_status occ_update_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_occ_update_params *p = &c->p.occ_update;
-    *p = (nc_occ_update_params){s->d[0], s->d[1], s->d[2], 0.95f, 2.5f};
+    *p = (nc_occ_update_params){s->d[0], s->d[1], s->d[2], 0.95f, 2.5f, s->d[3], {-2.0f, -2.0f, -2.0f}, 4.0f};
     size_t nc = (size_t)p->G * p->G * p->G;
     nc_fill_uniform(add(c, "sigma", NC_F32, NC_IN, (size_t)p->n_cells), (size_t)p->n_cells, seed, 0, 0.0f, 10.0f);
     float *d = add(c, "density", NC_F32, NC_INOUT, nc);
@@ -1004,8 +1004,9 @@ static nc_status occ_update_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double occ_update_flops(const nc_shape *s) { return 3.0 * s->d[2]; }
 static double occ_update_bytes(const nc_shape *s) { return 16.0 * s->d[2]; }
 static const nc_op_desc op_occ_update = {
-    "occ_update", "G, first_cell, n_cells", 4,
-    {{{4, 0, 64}}, {{16, 100, 1000}}, {{64, 32768, 32768}}, {{128, 0, 2097152}}},
+    "occ_update", "G, first_cell, n_cells, contract (0, 1 cube, 2 ball: box [-2, 2]^3)", 6,
+    {{{4, 0, 64}}, {{16, 100, 1000}}, {{64, 32768, 32768}}, {{128, 0, 2097152}}, {{16, 0, 4096, 2}},
+     {{32, 1000, 20000, 1}}},
     {{128, 0, 2097152}}, occ_update_setup, occ_update_run, occ_update_flops, occ_update_bytes};
 
 /* Whether ray r's steps all keep clear of cell faces and of its far end by
@@ -1016,15 +1017,23 @@ static const nc_op_desc op_occ_update = {
 static int march_ray_clear(const nc_march_params *p, const float *o, const float *d, float nr, float fr, int r)
 {
     double off = p->jitter ? (double)nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5;
-    double m = 8e-6 * p->cell_scale;
+    double m = (p->contract ? 3e-5 : 8e-6) * p->cell_scale; /* contracted: a division and a root more */
     for (int k = 0;; k++) {
-        double tk = (double)nr + (k + off) * (double)p->dt;
+        if (p->contract && k >= p->n_cand)
+            return 1;
+        double tk = p->contract ? ref_depth_at(2, nr, fr, (k + off) / p->n_cand) : (double)nr + (k + off) * (double)p->dt;
         if (fabs(tk - fr) < 1e-5 * fr)
             return 0;
         if (tk >= fr)
             return 1;
+        double x[3], y[3];
+        for (int a = 0; a < 3; a++)
+            x[a] = (double)o[a] + tk * (double)d[a];
+        nc_contract_params cp = {1, p->contract == 2 ? 2 : 0};
+        if (p->contract)
+            ref_contract_fwd(&cp, x, y);
         for (int a = 0; a < 3; a++) {
-            double u = ((double)o[a] + tk * (double)d[a] - (double)p->box_min[a]) * (double)p->cell_scale;
+            double u = ((p->contract ? y[a] : x[a]) - (double)p->box_min[a]) * (double)p->cell_scale;
             if (fabs(u - floor(u + 0.5)) < m)
                 return 0;
         }
@@ -1045,18 +1054,37 @@ static nc_status march_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     p->dt = (float)s->d[4] / 1000.0f;
     p->seed = seed;
     p->step = 11;
+    p->contract = s->d[5];
+    p->n_cand = s->d[6];
+    p->last_delta = 1e10f;
     float size;
     occ_box(p->box_min, &size);
+    if (p->contract) { /* contracted space */
+        p->box_min[0] = p->box_min[1] = p->box_min[2] = -2.0f;
+        size = 4.0f;
+    }
     p->cell_scale = (float)p->G / size;
     size_t R = (size_t)p->n_rays, nc = (size_t)p->G * p->G * p->G, cap = R * p->max_samples;
     float *o = add(c, "origins", NC_F32, NC_IN, 3 * R), *d = add(c, "dirs", NC_F32, NC_IN, 3 * R);
     float *nr = add(c, "near", NC_F32, NC_IN, R), *fr = add(c, "far", NC_F32, NC_IN, R);
     for (size_t r = 0; r < R; r++) {
-        nr[r] = 2.0f;
-        fr[r] = 6.0f;
+        nr[r] = p->contract ? 0.05f : 2.0f;
+        fr[r] = p->contract ? (r % 2 ? INFINITY : 50.0f) : 6.0f; /* contracted: to the sky, or not */
         for (uint32_t try = 0; try < 64; try++) {
             float u[6];
             nc_fill_uniform(u, 6, seed, (uint32_t)(1000 + r + R * try), -1.0f, 1.0f);
+            if (p->contract) { /* from inside the unit ball, in any direction */
+                double dir[3] = {u[3], u[4], u[5] + 0.01}, n = 0;
+                for (int a = 0; a < 3; a++)
+                    n += dir[a] * dir[a];
+                for (int a = 0; a < 3; a++) {
+                    o[3 * r + a] = 0.9f * u[a] * 0.577f;
+                    d[3 * r + a] = (float)(dir[a] / sqrt(n));
+                }
+                if (march_ray_clear(p, o + 3 * r, d + 3 * r, nr[r], fr[r], (int)r))
+                    break;
+                continue;
+            }
             double th = 3.14159265 * u[0], z = u[1], rad = 4.0 + 0.5 * u[2], q = sqrt(1 - z * z);
             double pos[3] = {rad * q * cos(th), rad * q * sin(th), rad * z}, tg[3] = {0.5 * u[3], 0.5 * u[4], 0.5 * u[5]};
             double dir[3], n = 0;
@@ -1081,6 +1109,10 @@ static nc_status march_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     add(c, "t", NC_F32, NC_OUT, cap);
     tol(c, 1e-6, 1e-6, 1e-14);
     add(c, "delta", NC_F32, NC_OUT, cap);
+    /* contracted: delta = t_{k+1} - t_k of float depths, each within a few
+     * ulps: up to n_cand x 1e-7 of delta (the steps are 2 t^2 / n_cand) */
+    if (p->contract)
+        tol(c, 1e-6, 2e-7 * p->n_cand, 1e-10);
     return NC_OK;
 }
 /* both passes with the host scan between, as the pipeline runs them; the
@@ -1114,9 +1146,10 @@ static nc_status march_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double march_flops(const nc_shape *s) { return 30.0 * s->d[0] * 4.0 / (s->d[4] / 1000.0); }
 static double march_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (10 + 2.0 * s->d[2]); }
 static const nc_op_desc op_march = {
-    "march", "n_rays, G, max_samples, jitter, dt (1e-3)", 6,
+    "march", "n_rays, G, max_samples, jitter, dt (1e-3), contract (1 cube, 2 ball), candidates", 9,
     {{{1, 4, 8, 0, 100}}, {{7, 16, 64, 1, 50}}, {{93, 32, 128, 1, 40}}, {{93, 8, 3, 0, 10}},
-     {{1024, 64, 256, 1, 20}}, {{4096, 128, 64, 1, 30}}},
+     {{1024, 64, 256, 1, 20}}, {{4096, 128, 64, 1, 30}}, {{93, 16, 64, 1, 0, 2, 256}}, {{1024, 64, 128, 1, 0, 2, 512}},
+     {{256, 32, 512, 0, 0, 1, 300}}},
     {{65536, 64, 128, 1, 20}}, march_setup, march_run, march_flops, march_bytes};
 
 #define NC_OP_PTR(name) &op_##name,

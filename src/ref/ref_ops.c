@@ -223,37 +223,63 @@ void ref_occ_points(const nc_occ_points_params *p, double *xyz)
     }
 }
 
+/* contracted space: a cell whose centre lies at contracted radius rho in
+ * (1, 2) is marched in steps (1 / (2 - rho))^2 times longer than inside
+ * the ball, so its threshold is that much lower */
 void ref_occ_update(const nc_occ_update_params *p, const double *sigma, double *density, int32_t *occ)
 {
     for (int q = 0; q < p->n_cells; q++) {
         size_t c = (size_t)p->first_cell + q;
-        double d = density[c] < 0 ? sigma[q] : fmax(density[c] * p->decay, sigma[q]);
+        double d = density[c] < 0 ? sigma[q] : fmax(density[c] * p->decay, sigma[q]), thr = p->threshold;
+        if (p->contract) {
+            long idx[3] = {(long)(c % p->G), (long)(c / p->G % p->G), (long)(c / ((size_t)p->G * p->G))};
+            double rho = 0;
+            for (int a = 0; a < 3; a++) {
+                double x = p->box_min[a] + (idx[a] + 0.5) * ((double)p->box_size / p->G);
+                rho = p->contract == 2 ? rho + x * x : fmax(rho, fabs(x));
+            }
+            rho = p->contract == 2 ? sqrt(rho) : rho;
+            if (rho > 1 && rho < 2)
+                thr *= (2 - rho) * (2 - rho);
+        }
         density[c] = d;
-        occ[c] = d > p->threshold;
+        occ[c] = d > thr;
     }
 }
+
 
 /* From the definition (backend.h, 9), in double: step k sits at
  * t_k = near + (k + o) dt while t_k < far; it is a sample when the point
  * o + t_k d lies in the box and its cell (floor of (x - box_min) G / size per
  * axis) is occupied; a ray stops at max_samples samples.  In double a point
  * within float rounding of a cell face may take the other cell than the
- * float kernel: the op test keeps its rays clear of faces (op_desc.c). */
+ * float kernel: the op test keeps its rays clear of faces (op_desc.c).
+ * Contracted: candidate k at the stratified depth of s = (k + o) / n_cand
+ * (mode 2), its cell that of the contracted point. */
 void ref_march(const nc_march_params *p, const float *o, const float *d, const float *near, const float *far,
                const int32_t *occ, const int32_t *start, int32_t *count, int32_t *visited, double *t, double *delta)
 {
     for (int r = 0; r < p->n_rays; r++) {
         double off = p->jitter ? (double)nc_rng_uniform(p->seed, (uint32_t)r, 0, NC_RNG_MARCH, p->step) : 0.5;
         int samples = 0, k;
-        for (k = 0; samples < p->max_samples; k++) {
-            double tk = (double)near[r] + (k + off) * (double)p->dt;
+        for (k = 0; samples < p->max_samples && (!p->contract || k < p->n_cand); k++) {
+            double tk = p->contract ? ref_depth_at(2, near[r], far[r], (k + off) / p->n_cand)
+                                    : (double)near[r] + (k + off) * (double)p->dt;
             if (!(tk < (double)far[r]))
                 break;
             long idx[3];
             int in_box = 1;
+            double x[3];
+            for (int a = 0; a < 3; a++)
+                x[a] = (double)o[3 * r + a] + tk * (double)d[3 * r + a];
+            if (p->contract) { /* the point as the net sees it */
+                nc_contract_params cp = {1, p->contract == 2 ? 2 : 0};
+                double y[3];
+                ref_contract_fwd(&cp, x, y);
+                memcpy(x, y, sizeof y);
+            }
             for (int a = 0; a < 3; a++) {
-                double x = (double)o[3 * r + a] + tk * (double)d[3 * r + a];
-                double u = floor((x - (double)p->box_min[a]) * (double)p->cell_scale);
+                double u = floor((x[a] - (double)p->box_min[a]) * (double)p->cell_scale);
                 if (!(u >= 0 && u < p->G))
                     in_box = 0;
                 idx[a] = in_box ? (long)u : 0;
@@ -262,7 +288,10 @@ void ref_march(const nc_march_params *p, const float *o, const float *d, const f
                 continue;
             if (p->write) {
                 t[start[r] + samples] = tk;
-                delta[start[r] + samples] = p->dt;
+                delta[start[r] + samples] =
+                    !p->contract ? p->dt
+                    : k + 1 < p->n_cand ? ref_depth_at(2, near[r], far[r], (k + 1 + off) / p->n_cand) - tk
+                                        : p->last_delta;
             }
             samples++;
         }
@@ -459,7 +488,7 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
 /* ---- stratified sampling ------------------------------------------------- */
 /* mode 2: s uniform in g(t), g(t) = t/2 for t < 1 and 1 - 1/(2t) beyond (linear in
  * depth up to 1, in disparity after), inverted piece by piece */
-static double lerp_depth(int lindisp, double near, double far, double s)
+double ref_depth_at(int lindisp, double near, double far, double s)
 {
     if (lindisp == 2) {
         double gn = near < 1 ? near / 2 : 1 - 1 / (2 * near), gf = far < 1 ? far / 2 : 1 - 1 / (2 * far);
@@ -481,7 +510,7 @@ void ref_sample(const nc_sample_params *p, const double *near, const double *far
                            ? 0.5
                            : nc_rng_uniform(p->seed, (uint32_t)r, (uint32_t)i, NC_RNG_STRATIFIED,
                                             p->step);
-            t[(size_t)r * N + i] = lerp_depth(p->lindisp, near[r], far[r], (i + u) / N);
+            t[(size_t)r * N + i] = ref_depth_at(p->lindisp, near[r], far[r], (i + u) / N);
         }
         for (int i = 0; i < N; i++)
             delta[(size_t)r * N + i] =

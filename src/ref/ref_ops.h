@@ -62,6 +62,9 @@ void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const doub
                        double **gx, int out_mask);
 int ref_any_nonfinite(const float *x, int n);
 void ref_contract_fwd(const nc_contract_params *p, const double *x, double *y);
+/* the stratified depth at s in [0, 1) of a ray from near to far (linear; lindisp 1:
+ * in disparity; 2: mip-NeRF 360's g(t)), in double */
+double ref_depth_at(int lindisp, double near, double far, double s);
 void ref_contract_bwd(const nc_contract_params *p, const double *x, const double *dy, double *dx);
 void ref_adam(const nc_adam_params *p, double *param, const double *grad, double *m, double *v);
 
