@@ -70,8 +70,32 @@ typedef struct {
  * 8x256 skip at 5, view dependence, near 2, far 6, white background. */
 void nc_nerf_config_paper(nc_nerf_config *c);
 
+/* One set of trainable parameters with its gradient and Adam moments (all
+ * count floats), under the checkpoint's tensor names.  The model registers
+ * its sets once (nc_nerf_create: each net's MLP, then its hash grid); Adam,
+ * the non-finite check and the checkpoint iterate them, as camera
+ * refinement and a gradient reduction across processes will. */
+typedef struct {
+    const char *name;        /* "coarse.mlp", "fine.grid", ... */
+    const char *tensor[3];   /* checkpoint names of param, m, v */
+    nc_buf *param, *grad, *m, *v;
+    size_t count;
+} nc_nerf_param_set;
+#define NC_NERF_MAX_SETS 8
+
+/* The modules chosen once from the config (src/model/nerf.c): the
+ * position encoding (frequency, hash, contracted frequency, contracted
+ * hash) and the coarse sampler (stratified, occupancy marching: bounded
+ * or in contracted space). */
+struct nc_pos_encoding;
+struct nc_sampler;
+
 typedef struct nc_nerf {
     nc_nerf_config cfg;
+    const struct nc_pos_encoding *enc;
+    const struct nc_sampler *sampler;
+    nc_nerf_param_set sets[NC_NERF_MAX_SETS];
+    int n_sets;
     nc_backend *be;
     nc_mlp *coarse, *fine;
     /* training data */

@@ -67,37 +67,25 @@ static nc_status write_text_atomic(const char *path, const char *text)
     return NC_OK;
 }
 
-/* The checkpoint's tensors: each net's parameter blob and Adam moments (and hash grid). */
+/* The checkpoint's tensors: every registered parameter set with its Adam
+ * moments (nerf.h), then the occupancy density. */
 typedef struct {
     int n;
-    char name[13][64];
-    nc_buf *buf[13];
-    size_t count[13];
+    char name[3 * NC_NERF_MAX_SETS + 1][64];
+    nc_buf *buf[3 * NC_NERF_MAX_SETS + 1];
+    size_t count[3 * NC_NERF_MAX_SETS + 1];
 } ckpt_slots;
 
 static void slots_of(nc_nerf *n, ckpt_slots *s)
 {
-    nc_mlp *nets[2] = {n->coarse, n->fine};
-    const char *names[2] = {"coarse", "fine"}, *part[3] = {"params", "adam_m", "adam_v"};
     s->n = 0;
-    for (int k = 0; k < 2; k++) {
-        if (!nets[k])
-            continue;
-        nc_buf *src[3] = {nets[k]->params, n->net[k].m, n->net[k].v};
+    for (int k = 0; k < n->n_sets; k++) {
+        const nc_nerf_param_set *ps = &n->sets[k];
+        nc_buf *src[3] = {ps->param, ps->m, ps->v};
         for (int p = 0; p < 3; p++) {
-            snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], part[p]);
+            snprintf(s->name[s->n], sizeof s->name[0], "%s", ps->tensor[p]);
             s->buf[s->n] = src[p];
-            s->count[s->n++] = nets[k]->n_params;
-        }
-        const struct nc_nerf_grid *g = &n->net[k].grid;
-        if (!g->table)
-            continue;
-        nc_buf *gs[3] = {g->table, g->m, g->v};
-        const char *gp[3] = {"grid", "grid_adam_m", "grid_adam_v"};
-        for (int p = 0; p < 3; p++) {
-            snprintf(s->name[s->n], sizeof s->name[0], "%s.%s", names[k], gp[p]);
-            s->buf[s->n] = gs[p];
-            s->count[s->n++] = nc_hash_table_floats(&n->hash);
+            s->count[s->n++] = ps->count;
         }
     }
     if (n->occ_density) {

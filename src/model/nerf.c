@@ -136,6 +136,8 @@ void nc_nerf_destroy(nc_nerf *n)
     free(n);
 }
 
+static void choose_modules(nc_nerf *n);
+
 nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
 {
     if (c->n_rays < 1 || c->n_coarse < 3 || c->n_fine < 0)
@@ -149,6 +151,7 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
     n->cfg = *c;
     n->cfg.chunk = chunk;
+    choose_modules(n);
     n->n_passes = (c->n_rays + chunk - 1) / chunk;
     n->debug_nan_step = -1;
     n->be = be;
@@ -289,6 +292,26 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     }
 #undef BUF
 #undef TRY
+    /* the registry of trainable sets, in checkpoint order */
+    static const char *tn[2][2][3] = {{{"coarse.params", "coarse.adam_m", "coarse.adam_v"},
+                                       {"coarse.grid", "coarse.grid_adam_m", "coarse.grid_adam_v"}},
+                                      {{"fine.params", "fine.adam_m", "fine.adam_v"},
+                                       {"fine.grid", "fine.grid_adam_m", "fine.grid_adam_v"}}};
+    static const char *sn[2][2] = {{"coarse.mlp", "coarse.grid"}, {"fine.mlp", "fine.grid"}};
+    nc_mlp *nets[2] = {n->coarse, n->fine};
+    for (int k = 0; k < 2; k++) {
+        if (!nets[k])
+            continue;
+        struct nc_nerf_grid *g = &n->net[k].grid;
+        nc_nerf_param_set mlp = {sn[k][0], {tn[k][0][0], tn[k][0][1], tn[k][0][2]}, nets[k]->params,
+                                 nets[k]->grads, n->net[k].m, n->net[k].v, nets[k]->n_params};
+        n->sets[n->n_sets++] = mlp;
+        if (g->table) {
+            nc_nerf_param_set gs = {sn[k][1], {tn[k][1][0], tn[k][1][1], tn[k][1][2]}, g->table, g->grad, g->m, g->v,
+                                    nc_hash_table_floats(&n->hash)};
+            n->sets[n->n_sets++] = gs;
+        }
+    }
     *out = n;
     return NC_OK;
 fail:
@@ -317,16 +340,50 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
     return NC_OK;
 }
 
+/* ---- position encodings: a net's sample points (n->xyz) to its input ----
+ * map: world points to the encoding's space in place (NULL: the identity);
+ * forward: the points of net k (0 coarse, 1 fine) to out; backward: the
+ * gradient of net k's input into the encoding's parameters (NULL: none). */
+struct nc_pos_encoding {
+    const char *name;
+    nc_status (*map)(nc_nerf *n, int S);
+    nc_status (*forward)(nc_nerf *n, int k, int S, nc_buf *out);
+    nc_status (*backward)(nc_nerf *n, int k, int S, nc_buf *dinput, int accum);
+};
+
 /* unbounded scenes: the S sample points contracted in place (the op reads a
  * point before it writes it) */
 static nc_status contract_points(nc_nerf *n, int S)
 {
-    if (!n->cfg.contract)
-        return NC_OK;
     nc_contract_params cp = {S, n->cfg.contract == 2 ? 2 : 0};
     nc_contract_fwd_args ca = {n->xyz, n->xyz};
     return n->be->contract_fwd(n->be, &cp, &ca);
 }
+static nc_status freq_forward(nc_nerf *n, int k, int S, nc_buf *out)
+{
+    (void)k;
+    nc_encode_params e = enc_pos(n, S);
+    return n->be->encode_fwd(n->be, &e, n->xyz, out);
+}
+static nc_status hash_forward(nc_nerf *n, int k, int S, nc_buf *out)
+{
+    nc_hash_params hp = n->hash;
+    hp.n = S;
+    nc_hash_fwd_args ha = {n->xyz, n->net[k].grid.table, out};
+    return n->be->hash_fwd(n->be, &hp, &ha);
+}
+static nc_status hash_backward(nc_nerf *n, int k, int S, nc_buf *dinput, int accum)
+{
+    nc_hash_params hp = n->hash;
+    hp.n = S;
+    hp.accum = accum;
+    nc_hash_bwd_args ha = {n->xyz, dinput, n->net[k].grid.grad};
+    return n->be->hash_bwd(n->be, &hp, &ha);
+}
+static const struct nc_pos_encoding ENC_FREQ = {"frequency", NULL, freq_forward, NULL},
+                                    ENC_HASH = {"hash grid", NULL, hash_forward, hash_backward},
+                                    ENC_CFREQ = {"contracted frequency", contract_points, freq_forward, NULL},
+                                    ENC_CHASH = {"contracted hash grid", contract_points, hash_forward, hash_backward};
 
 /* One net's forward over the packed samples (t, layout) of the current rays;
  * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
@@ -343,16 +400,10 @@ static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, 
     nc_points_params pp = {rays};
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
-    NC_CHECK(contract_points(n, S));
-    nc_encode_params e1 = enc_pos(n, S), e2 = enc_dir(n, S);
-    if (n->cfg.pos_enc == NC_POS_HASH) {
-        nc_hash_params hp = n->hash;
-        hp.n = S;
-        nc_hash_fwd_args ha = {n->xyz, n->net[m != n->coarse].grid.table, ep};
-        NC_CHECK(be->hash_fwd(be, &hp, &ha));
-    } else {
-        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, ep));
-    }
+    if (n->enc->map)
+        NC_CHECK(n->enc->map(n, S));
+    NC_CHECK(n->enc->forward(n, m != n->coarse, S, ep));
+    nc_encode_params e2 = enc_dir(n, S);
     if (n->cfg.net.view_dep)
         NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, ed));
     nc_buf *in[2] = {ep, ed};
@@ -380,19 +431,16 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
     nc_buf *in[2] = {ep, ed};
     NC_CHECK(nc_mlp_backward(m, in, S, accum));
-    if (n->cfg.pos_enc != NC_POS_HASH)
+    if (!n->enc->backward)
         return NC_OK;
-    /* the grid's backward needs this net's sample points again (the other
-     * net's forward has reused the buffer since) */
+    /* the encoding's backward needs this net's sample points again (the
+     * other net's forward has reused the buffer since) */
     nc_points_params pp = {rays};
     nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
-    NC_CHECK(contract_points(n, S));
-    nc_hash_params hp = n->hash;
-    hp.n = S;
-    hp.accum = accum;
-    nc_hash_bwd_args ha = {n->xyz, m->dinput[0], grid->grad};
-    return be->hash_bwd(be, &hp, &ha);
+    if (n->enc->map)
+        NC_CHECK(n->enc->map(n, S));
+    return n->enc->backward(n, m != n->coarse, S, m->dinput[0], accum);
 }
 
 /* rays and samples of the current batch up to the coarse composite */
@@ -420,17 +468,36 @@ static nc_status march_pass(nc_nerf *n, int rays, uint32_t step, int det)
     return be->march(be, &mp, &ma);
 }
 
+/* stratified samples (linear, in disparity, or mip-NeRF 360's spacing) */
+static nc_status stratified_pass(nc_nerf *n, int rays, uint32_t step, int det)
+{
+    nc_sample_params sp = {rays, n->cfg.n_coarse, det, n->cfg.lindisp, n->cfg.seed, step, n->cfg.last_delta};
+    nc_sample_args sa = {n->near, n->far, n->net[0].t, n->net[0].delta, n->net[0].start, n->net[0].count};
+    NC_CHECK(n->be->sample(n->be, &sp, &sa));
+    n->coarse_S = rays * n->cfg.n_coarse;
+    return NC_OK;
+}
+
+/* ---- coarse samplers: the current rays' samples into net[0]'s t, delta,
+ * start, count and n->coarse_S (the fine net resamples by inverse CDF) ---- */
+struct nc_sampler {
+    const char *name;
+    nc_status (*coarse)(nc_nerf *n, int rays, uint32_t step, int det);
+};
+static const struct nc_sampler SAMPLE_STRATIFIED = {"stratified", stratified_pass},
+                               SAMPLE_MARCH = {"occupancy marching", march_pass};
+
+/* the encoding and sampler, once from the config */
+static void choose_modules(nc_nerf *n)
+{
+    const nc_nerf_config *c = &n->cfg;
+    n->enc = c->pos_enc == NC_POS_HASH ? (c->contract ? &ENC_CHASH : &ENC_HASH) : (c->contract ? &ENC_CFREQ : &ENC_FREQ);
+    n->sampler = c->occ_res > 0 ? &SAMPLE_MARCH : &SAMPLE_STRATIFIED;
+}
+
 static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
 {
-    nc_backend *be = n->be;
-    if (n->cfg.occ_res > 0) {
-        NC_CHECK(march_pass(n, rays, step, det));
-    } else {
-        nc_sample_params sp = {rays, n->cfg.n_coarse, det, n->cfg.lindisp, n->cfg.seed, step, n->cfg.last_delta};
-        nc_sample_args sa = {n->near, n->far, n->net[0].t, n->net[0].delta, n->net[0].start, n->net[0].count};
-        NC_CHECK(be->sample(be, &sp, &sa));
-        n->coarse_S = rays * n->cfg.n_coarse;
-    }
+    NC_CHECK(n->sampler->coarse(n, rays, step, det));
     return net_forward(n, n->coarse, rays, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
                        n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, bg, n->net[0].rgb, n->net[0].acc, n->net[0].depth,
                        n->net[0].w);
@@ -460,16 +527,8 @@ static nc_status occ_refresh(nc_nerf *n, uint32_t step)
     int cells = (int)(first + n->occ_probe <= G3 ? n->occ_probe : G3 - first);
     nc_occ_points_params op = {G, (int)first, cells, 1, {c->box_min[0], c->box_min[1], c->box_min[2]},
                                c->box_size, c->seed, step};
-    NC_CHECK(be->occ_points(be, &op, n->xyz));
-    if (c->pos_enc == NC_POS_HASH) {
-        nc_hash_params hp = n->hash;
-        hp.n = cells;
-        nc_hash_fwd_args ha = {n->xyz, n->net[0].grid.table, n->net[0].enc_pos};
-        NC_CHECK(be->hash_fwd(be, &hp, &ha));
-    } else {
-        nc_encode_params e1 = enc_pos(n, cells);
-        NC_CHECK(be->encode_fwd(be, &e1, n->xyz, n->net[0].enc_pos));
-    }
+    NC_CHECK(be->occ_points(be, &op, n->xyz)); /* in the grid's space: no map */
+    NC_CHECK(n->enc->forward(n, 0, cells, n->net[0].enc_pos));
     if (c->net.view_dep) {
         nc_encode_params e2 = enc_dir(n, cells);
         NC_CHECK(be->encode_fwd(be, &e2, n->probe_dir, n->net[0].enc_dir));
@@ -557,36 +616,24 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         const float nan = NAN;
         NC_CHECK(be->buf_write(n->coarse->grads, 0, sizeof nan, &nan));
     }
-    /* every (parameter, gradient, m, v) set; with nan_skip all gradients are
-     * checked first and Adam reads the flag on the device */
-    int grid_n = c->pos_enc == NC_POS_HASH ? (int)nc_hash_table_floats(&n->hash) : 0;
-    struct {
-        int n;
-        nc_adam_args a;
-    } sets[4] = {
-        {(int)n->coarse->n_params, {n->coarse->params, n->coarse->grads, n->net[0].m, n->net[0].v, n->grad_bad}},
-        {c->n_fine ? (int)n->fine->n_params : 0,
-         {c->n_fine ? n->fine->params : NULL, c->n_fine ? n->fine->grads : NULL, n->net[1].m, n->net[1].v,
-          n->grad_bad}},
-        {grid_n, {n->net[0].grid.table, n->net[0].grid.grad, n->net[0].grid.m, n->net[0].grid.v, n->grad_bad}},
-        {c->n_fine ? grid_n : 0,
-         {n->net[1].grid.table, n->net[1].grid.grad, n->net[1].grid.m, n->net[1].grid.v, n->grad_bad}},
-    };
+    /* every registered set; with nan_skip all gradients are checked first
+     * and Adam reads the flag on the device (each set's update depends on
+     * its own buffers only, so the order does not matter) */
     if (c->nan_skip) {
         const int32_t zero = 0;
         NC_CHECK(be->buf_write(n->grad_bad, 0, sizeof zero, &zero));
-        for (int k = 0; k < 4; k++)
-            if (sets[k].n) {
-                nc_nonfinite_params np = {sets[k].n};
-                nc_nonfinite_args na = {sets[k].a.grad, n->grad_bad};
-                NC_CHECK(be->nonfinite(be, &np, &na));
-            }
-    }
-    for (int k = 0; k < 4; k++)
-        if (sets[k].n) {
-            nc_adam_params ap = {sets[k].n, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
-            NC_CHECK(be->adam(be, &ap, &sets[k].a));
+        for (int k = 0; k < n->n_sets; k++) {
+            nc_nonfinite_params np = {(int)n->sets[k].count};
+            nc_nonfinite_args na = {n->sets[k].grad, n->grad_bad};
+            NC_CHECK(be->nonfinite(be, &np, &na));
         }
+    }
+    for (int k = 0; k < n->n_sets; k++) {
+        const nc_nerf_param_set *ps = &n->sets[k];
+        nc_adam_params ap = {(int)ps->count, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
+        nc_adam_args aa = {ps->param, ps->grad, ps->m, ps->v, n->grad_bad};
+        NC_CHECK(be->adam(be, &ap, &aa));
+    }
     n->last_skipped = 0;
     if (c->nan_skip) {
         int32_t bad = 0;
