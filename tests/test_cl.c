@@ -14,12 +14,14 @@ int main(void)
         fprintf(stderr, "FATAL: the tests need a real OpenCL device: %s\n", nc_last_error());
         return 1;
     }
-    /* occ_update(int first_cell, int n_cells, float decay, float threshold,
+    /* occ_update(int first_cell, int n_cells, float decay, float threshold, int contract, int G,
+     *            float bx, float by, float bz, float bsize,
      *            global const float *sigma, global float *density, global int *occ) */
     cl_kernel k;
     CHECK(nc_cl_kernel(c, "occ", "occ_update", &k) == NC_OK, "%s", nc_last_error());
-    CHECK(nc_cl_check_args(c, k, "occ_update", "iiffbbb") == NC_OK, "the right format passes: %s", nc_last_error());
-    const char *wrong[] = {"iiffbb", "iiffbbbb", "iifbfbb", "iuffbbb", "iiifbbb", "iiffbbi", "fiffbbb", "iiffkbb"};
+    CHECK(nc_cl_check_args(c, k, "occ_update", "iiffiiffffbbb") == NC_OK, "the right format passes: %s", nc_last_error());
+    const char *wrong[] = {"iiffiiffffbb",  "iiffiiffffbbbb", "iiffiifffbfbb", "iuffiiffffbbb",
+                           "iiifiiffffbbb", "iiffiiffffbbi",  "fiffiiffffbbb", "iiffiiffffkbb"};
     for (size_t i = 0; i < sizeof wrong / sizeof *wrong; i++) {
         nc_status s = nc_cl_check_args(c, k, "occ_update", wrong[i]);
         CHECK(s != NC_OK, "format %s for occ_update is refused", wrong[i]);
@@ -32,9 +34,9 @@ int main(void)
     CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiRffffbbb") == NC_OK, "hash_fwd's format passes: %s", nc_last_error());
     CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiiffffbbb") != NC_OK, "an int where hash_fwd takes int16 is refused");
     CHECK(nc_cl_kernel(c, "occ", "march", &k) == NC_OK, "%s", nc_last_error());
-    CHECK(nc_cl_check_args(c, k, "march", "iiiiifffffkubbbbbbbbbb") == NC_OK, "march's format passes: %s",
+    CHECK(nc_cl_check_args(c, k, "march", "iiiiifffffiifkubbbbbbbbbb") == NC_OK, "march's format passes: %s",
           nc_last_error());
-    CHECK(nc_cl_check_args(c, k, "march", "iiiiifffffukbbbbbbbbbb") != NC_OK, "key and step swapped are refused");
+    CHECK(nc_cl_check_args(c, k, "march", "iiiiifffffiifukbbbbbbbbbb") != NC_OK, "key and step swapped are refused");
     nc_cl_ctx_destroy(c);
     return th_finish("test_cl");
 }

@@ -1,5 +1,6 @@
 #!/bin/sh
-# nerfcl train / render end to end on a tiny copy of data/objects:
+# nerfcl train / render end to end on a tiny copy of data/objects (and on
+# data/garden, the unbounded model):
 # an interrupted-and-resumed run equals an uninterrupted one bit for bit,
 # render writes its images and metrics, and bad inputs give one line, exit 2.
 nerfcl="$1"; data="$2"; tmp="$3/train-test"; imgcmp="$4"
@@ -16,12 +17,15 @@ check "interrupted + resumed = uninterrupted, bit for bit" "cmp -s $tmp/a/ckpt.s
 # the hash-grid presets resume exactly too: the hash tables and their Adam
 # moments, the occupancy density and its probe schedule (every 16 steps; 45
 # steps stopped at 21 cross two probes on each side)
+resume_exact() { # name, scene, steps, stop at, train options...: runs NAME-a and NAME-b
+    n=$1; d=$2; it=$3; st=$4; shift 4
+    "$nerfcl" train "$d" --out "$tmp/$n-a" "$@" --iters "$it" > "$tmp/$n-a.log" 2>&1
+    "$nerfcl" train "$d" --out "$tmp/$n-b" "$@" --iters "$it" --steps "$st" > "$tmp/$n-b.log" 2>&1
+    "$nerfcl" train --resume "$tmp/$n-b" > "$tmp/$n-b2.log" 2>&1; rc=$?
+    check "$n: interrupted at $st + resumed = uninterrupted $it steps, bit for bit (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step $st' $tmp/$n-b2.log && cmp -s $tmp/$n-a/ckpt.safetensors $tmp/$n-b/ckpt.safetensors"
+}
 for preset in fast preview; do
-    hp="--preset $preset --downscale 8 --set n_rays=256 --set eval_every=0"
-    "$nerfcl" train "$data" --out "$tmp/$preset-a" $hp --iters 45 > "$tmp/$preset-a.log" 2>&1
-    "$nerfcl" train "$data" --out "$tmp/$preset-b" $hp --iters 45 --steps 21 > "$tmp/$preset-b.log" 2>&1
-    "$nerfcl" train --resume "$tmp/$preset-b" > "$tmp/$preset-b2.log" 2>&1; rc=$?
-    check "$preset: interrupted at 21 + resumed = uninterrupted 45 steps, bit for bit (exit $rc)" "[ $rc -eq 0 ] && grep -q 'resumed .* at step 21' $tmp/$preset-b2.log && cmp -s $tmp/$preset-a/ckpt.safetensors $tmp/$preset-b/ckpt.safetensors"
+    resume_exact "$preset" "$data" 45 21 --preset $preset --downscale 8 --set n_rays=256 --set eval_every=0
 done
 "$nerfcl" render "$tmp/a" --limit 2 > "$tmp/r.log" 2>&1; rc=$?
 check "render writes images and metrics (exit $rc)" "[ $rc -eq 0 ] && [ -f $tmp/a/render_test/r_0.png ] && [ -f $tmp/a/render_test/metrics.json ] && grep -q 'mean psnr' $tmp/r.log"
@@ -129,6 +133,21 @@ if [ "$(id -u)" -eq 0 ] && mount -t tmpfs -o size=64m tmpfs "$ro" 2>/dev/null; t
 else
     echo "note: not root (or no tmpfs mount): the read-only disk checks did not run"
 fi
+# an unbounded capture (data/garden): the kind read from its cameras, the
+# unbounded model (contraction, marching in contracted space), far = inf
+# through config.json, an exact resume, eval, an orbit with its depth map,
+# and the kind forced
+garden="$(dirname "$data")/garden"
+ub="--preset fast --downscale 2 --set n_rays=256 --set eval_every=0"
+resume_exact garden "$garden" 40 17 $ub
+check "garden: unbounded, marched in contracted space, far inf and the kind in config.json" "grep -q '^scene kind: unbounded (opaque images' $tmp/garden-a.log && grep -q 'occupancy grid 64^3 over contracted space' $tmp/garden-a.log && grep -q '\"far\":[[:space:]]*\"inf\"' $tmp/garden-a/config.json && grep -q '\"scene_kind\":[[:space:]]*\"unbounded\"' $tmp/garden-a/config.json"
+"$nerfcl" eval "$tmp/garden-a" --limit 2 > "$tmp/ub-e.log" 2>&1; rc=$?
+check "garden: eval of the unbounded run (exit $rc)" "[ $rc -eq 0 ] && grep -q '2 views of test at step 40: psnr' $tmp/ub-e.log"
+"$nerfcl" render "$tmp/garden-a" --cameras orbit --frames 2 --depth > "$tmp/ub-o.log" 2>&1; rc=$?
+check "garden: orbit frames with depth maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/garden-a/render_orbit/orbit_0001.png ] && [ -s $tmp/garden-a/render_orbit/orbit_0001_depth.png ]"
+"$nerfcl" train "$garden" --out "$tmp/ub-f" $ub --iters 1 --scene-kind forward > "$tmp/ub-f.log" 2>&1; rc=$?
+check "garden: --scene-kind forward is obeyed (exit $rc)" "[ $rc -eq 0 ] && grep -q '^scene kind: forward (forced' $tmp/ub-f.log && grep -q 'rays: NDC' $tmp/ub-f.log"
+bad "unknown scene kind" "object, forward, unbounded or auto" "$nerfcl" train "$garden" --out "$tmp/x" --scene-kind 360
 bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
 rm -rf "$tmp/kd"; mkdir -p "$tmp/kd"
 cp "$(dirname "$0")/../kernels/"*.cl "$tmp/kd/"
