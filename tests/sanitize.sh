@@ -28,7 +28,7 @@ fi
 targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt"}
 limit=""
 [ -n "${FUZZ_SECONDS:-}" ] && limit="-max_total_time=$FUZZ_SECONDS"
-want="nerfcl tests/test_io tests/test_metrics tests/test_colmap"
+want="nerfcl tests/test_io tests/test_metrics tests/test_colmap tests/test_scene_kind"
 for t in $targets; do want="$want tests/fuzz_$t tests/fuzz_regress_$t"; done
 if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
     tail -30 "$b.build.log"
@@ -40,9 +40,10 @@ meson test -C "$b" --no-rebuild --suite io --suite fuzz --print-errorlogs > "$b.
 log="$b/meson-logs/testlog.json"
 p=$(grep -c '"result": "OK"' "$log" 2>/dev/null || true)
 t=$(grep -c '"result": ' "$log" 2>/dev/null || true)
+p=${p:-0}; t=${t:-0} # no log (meson refused to start): counted as none ran
 pass=$((pass + p))
 fail=$((fail + t - p))
-[ "$t" -gt 0 ] || ko "no sanitized tests ran"
+[ "$t" -gt 0 ] || { tail -3 "$b.test.log"; ko "no sanitized tests ran"; }
 grep -E "^ *[0-9]+/[0-9]+ " "$b.test.log"
 # a short train, render and eval of the default scene: no leak, no UB
 # (the reference backend: the host code of the whole pipeline, no PoCL)
