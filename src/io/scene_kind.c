@@ -103,29 +103,39 @@ int nc_axes_focus(const double *c2w, int n, double x[3])
     return 1;
 }
 
+/* Bounds from camera positions alone (12 doubles per camera): around the
+ * point nearest the optical axes (foc), the object fills at most half the
+ * distance to the nearest camera; far = 1.5x the farthest's.  The Blender
+ * scenes (cameras at 4.03) give 2.0 and 6.0, their format's values. */
+static void camera_bounds(const double *c2w, int n, double *lo, double *hi, double foc[3])
+{
+    foc[0] = foc[1] = foc[2] = 0;
+    nc_axes_focus(c2w, n, foc);
+    double dmin = INFINITY, dmax = 0;
+    for (int i = 0; i < n; i++) {
+        double d = 0;
+        for (int k = 0; k < 3; k++)
+            d += pow(c2w[12 * (size_t)i + 4 * k + 3] - foc[k], 2);
+        dmin = fmin(dmin, sqrt(d));
+        dmax = fmax(dmax, sqrt(d));
+    }
+    if (!(dmax > 0))
+        dmin = dmax = 1;
+    *lo = 0.5 * dmin;
+    *hi = 1.5 * dmax;
+}
+
 void nc_scene_bounds_from_cameras(const float *cams, int n, float *near, float *far, float center[3])
 {
-    double *m = calloc(12 * (size_t)(n > 0 ? n : 1), sizeof(double)), x[3] = {0, 0, 0};
+    double *m = calloc(12 * (size_t)(n > 0 ? n : 1), sizeof(double)), x[3] = {0, 0, 0}, lo = 1, hi = 1;
     for (int i = 0; m && i < n; i++)
         for (int k = 0; k < 12; k++)
             m[12 * (size_t)i + k] = cams[(size_t)i * NC_CAM_FLOATS + 4 + k];
     if (m)
-        nc_axes_focus(m, n, x);
-    double dmin = INFINITY, dmax = 0;
-    for (int i = 0; m && i < n; i++) {
-        double d = 0;
-        for (int k = 0; k < 3; k++)
-            d += pow(m[12 * (size_t)i + 4 * k + 3] - x[k], 2);
-        dmin = fmin(dmin, sqrt(d));
-        dmax = fmax(dmax, sqrt(d));
-    }
+        camera_bounds(m, n, &lo, &hi, x);
     free(m);
-    if (!(dmax > 0))
-        dmin = dmax = 1;
-    /* the object fills at most half the distance to the nearest camera; the
-     * Blender scenes (cameras at 4.03) give 2.0 and 6.0, their format's values */
-    *near = (float)(0.5 * dmin);
-    *far = (float)(1.5 * dmax);
+    *near = (float)lo;
+    *far = (float)hi;
     for (int k = 0; k < 3; k++)
         center[k] = (float)x[k];
 }
@@ -248,19 +258,8 @@ nc_status nc_scene_finish(nc_scene *s, const nc_scene_frames *f, const nc_llff_o
          * distance to the axes' point, far = 1.5x the farthest's) */
         double lo = bmin, hi = bmax;
         if (!f->bounds) {
-            double foc[3], dmin = INFINITY, dmax = 0;
-            nc_axes_focus(f->ref, N, foc);
-            for (int i = 0; i < N; i++) {
-                double d = 0;
-                for (int k = 0; k < 3; k++)
-                    d += pow(f->ref[12 * (size_t)i + 4 * k + 3] - foc[k], 2);
-                dmin = fmin(dmin, sqrt(d));
-                dmax = fmax(dmax, sqrt(d));
-            }
-            if (!(dmax > 0))
-                dmin = dmax = 1;
-            lo = 0.5 * dmin;
-            hi = 1.5 * dmax;
+            double foc[3];
+            camera_bounds(f->ref, N, &lo, &hi, foc);
         }
         int llff = s->kind == NC_KIND_FORWARD || f->depth_bounds; /* the LLFF reference's normalisation */
         if (llff && o->bd_factor > 0)
