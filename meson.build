@@ -18,6 +18,11 @@ thread_dep = dependency('threads')
 add_project_arguments('-D_POSIX_C_SOURCE=200809L', '-fno-fast-math', language : 'c')
 add_project_arguments('-DNERFCL_PRESET_DIR="' + (meson.project_source_root() / 'data' / 'presets') + '"', language : 'c')
 
+# a fuzzing build keeps the image decoders' stderr (src/io/image_oiio.cpp)
+if get_option('fuzz')
+  add_project_arguments('-DNERFCL_FUZZ_BUILD', language : ['c', 'cpp'])
+endif
+
 inc = include_directories('include')
 subdir('kernels')
 

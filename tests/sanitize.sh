@@ -65,12 +65,22 @@ for t in $targets; do
     rm -rf "$c"
     mkdir -p "$c"
     cp "$root/tests/fuzz/seeds/$t/"* "$c/"
-    if "$b/tests/fuzz_$t" -runs="$runs" $limit -max_len=4096 -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+    # the inputs of crashes found and fixed start the corpus too, so a
+    # regression is found under the fuzzer's limits in its first runs
+    find "$root/tests/fuzz/regress/$t" -type f -exec cp {} "$c/" \;
+    # limits: 1.5 GiB a malloc (the largest image read is 1 GiB as floats)
+    if "$b/tests/fuzz_$t" -runs="$runs" $limit -max_len=4096 -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=1536 \
         -artifact_prefix="$b/fuzz-crash-$t-" "$c" > "$b/fuzz-$t.log" 2>&1; then
         ok
         echo "fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")"
     else
-        grep -E "ERROR|SUMMARY|runtime error|Test unit written" "$b/fuzz-$t.log" | head -5
+        # -a: a decoder's message can make the log look binary to grep
+        grep -a -E "ERROR|SUMMARY|runtime error|Test unit written" "$b/fuzz-$t.log" | head -5
+        tail -c 1500 "$b/fuzz-$t.log" | grep -a -v -E "^(Suppressions used:|  count|-----| +[0-9]+ +[0-9]+ )" | tail -8
+        # the input itself, so a CI log alone reproduces it (xxd -r -p)
+        for x in "$b/fuzz-crash-$t-"*; do
+            [ -f "$x" ] && echo "crash input $(basename "$x") ($(wc -c < "$x") bytes, hex):" && od -An -v -tx1 "$x" | tr -d ' \n' | head -c 4096 && echo
+        done
         ko "fuzz_$t (crash input: $b/fuzz-crash-$t-*)"
     fi
 done

@@ -36,6 +36,19 @@ int main(int argc, char **argv)
     fclose(f);
     CHECK(nc_image_read(bad, &img) != NC_OK && strstr(nc_last_error(), bad) && !strchr(nc_last_error(), '\n'),
           "truncated PNG gives one line naming the file: %s", nc_last_error());
+    /* a header claiming 16384 x 16384 RGBA (4 GiB as floats) is refused
+     * from the header, before anything is allocated (the fuzzer found the
+     * allocation: tests/fuzz/regress/image) */
+    static const unsigned char big[] =
+        "\x89\x50\x4e\x47\x0d\x0a\x1a\x0a\x00\x00\x00\x0d\x49\x48\x44\x52\x00\x00\x40\x00\x00\x00\x40\x00"
+        "\x08\x06\x00\x00\x00\xa9\xc8\x10\x84\x00\x00\x00\x0c\x49\x44\x41\x54\x78\x9c\x63\x60\xa0\x3d\x00"
+        "\x00\x00\x64\x00\x01\x86\x64\x3c\x35\x00\x00\x00\x00\x49\x45\x4e\x44\xae\x42\x60\x82";
+    f = fopen(bad, "wb");
+    fwrite(big, 1, sizeof big - 1, f);
+    fclose(f);
+    CHECK(nc_image_read(bad, &img) != NC_OK && strstr(nc_last_error(), bad) &&
+              strstr(nc_last_error(), "16384x16384, 4 channels; at most"),
+          "a 16384x16384 header is refused by its size: %s", nc_last_error());
     /* 16-bit: a gray ramp keeps 16-bit precision */
     enum { W2 = 8, H2 = 6 };
     float g[W2 * H2 * 2];

@@ -13,6 +13,11 @@ typedef struct {
     float *data;  /* [h][w][c], values in [0,1] as in the file (no colour conversion) */
 } nc_image;
 
+/* The largest image read: 2^26 pixels (67 Mpixel, 8192 x 8192), 1 GiB as
+ * float RGBA; a header claiming more is refused before anything is
+ * allocated (NeRF photos are downscaled far below this). */
+#define NC_IMAGE_MAX_PIXELS ((size_t)1 << 26)
+
 /* Any 8/16-bit or float image OpenImageIO reads; one line naming the file on failure. */
 nc_status nc_image_read(const char *path, nc_image *out);
 /* 8-bit PNG (or any format OIIO infers from the name), values clamped to [0,1]. */

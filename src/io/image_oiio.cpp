@@ -26,7 +26,10 @@ static std::string one_line(std::string s)
 
 /* Some decoders (libpng's default handler) print to stderr besides
  * reporting through OIIO; the error line of the standards is ours, so the
- * decoder's own output is silenced while a file is read. */
+ * decoder's own output is silenced while a file is read.  Not in fuzzing
+ * builds: there a crash inside the decoder must leave its report (libFuzzer
+ * and the sanitizers write to fd 2), and a silenced one left CI with an exit
+ * code and no line. */
 namespace {
 struct quiet_stderr {
     int saved = -1;
@@ -36,6 +39,10 @@ struct quiet_stderr {
         int nul = ::open("/dev/null", O_WRONLY);
         if (nul < 0)
             return;
+#ifdef NERFCL_FUZZ_BUILD
+        ::close(nul);
+        return;
+#endif
         saved = ::dup(2);
         if (saved >= 0)
             ::dup2(nul, 2);
@@ -74,10 +81,11 @@ static nc_status read_image(const char *path, nc_image *out)
     }
     const ImageSpec &spec = in->spec();
     if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.nchannels > 4 ||
-        (size_t)spec.width * spec.height > ((size_t)1 << 28)) {
+        (size_t)spec.width * spec.height > NC_IMAGE_MAX_PIXELS) {
         in->close();
-        return nc_set_error(NC_ERR_PARSE, "%s: unsupported image (%dx%d, %d channels)", path,
-                            spec.width, spec.height, spec.nchannels);
+        return nc_set_error(NC_ERR_PARSE, "%s: unsupported image (%dx%d, %d channels; at most 4 channels and %zu "
+                            "Mpixel are read)", path, spec.width, spec.height, spec.nchannels,
+                            NC_IMAGE_MAX_PIXELS >> 20);
     }
     size_t n = (size_t)spec.width * spec.height * spec.nchannels;
     float *data = (float *)std::malloc(n * sizeof(float));
