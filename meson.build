@@ -42,6 +42,7 @@ core_src = files(
   'src/io/llff.c',
   'src/io/colmap.c',
   'src/io/colmap_db.c',
+  'src/io/colmap_judge.c',
   'src/io/checkpoint.c',
   'src/io/metrics.c',
   'src/io/plot.c',

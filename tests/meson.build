@@ -93,13 +93,13 @@ endforeach
 test('kill', find_program('test_kill.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'reliability', timeout : 600)
-test_colmap = executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson')])
+test_colmap = executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson'), dependency('sqlite3')])
 test('colmap', test_colmap,
      args : [meson.current_build_dir(), meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap'],
      suite : 'io')
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
-     env : test_env, suite : 'colmap', timeout : 900)
+     env : test_env, suite : 'colmap', timeout : 1500)
 test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
      args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io')

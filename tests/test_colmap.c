@@ -11,6 +11,7 @@
 #define _DEFAULT_SOURCE
 #include <cjson/cJSON.h>
 #include <math.h>
+#include <sqlite3.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -144,6 +145,15 @@ static void align(const double (*Re)[3][4], const double (*Rt)[3][4], int n, dou
     free(ce);
 }
 
+/* a and b name the same photo: equal up to the extension (the garden's
+ * photos are JPEG copies of the PNGs transforms.json names) */
+static int same_photo(const char *a, const char *b)
+{
+    const char *ea = strrchr(a, '.'), *eb = strrchr(b, '.');
+    size_t la = ea ? (size_t)(ea - a) : strlen(a), lb = eb ? (size_t)(eb - b) : strlen(b);
+    return la == lb && !strncmp(a, b, la);
+}
+
 /* model poses matched by name to the true ones */
 static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*Re)[3][4], double (*Rt)[3][4],
                        const char **names)
@@ -151,7 +161,7 @@ static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*
     int n = 0;
     for (int i = 0; i < m->n_images && n < TC_MAX; i++)
         for (int j = 0; j < tp->n; j++)
-            if (!strcmp(m->images[i].name, tp->name[j])) {
+            if (same_photo(m->images[i].name, tp->name[j])) {
                 nc_colmap_c2w(m->images[i].q, m->images[i].t, Re[n]);
                 memcpy(Rt[n], tp->m[j], sizeof Rt[n]);
                 if (names)
@@ -163,13 +173,14 @@ static int match_poses(const nc_colmap_model *m, const true_poses *tp, double (*
 
 /* bounds: at least min_frac of the photos registered, and of those at least
  * min_frac with the centre within centre_pct % of the cameras' extent and
- * the rotation within rot_deg.  Not every camera: COLMAP's mapper is not
- * deterministic here (two runs of the same photos differ in images.bin),
- * and among 8 runs on data/forward one put a single camera 16.6% / 2.6
- * degrees off while the other 47 stayed within 3.1% / 0.7 degrees; finding
- * such cameras is the model judge's work (not built). */
+ * the rotation within rot_deg (within_frac of them when given).  Not every
+ * camera: COLMAP's mapper is not deterministic here (two runs of the same
+ * photos differ in images.bin), and among 8 runs on data/forward one put a
+ * single camera 16.6% / 2.6 degrees off while the other 47 stayed within
+ * 3.1% / 0.7 degrees (a camera that far off now meets the model judge;
+ * cameras that drift together, each agreeing with its neighbours, do not). */
 static int cmd_align(const char *model_dir, const char *transforms, int n_photos, double min_frac, double centre_pct,
-                     double rot_deg)
+                     double rot_deg, double within_frac)
 {
     nc_colmap_model m;
     true_poses tp;
@@ -194,9 +205,9 @@ static int cmd_align(const char *model_dir, const char *transforms, int n_photos
     for (int i = 0; i < n; i++)
         good += ec[i] <= centre_pct && er[i] <= rot_deg;
     CHECK(n >= min_frac * n_photos, "at least %.0f%% registered (%d of %d)", 100 * min_frac, n, n_photos);
-    CHECK(good >= min_frac * n && n > 0,
+    CHECK(good >= within_frac * n && n > 0,
           "at least %.0f%% of them within %g%% of the extent and %g degree (%d of %d; worst %.2f%%, %.3f deg)",
-          100 * min_frac, centre_pct, rot_deg, good, n, wc, wr);
+          100 * within_frac, centre_pct, rot_deg, good, n, wc, wr);
     nc_colmap_free(&m);
     return th_finish("colmap-align");
 }
@@ -346,8 +357,247 @@ static void view_graph_choice(void)
     CHECK(n == 6 && seq[0] == 100 && seq[5] == 15, "the fallbacks run 100 .. 15 (%d steps)", n);
 }
 
+/* rotate the world-to-camera pose of image i by deg about an axis of its own */
+static void perturb_image(nc_colmap_image *im, double deg, int i)
+{
+    double ax[3] = {0.6, -0.8, 0.0};
+    if (i % 2)
+        ax[0] = 0, ax[1] = 0.6, ax[2] = 0.8;
+    double h = 0.5 * deg / 57.29577951308232, s = sin(h);
+    double d[4] = {cos(h), s * ax[0], s * ax[1], s * ax[2]}, q[4], *p = im->q;
+    q[0] = d[0] * p[0] - d[1] * p[1] - d[2] * p[2] - d[3] * p[3];
+    q[1] = d[0] * p[1] + d[1] * p[0] + d[2] * p[3] - d[3] * p[2];
+    q[2] = d[0] * p[2] - d[1] * p[3] + d[2] * p[0] + d[3] * p[1];
+    q[3] = d[0] * p[3] + d[1] * p[2] - d[2] * p[1] + d[3] * p[0];
+    memcpy(p, q, sizeof q);
+}
+
+/* test_colmap --judge DB MODEL TRANSFORMS [DEG]: the judgement of every
+ * image next to its true error (every 7th image turned by DEG first) */
+static int cmd_judge(const char *db, const char *model_dir, const char *transforms, double deg)
+{
+    nc_colmap_model m;
+    true_poses tp;
+    if (nc_colmap_read(model_dir, &m) != NC_OK || !load_true(transforms, &tp)) {
+        fprintf(stderr, "%s\n", nc_last_error());
+        return 1;
+    }
+    for (int i = 0; deg != 0 && i < m.n_images; i += 7)
+        perturb_image(&m.images[i], deg, i);
+    nc_colmap_judgement j;
+    if (nc_colmap_judge(db, &m, 4.0, &j) != NC_OK) {
+        fprintf(stderr, "%s\n", nc_last_error());
+        return 1;
+    }
+    double Re[TC_MAX][3][4], Rt[TC_MAX][3][4], wc, wr, ec[TC_MAX], er[TC_MAX];
+    const char *names[TC_MAX];
+    int n = match_poses(&m, &tp, Re, Rt, names);
+    align((const double(*)[3][4])Re, (const double(*)[3][4])Rt, n, &wc, &wr, ec, er);
+    printf("%d images, %d pairs (%d contradicting), %ld matches, %.1f%% agree, %d unreliable, mean track %.2f; worst %.2f%% %.2f deg\n",
+           m.n_images, j.pairs, j.contradicting, j.matches, 100.0 * j.agree / (j.matches + !j.matches), j.n_unreliable,
+           m.mean_track, wc, wr);
+    for (int i = 0; i < m.n_images; i++) {
+        int k = -1;
+        for (int t = 0; t < n; t++)
+            if (names[t] == m.images[i].name)
+                k = t;
+        printf("  %s%s nb %2d matches %5ld agree %5.1f%% transfers %5ld agree %5.1f%% obs3 %4d | centre %.2f%% rot %.2f deg%s\n",
+               m.images[i].name, i % 7 == 0 && deg != 0 ? "*" : " ", j.im[i].neighbours, j.im[i].matches,
+               100.0 * j.im[i].agree / (j.im[i].matches + !j.im[i].matches), j.im[i].transfers,
+               100.0 * j.im[i].transfer_agree / (j.im[i].transfers + !j.im[i].transfers), m.images[i].n_obs,
+               k >= 0 ? ec[k] : -1, k >= 0 ? er[k] : -1, j.im[i].unreliable ? "  UNRELIABLE" : "");
+    }
+    nc_colmap_judgement_free(&j);
+    nc_colmap_free(&m);
+    return 0;
+}
+
+/* ---- the model judge on a synthetic capture ------------------------------
+ * 12 cameras on a circle of radius 4 around 400 points in [-2, 2]^3, f 300
+ * px, 256 x 192, SIMPLE_RADIAL k 0.2 (distorted keypoints), 0.5 px of noise; every pair seeing 30 points
+ * together is a verified pair.  Written as COLMAP's database.db (the tables
+ * the judge reads) with the model built in memory. */
+#define JC 12
+#define JP 400
+
+static uint64_t j_seed = 12345;
+static double j_rand(void) /* uniform [0, 1) */
+{
+    j_seed = j_seed * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(j_seed >> 11) / 9007199254740992.0;
+}
+
+static void rot_to_quat(const double R[3][3], double q[4])
+{
+    double tr = R[0][0] + R[1][1] + R[2][2];
+    if (tr > 0) {
+        double s = 2 * sqrt(tr + 1);
+        q[0] = 0.25 * s, q[1] = (R[2][1] - R[1][2]) / s, q[2] = (R[0][2] - R[2][0]) / s, q[3] = (R[1][0] - R[0][1]) / s;
+    } else if (R[0][0] > R[1][1] && R[0][0] > R[2][2]) {
+        double s = 2 * sqrt(1 + R[0][0] - R[1][1] - R[2][2]);
+        q[0] = (R[2][1] - R[1][2]) / s, q[1] = 0.25 * s, q[2] = (R[0][1] + R[1][0]) / s, q[3] = (R[0][2] + R[2][0]) / s;
+    } else if (R[1][1] > R[2][2]) {
+        double s = 2 * sqrt(1 + R[1][1] - R[0][0] - R[2][2]);
+        q[0] = (R[0][2] - R[2][0]) / s, q[1] = (R[0][1] + R[1][0]) / s, q[2] = 0.25 * s, q[3] = (R[1][2] + R[2][1]) / s;
+    } else {
+        double s = 2 * sqrt(1 + R[2][2] - R[0][0] - R[1][1]);
+        q[0] = (R[1][0] - R[0][1]) / s, q[1] = (R[0][2] + R[2][0]) / s, q[2] = (R[1][2] + R[2][1]) / s, q[3] = 0.25 * s;
+    }
+}
+
+static int judge_fixture(const char *dbp, nc_colmap_model *m, nc_colmap_camera *cam, nc_colmap_image *ims,
+                         int bad_blob)
+{
+    static double X[JP][3];
+    for (int p = 0; p < JP; p++)
+        for (int k = 0; k < 3; k++)
+            X[p][k] = 4 * j_rand() - 2;
+    memset(m, 0, sizeof *m);
+    *cam = (nc_colmap_camera){.id = 1, .model = NC_CM_SIMPLE_RADIAL, .w = 256, .h = 192, .p = {300, 128, 96, 0.2}};
+    static float kp[JC][JP][2];
+    static int vis[JC][JP];
+    for (int c = 0; c < JC; c++) {
+        double a = 2 * M_PI * c / JC, C[3] = {4 * cos(a), 4 * sin(a), 0.8 * sin(3 * a)};
+        double fwd[3] = {-C[0], -C[1], -C[2]}, n = sqrt(fwd[0] * fwd[0] + fwd[1] * fwd[1] + fwd[2] * fwd[2]);
+        for (int k = 0; k < 3; k++)
+            fwd[k] /= n;
+        double up[3] = {0, 0, 1}, right[3] = {fwd[1] * up[2] - fwd[2] * up[1], fwd[2] * up[0] - fwd[0] * up[2],
+                                               fwd[0] * up[1] - fwd[1] * up[0]};
+        n = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
+        for (int k = 0; k < 3; k++)
+            right[k] /= n;
+        double down[3] = {fwd[1] * right[2] - fwd[2] * right[1], fwd[2] * right[0] - fwd[0] * right[2],
+                          fwd[0] * right[1] - fwd[1] * right[0]};
+        double R[3][3];
+        for (int k = 0; k < 3; k++)
+            R[0][k] = right[k], R[1][k] = down[k], R[2][k] = fwd[k];
+        nc_colmap_image *im = &ims[c];
+        memset(im, 0, sizeof *im);
+        im->id = c + 1;
+        im->cam = 0;
+        snprintf(im->name, sizeof im->name, "j_%02d.png", c);
+        rot_to_quat((const double(*)[3])R, im->q);
+        for (int r = 0; r < 3; r++)
+            im->t[r] = -(R[r][0] * C[0] + R[r][1] * C[1] + R[r][2] * C[2]);
+        for (int p = 0; p < JP; p++) {
+            double x[3];
+            for (int r = 0; r < 3; r++)
+                x[r] = R[r][0] * X[p][0] + R[r][1] * X[p][1] + R[r][2] * X[p][2] + im->t[r];
+            double u = x[0] / x[2], v = x[1] / x[2], r2 = u * u + v * v, d = 1 + 0.2 * r2;
+            double px = 300 * u * d + 128 + (j_rand() - 0.5), py = 300 * v * d + 96 + (j_rand() - 0.5);
+            kp[c][p][0] = (float)px;
+            kp[c][p][1] = (float)py;
+            vis[c][p] = x[2] > 0 && px >= 0 && px < 256 && py >= 0 && py < 192;
+        }
+    }
+    m->n_cameras = 1;
+    m->n_images = JC;
+    m->cameras = cam;
+    m->images = ims;
+    unlink(dbp);
+    sqlite3 *db;
+    if (sqlite3_open(dbp, &db) != SQLITE_OK)
+        return 0;
+    int ok = sqlite3_exec(db,
+                          "CREATE TABLE images (image_id INTEGER PRIMARY KEY, name TEXT, camera_id INTEGER);"
+                          "CREATE TABLE keypoints (image_id INTEGER, rows INTEGER, cols INTEGER, data BLOB);"
+                          "CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY, rows INTEGER, cols INTEGER,"
+                          " data BLOB, config INTEGER);",
+                          NULL, NULL, NULL) == SQLITE_OK;
+    sqlite3_stmt *st;
+    for (int c = 0; ok && c < JC; c++) {
+        char q[256];
+        snprintf(q, sizeof q, "INSERT INTO images VALUES (%d, 'j_%02d.png', 1)", c + 1, c);
+        ok = sqlite3_exec(db, q, NULL, NULL, NULL) == SQLITE_OK &&
+             sqlite3_prepare_v2(db, "INSERT INTO keypoints VALUES (?, ?, 2, ?)", -1, &st, NULL) == SQLITE_OK;
+        if (!ok)
+            break;
+        sqlite3_bind_int(st, 1, c + 1);
+        sqlite3_bind_int(st, 2, JP);
+        sqlite3_bind_blob(st, 3, kp[c], (int)sizeof kp[c] - (bad_blob && c == 3 ? 4 : 0), SQLITE_STATIC);
+        ok = sqlite3_step(st) == SQLITE_DONE;
+        sqlite3_finalize(st);
+    }
+    static uint32_t mt[JP][2];
+    for (int a = 0; ok && a < JC; a++)
+        for (int b = a + 1; ok && b < JC; b++) {
+            int n = 0;
+            for (int p = 0; p < JP; p++)
+                if (vis[a][p] && vis[b][p])
+                    mt[n][0] = mt[n][1] = (uint32_t)p, n++;
+            if (n < 30 || (b - a > 2 && JC - (b - a) > 2)) /* neighbours along the circle only */
+                continue;
+            ok = sqlite3_prepare_v2(db, "INSERT INTO two_view_geometries VALUES (?, ?, 2, ?, 3)", -1, &st, NULL) ==
+                 SQLITE_OK;
+            if (!ok)
+                break;
+            sqlite3_bind_int64(st, 1, (long long)(a + 1) * 2147483647LL + (b + 1));
+            sqlite3_bind_int(st, 2, n);
+            sqlite3_bind_blob(st, 3, mt, n * 8, SQLITE_TRANSIENT);
+            ok = sqlite3_step(st) == SQLITE_DONE;
+            sqlite3_finalize(st);
+        }
+    sqlite3_close(db);
+    return ok;
+}
+
+static void model_judge(const char *scratch)
+{
+    char dbp[1100];
+    snprintf(dbp, sizeof dbp, "%s/judge.db", scratch);
+    nc_colmap_model m;
+    nc_colmap_camera cam;
+    nc_colmap_image ims[JC];
+    CHECK(judge_fixture(dbp, &m, &cam, ims, 0), "judge fixture written: %s", dbp);
+    nc_colmap_judgement j;
+    nc_status s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK, "%s", nc_last_error());
+    if (s != NC_OK)
+        return;
+    int minagree = 100;
+    for (int i = 0; i < JC; i++)
+        minagree = (int)fmin(minagree, 100.0 * j.im[i].agree / (double)(j.im[i].matches + !j.im[i].matches));
+    CHECK(j.n_unreliable == 0 && j.pairs == 2 * JC && j.contradicting == 0 && minagree >= 99,
+          "the true model: every photo reliable, %d pairs, worst agreement %d%% (%d unreliable, %d contradicting)",
+          j.pairs, minagree, j.n_unreliable, j.contradicting);
+    nc_colmap_judgement_free(&j);
+    /* one photo turned by 0.3 degree stays (0.3 deg is 1.6 px at f 300);
+     * one turned by 5 degrees (26 px) is found, and only it */
+    perturb_image(&ims[4], 0.3, 4);
+    perturb_image(&ims[7], 5.0, 7);
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK && j.n_unreliable == 1 && j.im[7].unreliable && !j.im[4].unreliable,
+          "a photo turned by 5 degrees is unreliable, one turned by 0.3 is not (%d unreliable; agreement %ld of "
+          "%ld and %ld of %ld)", j.n_unreliable, j.im[7].agree, j.im[7].matches, j.im[4].agree, j.im[4].matches);
+    CHECK(s == NC_OK && j.pairs == 2 * JC - 4, "its 4 pairs leave the others' judgement (%d pairs)", j.pairs);
+    nc_colmap_judgement_free(&j);
+    /* a photo moved along its neighbours' epipolar constraint is not a turn:
+     * a wrong centre (10% of the circle's radius sideways) is found too */
+    ims[9].t[0] += 0.4;
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK && j.n_unreliable == 2 && j.im[9].unreliable, "a photo shifted by 0.4 is unreliable (%d)",
+          j.n_unreliable);
+    nc_colmap_judgement_free(&j);
+    /* a photo whose neighbours are all unreliable has nothing to agree with */
+    for (int c = 0; c < JC; c++)
+        if (c != 1) {
+            memcpy(ims[c].q, ims[1].q, sizeof ims[c].q); /* every other photo turned to photo 1's view */
+        }
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK && j.n_unreliable >= JC - 1, "a model of wrong photos: %d of %d unreliable", j.n_unreliable, JC);
+    nc_colmap_judgement_free(&j);
+    /* the database's blobs are checked */
+    CHECK(judge_fixture(dbp, &m, &cam, ims, 1), "judge fixture with a short blob");
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s != NC_OK && strstr(nc_last_error(), dbp) && strstr(nc_last_error(), "keypoints of image 4") &&
+              !strchr(nc_last_error(), '\n'),
+          "a keypoint blob of the wrong size: one line naming the database: %s", nc_last_error());
+}
+
 int main(int argc, char **argv)
 {
+    if ((argc == 5 || argc == 6) && !strcmp(argv[1], "--judge"))
+        return cmd_judge(argv[2], argv[3], argv[4], argc == 6 ? atof(argv[5]) : 0);
     if (argc == 4 && !strcmp(argv[1], "--make-noise")) { /* photos nothing can match */
         mkdir(argv[2], 0755);
         float *px = malloc(sizeof(float) * 256 * 192 * 3);
@@ -366,14 +616,17 @@ int main(int argc, char **argv)
         return 0;
     }
     if (argc == 5 && !strcmp(argv[1], "--align"))
-        return cmd_align(argv[2], argv[3], atoi(argv[4]), 0.95, 3.0, 1.0);
-    if (argc == 8 && !strcmp(argv[1], "--align"))
-        return cmd_align(argv[2], argv[3], atoi(argv[4]), atof(argv[5]), atof(argv[6]), atof(argv[7]));
+        return cmd_align(argv[2], argv[3], atoi(argv[4]), 0.95, 3.0, 1.0, 0.95);
+    if ((argc == 8 || argc == 9) && !strcmp(argv[1], "--align"))
+        return cmd_align(argv[2], argv[3], atoi(argv[4]), atof(argv[5]), atof(argv[6]), atof(argv[7]),
+                         argc == 9 ? atof(argv[8]) : atof(argv[5]));
     if (argc < 4) {
-        fprintf(stderr, "usage: test_colmap SCRATCH DATA FIXTURES | --align MODEL TRANSFORMS N [MIN_FRAC CENTRE_PCT ROT_DEG]\n");
+        fprintf(stderr, "usage: test_colmap SCRATCH DATA FIXTURES | --align MODEL TRANSFORMS N [MIN_FRAC CENTRE_PCT ROT_DEG [WITHIN_FRAC]]"
+                        " | --judge DB MODEL TRANSFORMS [DEG]\n");
         return 2;
     }
     view_graph_choice();
+    model_judge(argv[1]);
     const char *data = argv[2];
     char fix[1024], scratch[1024];
     if (!realpath(argv[1], scratch))

@@ -10,7 +10,8 @@
 # by 1e-3 / 1e3 and shifted by 1e4 trains to the same PSNR (0.5 dB).
 # The view-graph threshold is chosen from the matches (printed); a copy of
 # the forward photos at half resolution (128x96: fewer features) goes from
-# photos to a trained scene with no option given.
+# photos to a trained scene with no option given; every model is judged by
+# its verified matches, and the 360 garden registers without a wrong camera.
 #   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD IMGDOWN
 nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"; imgdown="$6"
 rm -rf "$tmp"; mkdir -p "$tmp"
@@ -49,6 +50,32 @@ check "half resolution: at least 95% of the 48 photos registered, below the old 
 head -1 "$tmp/align_half.log"
 "$nerfcl" train "$tmp/fwd_half" --out "$tmp/run_half" --preset preview --iters 30 > "$tmp/run_half.log" 2>&1; rc=$?
 check "the half-resolution scene trains (exit $rc)" "[ $rc -eq 0 ] && grep -q 'NDC' $tmp/run_half.log"
+
+check "the model is judged by its verified matches" "grep -q '^judged by the verified matches: .* within 4 px' $tmp/fwd.log"
+
+# the 360 garden as a user brings it (96 JPEG photos 256x192 all around a
+# table; true poses in data/garden/transforms.json), no option given.
+# COLMAP registers part of the circle and the part varies from run to run
+# (45-50 photos with its SIFT defaults here, 24-75 with more features,
+# 71-93 with relaxed registration, with wrong cameras among them: one run
+# put a photo 18.6% of the extent and 36 degrees off); the judge leaves out
+# the photos their own matches contradict.  What must hold: a scene (or one
+# line naming the cause), 90% of its cameras within 6% of the extent and 12
+# degrees of the truth after a similarity, none beyond 15% / 25 (two runs:
+# worst 10.2% / 15.7 and 11.5% / 18.6 deg, 68 of 69 and of 68 within 6.2% /
+# 11.6: cameras along a chain drift together, each agreeing with its
+# neighbours, as COLMAP's focal settles 10% long; what the judge must catch,
+# single misplaced photos, is tested on a synthetic capture in test_colmap).
+"$nerfcl" colmap "$data/garden/photos" --out "$tmp/garden" > "$tmp/garden.log" 2> "$tmp/garden.err"; rc=$?
+grep -v '^not registered' "$tmp/garden.log"; cat "$tmp/garden.err"
+check "garden, no option: a scene (exit $rc), or one line naming the cause" "[ $rc -eq 0 ] || { one_line \"\$(cat $tmp/garden.err)\" && grep -q 'registered' $tmp/garden.err; }"
+check "garden: every try judged, the best kept" "grep -q '^judged by the verified matches' $tmp/garden.log && grep -q '^taking the try with' $tmp/garden.log"
+if [ $rc -eq 0 ]; then
+    "$tc" --align "$tmp/garden/sparse" "$data/garden/transforms.json" 96 0.5 15 25 1.0 > "$tmp/align_garden.log" 2>&1; rc=$?
+    "$tc" --align "$tmp/garden/sparse" "$data/garden/transforms.json" 96 0.5 6 12 0.9 >> "$tmp/align_garden.log" 2>&1; rc2=$?
+    grep -v '^  IMG' "$tmp/align_garden.log"
+    check "garden: 90% of the scene's cameras within 6% / 12 deg of the truth, none beyond 15% / 25" "[ $rc -eq 0 ] && [ $rc2 -eq 0 ]"
+fi
 
 # failures: one line on stderr, exit != 0, no scene presented
 err=$("$nerfcl" colmap "$data/forward/images" --out "$tmp/none" --colmap /nonexistent/colmap 2>&1 >/dev/null); rc=$?

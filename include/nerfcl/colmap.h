@@ -55,6 +55,7 @@ typedef struct {
     double *xyz;             /* [n_points][3] */
     double mean_error;       /* mean of the points' reprojection errors (px), as COLMAP reports it */
     long n_error;
+    double mean_track;       /* mean track length (images per point) */
     char dir[2048];
     int binary;
 } nc_colmap_model;
@@ -64,6 +65,11 @@ typedef struct {
  * each other; errors name the file and the record. */
 nc_status nc_colmap_read(const char *dir, nc_colmap_model *m);
 void nc_colmap_free(nc_colmap_model *m);
+
+/* A camera's pinhole intrinsics (fx fy cx cy) and its distortion as the
+ * rays op's rational model (backend.h, 3: k1 k2 p1 p2 k3 k4 k5 k6; zero for
+ * the pinhole models); 0 for the fisheye models, which have no such form. */
+int nc_colmap_intrinsics(const nc_colmap_camera *k, double f[4], double dist[8]);
 
 /* World-to-camera quaternion and translation -> OpenGL camera-to-world
  * [right, up, back | centre] (COLMAP's camera looks down +Z with +Y down). */

@@ -6,6 +6,7 @@
 
 #include <stddef.h>
 
+#include "nerfcl/colmap.h"
 #include "nerfcl/status.h"
 
 #ifdef __cplusplus
@@ -27,6 +28,8 @@ typedef struct {
  * naming the file on any failure. */
 nc_status nc_colmap_db_read(const char *db_path, nc_colmap_view_graph *g);
 void nc_colmap_view_graph_free(nc_colmap_view_graph *g);
+/* SIFT features per photo in the database on average (0 if unreadable) */
+double nc_colmap_db_mean_keypoints(const char *db_path);
 
 /* What a threshold keeps: pairs with >= min_matches verified matches, the
  * photos with fewer than `need` such pairs, and the largest connected part of
@@ -47,6 +50,40 @@ void nc_view_graph_stats_at(const nc_colmap_view_graph *g, int min_matches, int 
 int nc_view_graph_choose(const nc_colmap_view_graph *g, char *why, size_t why_len);
 /* The next candidate below t, or 0 when t is the last. */
 int nc_view_graph_next(int t);
+
+/* ---- judging a model by the verified matches ------------------------------
+ * Per registered image: the verified matches (two_view_geometries) it has
+ * with other registered images, and how many of them lie within max_err
+ * pixels (Sampson distance) of the epipolar geometry the model's two poses
+ * and intrinsics imply.  An image whose matches mostly (more than half)
+ * disagree, or that has no verified match with another registered image, is
+ * unreliable: the model put it where its own photo pairs say it is not.
+ * The same for transfers: a keypoint matched in two other photos,
+ * triangulated from them with the model's poses and projected into this
+ * one (the epipolar test cannot see a photo moved along its epipolar
+ * lines); more than half landing farther than max_err is unreliable.
+ * Found one at a time, the worst first; the others are judged again
+ * without the pairs and transfers of the unreliable ones, until no more
+ * are found. */
+typedef struct {
+    int neighbours;      /* registered images it has verified matches with */
+    long matches, agree; /* those matches, and those within max_err of the model */
+    long transfers, transfer_agree; /* its keypoints triangulated from two other photos, and those landing within max_err */
+    int unreliable;
+} nc_colmap_image_judgement;
+
+typedef struct {
+    int n_images, n_unreliable;
+    int pairs, contradicting; /* pairs of reliable images, and those of them whose matches mostly disagree */
+    long matches, agree;      /* over those pairs */
+    double max_err;
+    nc_colmap_image_judgement *im; /* [n_images], in the model's image order */
+} nc_colmap_judgement;
+
+/* max_err_px: COLMAP's own two-view verification error (4 px,
+ * SiftMatching.max_error) is the natural choice. */
+nc_status nc_colmap_judge(const char *db_path, const nc_colmap_model *m, double max_err_px, nc_colmap_judgement *j);
+void nc_colmap_judgement_free(nc_colmap_judgement *j);
 
 #ifdef __cplusplus
 }

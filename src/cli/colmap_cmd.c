@@ -140,8 +140,15 @@ static void usage(FILE *f)
             "it is chosen from the matches (printed): the strictest of 100, 70, 50, 35, 25, 15 that keeps\n"
             "95%% of the photos with 3+ pairs and connected (strict drops the wrong pairs repeated texture\n"
             "such as bricks makes; loose keeps small or soft-textured photos), relaxed step by step while\n"
-            "fewer than F of the photos register; a given N is used as it is.  Fails, keeping the work in\n"
-            "SCENE_DIR.partial/, when a stage fails or fewer than F (0.5) of the photos register.\n");
+            "fewer than F of the photos register; a given N is used as it is.  Matching is guided (matches\n"
+            "searched again along each pair's verified geometry).  Every model is judged by the verified\n"
+            "matches it did not fit: a photo most of whose matches lie more than 4 px from the model's\n"
+            "epipolar lines, or whose keypoints triangulated from two other photos land more than 4 px off,\n"
+            "is unreliable and left out of the scene (listed in colmap*/unreliable.txt).  While fewer than\n"
+            "95%% of the photos register reliably, more features are extracted (SIFT peak threshold 0.002,\n"
+            "8192 a photo) and then registration relaxed (15 inliers a photo, 50 for the first pair); the\n"
+            "try with the most reliable photos is kept.  Fails, keeping the work in SCENE_DIR.partial/, when\n"
+            "a stage fails or fewer than F (0.5) of the photos register reliably.\n");
 }
 
 int nc_cmd_colmap(int argc, char **argv)
@@ -225,11 +232,12 @@ int nc_cmd_colmap(int argc, char **argv)
         return 2;
     }
     int rc = 2;
-    char work[4200], log[4300], db[4300], sparse[4300], undist[4300], path[4400], model_dir[4400], note[512];
+    char work[4200], log[4300], db[4500], sparse[4500], undist[4300], path[4400], model_dir[4600], note[512];
     nc_colmap_model m;
     memset(&m, 0, sizeof m);
     nc_colmap_view_graph vg = {0}; /* freed at done */
     nc_view_graph_stats vs = {0};  /* of the view graph at the threshold last mapped */
+    nc_colmap_judgement jd = {0};  /* of the model last mapped */
     if (n_photos < 2) {
         fprintf(stderr, "nerfcl colmap: %s: %d photos (.png/.jpg/.tif) found; COLMAP needs at least 2, better 20+\n",
                 photos, n_photos);
@@ -245,121 +253,181 @@ int nc_cmd_colmap(int argc, char **argv)
         goto done;
     }
     snprintf(log, sizeof log, "%s/colmap.log", work);
-    snprintf(path, sizeof path, "%s/colmap", work);
-    snprintf(db, sizeof db, "%s/colmap/database.db", work);
-    snprintf(sparse, sizeof sparse, "%s/colmap/sparse", work);
     snprintf(undist, sizeof undist, "%s/undistorted", work);
-    if (mkdir(path, 0755) != 0 || mkdir(sparse, 0755) != 0) {
-        fprintf(stderr, "nerfcl colmap: %s: cannot create directories: %s\n", path, strerror(errno));
-        goto done;
-    }
     if (!strcmp(matcher, "auto"))
         matcher = n_photos <= 300 ? "exhaustive" : "sequential";
     printf("nerfcl colmap: %d photos in %s, camera model %s (%s), %s matching; log %s\n", n_photos, photos, model,
            single ? "one shared camera" : "one per photo", matcher, log);
     runner r = {exe, log};
-    int mapped = 0;
-    char thr[32], fl[256];
+    int chosen = min_matches > 0 ? 0 : 1; /* the view-graph threshold chosen from the matches */
+    int mapped = 0, have = 0, reliable = 0, best_level = -1, best_reliable = -1, best_mm = 0;
+    char thr[32], fl[4400], best_dir[4600] = "", best_db[4500] = "";
     snprintf(thr, sizeof thr, "%d", threads);
-    {
-        char *a[32];
+    /* level 0: COLMAP's SIFT defaults; level 1, when level 0 registers
+     * too few photos reliably: more features (a third of the default peak
+     * threshold, up to 8192 a photo), for small or soft-textured photos */
+    static const char *level_dir[3] = {"colmap", "colmap-more", "colmap-relaxed"};
+    for (int level = 0; level < 3; level++) {
+        snprintf(path, sizeof path, "%s/%s", work, level_dir[level]);
+        snprintf(db, sizeof db, "%s/%s/database.db", work, level_dir[level < 2 ? level : 1]);
+        snprintf(sparse, sizeof sparse, "%s/sparse", path);
+        if (mkdir(path, 0755) != 0 || mkdir(sparse, 0755) != 0) {
+            fprintf(stderr, "nerfcl colmap: %s: cannot create directories: %s\n", path, strerror(errno));
+            goto done;
+        }
+        char *a[40];
         int k = 0;
-        a[k++] = exe, a[k++] = "feature_extractor", a[k++] = "--database_path", a[k++] = db;
-        a[k++] = "--image_path", a[k++] = (char *)photos, a[k++] = "--ImageReader.camera_model", a[k++] = (char *)model;
-        a[k++] = "--ImageReader.single_camera", a[k++] = single ? "1" : "0";
-        a[k++] = "--SiftExtraction.use_gpu", a[k++] = "0", a[k++] = "--SiftExtraction.num_threads", a[k++] = thr;
-        if (focal > 0) { /* COLMAP's prior for photos without EXIF: focal = factor x max(w, h) */
-            nc_image img;
-            snprintf(path, sizeof path, "%s/%s", photos, names[0]);
-            if (nc_image_read(path, &img) != NC_OK) {
-                fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
-                goto done;
+        if (level < 2) { /* level 2 maps level 1's matches again */
+            a[k++] = exe, a[k++] = "feature_extractor", a[k++] = "--database_path", a[k++] = db;
+            a[k++] = "--image_path", a[k++] = (char *)photos, a[k++] = "--ImageReader.camera_model", a[k++] = (char *)model;
+            a[k++] = "--ImageReader.single_camera", a[k++] = single ? "1" : "0";
+            a[k++] = "--SiftExtraction.use_gpu", a[k++] = "0", a[k++] = "--SiftExtraction.num_threads", a[k++] = thr;
+            if (level)
+                a[k++] = "--SiftExtraction.peak_threshold", a[k++] = "0.002", a[k++] = "--SiftExtraction.max_num_features",
+                a[k++] = "8192";
+            if (focal > 0) { /* COLMAP's prior for photos without EXIF: focal = factor x max(w, h) */
+                nc_image img;
+                snprintf(fl, sizeof fl, "%s/%s", photos, names[0]);
+                if (nc_image_read(fl, &img) != NC_OK) {
+                    fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
+                    goto done;
+                }
+                /* a prior COLMAP keeps as the starting point (and the mapper refines
+                 * unless --fix-focal): f, cx, cy at the centre, distortion 0 */
+                int simple = cm == NC_CM_SIMPLE_PINHOLE || cm == NC_CM_SIMPLE_RADIAL || cm == NC_CM_RADIAL ||
+                             cm == NC_CM_SIMPLE_RADIAL_FISHEYE || cm == NC_CM_RADIAL_FISHEYE;
+                int n = snprintf(fl, sizeof fl, simple ? "%.9g,%.9g,%.9g" : "%.9g,%.9g,%.9g,%.9g", focal,
+                                 simple ? 0.5 * img.w : focal, simple ? 0.5 * img.h : 0.5 * img.w, 0.5 * img.h);
+                for (int j = simple ? 3 : 4; j < nc_camera_model_params(cm) && n < (int)sizeof fl - 3; j++)
+                    n += snprintf(fl + n, sizeof fl - (size_t)n, ",0");
+                nc_image_free(&img);
+                a[k++] = "--ImageReader.camera_params";
+                a[k++] = fl;
             }
-            /* a prior COLMAP keeps as the starting point (and the mapper refines
-             * unless --fix-focal): f, cx, cy at the centre, distortion 0 */
-            int simple = cm == NC_CM_SIMPLE_PINHOLE || cm == NC_CM_SIMPLE_RADIAL || cm == NC_CM_RADIAL ||
-                         cm == NC_CM_SIMPLE_RADIAL_FISHEYE || cm == NC_CM_RADIAL_FISHEYE;
-            int n = snprintf(fl, sizeof fl, simple ? "%.9g,%.9g,%.9g" : "%.9g,%.9g,%.9g,%.9g", focal,
-                             simple ? 0.5 * img.w : focal, simple ? 0.5 * img.h : 0.5 * img.w, 0.5 * img.h);
-            for (int j = simple ? 3 : 4; j < nc_camera_model_params(cm) && n < (int)sizeof fl - 3; j++)
-                n += snprintf(fl + n, sizeof fl - (size_t)n, ",0");
-            nc_image_free(&img);
-            a[k++] = "--ImageReader.camera_params";
-            a[k++] = fl;
+            a[k] = NULL;
+            if (run_stage(&r, 1, 4, level ? "feature extraction (more features)" : "feature extraction", a, 0) != 0)
+                goto done;
+            /* guided matching (matches re-searched along each pair's verified
+             * geometry): on the half-resolution forward photos the worst camera
+             * came from 5-12% of the extent to 3.9%, on the 360 garden 36 to 50
+             * photos registered, at about the same matching time */
+            char mt[64];
+            snprintf(mt, sizeof mt, "%s_matcher", matcher);
+            k = 0;
+            a[k++] = exe, a[k++] = mt, a[k++] = "--database_path", a[k++] = db;
+            a[k++] = "--SiftMatching.use_gpu", a[k++] = "0", a[k++] = "--SiftMatching.num_threads", a[k++] = thr;
+            a[k++] = "--SiftMatching.guided_matching", a[k++] = "1";
+            if (!strcmp(matcher, "vocab_tree"))
+                a[k++] = "--VocabTreeMatching.vocab_tree_path", a[k++] = (char *)vocab;
+            a[k] = NULL;
+            if (run_stage(&r, 2, 4, "feature matching (guided)", a, 0) != 0)
+                goto done;
         }
-        a[k] = NULL;
-        if (run_stage(&r, 1, 4, "feature extraction", a, 0) != 0)
-            goto done;
-    }
-    {
-        char *a[32];
-        int k = 0;
-        char mt[64];
-        snprintf(mt, sizeof mt, "%s_matcher", matcher);
-        a[k++] = exe, a[k++] = mt, a[k++] = "--database_path", a[k++] = db;
-        a[k++] = "--SiftMatching.use_gpu", a[k++] = "0", a[k++] = "--SiftMatching.num_threads", a[k++] = thr;
-        if (!strcmp(matcher, "vocab_tree"))
-            a[k++] = "--VocabTreeMatching.vocab_tree_path", a[k++] = (char *)vocab;
-        a[k] = NULL;
-        if (run_stage(&r, 2, 4, "feature matching", a, 0) != 0)
-            goto done;
-    }
-    /* the view-graph threshold from the verified matches, unless given */
-    int chosen = min_matches > 0 ? 0 : 1;
-    if (nc_colmap_db_read(db, &vg) != NC_OK) {
-        fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
-        goto done;
-    }
-    char why[512];
-    if (chosen) {
-        min_matches = nc_view_graph_choose(&vg, why, sizeof why);
-        printf("%s\n", why);
-    }
-    for (;;) {
-        nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
-        char mm[32], stage[96];
-        snprintf(mm, sizeof mm, "%d", min_matches);
-        snprintf(stage, sizeof stage, "mapping (incremental SfM, --min-matches %d)", min_matches);
-        if (remove_tree(sparse) != 0 || mkdir(sparse, 0755) != 0) {
-            fprintf(stderr, "nerfcl colmap: %s: cannot reset: %s\n", sparse, strerror(errno));
-            goto done;
-        }
-        char *a[] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path", sparse,
-                     "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm,
-                     fix_focal ? "--Mapper.ba_refine_focal_length" : NULL, "0", NULL};
-        mapped = run_stage(&r, 3, 4, stage, a, 1) == 0;
-        /* the model with the most registered images (the mapper fails when
-         * it could not make any: that is "registered no photos") */
-        snprintf(path, sizeof path, "%s/colmap", work);
-        int have = nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) == NC_OK;
-        nc_colmap_free(&m);
-        if (have && nc_colmap_read(model_dir, &m) != NC_OK) {
+        /* the view-graph threshold from the verified matches, unless given */
+        nc_colmap_view_graph_free(&vg);
+        if (nc_colmap_db_read(db, &vg) != NC_OK) {
             fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
             goto done;
         }
-        int enough = have && m.n_images >= 2 && m.n_images >= min_reg * n_photos;
-        int next = chosen ? nc_view_graph_next(min_matches) : 0;
-        if (enough || !next) {
-            if (!have) {
-                char last[400];
-                last_log_line(log, last, sizeof last);
-                fprintf(stderr,
-                        "nerfcl colmap: mapping registered none of the %d photos (%s; see %s, last line: %s): "
-                        "at --min-matches %d the view graph kept %d of %d verified pairs, %d photo(s) had fewer "
-                        "than 3, the largest connected part %d photos%s%s\n",
-                        n_photos, mapped ? "no model" : "colmap mapper failed", log, last, min_matches,
-                        vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part,
-                        vg.n_pairs < n_photos ? "; too few matching pairs: the photos overlap too little or have "
-                                                "too little texture"
-                                              : "",
-                        focal > 0 ? "" : "; --focal PX may help photos without EXIF");
+        char why[512];
+        if (chosen) {
+            min_matches = nc_view_graph_choose(&vg, why, sizeof why);
+            printf("%s\n", why);
+        }
+        for (;;) {
+            nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
+            char mm[32], stage[96];
+            snprintf(mm, sizeof mm, "%d", min_matches);
+            snprintf(stage, sizeof stage, "mapping (incremental SfM, --min-matches %d)", min_matches);
+            if (remove_tree(sparse) != 0 || mkdir(sparse, 0755) != 0) {
+                fprintf(stderr, "nerfcl colmap: %s: cannot reset: %s\n", sparse, strerror(errno));
                 goto done;
             }
-            break;
+            char *b[32] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path",
+                           sparse, "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm};
+            int kb = 12;
+            if (fix_focal)
+                b[kb++] = "--Mapper.ba_refine_focal_length", b[kb++] = "0";
+            if (level == 2) /* a photo registers from 15 inliers (COLMAP: 30), the first pair from 50 (100) */
+                b[kb++] = "--Mapper.abs_pose_min_num_inliers", b[kb++] = "15", b[kb++] = "--Mapper.init_min_num_inliers",
+                b[kb++] = "50";
+            b[kb] = NULL;
+            mapped = run_stage(&r, 3, 4, stage, b, 1) == 0;
+            /* the model with the most registered images (the mapper fails when
+             * it could not make any: that is "registered no photos") */
+            have = nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) == NC_OK;
+            nc_colmap_free(&m);
+            if (have && nc_colmap_read(model_dir, &m) != NC_OK) {
+                fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
+                goto done;
+            }
+            /* judged by the verified matches: only the reliable photos count */
+            nc_colmap_judgement_free(&jd);
+            if (have && nc_colmap_judge(db, &m, 4.0, &jd) != NC_OK) {
+                fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
+                goto done;
+            }
+            reliable = have ? m.n_images - jd.n_unreliable : 0;
+            int enough = have && reliable >= 2 && reliable >= min_reg * n_photos;
+            int next = chosen ? nc_view_graph_next(min_matches) : 0;
+            if (enough || !next)
+                break;
+            printf("registered %d of %d photos at --min-matches %d (%d reliable: below --min-registered %g); "
+                   "relaxing to %d\n", have ? m.n_images : 0, n_photos, min_matches, reliable, min_reg, next);
+            min_matches = next;
         }
-        printf("registered %d of %d photos at --min-matches %d (below --min-registered %g); relaxing to %d\n",
-               have ? m.n_images : 0, n_photos, min_matches, min_reg, next);
-        min_matches = next;
+        if (reliable > best_reliable) {
+            best_level = level, best_reliable = reliable, best_mm = min_matches;
+            snprintf(best_dir, sizeof best_dir, "%s", have ? model_dir : "");
+            snprintf(best_db, sizeof best_db, "%s", db);
+        }
+        /* more features are tried while fewer than 95% of the photos are
+         * registered reliably (the fewer, the better kept) */
+        if (reliable >= 2 && reliable >= 0.95 * n_photos)
+            break;
+        if (level == 0) {
+            double kp = nc_colmap_db_mean_keypoints(db);
+            printf("%d of %d photos registered reliably (below 95%%); the photos have %.0f SIFT features each on "
+                   "average: extracting more (peak threshold 0.002 instead of 0.0067, up to 8192 a photo) and "
+                   "mapping again\n", reliable, n_photos, kp);
+        } else if (level == 1)
+            printf("%d of %d photos registered reliably with more features (best so far %d); mapping again with "
+                   "relaxed registration (15 inliers a photo instead of 30, 50 for the first pair instead of 100), "
+                   "the judge removing what it misplaces\n", reliable, n_photos, best_reliable);
+    }
+    static const char *level_name[3] = {"COLMAP's features", "more features", "more features and relaxed registration"};
+    printf("taking the try with %s: %d photos registered reliably\n", level_name[best_level < 0 ? 0 : best_level],
+           best_reliable < 0 ? 0 : best_reliable);
+    /* the best try, read and judged again when it was not the last */
+    snprintf(db, sizeof db, "%s", best_db);
+    min_matches = best_mm;
+    have = best_dir[0] != 0;
+    if (have && strcmp(best_dir, model_dir)) {
+        snprintf(model_dir, sizeof model_dir, "%s", best_dir);
+        nc_colmap_free(&m);
+        nc_colmap_judgement_free(&jd);
+        nc_colmap_view_graph_free(&vg);
+        if (nc_colmap_read(model_dir, &m) != NC_OK || nc_colmap_judge(db, &m, 4.0, &jd) != NC_OK ||
+            nc_colmap_db_read(db, &vg) != NC_OK) {
+            fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
+            goto done;
+        }
+        nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
+    }
+    if (!have) {
+        char last[400];
+        last_log_line(log, last, sizeof last);
+        fprintf(stderr,
+                "nerfcl colmap: mapping registered none of the %d photos (%s; see %s, last line: %s), with COLMAP's "
+                "features and with more (%.0f a photo): at --min-matches %d the view graph kept %d of %d verified "
+                "pairs, %d photo(s) had fewer than 3, the largest connected part %d photos%s%s\n",
+                n_photos, mapped ? "no model" : "colmap mapper failed", log, last, nc_colmap_db_mean_keypoints(db),
+                min_matches, vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part,
+                vg.n_pairs < n_photos ? "; too few matching pairs: the photos overlap too little or have "
+                                        "too little texture"
+                                      : "",
+                focal > 0 ? "" : "; --focal PX may help photos without EXIF");
+        goto done;
     }
     if (note[0])
         printf("%s\n", note);
@@ -374,16 +442,63 @@ int nc_cmd_colmap(int argc, char **argv)
         }
         if (missing)
             printf("\n");
-        printf("registered %d of %d photos at --min-matches %d, %ld points, mean reprojection error %.3f px\n",
-               m.n_images, n_photos, min_matches, m.n_points, m.mean_error);
+        printf("registered %d of %d photos at --min-matches %d, %ld points (mean track %.2f images), mean "
+               "reprojection error %.3f px\n",
+               m.n_images, n_photos, min_matches, m.n_points, m.mean_track, m.mean_error);
+        printf("judged by the verified matches: %.1f%% of %ld (%d pairs of reliable photos) lie within %.0f px of "
+               "the model's epipolar geometry; %d photo(s) unreliable (most of their matches or transfers disagree with "
+               "where the model put them)\n",
+               100.0 * (double)jd.agree / (double)(jd.matches ? jd.matches : 1), jd.matches, jd.pairs, jd.max_err,
+               jd.n_unreliable);
         fflush(stdout);
-        if (m.n_images < 2 || m.n_images < min_reg * n_photos) {
-            fprintf(stderr,
-                    "nerfcl colmap: only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
-                    "the view graph kept %d of %d verified pairs, %d photo(s) with fewer than 3, the largest "
-                    "connected part %d photos; see %s; the work is in %s\n",
-                    m.n_images, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
-                    vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, log, work);
+        reliable = m.n_images - jd.n_unreliable;
+        if (reliable < 2 || reliable < min_reg * n_photos) {
+            if (jd.n_unreliable)
+                fprintf(stderr,
+                        "nerfcl colmap: only %d of %d photos registered reliably (--min-registered %g) at "
+                        "--min-matches %d%s: %d of the %d registered disagree with their own verified matches; see "
+                        "%s; the work is in %s\n",
+                        reliable, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
+                        jd.n_unreliable, m.n_images, log, work);
+            else
+                fprintf(stderr,
+                        "nerfcl colmap: only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
+                        "the view graph kept %d of %d verified pairs, %d photo(s) with fewer than 3, the largest "
+                        "connected part %d photos; see %s; the work is in %s\n",
+                        m.n_images, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
+                        vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, log, work);
+            goto done;
+        }
+    }
+    if (jd.n_unreliable) { /* the unreliable photos leave the model before it becomes a scene */
+        char list[4600], judged[4600];
+        size_t dl = strlen(db) - strlen("/database.db"); /* the try's directory */
+        snprintf(list, sizeof list, "%.*s/unreliable.txt", (int)dl, db);
+        snprintf(judged, sizeof judged, "%.*s/judged", (int)dl, db);
+        FILE *f = fopen(list, "w");
+        if (!f || mkdir(judged, 0755) != 0) {
+            fprintf(stderr, "nerfcl colmap: %s: cannot write: %s\n", f ? judged : list, strerror(errno));
+            if (f)
+                fclose(f);
+            goto done;
+        }
+        printf("left out as unreliable:");
+        for (int i = 0, k = 0; i < m.n_images; i++)
+            if (jd.im[i].unreliable) {
+                fprintf(f, "%s\n", m.images[i].name);
+                printf("%s %s (%ld of %ld matches, %ld of %ld transfers agree)", k++ ? "," : "", m.images[i].name,
+                       jd.im[i].agree, jd.im[i].matches, jd.im[i].transfer_agree, jd.im[i].transfers);
+            }
+        printf("\n");
+        fclose(f);
+        char *a[] = {exe, "image_deleter", "--input_path", model_dir, "--output_path", judged, "--image_names_path",
+                     list, NULL};
+        if (run_stage(&r, 3, 4, "leaving the unreliable photos out of the model", a, 0) != 0)
+            goto done;
+        snprintf(model_dir, sizeof model_dir, "%s", judged);
+        nc_colmap_free(&m);
+        if (nc_colmap_read(model_dir, &m) != NC_OK) {
+            fprintf(stderr, "nerfcl colmap: %s\n", nc_last_error());
             goto done;
         }
     }
@@ -425,6 +540,7 @@ int nc_cmd_colmap(int argc, char **argv)
 done:
     nc_colmap_free(&m);
     nc_colmap_view_graph_free(&vg);
+    nc_colmap_judgement_free(&jd);
     for (int i = 0; names && i < n_photos; i++)
         free(names[i]);
     free(names);

@@ -51,6 +51,26 @@ void nc_colmap_free(nc_colmap_model *m)
     memset(m, 0, sizeof *m);
 }
 
+int nc_colmap_intrinsics(const nc_colmap_camera *k, double f[4], double dist[8])
+{
+    int simple = k->model != NC_CM_PINHOLE && k->model != NC_CM_OPENCV && k->model != NC_CM_FULL_OPENCV &&
+                 k->model != NC_CM_OPENCV_FISHEYE;
+    f[0] = k->p[0];
+    f[1] = simple ? k->p[0] : k->p[1];
+    f[2] = simple ? k->p[1] : k->p[2];
+    f[3] = simple ? k->p[2] : k->p[3];
+    /* SIMPLE_RADIAL (k), RADIAL (k1 k2), OPENCV (k1 k2 p1 p2) and
+     * FULL_OPENCV as the one rational model of the rays op */
+    memset(dist, 0, sizeof(double) * 8);
+    if (k->model == NC_CM_SIMPLE_RADIAL)
+        dist[0] = k->p[3];
+    else if (k->model == NC_CM_RADIAL)
+        dist[0] = k->p[3], dist[1] = k->p[4];
+    else if (k->model == NC_CM_OPENCV || k->model == NC_CM_FULL_OPENCV)
+        memcpy(dist, k->p + 4, sizeof(double) * (k->model == NC_CM_OPENCV ? 4 : 8));
+    return k->model <= NC_CM_FULL_OPENCV && k->model != NC_CM_OPENCV_FISHEYE;
+}
+
 void nc_colmap_c2w(const double q[4], const double t[3], double c2w[3][4])
 {
     double w = q[0], x = q[1], y = q[2], z = q[3];
@@ -370,6 +390,7 @@ static nc_status read_bin(const char *dir, nc_colmap_model *m)
             else
                 st = add_depth(m, ii, p, len);
         }
+        m->mean_track += (double)len;
         m->n_points++;
     }
     free(ids);
@@ -593,6 +614,7 @@ static nc_status read_txt(const char *dir, nc_colmap_model *m)
             s++;
         if (st == NC_OK && *s)
             st = BADLINE("track (pairs of IMAGE_ID POINT2D_IDX)");
+        m->mean_track += (double)len;
         m->n_points++;
     }
     free(ids);
@@ -619,6 +641,7 @@ nc_status nc_colmap_read(const char *dir, nc_colmap_model *m)
         return nc_set_error(NC_ERR_IO, "%s: no COLMAP model here (no cameras.bin or cameras.txt)", dir);
     nc_status st = m->binary ? read_bin(dir, m) : read_txt(dir, m);
     m->mean_error = m->n_error ? m->mean_error / m->n_error : 0;
+    m->mean_track = m->n_points ? m->mean_track / (double)m->n_points : 0;
     const char *ext = m->binary ? "bin" : "txt";
     int dup = -1;
     if (st == NC_OK) { /* camera ids unique (image ids: checked by the readers); image cameras exist (cam: id -> index) */
@@ -793,23 +816,14 @@ nc_status nc_scene_load_colmap(const char *dir, const char *split, int downscale
             gmax = fmax(gmax, P[i].bounds[1]);
         }
         const nc_colmap_camera *k = &m.cameras[im->cam];
-        int simple = k->model != NC_CM_PINHOLE && k->model != NC_CM_OPENCV && k->model != NC_CM_FULL_OPENCV;
-        P[i].fx = k->p[0];
-        P[i].fy = simple ? k->p[0] : k->p[1];
-        P[i].cx = simple ? k->p[1] : k->p[2];
-        P[i].cy = simple ? k->p[2] : k->p[3];
+        double f[4], *dd = P[i].dist;
+        nc_colmap_intrinsics(k, f, dd);
+        P[i].fx = f[0];
+        P[i].fy = f[1];
+        P[i].cx = f[2];
+        P[i].cy = f[3];
         P[i].iw = k->w;
         P[i].ih = k->h;
-        /* SIMPLE_RADIAL (k), RADIAL (k1 k2), OPENCV (k1 k2 p1 p2) and
-         * FULL_OPENCV as the one rational model of the rays op */
-        double *dd = P[i].dist;
-        memset(dd, 0, sizeof P[i].dist);
-        if (k->model == NC_CM_SIMPLE_RADIAL)
-            dd[0] = k->p[3];
-        else if (k->model == NC_CM_RADIAL)
-            dd[0] = k->p[3], dd[1] = k->p[4];
-        else if (k->model == NC_CM_OPENCV || k->model == NC_CM_FULL_OPENCV)
-            memcpy(dd, k->p + 4, sizeof(double) * (k->model == NC_CM_OPENCV ? 4 : 8));
         for (int j = 0; j < 8; j++)
             P[i].distorted |= dd[j] != 0;
         nc_colmap_c2w(im->q, im->t, P[i].c2w);

@@ -173,3 +173,19 @@ int nc_view_graph_choose(const nc_colmap_view_graph *g, char *why, size_t why_le
     }
     return 15;
 }
+
+double nc_colmap_db_mean_keypoints(const char *path)
+{
+    sqlite3 *db = NULL;
+    sqlite3_stmt *st = NULL;
+    double v = 0;
+    if (sqlite3_open_v2(path, &db, SQLITE_OPEN_READONLY, NULL) == SQLITE_OK &&
+        sqlite3_prepare_v2(db, "SELECT AVG(rows) FROM keypoints", -1, &st, NULL) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW)
+        v = sqlite3_column_double(st, 0);
+    if (st)
+        sqlite3_finalize(st);
+    if (db)
+        sqlite3_close(db);
+    return v;
+}
