@@ -166,3 +166,229 @@ __kernel void gather_target(int n_rays, int channels, int random_bg, float bg0, 
         bg_out[r * 3 + c] = bg;
     }
 }
+
+/* ---- the rays' backward (backend.h, 3b) -------------------------------------
+ * One work-item per ray: the forward again, then the gradient of the loss
+ * with respect to the ray's camera numbers (fx fy cx cy and the 12 c2w
+ * entries) from those of its origin, direction and view direction, into
+ * part[r][16]. */
+__kernel void rays_bwd_ray(int n_rays, int img_w, int img_h, float pixel_offset, float ndc_near,
+                           __global const float *cams, __global const uint *pix, __global const float *g_o,
+                           __global const float *g_d, __global const float *g_v, __global float *part)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    uint per_cam = (uint)img_w * (uint)img_h, id = pix[r];
+    uint cam = id / per_cam, rem = id % per_cam;
+    uint py = rem / (uint)img_w, px = rem % (uint)img_w;
+    __global const float *c = cams + (size_t)cam * NC_CAM_FLOATS;
+    float ud = ((float)px + pixel_offset - c[2]) / c[0];
+    float vd = ((float)py + pixel_offset - c[3]) / c[1];
+    float u = ud, v = vd;
+    int distorted = c[16] != 0.0f;
+    if (distorted) {
+        float2 uv = nc_undistort(ud, vd, c + 17);
+        u = uv.x;
+        v = uv.y;
+    }
+    float M[3][4], d[3], o[3], gd[3], go[3];
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 4; j++)
+            M[i][j] = c[4 + 4 * i + j];
+        d[i] = M[i][0] * u - M[i][1] * v - M[i][2];
+        o[i] = M[i][3];
+        gd[i] = g_d[3 * r + i];
+        go[i] = g_o[3 * r + i];
+    }
+    float gfx = 0.0f, gfy = 0.0f;
+    if (ndc_near > 0.0f) {
+        /* o' = (sx X/n, sy Y/n, -1), d' = (-sx (d0/d2 + X/n), -sy (d1/d2 + Y/n), 2)
+         * with (X, Y) = (o0 + t d0, o1 + t d1), t = -(n + o2)/d2 (the shifted
+         * origin's z is -n exactly): the constant components carry nothing */
+        float n = ndc_near, sx = 2.0f * c[0] / (float)img_w, sy = 2.0f * c[1] / (float)img_h;
+        float t = -(n + o[2]) / d[2];
+        float X = o[0] + t * d[0], Y = o[1] + t * d[1];
+        float gX = sx / n * (go[0] - gd[0]), gY = sy / n * (go[1] - gd[1]);
+        gfx = 2.0f / (float)img_w * (go[0] * X / n - gd[0] * (d[0] / d[2] + X / n));
+        gfy = 2.0f / (float)img_h * (go[1] * Y / n - gd[1] * (d[1] / d[2] + Y / n));
+        float w0 = -sx * gd[0] / d[2], w1 = -sy * gd[1] / d[2];
+        float w2 = (sx * gd[0] * d[0] + sy * gd[1] * d[1]) / (d[2] * d[2]);
+        /* X = o0 - (n + o2) d0 / d2 and Y likewise */
+        go[0] = gX;
+        go[1] = gY;
+        go[2] = -(gX * d[0] + gY * d[1]) / d[2];
+        gd[0] = w0 + gX * t;
+        gd[1] = w1 + gY * t;
+        gd[2] = w2 - t * (gX * d[0] + gY * d[1]) / d[2];
+    }
+    if (g_v) { /* viewdir = d / |d| */
+        float len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), dot = 0.0f;
+        float vv[3], gv[3];
+        for (int i = 0; i < 3; i++) {
+            vv[i] = d[i] / len;
+            gv[i] = g_v[3 * r + i];
+            dot += vv[i] * gv[i];
+        }
+        for (int i = 0; i < 3; i++)
+            gd[i] += (gv[i] - vv[i] * dot) / len;
+    }
+    __global float *out = part + (size_t)r * 16;
+    float gu = 0.0f, gv2 = 0.0f;
+    for (int i = 0; i < 3; i++) {
+        out[4 + 4 * i + 0] = gd[i] * u;
+        out[4 + 4 * i + 1] = -gd[i] * v;
+        out[4 + 4 * i + 2] = -gd[i];
+        out[4 + 4 * i + 3] = go[i];
+        gu += gd[i] * M[i][0];
+        gv2 -= gd[i] * M[i][1];
+    }
+    if (distorted) { /* (u, v) = D^-1(ud, vd): the gradient through J_D^-1 (J_D symmetric) */
+        __global const float *k = c + 17;
+        float r2 = u * u + v * v;
+        float N = 1.0f + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
+        float D = 1.0f + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
+        float dN = k[0] + r2 * (2.0f * k[1] + 3.0f * r2 * k[4]);
+        float dD = k[5] + r2 * (2.0f * k[6] + 3.0f * r2 * k[7]);
+        float R = N / D, dR = (dN * D - N * dD) / (D * D);
+        float a = R + 2.0f * u * u * dR + 2.0f * k[2] * v + 6.0f * k[3] * u;
+        float b = 2.0f * u * v * dR + 2.0f * k[2] * u + 2.0f * k[3] * v;
+        float e = R + 2.0f * v * v * dR + 2.0f * k[3] * u + 6.0f * k[2] * v;
+        float det = a * e - b * b;
+        float gud = (e * gu - b * gv2) / det, gvd = (a * gv2 - b * gu) / det;
+        gu = gud;
+        gv2 = gvd;
+    }
+    /* ud = (px + offset - cx) / fx, vd likewise */
+    out[0] = gfx - gu * ud / c[0];
+    out[1] = gfy - gv2 * vd / c[1];
+    out[2] = -gu / c[0];
+    out[3] = -gv2 / c[1];
+}
+
+/* One work-item per (camera, number): the rays' parts summed in ray order
+ * (deterministic, no atomics); the distortion slots get 0. */
+__kernel void rays_bwd_reduce(int n_rays, int n_cams, int img_w, int img_h, __global const uint *pix,
+                              __global const float *part, __global float *g_cams)
+{
+    int gid = get_global_id(0);
+    if (gid >= n_cams * NC_CAM_FLOATS)
+        return;
+    uint cam = (uint)(gid / NC_CAM_FLOATS);
+    int k = gid % NC_CAM_FLOATS;
+    uint per_cam = (uint)img_w * (uint)img_h;
+    float s = 0.0f;
+    if (k < 16)
+        for (int r = 0; r < n_rays; r++)
+            if (pix[r] / per_cam == cam)
+                s += part[(size_t)r * 16 + k];
+    g_cams[gid] = s;
+}
+
+/* ---- camera corrections (backend.h, 3c) ------------------------------------- */
+#define NC_CORR_FLOATS 8 /* backend.h */
+
+/* (1 - cos t) / t^2 as 2 sin^2(t/2) / t^2 (no cancellation), its series
+ * below t = 1e-2 */
+inline float nc_so3_b(float t, float t2)
+{
+    if (t < 1e-2f)
+        return 0.5f - t2 / 24.0f * (1.0f - t2 / 30.0f);
+    float h = sin(0.5f * t);
+    return 2.0f * h * h / t2;
+}
+
+/* exp(w) by Rodrigues: I + sin t / t [w]x + (1 - cos t) / t^2 [w]x^2 */
+inline void nc_so3_exp(float w0, float w1, float w2, float E[3][3])
+{
+    float t2 = w0 * w0 + w1 * w1 + w2 * w2, t = sqrt(t2);
+    float a = t < 1e-2f ? 1.0f - t2 / 6.0f * (1.0f - t2 / 20.0f) : sin(t) / t, b = nc_so3_b(t, t2);
+    float K[3][3] = {{0.0f, -w2, w1}, {w2, 0.0f, -w0}, {-w1, w0, 0.0f}};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            float k2 = K[i][0] * K[0][j] + K[i][1] * K[1][j] + K[i][2] * K[2][j];
+            E[i][j] = (i == j ? 1.0f : 0.0f) + a * K[i][j] + b * k2;
+        }
+}
+
+/* One work-item per camera. */
+__kernel void cam_correct_fwd(int n_cams, int shared_focal, __global const float *base, __global const float *corr,
+                              __global float *cams)
+{
+    int c = get_global_id(0);
+    if (c >= n_cams)
+        return;
+    __global const float *b = base + (size_t)c * NC_CAM_FLOATS, *w = corr + (size_t)c * NC_CORR_FLOATS;
+    __global float *o = cams + (size_t)c * NC_CAM_FLOATS;
+    float E[3][3];
+    nc_so3_exp(w[0], w[1], w[2], E);
+    float e = exp(shared_focal ? corr[6] : w[6]);
+    for (int k = 0; k < NC_CAM_FLOATS; k++)
+        o[k] = b[k];
+    o[0] = b[0] * e;
+    o[1] = b[1] * e;
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++)
+            o[4 + 4 * i + j] = E[i][0] * b[4 + j] + E[i][1] * b[8 + j] + E[i][2] * b[12 + j];
+        o[4 + 4 * i + 3] = b[4 + 4 * i + 3] + w[3 + i];
+    }
+}
+
+/* One work-item per camera: its corrections' gradients (the log focal
+ * scale's too; cam_correct_focal sums those when the focal is shared). */
+__kernel void cam_correct_bwd(int n_cams, int shared_focal, __global const float *base, __global const float *corr,
+                              __global const float *g_cams, __global float *g_corr)
+{
+    int c = get_global_id(0);
+    if (c >= n_cams)
+        return;
+    __global const float *b = base + (size_t)c * NC_CAM_FLOATS, *w = corr + (size_t)c * NC_CORR_FLOATS;
+    __global const float *G = g_cams + (size_t)c * NC_CAM_FLOATS;
+    __global float *g = g_corr + (size_t)c * NC_CORR_FLOATS;
+    float E[3][3], R[3][3];
+    nc_so3_exp(w[0], w[1], w[2], E);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            R[i][j] = E[i][0] * b[4 + j] + E[i][1] * b[8 + j] + E[i][2] * b[12 + j];
+    /* dL/da = sum_j R'_j x G_j (columns), a = J_l(w) dw */
+    float ga[3] = {0.0f, 0.0f, 0.0f};
+    for (int j = 0; j < 3; j++) {
+        float r0 = R[0][j], r1 = R[1][j], r2 = R[2][j];
+        float q0 = G[4 + j], q1 = G[8 + j], q2 = G[12 + j];
+        ga[0] += r1 * q2 - r2 * q1;
+        ga[1] += r2 * q0 - r0 * q2;
+        ga[2] += r0 * q1 - r1 * q0;
+    }
+    /* J_l = I + (1 - cos t)/t^2 [w]x + (t - sin t)/t^3 [w]x^2; g = J_l^T ga */
+    /* (t - sin t)/t^3 cancels below t = 0.5: its series there (next term
+     * t^8/4e7 relative) */
+    float t2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2], t = sqrt(t2), p = nc_so3_b(t, t2);
+    float q = t < 0.5f ? 1.0f / 6.0f - t2 / 120.0f * (1.0f - t2 / 42.0f * (1.0f - t2 / 72.0f))
+                       : (t - sin(t)) / (t2 * t);
+    float K[3][3] = {{0.0f, -w[2], w[1]}, {w[2], 0.0f, -w[0]}, {-w[1], w[0], 0.0f}};
+    for (int i = 0; i < 3; i++) {
+        float s = ga[i];
+        for (int k = 0; k < 3; k++) {
+            float k2 = K[k][0] * K[0][i] + K[k][1] * K[1][i] + K[k][2] * K[2][i]; /* ([w]x^2)[k][i] */
+            s += (p * K[k][i] + q * k2) * ga[k];
+        }
+        g[i] = s;
+        g[3 + i] = G[4 + 4 * i + 3];
+    }
+    float e = exp(shared_focal ? corr[6] : w[6]);
+    g[6] = (G[0] * b[0] + G[1] * b[1]) * e;
+    g[7] = 0.0f;
+}
+
+/* One work-item: the shared focal's gradient, the cameras' summed in order. */
+__kernel void cam_correct_focal(int n_cams, __global float *g_corr)
+{
+    if (get_global_id(0) != 0)
+        return;
+    float s = 0.0f;
+    for (int c = 0; c < n_cams; c++) {
+        s += g_corr[(size_t)c * NC_CORR_FLOATS + 6];
+        g_corr[(size_t)c * NC_CORR_FLOATS + 6] = 0.0f;
+    }
+    g_corr[6] = s;
+}

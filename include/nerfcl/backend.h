@@ -146,6 +146,45 @@ typedef struct {
     nc_buf *viewdir; /* optional [n_rays][3] */
 } nc_rays_args;
 
+/* ---- 3b. the rays' backward ------------------------------------------------
+ * For the rays the forward made (pix: its pix_out, the same params), the
+ * gradients of the loss with respect to each camera's numbers from those of
+ * the rays' origins, directions (NDC-space ones when ndc_near > 0) and,
+ * when given, view directions: g_cams[cam][0..3] fx fy cx cy, [4..15] the
+ * 3x4 camera-to-world entries, [16..27] (the distortion) 0.  Through the
+ * distortion's inverse and NDC; each camera's sum runs over the rays in ray
+ * order (no atomics: the same bits on every run).  The pose and focal
+ * corrections of camera refinement reach their parameters through it. */
+typedef struct {
+    nc_buf *cams, *pix;         /* [n_cams][NC_CAM_FLOATS], [n_rays] */
+    nc_buf *g_origins, *g_dirs; /* [n_rays][3] */
+    nc_buf *g_viewdir;          /* optional [n_rays][3] */
+    nc_buf *g_cams;             /* out [n_cams][NC_CAM_FLOATS] */
+} nc_rays_bwd_args;
+
+/* ---- 3c. camera corrections (camera refinement) -------------------------------
+ * Per camera NC_CORR_FLOATS numbers: a rotation vector w (3), a translation
+ * tau (3), a log focal scale s, and one unused: the corrected camera is
+ *   R' = exp(w) R (turned about its own centre), centre' = centre + tau,
+ *   fx' = fx e^s, fy' = fy e^s (cx, cy, the distortion as they were),
+ * exp by Rodrigues' formula.  shared_focal: camera 0's s is every camera's
+ * (one lens).  The backward maps the gradients of the corrected cameras'
+ * numbers (rays_bwd's g_cams) to those of the corrections, with the left
+ * Jacobian of SO(3) at w:  dL/dw = J_l(w)^T sum_j R'_j x G_j  (R'_j, G_j the
+ * columns of R' and of dL/dR'), dL/dtau = dL/dcentre', dL/ds =
+ * fx' dL/dfx' + fy' dL/dfy' (summed over the cameras into camera 0's slot,
+ * in camera order, when shared_focal; the others' s gradients are 0). */
+#define NC_CORR_FLOATS 8
+typedef struct {
+    int n_cams, shared_focal;
+} nc_cam_correct_params;
+typedef struct {
+    nc_buf *base, *corr, *cams; /* [n_cams][NC_CAM_FLOATS], [n_cams][NC_CORR_FLOATS], out cams */
+} nc_cam_correct_fwd_args;
+typedef struct {
+    nc_buf *base, *corr, *g_cams, *g_corr; /* g_cams [n_cams][NC_CAM_FLOATS] in, g_corr out */
+} nc_cam_correct_bwd_args;
+
 /* ---- 4. stratified sampling ----------------------------------------------
  * n_samples bins between near and far per ray, one sample per bin at
  * (i + u)/N with u Philox(seed, ray, i, STRATIFIED, step), or 0.5 when
@@ -414,6 +453,9 @@ struct nc_backend {
     nc_status (*linear_fwd)(nc_backend *, const nc_linear_params *, const nc_linear_fwd_args *);
     nc_status (*linear_bwd)(nc_backend *, const nc_linear_params *, const nc_linear_bwd_args *);
     nc_status (*rays)(nc_backend *, const nc_rays_params *, const nc_rays_args *);
+    nc_status (*rays_bwd)(nc_backend *, const nc_rays_params *, const nc_rays_bwd_args *);
+    nc_status (*cam_correct_fwd)(nc_backend *, const nc_cam_correct_params *, const nc_cam_correct_fwd_args *);
+    nc_status (*cam_correct_bwd)(nc_backend *, const nc_cam_correct_params *, const nc_cam_correct_bwd_args *);
     nc_status (*sample)(nc_backend *, const nc_sample_params *, const nc_sample_args *);
     nc_status (*points)(nc_backend *, const nc_points_params *, const nc_points_args *);
     nc_status (*composite_fwd)(nc_backend *, const nc_composite_params *,

@@ -40,6 +40,7 @@ typedef struct nc_op_case {
         nc_encode_params encode;
         nc_linear_params linear;
         nc_rays_params rays;
+        nc_cam_correct_params cam_correct;
         nc_sample_params sample;
         nc_points_params points;
         nc_composite_params composite;

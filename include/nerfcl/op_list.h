@@ -12,6 +12,9 @@ X(encode_bwd) \
 X(linear_fwd) \
 X(linear_bwd) \
 X(rays) \
+X(rays_bwd) \
+X(cam_correct_fwd) \
+X(cam_correct_bwd) \
 X(sample) \
 X(points) \
 X(composite_fwd) \

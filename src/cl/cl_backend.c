@@ -17,6 +17,7 @@ typedef struct {
     nc_buf *part;    /* per-chunk partial weight gradients */
     nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
+    nc_buf *raysg;   /* the rays' backward: per-ray camera gradients [n_rays][16] */
     size_t in_use;   /* bytes of live buffers (views excluded) */
 } clb;
 
@@ -143,6 +144,8 @@ static void cb_destroy(nc_backend *be)
         cb_free(b->partb);
     if (b->fx)
         cb_free(b->fx);
+    if (b->raysg)
+        cb_free(b->raysg);
     nc_cl_ctx_destroy(b->cl);
     free(b);
     free(be);
@@ -503,6 +506,47 @@ static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_
     return NC_OK;
 }
 
+static nc_status cb_rays_bwd(nc_backend *be, const nc_rays_params *p, const nc_rays_bwd_args *a)
+{
+    NC_CHECK(scratch(be, &CLB(be)->raysg, ((size_t)p->n_rays * 16 + 1) * sizeof(float)));
+    {
+        KERNEL("rays", "rays_bwd_ray");
+        NC_CHECK(kargs(be, k, kname_, "iiiffbbbbbb", p->n_rays, p->img_w, p->img_h, (double)p->pixel_offset,
+                       (double)p->ndc_near, a->cams, a->pix, a->g_origins, a->g_dirs, a->g_viewdir,
+                       CLB(be)->raysg));
+        RUN1(p->n_rays);
+    }
+    KERNEL("rays", "rays_bwd_reduce");
+    NC_CHECK(kargs(be, k, kname_, "iiiibbb", p->n_rays, p->n_cams, p->img_w, p->img_h, a->pix, CLB(be)->raysg,
+                   a->g_cams));
+    RUN1(p->n_cams * NC_CAM_FLOATS);
+    return NC_OK;
+}
+
+static nc_status cb_cam_correct_fwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_fwd_args *a)
+{
+    KERNEL("rays", "cam_correct_fwd");
+    NC_CHECK(kargs(be, k, kname_, "iibbb", p->n_cams, p->shared_focal, a->base, a->corr, a->cams));
+    RUN1(p->n_cams);
+    return NC_OK;
+}
+
+static nc_status cb_cam_correct_bwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_bwd_args *a)
+{
+    {
+        KERNEL("rays", "cam_correct_bwd");
+        NC_CHECK(kargs(be, k, kname_, "iibbbb", p->n_cams, p->shared_focal, a->base, a->corr, a->g_cams,
+                       a->g_corr));
+        RUN1(p->n_cams);
+    }
+    if (!p->shared_focal)
+        return NC_OK;
+    KERNEL("rays", "cam_correct_focal");
+    NC_CHECK(kargs(be, k, kname_, "ib", p->n_cams, a->g_corr));
+    RUN1(1);
+    return NC_OK;
+}
+
 static nc_status cb_sample(nc_backend *be, const nc_sample_params *p, const nc_sample_args *a)
 {
     KERNEL("rays", "sample_stratified");
@@ -713,6 +757,9 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->linear_fwd = cb_linear_fwd;
     be->linear_bwd = cb_linear_bwd;
     be->rays = cb_rays;
+    be->rays_bwd = cb_rays_bwd;
+    be->cam_correct_fwd = cb_cam_correct_fwd;
+    be->cam_correct_bwd = cb_cam_correct_bwd;
     be->sample = cb_sample;
     be->points = cb_points;
     be->composite_fwd = cb_composite_fwd;

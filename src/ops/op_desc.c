@@ -349,6 +349,149 @@ static const nc_op_desc op_rays = {
      {{65536, 1, 1, 256, 256, 0, 2}}, {{4096, 2, 7, 200, 150, 0, 3}}, {{4096, 2, 8, 256, 192, -1, 1}}},
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
+/* ---- the rays' backward --------------------------------------------------------
+ * The cameras of rays_setup (and forward-facing ones for NDC); d[1] bit 0:
+ * view-direction gradients given, bit 1: cameras looking straight down an
+ * axis (+-x, +-y, +-z in turn, the extreme of the rotation). */
+static nc_status rays_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    nc_rays_params *p = &c->p.rays;
+    int ndc = s->d[5] < 0;
+    *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], NC_PIX_LIST, 0, 7, seed,
+                          2.0f, 6.0f, 0.5f, 0.0f, ndc ? (float)-s->d[5] : 0.0f};
+    uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
+    float *cams = add(c, "cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
+    for (int i = 0; i < p->n_cams; i++) {
+        float *k = cams + (size_t)i * NC_CAM_FLOATS;
+        random_camera(k, p->img_w, p->img_h, seed, (uint32_t)i);
+        if (ndc)
+            forward_camera(k, seed, (uint32_t)i);
+        if (s->d[1] & 2) { /* down an axis: back = -(axis), up hint not parallel */
+            double back[3] = {0, 0, 0}, up0[3] = {0, 0, 0}, pos[3];
+            back[(i % 6) / 2] = i % 2 ? -1.0 : 1.0;
+            up0[((i % 6) / 2 + 1) % 3] = 1.0;
+            for (int j = 0; j < 3; j++)
+                pos[j] = ndc ? 0.1 * j : 4.0 * back[j];
+            if (ndc) /* forward-facing: down -z only */
+                back[0] = back[1] = 0, back[2] = 1, up0[0] = up0[2] = 0, up0[1] = 1;
+            camera_pose(k, back, up0, pos);
+        }
+        static const float dist[4][8] = {{0}, {-0.12f, 0.03f, 1e-3f, -6e-4f, 0, 0, 0, 0},
+                                         {-0.25f, 0.06f, 8e-4f, 5e-4f, 0.01f, -0.12f, 0.03f, 0.002f},
+                                         {0.08f, 0, 0, 0, 0, 0, 0, 0}};
+        if (s->d[6] > 0 && s->d[6] < 4) {
+            k[16] = 1.0f;
+            memcpy(k + 17, dist[s->d[6]], sizeof dist[0]);
+        }
+    }
+    uint32_t *pix = add(c, "pix", NC_U32, NC_IN, (size_t)p->n_rays);
+    for (int r = 0; r < p->n_rays; r++)
+        pix[r] = nc_rng_u32(seed, (uint32_t)r, 1, NC_RNG_TEST, 5) % total;
+    float *g = add(c, "g_origins", NC_F32, NC_IN, 3 * (size_t)p->n_rays);
+    nc_fill_uniform(g, 3 * (size_t)p->n_rays, seed, 11, -1.0f, 1.0f);
+    g = add(c, "g_dirs", NC_F32, NC_IN, 3 * (size_t)p->n_rays);
+    nc_fill_uniform(g, 3 * (size_t)p->n_rays, seed, 12, -1.0f, 1.0f);
+    if (s->d[1] & 1) {
+        g = add(c, "g_viewdir", NC_F32, NC_IN, 3 * (size_t)p->n_rays);
+        nc_fill_uniform(g, 3 * (size_t)p->n_rays, seed, 13, -1.0f, 1.0f);
+    }
+    /* per camera a float sum of its rays' parts, against a double sum of
+     * central differences: the sums' rounding grows with the rays a camera
+     * has, the differences' error is about 1e-9 */
+    add(c, "g_cams", NC_F32, NC_OUT, (size_t)p->n_cams * NC_CAM_FLOATS);
+    tol(c, 2e-6 * sqrt((double)p->n_rays / p->n_cams + 1), 2e-4, 1e-8);
+    return NC_OK;
+}
+static nc_status rays_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    int v = c->t[4].name[2] == 'v'; /* g_viewdir given */
+    nc_rays_bwd_args a = {b[0], b[1], b[2], b[3], v ? b[4] : NULL, b[v ? 5 : 4]};
+    return be->rays_bwd(be, &c->p.rays, &a);
+}
+static double rays_bwd_flops(const nc_shape *s) { return 120.0 * s->d[0] + 16.0 * s->d[0] * s->d[2]; }
+static double rays_bwd_bytes(const nc_shape *s) { return 4.0 * (10 + 16) * s->d[0]; }
+static const nc_op_desc op_rays_bwd = {
+    "rays_bwd", "n_rays, flags (1 viewdir grads, 2 axis-aligned cameras), n_cams, w, h, -N: NDC near N, "
+    "distortion (0 none, 1 opencv, 2 full_opencv, 3 radial)", 12,
+    {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 3, 6, 37, 29}}, {{4096, 1, 7, 200, 150}},
+     {{93, 1, 4, 40, 30, -1}}, {{4096, 3, 8, 256, 192, -1}}, {{93, 1, 2, 37, 29, 0, 1}},
+     {{4096, 1, 7, 200, 150, 0, 2}}, {{4096, 0, 5, 200, 150, 0, 3}}, {{4096, 1, 8, 256, 192, -1, 1}},
+     {{4096, 3, 6, 256, 192, 0, 2}}, {{65536, 1, 3, 200, 200}}},
+    {{65536, 1, 100, 200, 200}}, rays_bwd_setup, rays_bwd_run, rays_bwd_flops, rays_bwd_bytes};
+
+/* ---- camera corrections ----------------------------------------------------------
+ * d[0] cameras, d[1] shared focal, d[2] 0: small random corrections (what
+ * training makes), 1: the extremes in turn per camera (w exactly 0, 1e-5,
+ * 0.45 and 0.55 about a series' switch, 3.1 near pi, tau 0; cameras down
+ * an axis every other one). */
+static nc_status cam_correct_setup(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
+{
+    nc_cam_correct_params *p = &c->p.cam_correct;
+    *p = (nc_cam_correct_params){s->d[0], s->d[1]};
+    float *base = add(c, "base", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
+    float *corr = add(c, "corr", NC_F32, NC_IN, (size_t)p->n_cams * NC_CORR_FLOATS);
+    nc_fill_uniform(corr, (size_t)p->n_cams * NC_CORR_FLOATS, seed, 21, -1.0f, 1.0f);
+    for (int i = 0; i < p->n_cams; i++) {
+        float *b = base + (size_t)i * NC_CAM_FLOATS, *w = corr + (size_t)i * NC_CORR_FLOATS;
+        random_camera(b, 200, 150, seed, (uint32_t)i);
+        b[16] = 1.0f, b[17] = -0.1f; /* a distortion, carried as it is */
+        for (int k = 0; k < 3; k++)
+            w[k] *= 0.05f, w[3 + k] *= 0.1f;
+        w[6] *= 0.1f;
+        w[7] = 0.0f;
+        if (s->d[2]) {
+            static const float mag[6] = {0.0f, 1e-5f, 0.45f, 0.55f, 3.1f, 0.01f};
+            float n = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+            for (int k = 0; k < 3; k++)
+                w[k] = n > 0 ? w[k] / n * mag[i % 6] : 0.0f;
+            if (i % 6 == 0)
+                w[3] = w[4] = w[5] = 0.0f;
+            if (i % 2) {
+                double back[3] = {0, 0, 0}, up0[3] = {0, 0, 0}, pos[3] = {0, 0, 0};
+                back[(i / 2) % 3] = 1.0, up0[((i / 2) % 3 + 1) % 3] = 1.0;
+                camera_pose(b, back, up0, pos);
+            }
+        }
+    }
+    if (!bwd) {
+        add(c, "cams", NC_F32, NC_OUT, (size_t)p->n_cams * NC_CAM_FLOATS);
+        tol(c, 1e-6, 2e-6, 1e-12);
+        return NC_OK;
+    }
+    float *g = add(c, "g_cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
+    nc_fill_uniform(g, (size_t)p->n_cams * NC_CAM_FLOATS, seed, 22, -1.0f, 1.0f);
+    add(c, "g_corr", NC_F32, NC_OUT, (size_t)p->n_cams * NC_CORR_FLOATS);
+    tol(c, 3e-6, 1e-5, 1e-11);
+    return NC_OK;
+}
+static nc_status cam_correct_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return cam_correct_setup(c, s, seed, 0);
+}
+static nc_status cam_correct_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    return cam_correct_setup(c, s, seed, 1);
+}
+static nc_status cam_correct_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_cam_correct_fwd_args a = {b[0], b[1], b[2]};
+    return be->cam_correct_fwd(be, &c->p.cam_correct, &a);
+}
+static nc_status cam_correct_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_cam_correct_bwd_args a = {b[0], b[1], b[2], b[3]};
+    return be->cam_correct_bwd(be, &c->p.cam_correct, &a);
+}
+static double cam_correct_flops(const nc_shape *s) { return 150.0 * s->d[0]; }
+static double cam_correct_bytes(const nc_shape *s) { return 4.0 * (2 * NC_CAM_FLOATS + NC_CORR_FLOATS) * s->d[0]; }
+#define CAM_CORRECT_SHAPES {{{1, 0, 0}}, {{1, 1, 1}}, {{12, 0, 1}}, {{12, 1, 1}}, {{97, 1, 0}}, {{1000, 0, 0}}}
+static const nc_op_desc op_cam_correct_fwd = {
+    "cam_correct_fwd", "n cameras, shared focal, extremes", 6, CAM_CORRECT_SHAPES,
+    {{10000, 1, 0}}, cam_correct_fwd_setup, cam_correct_fwd_run, cam_correct_flops, cam_correct_bytes};
+static const nc_op_desc op_cam_correct_bwd = {
+    "cam_correct_bwd", "n cameras, shared focal, extremes", 6, CAM_CORRECT_SHAPES,
+    {{10000, 1, 0}}, cam_correct_bwd_setup, cam_correct_bwd_run, cam_correct_flops, cam_correct_bytes};
+
 /* ---- stratified sampling ------------------------------------------------------ */
 /* near in [1, 3), far near + [1, 5); unbounded: near in [0.05, 0.5), far
  * 100 .. 1e4 (log-uniform), so the ray crosses t = 1 */

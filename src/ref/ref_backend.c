@@ -219,6 +219,47 @@ static nc_status rb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_
     return NC_OK;
 }
 
+static nc_status rb_rays_bwd(nc_backend *be, const nc_rays_params *p, const nc_rays_bwd_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, C = (size_t)p->n_cams * NC_CAM_FLOATS;
+    double *cams = din(a->cams, C), *go = din(a->g_origins, 3 * R), *gd = din(a->g_dirs, 3 * R);
+    double *gv = a->g_viewdir ? din(a->g_viewdir, 3 * R) : NULL, *gc = malloc((C + 1) * sizeof *gc);
+    ref_rays_bwd(p, cams, a->pix->host, go, gd, gv, gc);
+    free(cams);
+    free(go);
+    free(gd);
+    free(gv);
+    dout(a->g_cams, gc, C);
+    return NC_OK;
+}
+
+static nc_status rb_cam_correct_fwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_fwd_args *a)
+{
+    (void)be;
+    size_t C = (size_t)p->n_cams * NC_CAM_FLOATS, K = (size_t)p->n_cams * NC_CORR_FLOATS;
+    double *base = din(a->base, C), *corr = din(a->corr, K), *cams = malloc((C + 1) * sizeof *cams);
+    ref_cam_correct_fwd(p, base, corr, cams);
+    free(base);
+    free(corr);
+    dout(a->cams, cams, C);
+    return NC_OK;
+}
+
+static nc_status rb_cam_correct_bwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_bwd_args *a)
+{
+    (void)be;
+    size_t C = (size_t)p->n_cams * NC_CAM_FLOATS, K = (size_t)p->n_cams * NC_CORR_FLOATS;
+    double *base = din(a->base, C), *corr = din(a->corr, K), *g = din(a->g_cams, C);
+    double *gc = malloc((K + 1) * sizeof *gc);
+    ref_cam_correct_bwd(p, base, corr, g, gc);
+    free(base);
+    free(corr);
+    free(g);
+    dout(a->g_corr, gc, K);
+    return NC_OK;
+}
+
 static nc_status rb_sample(nc_backend *be, const nc_sample_params *p, const nc_sample_args *a)
 {
     (void)be;
@@ -546,6 +587,9 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->linear_fwd = rb_linear_fwd;
     be->linear_bwd = rb_linear_bwd;
     be->rays = rb_rays;
+    be->rays_bwd = rb_rays_bwd;
+    be->cam_correct_fwd = rb_cam_correct_fwd;
+    be->cam_correct_bwd = rb_cam_correct_bwd;
     be->sample = rb_sample;
     be->points = rb_points;
     be->composite_fwd = rb_composite_fwd;

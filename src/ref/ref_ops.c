@@ -423,6 +423,38 @@ void ref_undistort(const double *k, double ud, double vd, double *u_out, double 
     *v_out = v;
 }
 
+/* one ray through pixel (px, py) of camera c: origin, direction (NDC ones
+ * when p->ndc_near > 0) and the unit world view direction */
+void ref_ray_one(const nc_rays_params *p, const double *c, uint32_t px, uint32_t py, double o[3], double d[3],
+                 double viewdir[3])
+{
+    double dc[3] = {((double)px + p->pixel_offset - c[2]) / c[0], ((double)py + p->pixel_offset - c[3]) / c[1],
+                    -1.0};
+    if (c[16] != 0)
+        ref_undistort(c + 17, dc[0], dc[1], &dc[0], &dc[1]);
+    dc[1] = -dc[1];
+    const double *m = c + 4; /* 3x4 row-major */
+    for (int i = 0; i < 3; i++) {
+        d[i] = m[i * 4 + 0] * dc[0] + m[i * 4 + 1] * dc[1] + m[i * 4 + 2] * dc[2];
+        o[i] = m[i * 4 + 3];
+    }
+    double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (int i = 0; i < 3; i++)
+        viewdir[i] = d[i] / len;
+    if (p->ndc_near > 0) { /* the paper's ndc_rays, as written there */
+        double n = p->ndc_near, sx = 2.0 * c[0] / p->img_w, sy = 2.0 * c[1] / p->img_h;
+        double t = -(n + o[2]) / d[2];
+        double oo[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+        o[0] = -sx * oo[0] / oo[2];
+        o[1] = -sy * oo[1] / oo[2];
+        o[2] = 1.0 + 2.0 * n / oo[2];
+        double d0 = -sx * (d[0] / d[2] - oo[0] / oo[2]), d1 = -sy * (d[1] / d[2] - oo[1] / oo[2]);
+        d[2] = -2.0 * n / oo[2];
+        d[0] = d0;
+        d[1] = d1;
+    }
+}
+
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir)
 {
@@ -448,41 +480,118 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
         }
         uint32_t cam = id / per_cam, rem = id % per_cam;
         uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
-        const double *c = cams + (size_t)cam * NC_CAM_FLOATS;
-        double dc[3] = {((double)px + p->pixel_offset - c[2]) / c[0], ((double)py + p->pixel_offset - c[3]) / c[1],
-                        -1.0};
-        if (c[16] != 0)
-            ref_undistort(c + 17, dc[0], dc[1], &dc[0], &dc[1]);
-        dc[1] = -dc[1];
-        const double *m = c + 4; /* 3x4 row-major */
+        double o[3], d[3], vd[3];
+        ref_ray_one(p, cams + (size_t)cam * NC_CAM_FLOATS, px, py, o, d, vd);
         for (int i = 0; i < 3; i++) {
-            dirs[r * 3 + i] = m[i * 4 + 0] * dc[0] + m[i * 4 + 1] * dc[1] + m[i * 4 + 2] * dc[2];
-            origins[r * 3 + i] = m[i * 4 + 3];
+            origins[r * 3 + i] = o[i];
+            dirs[r * 3 + i] = d[i];
+            if (viewdir)
+                viewdir[r * 3 + i] = vd[i];
         }
-        near[r] = p->near;
-        far[r] = p->far;
+        near[r] = p->ndc_near > 0 ? 0.0 : p->near;
+        far[r] = p->ndc_near > 0 ? 1.0 : p->far;
         pix_out[r] = id;
-        double *o = origins + r * 3, *d = dirs + r * 3;
-        if (viewdir) {
-            double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-            for (int i = 0; i < 3; i++)
-                viewdir[r * 3 + i] = d[i] / len;
-        }
-        if (p->ndc_near > 0) { /* the paper's ndc_rays, as written there */
-            double n = p->ndc_near, sx = 2.0 * c[0] / p->img_w, sy = 2.0 * c[1] / p->img_h;
-            double t = -(n + o[2]) / d[2];
-            double oo[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
-            o[0] = -sx * oo[0] / oo[2];
-            o[1] = -sy * oo[1] / oo[2];
-            o[2] = 1.0 + 2.0 * n / oo[2];
-            double d0 = -sx * (d[0] / d[2] - oo[0] / oo[2]), d1 = -sy * (d[1] / d[2] - oo[1] / oo[2]);
-            d[2] = -2.0 * n / oo[2];
-            d[0] = d0;
-            d[1] = d1;
-            near[r] = 0.0;
-            far[r] = 1.0;
+    }
+}
+
+/* the rays' backward: each camera number's derivative by central
+ * differences of ref_ray_one (a step of 1e-6 of the number's size, at least
+ * 1e-6), the gradients of the rays' outputs dotted with it, summed per
+ * camera; an independent route from the kernel's chain rule */
+void ref_rays_bwd(const nc_rays_params *p, const double *cams, const uint32_t *pix, const double *g_o,
+                  const double *g_d, const double *g_v, double *g_cams)
+{
+    uint32_t per_cam = (uint32_t)p->img_w * (uint32_t)p->img_h;
+    for (size_t i = 0; i < (size_t)p->n_cams * NC_CAM_FLOATS; i++)
+        g_cams[i] = 0;
+    for (int r = 0; r < p->n_rays; r++) {
+        uint32_t cam = pix[r] / per_cam, rem = pix[r] % per_cam;
+        uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
+        double c[NC_CAM_FLOATS];
+        memcpy(c, cams + (size_t)cam * NC_CAM_FLOATS, sizeof c);
+        for (int k = 0; k < 16; k++) {
+            double h = 1e-6 * fmax(1.0, fabs(c[k])), keep = c[k];
+            double op[3], dp[3], vp[3], om[3], dm[3], vm[3];
+            c[k] = keep + h;
+            ref_ray_one(p, c, px, py, op, dp, vp);
+            c[k] = keep - h;
+            ref_ray_one(p, c, px, py, om, dm, vm);
+            c[k] = keep;
+            double s = 0;
+            for (int i = 0; i < 3; i++) {
+                s += g_o[3 * r + i] * (op[i] - om[i]) / (2 * h) + g_d[3 * r + i] * (dp[i] - dm[i]) / (2 * h);
+                if (g_v)
+                    s += g_v[3 * r + i] * (vp[i] - vm[i]) / (2 * h);
+            }
+            g_cams[(size_t)cam * NC_CAM_FLOATS + k] += s;
         }
     }
+}
+
+/* ---- camera corrections ---------------------------------------------------- */
+/* exp(w) as the rotation about w / |w| by |w| (axis-angle, Rodrigues) */
+static void ref_rotation(const double *w, double E[3][3])
+{
+    double t = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    double k[3] = {1, 0, 0};
+    if (t > 0)
+        for (int i = 0; i < 3; i++)
+            k[i] = w[i] / t;
+    double c = cos(t), s = sin(t);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            E[i][j] = (i == j ? c : 0) + (1 - c) * k[i] * k[j];
+    E[0][1] -= s * k[2], E[0][2] += s * k[1];
+    E[1][0] += s * k[2], E[1][2] -= s * k[0];
+    E[2][0] -= s * k[1], E[2][1] += s * k[0];
+}
+
+void ref_cam_correct_fwd(const nc_cam_correct_params *p, const double *base, const double *corr, double *cams)
+{
+    for (int c = 0; c < p->n_cams; c++) {
+        const double *b = base + (size_t)c * NC_CAM_FLOATS, *w = corr + (size_t)c * NC_CORR_FLOATS;
+        double *o = cams + (size_t)c * NC_CAM_FLOATS, E[3][3];
+        ref_rotation(w, E);
+        double e = exp(p->shared_focal ? corr[6] : w[6]);
+        for (int k = 0; k < NC_CAM_FLOATS; k++)
+            o[k] = b[k];
+        o[0] = b[0] * e;
+        o[1] = b[1] * e;
+        for (int i = 0; i < 3; i++) { /* rows of E times the 3x3 of the base */
+            for (int j = 0; j < 3; j++) {
+                o[4 + 4 * i + j] = 0;
+                for (int m = 0; m < 3; m++)
+                    o[4 + 4 * i + j] += E[i][m] * b[4 + 4 * m + j];
+            }
+            o[4 + 4 * i + 3] = b[4 + 4 * i + 3] + w[3 + i];
+        }
+    }
+}
+
+/* central differences of the forward in every correction number (step
+ * 1e-6), dotted with the corrected cameras' gradients */
+void ref_cam_correct_bwd(const nc_cam_correct_params *p, const double *base, const double *corr, const double *g_cams,
+                         double *g_corr)
+{
+    size_t nc = (size_t)p->n_cams * NC_CORR_FLOATS, ncam = (size_t)p->n_cams * NC_CAM_FLOATS;
+    double *w = malloc(sizeof(double) * nc), *cp = malloc(sizeof(double) * ncam), *cm = malloc(sizeof(double) * ncam);
+    memcpy(w, corr, sizeof(double) * nc);
+    for (size_t k = 0; k < nc; k++) {
+        g_corr[k] = 0;
+        if (k % NC_CORR_FLOATS == 7 || (p->shared_focal && k % NC_CORR_FLOATS == 6 && k != 6))
+            continue; /* unused; a shared focal is camera 0's */
+        double h = 1e-6, keep = w[k];
+        w[k] = keep + h;
+        ref_cam_correct_fwd(p, base, w, cp);
+        w[k] = keep - h;
+        ref_cam_correct_fwd(p, base, w, cm);
+        w[k] = keep;
+        for (size_t i = 0; i < ncam; i++)
+            g_corr[k] += g_cams[i] * (cp[i] - cm[i]) / (2 * h);
+    }
+    free(w);
+    free(cp);
+    free(cm);
 }
 
 /* ---- stratified sampling ------------------------------------------------- */

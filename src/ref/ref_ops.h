@@ -31,6 +31,13 @@ void ref_linear_bwd(const nc_linear_params *p, const double *x1, const double *x
                     double *dx2, double *dw, double *db, int accum_dx1, int accum_dx2,
                     int accum_dw, const ref_linear_bwd_opts *opt /* may be NULL */);
 
+void ref_ray_one(const nc_rays_params *p, const double *c, uint32_t px, uint32_t py, double o[3], double d[3],
+                 double viewdir[3]);
+void ref_rays_bwd(const nc_rays_params *p, const double *cams, const uint32_t *pix, const double *g_o,
+                  const double *g_d, const double *g_v, double *g_cams);
+void ref_cam_correct_fwd(const nc_cam_correct_params *p, const double *base, const double *corr, double *cams);
+void ref_cam_correct_bwd(const nc_cam_correct_params *p, const double *base, const double *corr, const double *g_cams,
+                         double *g_corr);
 void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_in,
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir);
 void ref_sample(const nc_sample_params *p, const double *near, const double *far, double *t,
