@@ -187,3 +187,45 @@ __kernel void hash_zero(int count, __global uint *a)
     if (e < count)
         a[e] = 0u;
 }
+
+/* The input gradient (backend.h, 1b): one work-item per point, every level:
+ * dx = sum_l res_l / box_size * sum_corners (dout . table[corner]) dw/du
+ * per axis, 0 on an axis where the point lies outside the box (clamped). */
+__kernel void hash_dx(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by, float bz,
+                      float bsize, int accum, __global const float *x, __global const float *table,
+                      __global const float *dout, __global float *dx)
+{
+    int i = get_global_id(0);
+    if (i >= n)
+        return;
+    __global const float *xi = x + 3 * (size_t)i;
+    float bm[3] = {bx, by, bz}, g[3] = {0.0f, 0.0f, 0.0f};
+    int inside[3];
+    for (int k = 0; k < 3; k++) {
+        float u = (xi[k] - bm[k]) / bsize;
+        inside[k] = u >= 0.0f && u <= 1.0f;
+    }
+    for (int l = 0; l < levels; l++) {
+        uint c[3];
+        float f[3], gl[3] = {0.0f, 0.0f, 0.0f};
+        int res = nc_hash_point(res_v, l, xi, (float3)(bx, by, bz), bsize, c, f);
+        __global const float *d = dout + (size_t)i * levels * feats + l * feats;
+        for (int j = 0; j < 8; j++) {
+            size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1), c[2] + (j >> 2 & 1));
+            float dot = 0.0f;
+            for (int q = 0; q < feats; q++)
+                dot += d[q] * table[s + q];
+            float w0 = (j & 1) ? f[0] : 1.0f - f[0], w1 = (j & 2) ? f[1] : 1.0f - f[1];
+            float w2 = (j & 4) ? f[2] : 1.0f - f[2];
+            gl[0] += dot * ((j & 1) ? 1.0f : -1.0f) * w1 * w2;
+            gl[1] += dot * ((j & 2) ? 1.0f : -1.0f) * w0 * w2;
+            gl[2] += dot * ((j & 4) ? 1.0f : -1.0f) * w0 * w1;
+        }
+        for (int k = 0; k < 3; k++)
+            g[k] += gl[k] * (float)res;
+    }
+    for (int k = 0; k < 3; k++) {
+        float v = inside[k] ? g[k] / bsize : 0.0f;
+        dx[3 * (size_t)i + k] = accum ? dx[3 * (size_t)i + k] + v : v;
+    }
+}

@@ -160,6 +160,59 @@ static void test_hash(void)
     free(gref);
 }
 
+/* dL/dx of L = sum g . out: points inside the box (away from the cell
+ * faces, where the derivative jumps: every fraction in [0.02, 0.98]) and
+ * points outside it on one axis (0 there), FD step 1e-6 */
+static void test_hash_dx(void)
+{
+    hash_ctx c;
+    memset(&c, 0, sizeof c);
+    c.p = (nc_hash_params){.n = 12, .levels = 4, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2};
+    nc_hash_init_res(&c.p, 2, 1.6);
+    size_t nx = 36, nt = nc_hash_table_floats(&c.p), no = (size_t)c.p.n * c.p.levels * c.p.feats;
+    c.x = malloc(nx * sizeof(double));
+    c.t = malloc(nt * sizeof(double));
+    c.g = malloc(no * sizeof(double));
+    for (int i = 0; i < c.p.n; i++)
+        for (uint32_t s = 0;; s++) { /* a point whose fractions keep off the faces */
+            rand_f(c.x + 3 * i, 3, 30 + 97 * (uint32_t)i + s, -0.95, 0.95);
+            int ok = 1;
+            for (int l = 0; l < c.p.levels; l++)
+                for (int k = 0; k < 3; k++) {
+                    double pos = (c.x[3 * i + k] + 1) / 2 * c.p.res[l], fr = pos - floor(pos);
+                    ok &= fr > 0.02 && fr < 0.98;
+                }
+            if (ok)
+                break;
+        }
+    c.x[3 * 10 + 0] = 1.3;  /* outside the box along x */
+    c.x[3 * 11 + 2] = -1.2; /* and along z */
+    rand_f(c.t, nt, 32, -1, 1);
+    rand_f(c.g, no, 33, -1, 1);
+    double gfd[36], gref[36];
+    fd(hash_loss, &c, c.x, nx, 1e-6, gfd);
+    ref_hash_dx(&c.p, c.x, c.t, c.g, gref);
+    CHECK(cmp_d("hash dx ref", gref, gfd, nx, 1e-7, 1e-6), "hash encoding reference input gradient vs FD");
+    CHECK(gref[30] == 0 && gref[35] == 0 && gref[31] != 0, "no gradient along an axis outside the box");
+    nc_backend *bes[2] = {cl, rf};
+    for (int k = 0; k < 2; k++) {
+        nc_buf *x = up(bes[k], c.x, nx), *t = up(bes[k], c.t, nt), *g = up(bes[k], c.g, no);
+        nc_buf *d = th_upload(bes[k], NULL, nx * 4);
+        nc_hash_dx_args a = {x, t, g, d};
+        CHECK(bes[k]->hash_dx(bes[k], &c.p, &a) == NC_OK, "%s", nc_last_error());
+        float *r = down(d, nx);
+        CHECK(cmp_f("hash dx", r, gfd, nx, 1e-4, 1e-5), "%s hash encoding input gradient vs FD", bes[k]->name);
+        free(r);
+        nc_buf_release(x);
+        nc_buf_release(t);
+        nc_buf_release(g);
+        nc_buf_release(d);
+    }
+    free(c.x);
+    free(c.t);
+    free(c.g);
+}
+
 /* the OpenCL hash backward is bit-identical run to run (integer sums), on a
  * batch where thousands of points share each coarse slot; a NaN anywhere
  * makes the whole gradient NaN */
@@ -690,6 +743,7 @@ int main(void)
     test_encoding(0, 1);
     test_encoding(1, 0);
     test_hash();
+    test_hash_dx();
     test_hash_deterministic();
     for (int a = 0; a < NC_ACT_COUNT; a++)
         test_linear((nc_act)a);

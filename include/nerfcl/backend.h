@@ -86,6 +86,14 @@ typedef struct {
 typedef struct {
     nc_buf *x, *dout, *dtable;
 } nc_hash_bwd_args;
+/* The input gradient: dx[n][3] (+)= the derivative of the interpolation in
+ * x (piecewise linear per axis within a cell, res_l / box_size per unit
+ * fraction), 0 along an axis where x is outside the box (the clamp); at a
+ * cell face the cell the forward used (the lower one, the last at u = 1).
+ * Camera refinement sends the loss through it to the sample points. */
+typedef struct {
+    nc_buf *x, *table, *dout, *dx;
+} nc_hash_dx_args;
 
 /* ---- 2. linear layer fused with bias and activation -----------------------
  * y[n][out] = act(x1[n][:k1] . w[o][:k1] + x2[n][:k2] . w[o][k1:] + b[o]).
@@ -473,6 +481,7 @@ struct nc_backend {
     nc_status (*mlp_fused_bwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_bwd_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
+    nc_status (*hash_dx)(nc_backend *, const nc_hash_params *, const nc_hash_dx_args *);
     nc_status (*occ_points)(nc_backend *, const nc_occ_points_params *, nc_buf *xyz);
     nc_status (*occ_update)(nc_backend *, const nc_occ_update_params *, const nc_occ_update_args *);
     nc_status (*march)(nc_backend *, const nc_march_params *, const nc_march_args *);

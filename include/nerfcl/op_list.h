@@ -30,6 +30,7 @@ X(mlp_fused_fwd) \
 X(mlp_fused_bwd) \
 X(hash_fwd) \
 X(hash_bwd) \
+X(hash_dx) \
 X(occ_points) \
 X(occ_update) \
 X(march)

@@ -334,6 +334,17 @@ static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_h
 
 static nc_status scratch(nc_backend *be, nc_buf **slot, size_t bytes);
 
+static nc_status cb_hash_dx(nc_backend *be, const nc_hash_params *p, const nc_hash_dx_args *a)
+{
+    NC_CHECK(hash_check(p));
+    KERNEL("hash", "hash_dx");
+    int r[16];
+    hash_res(p, r);
+    NC_CHECK(kargs(be, k, kname_, "iiiiRffffibbbb", HASH_ARGS(p, r), p->accum, a->x, a->table, a->dout, a->dx));
+    RUN1(p->n);
+    return NC_OK;
+}
+
 static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_hash_bwd_args *a)
 {
     NC_CHECK(hash_check(p));
@@ -758,6 +769,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->linear_bwd = cb_linear_bwd;
     be->rays = cb_rays;
     be->rays_bwd = cb_rays_bwd;
+    be->hash_dx = cb_hash_dx;
     be->cam_correct_fwd = cb_cam_correct_fwd;
     be->cam_correct_bwd = cb_cam_correct_bwd;
     be->sample = cb_sample;

@@ -1076,6 +1076,58 @@ static nc_status hash_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
     nc_hash_bwd_args a = {b[0], b[1], b[2]};
     return be->hash_bwd(be, &c->p.hash, &a);
 }
+/* the input gradient: the hash shapes' points moved off the cell faces (at
+ * every level each fraction in [1e-3, 1 - 1e-3]; the derivative jumps at a
+ * face, where float and double may pick different cells), the box's corners
+ * and the points outside it kept */
+static nc_status hash_dx_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    NC_CHECK(hash_setup_common(c, s, seed, 0));
+    nc_hash_params *p = &c->p.hash;
+    p->accum = s->d[5];
+    float *x = c->t[0].host;
+    for (int i = 2; i < p->n; i++)
+        for (int tries = 0; tries < 200; tries++) {
+            int ok = 1;
+            for (int l = 0; l < p->levels && ok; l++)
+                for (int k = 0; k < 3 && ok; k++) {
+                    double u = ((double)x[3 * i + k] - p->box_min[k]) / p->box_size;
+                    if (u < 0 || u > 1)
+                        continue;
+                    double pos = u * p->res[l], fr = pos - floor(pos);
+                    ok = fr > 1e-3 && fr < 1 - 1e-3;
+                }
+            if (ok)
+                break;
+            float j[3];
+            nc_fill_uniform(j, 3, seed, (uint32_t)(1000 + tries), -1e-3f, 1e-3f);
+            for (int k = 0; k < 3; k++)
+                x[3 * i + k] += j[k] * (float)(i % 7 + 1);
+        }
+    /* the table, dout and dx (the old out slot) */
+    size_t no = (size_t)p->n * p->levels * p->feats;
+    free(c->t[2].host); /* x, table (hash_setup_common's) kept; out dropped */
+    c->t[2].host = NULL;
+    c->n_t = 2;
+    nc_fill_uniform(add(c, "dout", NC_F32, NC_IN, no), no, seed, 2, -1.0f, 1.0f);
+    nc_fill_uniform(add(c, "dx", NC_F32, NC_INOUT, 3 * (size_t)p->n), 3 * (size_t)p->n, seed, 4, -1.0f, 1.0f);
+    /* float fractions (half an ulp of the cell position, 6e-8 res) move the
+     * other axes' weights: per level 6e-8 res_l^2 / box_size per unit of
+     * dout . table (at most feats); twice that.  NMSE: that relative error
+     * on the finest level */
+    double e = 0, mag = 0, rmax = p->res[p->levels - 1];
+    for (int l = 0; l < p->levels; l++)
+        e += 1.2e-7 * (double)p->res[l] * p->res[l] / p->box_size * p->feats,
+            mag += (double)p->res[l] / p->box_size * p->feats;
+    tol(c, e + 1e-6 * mag + 1e-5, 1e-5, 1e-9 + (1.2e-7 * rmax) * (1.2e-7 * rmax));
+    return NC_OK;
+}
+static nc_status hash_dx_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_hash_dx_args a = {b[0], b[1], b[2], b[3]};
+    return be->hash_dx(be, &c->p.hash, &a);
+}
+
 static double hash_flops(const nc_shape *s) { return (double)s->d[0] * s->d[1] * (8.0 * 2 * s->d[2] + 40); }
 static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1] * s->d[2] * 9.0); }
 #define HASH_SHAPES                                                                                    \
@@ -1085,6 +1137,9 @@ static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1
 static const nc_op_desc op_hash_fwd = {
     "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, points along rays", 9, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_fwd_setup, hash_fwd_run, hash_flops, hash_bytes};
+static const nc_op_desc op_hash_dx = {
+    "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, points along rays", 9, HASH_SHAPES,
+    {{262144, 16, 2, 19, 16, 0}}, hash_dx_setup, hash_dx_run, hash_flops, hash_bytes};
 static const nc_op_desc op_hash_bwd = {
     "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, points along rays", 9, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};

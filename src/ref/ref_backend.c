@@ -529,6 +529,19 @@ static nc_status rb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     return NC_OK;
 }
 
+static nc_status rb_hash_dx(nc_backend *be, const nc_hash_params *p, const nc_hash_dx_args *a)
+{
+    (void)be;
+    size_t nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats, nx = 3 * (size_t)p->n;
+    double *x = din(a->x, nx), *t = din(a->table, nt), *g = din(a->dout, no), *d = din(a->dx, nx);
+    ref_hash_dx(p, x, t, g, d);
+    free(x);
+    free(t);
+    free(g);
+    dout(a->dx, d, nx);
+    return NC_OK;
+}
+
 static nc_status rb_occ_points(nc_backend *be, const nc_occ_points_params *p, nc_buf *xyz)
 {
     (void)be;
@@ -588,6 +601,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->linear_bwd = rb_linear_bwd;
     be->rays = rb_rays;
     be->rays_bwd = rb_rays_bwd;
+    be->hash_dx = rb_hash_dx;
     be->cam_correct_fwd = rb_cam_correct_fwd;
     be->cam_correct_bwd = rb_cam_correct_bwd;
     be->sample = rb_sample;

@@ -181,6 +181,50 @@ void ref_hash_fwd(const nc_hash_params *p, const double *x, const double *table,
         }
 }
 
+/* dx (+)= the derivative of the interpolation: per level, per corner, the
+ * corner's features dotted with dout times the weight's derivative in each
+ * fraction, times res / box_size; 0 along an axis outside the box */
+void ref_hash_dx(const nc_hash_params *p, const double *x, const double *table, const double *dout, double *dx)
+{
+    int od = p->levels * p->feats;
+    for (int i = 0; i < p->n; i++) {
+        double g[3] = {0, 0, 0};
+        for (int l = 0; l < p->levels; l++) {
+            size_t slot[8];
+            double w[8], f[3];
+            long c[3];
+            ref_hash_corners(p, l, x + 3 * (size_t)i, slot, w);
+            for (int k = 0; k < 3; k++) { /* the fractions again, as ref_hash_corners makes them */
+                double u = (x[3 * (size_t)i + k] - p->box_min[k]) / p->box_size;
+                u = u < 0 ? 0 : u > 1 ? 1 : u;
+                double pos = u * p->res[l];
+                c[k] = (long)floor(pos);
+                if (c[k] >= p->res[l])
+                    c[k] = p->res[l] - 1;
+                f[k] = pos - (double)c[k];
+            }
+            for (int j = 0; j < 8; j++) {
+                int b[3] = {j & 1, j >> 1 & 1, j >> 2 & 1};
+                double dot = 0;
+                for (int q = 0; q < p->feats; q++)
+                    dot += dout[(size_t)i * od + l * p->feats + q] * table[slot[j] + q];
+                for (int k = 0; k < 3; k++) {
+                    double dw = b[k] ? 1 : -1; /* d/df_k of the product of the three factors */
+                    for (int m = 0; m < 3; m++)
+                        if (m != k)
+                            dw *= b[m] ? f[m] : 1 - f[m];
+                    g[k] += dot * dw * p->res[l] / p->box_size;
+                }
+            }
+        }
+        for (int k = 0; k < 3; k++) {
+            double u = (x[3 * (size_t)i + k] - p->box_min[k]) / p->box_size;
+            double v = u >= 0 && u <= 1 ? g[k] : 0;
+            dx[3 * (size_t)i + k] = p->accum ? dx[3 * (size_t)i + k] + v : v;
+        }
+    }
+}
+
 /* dtable (+)= the transposed interpolation; any contribution that is not
  * finite or not below 2^22 in magnitude makes all of dtable NaN (the
  * kernels' fixed-point policy) */

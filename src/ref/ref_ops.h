@@ -17,6 +17,7 @@ void ref_occ_points(const nc_occ_points_params *p, double *xyz);
 void ref_occ_update(const nc_occ_update_params *p, const double *sigma, double *density, int32_t *occ);
 void ref_march(const nc_march_params *p, const float *o, const float *d, const float *near, const float *far,
                const int32_t *occ, const int32_t *start, int32_t *count, int32_t *visited, double *t, double *delta);
+void ref_hash_dx(const nc_hash_params *p, const double *x, const double *table, const double *dout, double *dx);
 void ref_hash_bwd(const nc_hash_params *p, const double *x, const double *dout, double *dtable);
 
 void ref_linear_fwd(const nc_linear_params *p, const double *x1, const double *x2,
