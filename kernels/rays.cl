@@ -392,3 +392,38 @@ __kernel void cam_correct_focal(int n_cams, __global float *g_corr)
     }
     g_corr[6] = s;
 }
+
+/* The points' backward (backend.h, 4b): one work-item per ray, its samples in order. */
+__kernel void points_bwd(int n_rays, int accum, __global const float *dirs, __global const int *start,
+                         __global const int *count, __global const float *t, __global const float *g_xyz,
+                         __global const float *g_viewdir, __global const float *ray_viewdir,
+                         __global float *g_origins, __global float *g_dirs, __global float *g_ray_viewdir)
+{
+    int r = get_global_id(0);
+    if (r >= n_rays)
+        return;
+    float go[3] = {0.0f, 0.0f, 0.0f}, gd[3] = {0.0f, 0.0f, 0.0f}, gv[3] = {0.0f, 0.0f, 0.0f};
+    int s0 = start[r], s1 = s0 + count[r];
+    for (int s = s0; s < s1; s++)
+        for (int i = 0; i < 3; i++) {
+            float g = g_xyz[3 * (size_t)s + i];
+            go[i] += g;
+            gd[i] += t[s] * g;
+            if (g_viewdir)
+                gv[i] += g_viewdir[3 * (size_t)s + i];
+        }
+    if (g_viewdir && !ray_viewdir) { /* v = d / |d|: (gv - v (v . gv)) / |d| */
+        float d[3] = {dirs[3 * r], dirs[3 * r + 1], dirs[3 * r + 2]};
+        float len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), dot = 0.0f;
+        for (int i = 0; i < 3; i++)
+            dot += d[i] / len * gv[i];
+        for (int i = 0; i < 3; i++)
+            gd[i] += (gv[i] - d[i] / len * dot) / len;
+    }
+    for (int i = 0; i < 3; i++) {
+        g_origins[3 * r + i] = accum ? g_origins[3 * r + i] + go[i] : go[i];
+        g_dirs[3 * r + i] = accum ? g_dirs[3 * r + i] + gd[i] : gd[i];
+        if (ray_viewdir && g_ray_viewdir)
+            g_ray_viewdir[3 * r + i] = accum ? g_ray_viewdir[3 * r + i] + gv[i] : gv[i];
+    }
+}

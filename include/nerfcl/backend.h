@@ -220,6 +220,19 @@ typedef struct {
     nc_buf *origins, *dirs, *ray_start, *ray_count, *t, *xyz, *viewdir;
     nc_buf *ray_viewdir; /* optional [n_rays][3]: each sample's viewdir (NDC rays), else normalize(d) */
 } nc_points_args;
+/* The points' backward, per ray over its samples in order: g_origins (+)=
+ * sum g_xyz, g_dirs (+)= sum t g_xyz (+ the view directions' through
+ * normalize(d) when no ray_viewdir was given; with ray_viewdir, their sum
+ * goes to g_ray_viewdir instead, which the rays' backward takes).  g_viewdir
+ * may be NULL (view directions not differentiated). */
+typedef struct {
+    int n_rays, accum;
+} nc_points_bwd_params;
+typedef struct {
+    nc_buf *dirs, *ray_start, *ray_count, *t, *g_xyz, *g_viewdir;
+    nc_buf *ray_viewdir;                          /* as in the forward (NULL: normalize(d)) */
+    nc_buf *g_origins, *g_dirs, *g_ray_viewdir;   /* out [n_rays][3]; g_ray_viewdir with ray_viewdir only */
+} nc_points_bwd_args;
 
 /* ---- 5. volume compositing -------------------------------------------------
  * tau_i = sigma_i delta_i (0 where either is 0, NaN where either is NaN),
@@ -466,6 +479,7 @@ struct nc_backend {
     nc_status (*cam_correct_bwd)(nc_backend *, const nc_cam_correct_params *, const nc_cam_correct_bwd_args *);
     nc_status (*sample)(nc_backend *, const nc_sample_params *, const nc_sample_args *);
     nc_status (*points)(nc_backend *, const nc_points_params *, const nc_points_args *);
+    nc_status (*points_bwd)(nc_backend *, const nc_points_bwd_params *, const nc_points_bwd_args *);
     nc_status (*composite_fwd)(nc_backend *, const nc_composite_params *,
                                const nc_composite_fwd_args *);
     nc_status (*composite_bwd)(nc_backend *, const nc_composite_params *,

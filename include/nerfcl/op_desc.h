@@ -43,6 +43,7 @@ typedef struct nc_op_case {
         nc_cam_correct_params cam_correct;
         nc_sample_params sample;
         nc_points_params points;
+        nc_points_bwd_params points_bwd;
         nc_composite_params composite;
         nc_resample_params resample;
         nc_gather_params gather;

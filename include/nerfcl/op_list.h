@@ -17,6 +17,7 @@ X(cam_correct_fwd) \
 X(cam_correct_bwd) \
 X(sample) \
 X(points) \
+X(points_bwd) \
 X(composite_fwd) \
 X(composite_bwd) \
 X(resample) \

@@ -534,6 +534,15 @@ static nc_status cb_rays_bwd(nc_backend *be, const nc_rays_params *p, const nc_r
     return NC_OK;
 }
 
+static nc_status cb_points_bwd(nc_backend *be, const nc_points_bwd_params *p, const nc_points_bwd_args *a)
+{
+    KERNEL("rays", "points_bwd");
+    NC_CHECK(kargs(be, k, kname_, "iibbbbbbbbbb", p->n_rays, p->accum, a->dirs, a->ray_start, a->ray_count, a->t,
+                   a->g_xyz, a->g_viewdir, a->ray_viewdir, a->g_origins, a->g_dirs, a->g_ray_viewdir));
+    RUN1(p->n_rays);
+    return NC_OK;
+}
+
 static nc_status cb_cam_correct_fwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_fwd_args *a)
 {
     KERNEL("rays", "cam_correct_fwd");
@@ -769,6 +778,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->linear_bwd = cb_linear_bwd;
     be->rays = cb_rays;
     be->rays_bwd = cb_rays_bwd;
+    be->points_bwd = cb_points_bwd;
     be->hash_dx = cb_hash_dx;
     be->cam_correct_fwd = cb_cam_correct_fwd;
     be->cam_correct_bwd = cb_cam_correct_bwd;

@@ -578,6 +578,44 @@ static const nc_op_desc op_points = {
     {{{1, 1}}, {{7, 64}}, {{93, 7}}, {{65536, 256}}, {{93, 7, 1}}},
     {{65536, 128}}, points_setup, points_run, points_flops, points_bytes};
 
+/* d[2] per-ray view directions given (their gradient then goes to
+ * g_ray_viewdir), d[3] view-direction gradients given, d[4] accumulate */
+static nc_status points_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    c->p.points_bwd = (nc_points_bwd_params){s->d[0], s->d[4]};
+    int n = s->d[0];
+    float *d = add(c, "dirs", NC_F32, NC_IN, 3 * (size_t)n);
+    nc_fill_uniform(d, 3 * (size_t)n, seed, 1, 0.2f, 1.0f);
+    size_t S = packed_layout(c, n, s->d[1], 1, seed);
+    nc_fill_uniform(add(c, "t", NC_F32, NC_IN, S), S, seed, 2, 2.0f, 6.0f);
+    nc_fill_uniform(add(c, "g_xyz", NC_F32, NC_IN, 3 * S), 3 * S, seed, 5, -1.0f, 1.0f);
+    float *gv = add(c, "g_viewdir", NC_F32, NC_IN, 3 * S);
+    if (s->d[3])
+        nc_fill_uniform(gv, 3 * S, seed, 6, -1.0f, 1.0f);
+    nc_fill_uniform(add(c, "ray_viewdir", NC_F32, NC_IN, 3 * (size_t)n), 3 * (size_t)n, seed, 3, -1.0f, 1.0f);
+    /* sums of up to max samples' parts (t up to 6) */
+    double a = 1e-6 * (1 + 6.0 * s->d[1]);
+    nc_fill_uniform(add(c, "g_origins", NC_F32, NC_INOUT, 3 * (size_t)n), 3 * (size_t)n, seed, 7, -1.0f, 1.0f);
+    tol(c, a, 1e-5, 1e-12);
+    nc_fill_uniform(add(c, "g_dirs", NC_F32, NC_INOUT, 3 * (size_t)n), 3 * (size_t)n, seed, 8, -1.0f, 1.0f);
+    tol(c, a, 1e-5, 1e-12);
+    nc_fill_uniform(add(c, "g_ray_viewdir", NC_F32, NC_INOUT, 3 * (size_t)n), 3 * (size_t)n, seed, 9, -1.0f, 1.0f);
+    tol(c, a, 1e-5, 1e-12);
+    return NC_OK;
+}
+static nc_status points_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    const nc_shape *s = &c->shape;
+    nc_points_bwd_args a = {b[0], b[1], b[2], b[3], b[4], s->d[3] ? b[5] : NULL, s->d[2] ? b[6] : NULL,
+                            b[7], b[8], s->d[2] ? b[9] : NULL};
+    return be->points_bwd(be, &c->p.points_bwd, &a);
+}
+static const nc_op_desc op_points_bwd = {
+    "points_bwd", "n_rays, max samples per ray (counts vary in [0, max]), per-ray viewdirs, viewdir grads, accum", 7,
+    {{{1, 1}}, {{7, 64, 0, 1}}, {{93, 7, 1, 1}}, {{93, 7, 0, 1, 1}}, {{4096, 48, 1, 1, 1}}, {{65536, 256, 0, 1}},
+     {{1000, 32}}},
+    {{65536, 128, 0, 1}}, points_bwd_setup, points_bwd_run, points_flops, points_bytes};
+
 /* compositing inputs: tensors ray_start ray_count sigma rgb delta t bg */
 static size_t composite_inputs(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {

@@ -274,6 +274,27 @@ static nc_status rb_sample(nc_backend *be, const nc_sample_params *p, const nc_s
     return NC_OK;
 }
 
+static nc_status rb_points_bwd(nc_backend *be, const nc_points_bwd_params *p, const nc_points_bwd_args *a)
+{
+    (void)be;
+    size_t R = (size_t)p->n_rays, S = packed_total(a->ray_start, a->ray_count, p->n_rays);
+    double *d = din(a->dirs, 3 * R), *t = din(a->t, S), *gx = din(a->g_xyz, 3 * S);
+    double *gv = a->g_viewdir ? din(a->g_viewdir, 3 * S) : NULL, *rv = a->ray_viewdir ? din(a->ray_viewdir, 3 * R) : NULL;
+    double *go = din(a->g_origins, 3 * R), *gd = din(a->g_dirs, 3 * R);
+    double *grv = a->g_ray_viewdir ? din(a->g_ray_viewdir, 3 * R) : NULL;
+    ref_points_bwd(p, d, a->ray_start->host, a->ray_count->host, t, gx, gv, rv, go, gd, grv);
+    free(d);
+    free(t);
+    free(gx);
+    free(gv);
+    free(rv);
+    dout(a->g_origins, go, 3 * R);
+    dout(a->g_dirs, gd, 3 * R);
+    if (grv)
+        dout(a->g_ray_viewdir, grv, 3 * R);
+    return NC_OK;
+}
+
 static nc_status rb_points(nc_backend *be, const nc_points_params *p, const nc_points_args *a)
 {
     (void)be;
@@ -601,6 +622,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->linear_bwd = rb_linear_bwd;
     be->rays = rb_rays;
     be->rays_bwd = rb_rays_bwd;
+    be->points_bwd = rb_points_bwd;
     be->hash_dx = rb_hash_dx;
     be->cam_correct_fwd = rb_cam_correct_fwd;
     be->cam_correct_bwd = rb_cam_correct_bwd;

@@ -688,6 +688,49 @@ void ref_points(const nc_points_params *p, const double *origins, const double *
     }
 }
 
+/* the points' backward: central differences of ref_points in every origin,
+ * direction and ray view direction number (step 1e-6), dotted with the
+ * samples' gradients */
+void ref_points_bwd(const nc_points_bwd_params *p, const double *dirs, const int32_t *start, const int32_t *count,
+                    const double *t, const double *g_xyz, const double *g_viewdir, const double *ray_viewdir,
+                    double *g_origins, double *g_dirs, double *g_ray_viewdir)
+{
+    nc_points_params pp = {1};
+    for (int r = 0; r < p->n_rays; r++) {
+        int n = count[r], s0 = start[r];
+        double o[3] = {0, 0, 0}, d[3], rv[3] = {0, 0, 0};
+        memcpy(d, dirs + 3 * r, sizeof d);
+        if (ray_viewdir)
+            memcpy(rv, ray_viewdir + 3 * r, sizeof rv);
+        double *xp = malloc(sizeof(double) * 3 * (n + 1)), *vp = malloc(sizeof(double) * 3 * (n + 1));
+        double *xm = malloc(sizeof(double) * 3 * (n + 1)), *vm = malloc(sizeof(double) * 3 * (n + 1));
+        int32_t st0 = 0, cn = n;
+        double *vars[3] = {o, d, rv}, *outs[3] = {g_origins, g_dirs, g_ray_viewdir};
+        for (int v = 0; v < 3; v++) {
+            if (v == 2 && (!ray_viewdir || !g_ray_viewdir))
+                continue;
+            for (int i = 0; i < 3; i++) {
+                double h = 1e-6, keep = vars[v][i], g = 0;
+                vars[v][i] = keep + h;
+                ref_points(&pp, o, d, &st0, &cn, t + s0, xp, vp, ray_viewdir ? rv : NULL);
+                vars[v][i] = keep - h;
+                ref_points(&pp, o, d, &st0, &cn, t + s0, xm, vm, ray_viewdir ? rv : NULL);
+                vars[v][i] = keep;
+                for (int k = 0; k < 3 * n; k++) {
+                    g += g_xyz[3 * (size_t)s0 + k] * (xp[k] - xm[k]) / (2 * h);
+                    if (g_viewdir)
+                        g += g_viewdir[3 * (size_t)s0 + k] * (vp[k] - vm[k]) / (2 * h);
+                }
+                outs[v][3 * r + i] = p->accum ? outs[v][3 * r + i] + g : g;
+            }
+        }
+        free(xp);
+        free(vp);
+        free(xm);
+        free(vm);
+    }
+}
+
 /* ---- compositing ------------------------------------------------------------ */
 static double tau_of(double sigma, double delta)
 {

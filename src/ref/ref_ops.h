@@ -43,6 +43,9 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
               double *origins, double *dirs, double *near, double *far, uint32_t *pix_out, double *viewdir);
 void ref_sample(const nc_sample_params *p, const double *near, const double *far, double *t,
                 double *delta, int32_t *start, int32_t *count);
+void ref_points_bwd(const nc_points_bwd_params *p, const double *dirs, const int32_t *start, const int32_t *count,
+                    const double *t, const double *g_xyz, const double *g_viewdir, const double *ray_viewdir,
+                    double *g_origins, double *g_dirs, double *g_ray_viewdir);
 void ref_points(const nc_points_params *p, const double *origins, const double *dirs,
                 const int32_t *start, const int32_t *count, const double *t, double *xyz,
                 double *viewdir, const double *ray_viewdir);
