@@ -268,7 +268,7 @@ __kernel void rays_bwd_ray(int n_rays, int img_w, int img_h, float pixel_offset,
 
 /* One work-item per (camera, number): the rays' parts summed in ray order
  * (deterministic, no atomics); the distortion slots get 0. */
-__kernel void rays_bwd_reduce(int n_rays, int n_cams, int img_w, int img_h, __global const uint *pix,
+__kernel void rays_bwd_reduce(int n_rays, int n_cams, int img_w, int img_h, int accum, __global const uint *pix,
                               __global const float *part, __global float *g_cams)
 {
     int gid = get_global_id(0);
@@ -282,7 +282,7 @@ __kernel void rays_bwd_reduce(int n_rays, int n_cams, int img_w, int img_h, __gl
         for (int r = 0; r < n_rays; r++)
             if (pix[r] / per_cam == cam)
                 s += part[(size_t)r * 16 + k];
-    g_cams[gid] = s;
+    g_cams[gid] = accum ? g_cams[gid] + s : s;
 }
 
 /* ---- camera corrections (backend.h, 3c) ------------------------------------- */
@@ -336,8 +336,8 @@ __kernel void cam_correct_fwd(int n_cams, int shared_focal, __global const float
 
 /* One work-item per camera: its corrections' gradients (the log focal
  * scale's too; cam_correct_focal sums those when the focal is shared). */
-__kernel void cam_correct_bwd(int n_cams, int shared_focal, __global const float *base, __global const float *corr,
-                              __global const float *g_cams, __global float *g_corr)
+__kernel void cam_correct_bwd(int n_cams, int shared_focal, float l2, __global const float *base,
+                              __global const float *corr, __global const float *g_cams, __global float *g_corr)
 {
     int c = get_global_id(0);
     if (c >= n_cams)
@@ -372,16 +372,18 @@ __kernel void cam_correct_bwd(int n_cams, int shared_focal, __global const float
             float k2 = K[k][0] * K[0][i] + K[k][1] * K[1][i] + K[k][2] * K[2][i]; /* ([w]x^2)[k][i] */
             s += (p * K[k][i] + q * k2) * ga[k];
         }
-        g[i] = s;
-        g[3 + i] = G[4 + 4 * i + 3];
+        g[i] = s + l2 * w[i];
+        g[3 + i] = G[4 + 4 * i + 3] + l2 * w[3 + i];
     }
     float e = exp(shared_focal ? corr[6] : w[6]);
     g[6] = (G[0] * b[0] + G[1] * b[1]) * e;
+    if (!shared_focal)
+        g[6] += l2 * w[6];
     g[7] = 0.0f;
 }
 
 /* One work-item: the shared focal's gradient, the cameras' summed in order. */
-__kernel void cam_correct_focal(int n_cams, __global float *g_corr)
+__kernel void cam_correct_focal(int n_cams, float l2, __global const float *corr, __global float *g_corr)
 {
     if (get_global_id(0) != 0)
         return;
@@ -390,7 +392,7 @@ __kernel void cam_correct_focal(int n_cams, __global float *g_corr)
         s += g_corr[(size_t)c * NC_CORR_FLOATS + 6];
         g_corr[(size_t)c * NC_CORR_FLOATS + 6] = 0.0f;
     }
-    g_corr[6] = s;
+    g_corr[6] = s + l2 * corr[6];
 }
 
 /* The points' backward (backend.h, 4b): one work-item per ray, its samples in order. */

@@ -482,7 +482,7 @@ static void golden_misc(int k)
     /* rays: identity camera-to-world, the pixel at the principal point looks down -Z */
     float cam[NC_CAM_FLOATS] = {100, 100, 2.5f, 1.5f, 1, 0, 0, 0.5f, 0, 1, 0, -1, 0, 0, 1, 3};
     uint32_t pix[2] = {1 * 5 + 2, 0}; /* (x=2, y=1): centre (2.5, 1.5); (0, 0) */
-    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f, 0.0f};
+    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f, 0.0f, 0};
     nc_buf *bc = th_upload(be, cam, sizeof cam), *bpx = th_upload(be, pix, 8);
     nc_buf *bo = th_upload(be, NULL, 24), *bd = th_upload(be, NULL, 24), *bn = th_upload(be, NULL, 8);
     nc_buf *bf = th_upload(be, NULL, 8), *bpo = th_upload(be, NULL, 8);

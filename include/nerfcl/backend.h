@@ -148,6 +148,7 @@ typedef struct {
     float near, far, pixel_offset; /* 0.5 = through pixel centres */
     float crop;                    /* RANDOM mode: centred crop fraction (0: whole image) */
     float ndc_near;                /* > 0: NDC rays with this near plane (forward-facing scenes) */
+    int accum;                     /* rays_bwd: add to g_cams (a batch's passes) */
 } nc_rays_params;
 typedef struct {
     nc_buf *cams, *pix_in, *origins, *dirs, *near, *far, *pix_out;
@@ -159,7 +160,8 @@ typedef struct {
  * gradients of the loss with respect to each camera's numbers from those of
  * the rays' origins, directions (NDC-space ones when ndc_near > 0) and,
  * when given, view directions: g_cams[cam][0..3] fx fy cx cy, [4..15] the
- * 3x4 camera-to-world entries, [16..27] (the distortion) 0.  Through the
+ * 3x4 camera-to-world entries, [16..27] (the distortion) 0 (as they were
+ * with accum, which adds to g_cams).  Through the
  * distortion's inverse and NDC; each camera's sum runs over the rays in ray
  * order (no atomics: the same bits on every run).  The pose and focal
  * corrections of camera refinement reach their parameters through it. */
@@ -185,6 +187,7 @@ typedef struct {
 #define NC_CORR_FLOATS 8
 typedef struct {
     int n_cams, shared_focal;
+    float l2; /* the backward adds l2 x corr (the gradient of l2/2 |corr|^2) */
 } nc_cam_correct_params;
 typedef struct {
     nc_buf *base, *corr, *cams; /* [n_cams][NC_CAM_FLOATS], [n_cams][NC_CORR_FLOATS], out cams */

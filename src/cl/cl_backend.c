@@ -528,8 +528,8 @@ static nc_status cb_rays_bwd(nc_backend *be, const nc_rays_params *p, const nc_r
         RUN1(p->n_rays);
     }
     KERNEL("rays", "rays_bwd_reduce");
-    NC_CHECK(kargs(be, k, kname_, "iiiibbb", p->n_rays, p->n_cams, p->img_w, p->img_h, a->pix, CLB(be)->raysg,
-                   a->g_cams));
+    NC_CHECK(kargs(be, k, kname_, "iiiiibbb", p->n_rays, p->n_cams, p->img_w, p->img_h, p->accum, a->pix,
+                   CLB(be)->raysg, a->g_cams));
     RUN1(p->n_cams * NC_CAM_FLOATS);
     return NC_OK;
 }
@@ -555,14 +555,14 @@ static nc_status cb_cam_correct_bwd(nc_backend *be, const nc_cam_correct_params 
 {
     {
         KERNEL("rays", "cam_correct_bwd");
-        NC_CHECK(kargs(be, k, kname_, "iibbbb", p->n_cams, p->shared_focal, a->base, a->corr, a->g_cams,
-                       a->g_corr));
+        NC_CHECK(kargs(be, k, kname_, "iifbbbb", p->n_cams, p->shared_focal, (double)p->l2, a->base, a->corr,
+                       a->g_cams, a->g_corr));
         RUN1(p->n_cams);
     }
     if (!p->shared_focal)
         return NC_OK;
     KERNEL("rays", "cam_correct_focal");
-    NC_CHECK(kargs(be, k, kname_, "ib", p->n_cams, a->g_corr));
+    NC_CHECK(kargs(be, k, kname_, "ifbb", p->n_cams, (double)p->l2, a->corr, a->g_corr));
     RUN1(1);
     return NC_OK;
 }

@@ -588,7 +588,7 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         uint32_t rs = step * (uint32_t)n->n_passes + (uint32_t)pass;
         float crop = step < (uint32_t)c->precrop_iters ? c->precrop_frac : 0.0f;
         nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, rs, c->seed,
-                             c->near, c->far, c->pixel_offset, crop, c->ndc_near};
+                             c->near, c->far, c->pixel_offset, crop, c->ndc_near, 0};
         nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4,
@@ -668,7 +668,7 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
     for (size_t first = 0; first < total; first += (size_t)c->chunk) {
         int rays = (int)(total - first < (size_t)c->chunk ? total - first : (size_t)c->chunk);
         nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
-                             c->far, c->pixel_offset, 0.0f, c->ndc_near};
+                             c->far, c->pixel_offset, 0.0f, c->ndc_near, 0};
         nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         NC_CHECK(coarse_pass(n, rays, 0, 1, NULL));

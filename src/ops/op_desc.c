@@ -294,7 +294,7 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     nc_rays_params *p = &c->p.rays;
     int ndc = s->d[5] < 0; /* -N: NDC rays with near plane N */
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], (nc_pix_mode)s->d[1], 3, 7, seed,
-                          2.0f, 6.0f, 0.5f, ndc ? 0.0f : (float)s->d[5] / 100.0f, ndc ? (float)-s->d[5] : 0.0f};
+                          2.0f, 6.0f, 0.5f, ndc ? 0.0f : (float)s->d[5] / 100.0f, ndc ? (float)-s->d[5] : 0.0f, 0};
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays + p->first > total)
         p->first = 0;
@@ -352,13 +352,14 @@ static const nc_op_desc op_rays = {
 /* ---- the rays' backward --------------------------------------------------------
  * The cameras of rays_setup (and forward-facing ones for NDC); d[1] bit 0:
  * view-direction gradients given, bit 1: cameras looking straight down an
- * axis (+-x, +-y, +-z in turn, the extreme of the rotation). */
+ * axis (+-x, +-y, +-z in turn, the extreme of the rotation), bit 2: added
+ * to g_cams (accum). */
 static nc_status rays_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_rays_params *p = &c->p.rays;
     int ndc = s->d[5] < 0;
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], NC_PIX_LIST, 0, 7, seed,
-                          2.0f, 6.0f, 0.5f, 0.0f, ndc ? (float)-s->d[5] : 0.0f};
+                          2.0f, 6.0f, 0.5f, 0.0f, ndc ? (float)-s->d[5] : 0.0f, (s->d[1] & 4) != 0};
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     float *cams = add(c, "cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
     for (int i = 0; i < p->n_cams; i++) {
@@ -398,7 +399,9 @@ static nc_status rays_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     /* per camera a float sum of its rays' parts, against a double sum of
      * central differences: the sums' rounding grows with the rays a camera
      * has, the differences' error is about 1e-9 */
-    add(c, "g_cams", NC_F32, NC_OUT, (size_t)p->n_cams * NC_CAM_FLOATS);
+    float *gc = add(c, "g_cams", NC_F32, p->accum ? NC_INOUT : NC_OUT, (size_t)p->n_cams * NC_CAM_FLOATS);
+    if (p->accum)
+        nc_fill_uniform(gc, (size_t)p->n_cams * NC_CAM_FLOATS, seed, 14, -1.0f, 1.0f);
     tol(c, 2e-6 * sqrt((double)p->n_rays / p->n_cams + 1), 2e-4, 1e-8);
     return NC_OK;
 }
@@ -411,12 +414,12 @@ static nc_status rays_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double rays_bwd_flops(const nc_shape *s) { return 120.0 * s->d[0] + 16.0 * s->d[0] * s->d[2]; }
 static double rays_bwd_bytes(const nc_shape *s) { return 4.0 * (10 + 16) * s->d[0]; }
 static const nc_op_desc op_rays_bwd = {
-    "rays_bwd", "n_rays, flags (1 viewdir grads, 2 axis-aligned cameras), n_cams, w, h, -N: NDC near N, "
+    "rays_bwd", "n_rays, flags (1 viewdir grads, 2 axis-aligned cameras, 4 accum), n_cams, w, h, -N: NDC near N, "
     "distortion (0 none, 1 opencv, 2 full_opencv, 3 radial)", 12,
     {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 3, 6, 37, 29}}, {{4096, 1, 7, 200, 150}},
      {{93, 1, 4, 40, 30, -1}}, {{4096, 3, 8, 256, 192, -1}}, {{93, 1, 2, 37, 29, 0, 1}},
      {{4096, 1, 7, 200, 150, 0, 2}}, {{4096, 0, 5, 200, 150, 0, 3}}, {{4096, 1, 8, 256, 192, -1, 1}},
-     {{4096, 3, 6, 256, 192, 0, 2}}, {{65536, 1, 3, 200, 200}}},
+     {{4096, 7, 6, 256, 192, 0, 2}}, {{65536, 5, 3, 200, 200}}},
     {{65536, 1, 100, 200, 200}}, rays_bwd_setup, rays_bwd_run, rays_bwd_flops, rays_bwd_bytes};
 
 /* ---- camera corrections ----------------------------------------------------------
@@ -427,7 +430,7 @@ static const nc_op_desc op_rays_bwd = {
 static nc_status cam_correct_setup(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
 {
     nc_cam_correct_params *p = &c->p.cam_correct;
-    *p = (nc_cam_correct_params){s->d[0], s->d[1]};
+    *p = (nc_cam_correct_params){s->d[0], s->d[1], 0.01f * (float)s->d[3]};
     float *base = add(c, "base", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
     float *corr = add(c, "corr", NC_F32, NC_IN, (size_t)p->n_cams * NC_CORR_FLOATS);
     nc_fill_uniform(corr, (size_t)p->n_cams * NC_CORR_FLOATS, seed, 21, -1.0f, 1.0f);
@@ -484,12 +487,12 @@ static nc_status cam_correct_bwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 }
 static double cam_correct_flops(const nc_shape *s) { return 150.0 * s->d[0]; }
 static double cam_correct_bytes(const nc_shape *s) { return 4.0 * (2 * NC_CAM_FLOATS + NC_CORR_FLOATS) * s->d[0]; }
-#define CAM_CORRECT_SHAPES {{{1, 0, 0}}, {{1, 1, 1}}, {{12, 0, 1}}, {{12, 1, 1}}, {{97, 1, 0}}, {{1000, 0, 0}}}
+#define CAM_CORRECT_SHAPES {{{1, 0, 0}}, {{1, 1, 1}}, {{12, 0, 1}}, {{12, 1, 1, 3}}, {{97, 1, 0, 1}}, {{1000, 0, 0, 2}}}
 static const nc_op_desc op_cam_correct_fwd = {
-    "cam_correct_fwd", "n cameras, shared focal, extremes", 6, CAM_CORRECT_SHAPES,
+    "cam_correct_fwd", "n cameras, shared focal, extremes, L2 x 100", 6, CAM_CORRECT_SHAPES,
     {{10000, 1, 0}}, cam_correct_fwd_setup, cam_correct_fwd_run, cam_correct_flops, cam_correct_bytes};
 static const nc_op_desc op_cam_correct_bwd = {
-    "cam_correct_bwd", "n cameras, shared focal, extremes", 6, CAM_CORRECT_SHAPES,
+    "cam_correct_bwd", "n cameras, shared focal, extremes, L2 x 100", 6, CAM_CORRECT_SHAPES,
     {{10000, 1, 0}}, cam_correct_bwd_setup, cam_correct_bwd_run, cam_correct_flops, cam_correct_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */

@@ -224,7 +224,8 @@ static nc_status rb_rays_bwd(nc_backend *be, const nc_rays_params *p, const nc_r
     (void)be;
     size_t R = (size_t)p->n_rays, C = (size_t)p->n_cams * NC_CAM_FLOATS;
     double *cams = din(a->cams, C), *go = din(a->g_origins, 3 * R), *gd = din(a->g_dirs, 3 * R);
-    double *gv = a->g_viewdir ? din(a->g_viewdir, 3 * R) : NULL, *gc = malloc((C + 1) * sizeof *gc);
+    double *gv = a->g_viewdir ? din(a->g_viewdir, 3 * R) : NULL;
+    double *gc = p->accum ? din(a->g_cams, C) : malloc((C + 1) * sizeof *gc);
     ref_rays_bwd(p, cams, a->pix->host, go, gd, gv, gc);
     free(cams);
     free(go);

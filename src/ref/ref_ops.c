@@ -547,7 +547,8 @@ void ref_rays_bwd(const nc_rays_params *p, const double *cams, const uint32_t *p
 {
     uint32_t per_cam = (uint32_t)p->img_w * (uint32_t)p->img_h;
     for (size_t i = 0; i < (size_t)p->n_cams * NC_CAM_FLOATS; i++)
-        g_cams[i] = 0;
+        if (!p->accum)
+            g_cams[i] = 0;
     for (int r = 0; r < p->n_rays; r++) {
         uint32_t cam = pix[r] / per_cam, rem = pix[r] % per_cam;
         uint32_t py = rem / (uint32_t)p->img_w, px = rem % (uint32_t)p->img_w;
@@ -567,7 +568,7 @@ void ref_rays_bwd(const nc_rays_params *p, const double *cams, const uint32_t *p
                 if (g_v)
                     s += g_v[3 * r + i] * (vp[i] - vm[i]) / (2 * h);
             }
-            g_cams[(size_t)cam * NC_CAM_FLOATS + k] += s;
+            g_cams[(size_t)cam * NC_CAM_FLOATS + k] += s; /* onto 0, or the old values (accum) */
         }
     }
 }
@@ -632,6 +633,7 @@ void ref_cam_correct_bwd(const nc_cam_correct_params *p, const double *base, con
         w[k] = keep;
         for (size_t i = 0; i < ncam; i++)
             g_corr[k] += g_cams[i] * (cp[i] - cm[i]) / (2 * h);
+        g_corr[k] += p->l2 * w[k]; /* d/dw of l2/2 |w|^2 */
     }
     free(w);
     free(cp);
