@@ -84,3 +84,37 @@ __kernel void encode_sh(int n, int degree, __global const float *in, __global fl
     for (int k = 0; k < od; k++)
         out[(size_t)i * od + k] = o[k];
 }
+
+/* The SH encoding's backward (backend.h, 1): per direction the gradient of
+ * the 16 closed forms in the unit vector u, then through u = d / |d|:
+ * din = (g_u - u (u . g_u)) / |d|.  One work-item per direction. */
+__kernel void encode_sh_bwd(int n, int degree, __global const float *in, __global const float *dout,
+                            __global float *din)
+{
+    int i = get_global_id(0);
+    if (i >= n)
+        return;
+    float3 d = vload3(i, in);
+    float len = sqrt(dot(d, d));
+    float3 u = d / len;
+    float x = u.x, y = u.y, z = u.z;
+    int od = degree * degree;
+    __global const float *g = dout + (size_t)i * od;
+    float G[16];
+    for (int k = 0; k < 16; k++)
+        G[k] = k < od ? g[k] : 0.0f;
+    const float a = 0.48860251190291987f, b = 1.0925484305920792f, c = 0.94617469575755997f;
+    const float e = 0.54627421529603959f, f = 0.59004358992664352f, gg = 2.8906114426405538f;
+    const float h = 0.45704579946446572f, p = 0.3731763325901154f, q = 1.4453057213202769f;
+    float gx = -a * G[3] + b * y * G[4] - b * z * G[7] + 2.0f * e * x * G[8] - 6.0f * f * x * y * G[9] +
+               gg * y * z * G[10] + h * (1.0f - 5.0f * z * z) * G[13] + 2.0f * q * x * z * G[14] +
+               3.0f * f * (y * y - x * x) * G[15];
+    float gy = -a * G[1] + b * x * G[4] - b * z * G[5] - 2.0f * e * y * G[8] + 3.0f * f * (y * y - x * x) * G[9] +
+               gg * x * z * G[10] + h * (1.0f - 5.0f * z * z) * G[11] - 2.0f * q * y * z * G[14] +
+               6.0f * f * x * y * G[15];
+    float gz = a * G[2] - b * y * G[5] + 2.0f * c * z * G[6] - b * x * G[7] + gg * x * y * G[10] -
+               10.0f * h * y * z * G[11] + p * (15.0f * z * z - 3.0f) * G[12] - 10.0f * h * x * z * G[13] +
+               q * (x * x - y * y) * G[14];
+    float3 gu = (float3)(gx, gy, gz);
+    vstore3((gu - u * dot(u, gu)) / len, i, din);
+}

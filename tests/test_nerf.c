@@ -279,6 +279,86 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     free(ucams);
 }
 
+/* Camera refinement end to end: the gradient of the whole step's loss with
+ * respect to every camera correction (rotation, translation, the shared
+ * focal scale) from the step's backward (position encoding's input
+ * gradient, points_bwd, rays_bwd, cam_correct_bwd) against central
+ * differences of the loss the step reports (learning rate 0: nothing moves),
+ * on a smooth model (frequency encoding, stratified midpoints) on both
+ * backends; then the same corrections trained: the loss falls. */
+static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
+{
+    nc_nerf_config cfg;
+    nc_nerf_config_paper(&cfg);
+    cfg.n_rays = 64;
+    cfg.n_coarse = 16;
+    cfg.n_fine = 0;
+    cfg.pos_freqs = 3;
+    cfg.dir_freqs = 2;
+    cfg.net = (nc_nerf_net_config){2, 24, 0, 0, 0, 1, 16, NC_ACT_RELU, 0, 0};
+    cfg.deterministic = 1;
+    cfg.precrop_iters = 0;
+    cfg.seed = 23;
+    cfg.refine_cams = 1;
+    cfg.cam_start = 0;
+    cfg.cam_l2 = 0.0f;
+    for (int k = 0; k < 2; k++) {
+        nc_nerf *n;
+        CHECK(nc_nerf_create(bes[k], &cfg, &n) == NC_OK, "%s", nc_last_error());
+        CHECK(nc_nerf_set_data(n, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+        float sb = 0.5f; /* a live density path (see main) */
+        bes[k]->buf_write(n->coarse->b[n->coarse->desc.outputs[0]], 0, 4, &sb);
+        size_t nk = (size_t)ncam * NC_CORR_FLOATS;
+        float *corr = malloc(sizeof(float) * nk), *g = malloc(sizeof(float) * nk);
+        nc_fill_uniform(corr, nk, 41, 0, -0.02f, 0.02f); /* off the exponential map's origin */
+        for (int c = 0; c < ncam; c++)
+            corr[c * NC_CORR_FLOATS + 7] = 0.0f;
+        bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
+        double l0, lp, lm, lf;
+        CHECK(nc_nerf_train_step(n, 9, 0.0f, &l0, &lf) == NC_OK, "%s", nc_last_error());
+        bes[k]->buf_read(n->cam_grad, 0, sizeof(float) * nk, g);
+        int bad = 0, checked = 0;
+        double worst = 0, gmax = 0;
+        for (size_t e = 0; e < nk; e++) {
+            int slot = (int)(e % NC_CORR_FLOATS);
+            if (slot == 7 || (slot == 6 && e != 6))
+                continue; /* unused; the shared focal lives in camera 0 */
+            double hstep = slot < 3 ? 1e-3 : slot < 6 ? 2e-3 : 1e-3, keep = corr[e];
+            corr[e] = (float)(keep + hstep);
+            bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
+            nc_nerf_train_step(n, 9, 0.0f, &lp, &lf);
+            corr[e] = (float)(keep - hstep);
+            bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
+            nc_nerf_train_step(n, 9, 0.0f, &lm, &lf);
+            corr[e] = (float)keep;
+            double fdv = (lp - lm) / (2 * hstep), err = fabs(g[e] - fdv);
+            gmax = fmax(gmax, fabs(fdv));
+            worst = fmax(worst, err);
+            checked++;
+            /* the loss is a float: its rounding over the step 2h, four ulps */
+            bad += !(err <= 0.05 * fabs(fdv) + 4 * 1.2e-7 * l0 / hstep + 1e-7);
+            if (getenv("CAMDBG"))
+                printf("  corr[%zu] grad %.6g fd %.6g\n", e, g[e], fdv);
+        }
+        bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
+        printf("%s: camera gradients of %d corrections vs FD of the step's loss: worst |diff| %.3g (largest %.3g)\n",
+               bes[k]->name, checked, worst, gmax);
+        CHECK(bad == 0 && gmax > 0, "%s: every camera correction's gradient within 5%% of FD of the loss (%d bad of %d)",
+              bes[k]->name, bad, checked);
+        /* trained alone (the nets' learning rate 0 is not available; both
+         * train): the loss at a fixed batch falls */
+        double la, lb;
+        nc_nerf_train_step(n, 9, 0.0f, &la, &lf);
+        for (uint32_t st = 10; st < 40; st++)
+            nc_nerf_train_step(n, st, 5e-3f, &lb, &lf);
+        nc_nerf_train_step(n, 9, 0.0f, &lb, &lf);
+        CHECK(lb < la, "%s: training with refinement lowers the loss (%.5f -> %.5f)", bes[k]->name, la, lb);
+        free(corr);
+        free(g);
+        nc_nerf_destroy(n);
+    }
+}
+
 int main(void)
 {
     nc_backend *bes[2] = {th_open_cl(NULL, 0), th_open_ref()};
@@ -290,6 +370,7 @@ int main(void)
     enum { NCAM = 3, W = 12, H = 9 };
     float cams[NCAM * NC_CAM_FLOATS], *img = malloc(sizeof(float) * NCAM * W * H * 4);
     make_data(cams, NCAM, W, H, img);
+    test_cam_grad(bes, cams, NCAM, W, H, img);
     nc_nerf *n[2];
     double lc[2][2], lf[2][2];
     float *grad_c[2], *grad_f[2], *par_c[2], *par_f[2], *p0_c[2], *p0_f[2];

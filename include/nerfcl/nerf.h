@@ -63,6 +63,14 @@ typedef struct {
     int march_cand;          /* contracted marching's candidates per ray (0: n_coarse) */
     int nan_skip;            /* 1: a step whose gradients hold a NaN/inf is skipped (checked on the
                                 device, read with the loss); 0: applied (the trainer then stops) */
+    /* camera refinement: per training camera a rotation vector and a
+     * translation, and one log focal scale for all (backend.h, 3c), learned
+     * by Adam at cam_lr_scale x the step's learning rate from step cam_start
+     * on, with the L2 penalty cam_l2; the loss reaches them through the
+     * sample points and view directions (the encodings' input gradients,
+     * the points' and the rays' backward) */
+    int refine_cams, cam_start;
+    float cam_lr_scale, cam_l2;
 } nc_nerf_config;
 #define NC_POS_HASH 2
 
@@ -80,6 +88,8 @@ typedef struct {
     const char *tensor[3];   /* checkpoint names of param, m, v */
     nc_buf *param, *grad, *m, *v;
     size_t count;
+    float lr_scale;          /* its learning rate: lr_scale x the step's (0: 1) */
+    uint32_t first_step;     /* trained from this step on (the cameras' delayed start) */
 } nc_nerf_param_set;
 #define NC_NERF_MAX_SETS 8
 
@@ -98,8 +108,12 @@ typedef struct nc_nerf {
     int n_sets;
     nc_backend *be;
     nc_mlp *coarse, *fine;
-    /* training data */
-    nc_buf *cams, *images;
+    /* training data (with refine_cams: cams = cam_correct(cams_base, cam_corr) each step) */
+    nc_buf *cams, *images, *cams_base;
+    nc_buf *cam_corr, *cam_grad, *cam_m, *cam_v; /* [n_cams][NC_CORR_FLOATS] */
+    nc_buf *g_cams, *g_xyz, *g_xyz2, *g_origins, *g_dirs; /* the cameras' backward */
+    nc_buf *g_vd, *g_ray_viewdir;
+    int cam_active;          /* this step differentiates the cameras */
     int n_cams, img_w, img_h, channels;
     /* per batch */
     nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg, *xyz, *viewdir;
@@ -148,6 +162,10 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
  * rgb [h][w][3], and depth/acc [h][w] when not NULL; deterministic sampling. */
 nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
                          float *acc);
+/* The training cameras as corrected now (refine_cams; else as given):
+ * cams [n_cams][NC_CAM_FLOATS], and the corrections [n_cams][NC_CORR_FLOATS]
+ * when corr is not NULL (zeros without refinement). */
+nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr);
 /* After loading occ_density (a checkpoint): the occupancy mask from it. */
 nc_status nc_nerf_occ_reload(nc_nerf *n);
 

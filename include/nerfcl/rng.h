@@ -19,6 +19,7 @@ enum {
     NC_RNG_BKGD = 5,       /* random background colour per ray */
     NC_RNG_MARCH = 6,      /* offset of a marched ray's first step */
     NC_RNG_OCC = 7,        /* jitter of occupancy-grid probe points */
+    NC_RNG_PERTURB = 8,    /* camera perturbation of the controlled refinement test */
     NC_RNG_TEST = 100      /* test inputs */
 };
 

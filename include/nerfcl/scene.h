@@ -51,6 +51,8 @@ typedef struct {
                                           rotated to the average pose; scale 0: none */
     char norm_desc[200];         /* how the cameras were normalised, for the log ("" none) */
     nc_scene_kind kind;          /* never AUTO once loaded */
+    int posed_by_sfm;            /* the poses came from structure from motion (poses_bounds.npy, a
+                                    COLMAP model), not from a renderer's exact cameras */
     char kind_why[256];          /* the measured reason (or "forced") */
     double transparent;          /* fraction of the loaded pixels with alpha < 0.5 */
 } nc_scene;

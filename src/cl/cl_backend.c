@@ -291,8 +291,14 @@ static nc_status cb_encode_fwd(nc_backend *be, const nc_encode_params *p, nc_buf
 static nc_status cb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf *in,
                                nc_buf *dy, nc_buf *dx)
 {
-    if (p->kind != NC_ENC_FREQ)
-        return nc_set_error(NC_ERR_UNSUPPORTED, "encode_bwd: only the frequency encoding has a backward");
+    if (p->kind == NC_ENC_SH) {
+        if (p->dim != 3 || p->n_freqs < 1 || p->n_freqs > 4)
+            return nc_set_error(NC_ERR_INVALID, "encode_bwd: SH needs 3-d directions and degree 1..4");
+        KERNEL("encode", "encode_sh_bwd");
+        NC_CHECK(kargs(be, k, kname_, "iibbb", p->n, p->n_freqs, in, dy, dx));
+        RUN1((size_t)p->n);
+        return NC_OK;
+    }
     KERNEL("encode", "encode_bwd");
     NC_CHECK(kargs(be, k, kname_, "iiiiibbb", p->n, p->dim, p->n_freqs, p->include_input, p->use_pi,
                    in, dy, dx));

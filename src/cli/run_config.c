@@ -134,6 +134,12 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "lindisp", c->lindisp);
     cJSON_AddStringToObject(o, "nan_policy", c->nan_skip ? "skip" : "stop");
     cJSON_AddStringToObject(o, "contract", c->contract == 2 ? "ball" : c->contract == 1 ? "cube" : "off");
+    cJSON_AddNumberToObject(o, "refine_cams", c->refine_cams);
+    if (c->refine_cams) {
+        cJSON_AddNumberToObject(o, "cam_start", c->cam_start);
+        cJSON_AddNumberToObject(o, "cam_lr_scale", c->cam_lr_scale);
+        cJSON_AddNumberToObject(o, "cam_l2", c->cam_l2);
+    }
     cJSON_AddNumberToObject(o, "occ_res", c->occ_res);
     if (c->occ_res > 0) {
         cJSON_AddNumberToObject(o, "occ_every", c->occ_every);
@@ -258,6 +264,10 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("occ_thickness", c->occ_thickness = (float)v)
         NUM("march_dt", c->march_dt = (float)v)
         INT("march_cand", c->march_cand = (int)v)
+        INT("refine_cams", c->refine_cams = (int)v)
+        INT("cam_start", c->cam_start = (int)v)
+        NUM("cam_lr_scale", c->cam_lr_scale = (float)v)
+        NUM("cam_l2", c->cam_l2 = (float)v)
 #undef NUM
 #undef INT
 #undef NUM_LIMIT

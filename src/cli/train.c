@@ -1,6 +1,7 @@
 /* nerfcl train / render: fit a scene from its photos, render it from the
  * cameras of a split and measure PSNR. */
 #include <errno.h>
+#include <cjson/cJSON.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,6 +17,7 @@
 #include "nerfcl/plot.h"
 #include "nerfcl/metrics.h"
 #include "nerfcl/nerf.h"
+#include "nerfcl/rng.h"
 #include "nerfcl/scene.h"
 #include "proc.h"
 #include "run_config.h"
@@ -65,6 +67,138 @@ static nc_status write_text_atomic(const char *path, const char *text)
         return nc_set_error(NC_ERR_IO, "%s: write failed", path);
     }
     return NC_OK;
+}
+
+/* The controlled test of camera refinement (--perturb-cameras R,T,F): every
+ * training camera turned by R degrees about a random axis, its centre moved
+ * by T times its distance from the origin in a random direction (Philox of
+ * the seed, view, PERTURB), the focal length scaled by 1 + F. */
+static void perturb_cameras(nc_scene *s, double rot_deg, double trans, double focal, uint64_t seed)
+{
+    for (int i = 0; i < s->n_views; i++) {
+        float *c = s->cams + (size_t)i * NC_CAM_FLOATS;
+        double u[6];
+        for (int k = 0; k < 6; k++)
+            u[k] = nc_rng_uniform(seed, (uint32_t)i, (uint32_t)k, NC_RNG_PERTURB, 0);
+        double ax[3], dir[3];
+        for (int pass = 0; pass < 2; pass++) { /* uniform directions on the sphere */
+            double z = 2 * u[3 * pass] - 1, ph = 6.283185307179586 * u[3 * pass + 1], r = sqrt(fmax(0, 1 - z * z));
+            double *v = pass ? dir : ax;
+            v[0] = r * cos(ph), v[1] = r * sin(ph), v[2] = z;
+        }
+        double t = rot_deg * 0.017453292519943295, cs = cos(t), sn = sin(t), E[3][3], R[3][3];
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                E[a][b] = (a == b ? cs : 0) + (1 - cs) * ax[a] * ax[b];
+        E[0][1] -= sn * ax[2], E[0][2] += sn * ax[1], E[1][0] += sn * ax[2];
+        E[1][2] -= sn * ax[0], E[2][0] -= sn * ax[1], E[2][1] += sn * ax[0];
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                R[a][b] = E[a][0] * c[4 + b] + E[a][1] * c[8 + b] + E[a][2] * c[12 + b];
+        double dist = sqrt((double)c[7] * c[7] + (double)c[11] * c[11] + (double)c[15] * c[15]);
+        for (int a = 0; a < 3; a++) {
+            for (int b = 0; b < 3; b++)
+                c[4 + 4 * a + b] = (float)R[a][b];
+            c[4 + 4 * a + 3] += (float)(trans * dist * dir[a]);
+        }
+        c[0] *= (float)(1 + focal);
+        c[1] *= (float)(1 + focal);
+    }
+}
+
+/* rotation angle (degrees) between the 3x3 parts of two cameras, and the
+ * distance between their centres */
+static void camera_error(const float *a, const float *b, double *deg, double *dist)
+{
+    double tr = 0, d2 = 0;
+    for (int r = 0; r < 3; r++) {
+        for (int k = 0; k < 3; k++)
+            tr += (double)a[4 + 4 * r + k] * b[4 + 4 * r + k];
+        d2 += ((double)a[4 + 4 * r + 3] - b[4 + 4 * r + 3]) * ((double)a[4 + 4 * r + 3] - b[4 + 4 * r + 3]);
+    }
+    *deg = acos(fmax(-1.0, fmin(1.0, (tr - 1) / 2))) * 57.29577951308232;
+    *dist = sqrt(d2);
+}
+
+/* Camera refinement's result: the size of the corrections (printed) and the
+ * refined training cameras as RUN/cameras.json, in the transforms.json
+ * layout (intrinsics after the focal scale; camera-to-world 4x4, OpenGL
+ * axes) in the run's normalised frame, with each view's correction. */
+static nc_status report_cameras(const char *run, nc_nerf *n, const nc_scene *sc, const float *truth)
+{
+    if (!n->cams_base)
+        return NC_OK;
+    int nv = n->n_cams;
+    float *cams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv), *corr = malloc(sizeof(float) * NC_CORR_FLOATS * (size_t)nv);
+    nc_status s = cams && corr ? nc_nerf_cameras(n, cams, corr) : nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    if (s != NC_OK) {
+        free(cams);
+        free(corr);
+        return s;
+    }
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int i = 0; i < nv; i++)
+        for (int k = 0; k < 3; k++) {
+            double c = sc->cams[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + 3];
+            lo[k] = fmin(lo[k], c);
+            hi[k] = fmax(hi[k], c);
+        }
+    double ext = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                      (hi[2] - lo[2]) * (hi[2] - lo[2]));
+    double rs = 0, rw = 0, ts = 0, tw = 0;
+    cJSON *root = cJSON_CreateObject(), *frames = cJSON_CreateArray();
+    const float *c0 = cams;
+    cJSON_AddStringToObject(root, "frame", "the run's normalised training frame (config.json, renders)");
+    cJSON_AddNumberToObject(root, "w", sc->w);
+    cJSON_AddNumberToObject(root, "h", sc->h);
+    cJSON_AddNumberToObject(root, "fl_x", c0[0]);
+    cJSON_AddNumberToObject(root, "fl_y", c0[1]);
+    cJSON_AddNumberToObject(root, "cx", c0[2]);
+    cJSON_AddNumberToObject(root, "cy", c0[3]);
+    cJSON_AddNumberToObject(root, "camera_angle_x", 2.0 * atan(0.5 * sc->w / c0[0]));
+    cJSON_AddNumberToObject(root, "focal_scale", exp(corr[6]));
+    for (int i = 0; i < nv; i++) {
+        const float *w = corr + (size_t)i * NC_CORR_FLOATS, *c = cams + (size_t)i * NC_CAM_FLOATS;
+        double ang = sqrt((double)w[0] * w[0] + (double)w[1] * w[1] + (double)w[2] * w[2]) * 57.29577951308232;
+        double tr = sqrt((double)w[3] * w[3] + (double)w[4] * w[4] + (double)w[5] * w[5]) / (ext > 0 ? ext : 1);
+        rs += ang, ts += tr, rw = fmax(rw, ang), tw = fmax(tw, tr);
+        cJSON *f = cJSON_CreateObject(), *m = cJSON_CreateArray();
+        cJSON_AddStringToObject(f, "file_path", sc->names[i]);
+        for (int r = 0; r < 4; r++) {
+            float row[4] = {0, 0, 0, 1};
+            if (r < 3)
+                memcpy(row, c + 4 + 4 * r, sizeof row);
+            cJSON_AddItemToArray(m, cJSON_CreateFloatArray(row, 4));
+        }
+        cJSON_AddItemToObject(f, "transform_matrix", m);
+        cJSON_AddNumberToObject(f, "rotation_correction_deg", ang);
+        cJSON_AddItemToObject(f, "translation_correction", cJSON_CreateFloatArray(w + 3, 3));
+        cJSON_AddItemToArray(frames, f);
+    }
+    cJSON_AddItemToObject(root, "frames", frames);
+    char *js = cJSON_Print(root), path[2100];
+    cJSON_Delete(root);
+    snprintf(path, sizeof path, "%s/cameras.json", run);
+    s = js ? write_text_atomic(path, js) : nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    free(js);
+    if (s == NC_OK)
+        printf("cameras refined: rotation mean %.3f / worst %.3f deg, translation mean %.2f%% / worst %.2f%% of the "
+               "cameras' extent, focal x %.4f; %s\n", rs / nv, rw, 100 * ts / nv, 100 * tw, exp(corr[6]), path);
+    if (s == NC_OK && truth) { /* the controlled test: errors against the unperturbed cameras */
+        double r0 = 0, r1 = 0, d0 = 0, d1 = 0, dg, ds;
+        for (int i = 0; i < nv; i++) {
+            camera_error(sc->cams + (size_t)i * NC_CAM_FLOATS, truth + (size_t)i * NC_CAM_FLOATS, &dg, &ds);
+            r0 += dg / nv, d0 += ds / nv;
+            camera_error(cams + (size_t)i * NC_CAM_FLOATS, truth + (size_t)i * NC_CAM_FLOATS, &dg, &ds);
+            r1 += dg / nv, d1 += ds / nv;
+        }
+        printf("against the unperturbed cameras: mean rotation error %.3f deg before, %.3f after; mean centre error "
+               "%.4f before, %.4f after; focal %+.2f%% before, %+.2f%% after\n", r0, r1, d0, d1,
+               100.0 * (sc->cams[0] / truth[0] - 1), 100.0 * (cams[0] / truth[0] - 1));
+    }
+    free(cams);
+    free(corr);
+    return s;
 }
 
 /* The checkpoint's tensors: every registered parameter set with its Adam
@@ -298,7 +432,7 @@ static void usage_train(FILE *f)
 int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
-    const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto", *kind = NULL;
+    const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto", *kind = NULL, *refine = "auto", *perturb = NULL;
     const char *sets[64];
     int n_sets = 0, iters = -1, downscale = -1, steps = -1, holdout = -1;
     double minutes = -1;
@@ -335,6 +469,10 @@ int nc_cmd_train(int argc, char **argv)
             ndc = v;
         else if (OPT("--scene-kind"))
             kind = v;
+        else if (OPT("--refine-cameras"))
+            refine = v;
+        else if (OPT("--perturb-cameras"))
+            perturb = v;
         else if (OPT("--snapshots"))
             snapshots = v;
         else if (OPT("--bkgd"))
@@ -436,6 +574,10 @@ int nc_cmd_train(int argc, char **argv)
         }
         rc.scene_kind = (nc_scene_kind)k;
     }
+    if (!resume && strcmp(refine, "on") && strcmp(refine, "off") && strcmp(refine, "auto")) {
+        fprintf(stderr, "nerfcl train: --refine-cameras must be on, off or auto, not '%s'\n", refine);
+        return 2;
+    }
     if (!resume && strcmp(ndc, "on") && strcmp(ndc, "off") && strcmp(ndc, "auto")) {
         fprintf(stderr, "nerfcl train: --ndc must be on, off or auto, not '%s'\n", ndc);
         return 2;
@@ -450,6 +592,21 @@ int nc_cmd_train(int argc, char **argv)
     lo.kind = train.kind; /* the held-out views in the training views' frame */
     int have_val = nc_scene_load_opts(data, "val", rc.downscale, &lo, &val) == NC_OK;
     printf("scene kind: %s (%s)\n", nc_scene_kind_name(train.kind), train.kind_why);
+    float *truth_cams = NULL; /* --perturb-cameras: the training cameras as loaded */
+    if (perturb) {
+        double pr = -1, pt = -1, pf = -1;
+        if (sscanf(perturb, "%lf,%lf,%lf", &pr, &pt, &pf) != 3 || !(pr >= 0 && pr < 90 && pt >= 0 && pf > -0.5)) {
+            fprintf(stderr, "nerfcl train: --perturb-cameras takes DEGREES,TRANSLATION,FOCAL like 2,0.05,0.1 (got '%s')\n",
+                    perturb);
+            return 2;
+        }
+        size_t cb = sizeof(float) * NC_CAM_FLOATS * (size_t)train.n_views;
+        truth_cams = malloc(cb);
+        memcpy(truth_cams, train.cams, cb);
+        perturb_cameras(&train, pr, pt, pf, rc.nerf.seed);
+        printf("cameras perturbed: %g deg about a random axis, centre moved %g x its distance, focal x %g\n", pr, pt,
+               1 + pf);
+    }
     if (!resume) {
         rc.scene_kind = train.kind;
         if (!strcmp(ndc, "on") || (!strcmp(ndc, "auto") && train.kind == NC_KIND_FORWARD && rc.nerf.ndc_near <= 0))
@@ -460,6 +617,20 @@ int nc_cmd_train(int argc, char **argv)
             rc.nerf.lindisp = 1;
         if (train.kind == NC_KIND_UNBOUNDED)
             unbounded_model(&rc.nerf);
+        /* camera refinement: the poses of structure from motion are a few
+         * tenths of a degree off (the issue's measurements), a renderer's are exact */
+        if (!strcmp(refine, "on") || !strcmp(refine, "off"))
+            rc.nerf.refine_cams = !strcmp(refine, "on");
+        else if (!rc.nerf.refine_cams)
+            rc.nerf.refine_cams = train.posed_by_sfm;
+        if (rc.nerf.refine_cams)
+            printf("cameras: refined while training (%s; per view a rotation and a translation, one focal scale; "
+                   "from step %d at %g x the learning rate, L2 %g)\n",
+                   !strcmp(refine, "on") ? "--refine-cameras on" : "poses from structure from motion",
+                   rc.nerf.cam_start, (double)rc.nerf.cam_lr_scale, (double)rc.nerf.cam_l2);
+        else
+            printf("cameras: as given (%s)\n", !strcmp(refine, "off") ? "--refine-cameras off"
+                                                                       : "not from structure from motion");
         if (rc.nerf.ndc_near > 0)
             printf("rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc.nerf.ndc_near);
         else if (rc.nerf.lindisp == 1)
@@ -621,6 +792,10 @@ int nc_cmd_train(int argc, char **argv)
     plot_curve(out);
     if (rc_exit == 0 && have_val && nc_nerf_render(n, val.cams, val.w, val.h, render, NULL, NULL) == NC_OK)
         printf("held-out view %s: psnr %.2f dB\n", val.names[0], nc_psnr(render, gt, val.w, val.h, 3));
+    if (rc_exit == 0 && report_cameras(out, n, &train, truth_cams) != NC_OK) {
+        fprintf(stderr, "nerfcl: %s\n", nc_last_error());
+        rc_exit = 2;
+    }
     if (rc_exit != 3) {
         nc_status cs = save_ckpt(out, n, &rc, step);
         if (cs == NC_ERR_NUMERIC) {
@@ -636,6 +811,7 @@ int nc_cmd_train(int argc, char **argv)
     }
     free(render);
     free(gt);
+    free(truth_cams);
     if (have_val)
         nc_scene_free(&val);
     nc_scene_free(&train);

@@ -263,6 +263,7 @@ nc_status nc_scene_from_poses(const nc_pose_in *P, int N, const char *src, const
     if (st == NC_OK) {
         nc_scene_frames f = {ref, N, bounds, 0.9, 1, bounds_from, view, 0, src};
         st = nc_scene_finish(s, &f, o);
+        s->posed_by_sfm = 1;
     }
     free(ref);
     free(bounds);

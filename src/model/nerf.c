@@ -30,6 +30,11 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->seed = 0;
     c->precrop_iters = 500; /* the released code's Blender setting */
     c->precrop_frac = 0.5f;
+    /* camera refinement when asked (off here): a tenth of the step's
+     * learning rate, from step 100, L2 1e-3 */
+    c->cam_start = 100;
+    c->cam_lr_scale = 0.1f;
+    c->cam_l2 = 1e-3f;
 }
 
 static nc_encode_params enc_pos(const nc_nerf *n, int rows)
@@ -130,7 +135,9 @@ void nc_nerf_destroy(nc_nerf *n)
     free(n->h_start);
     free(n->h_visited);
     nc_buf *all[] = {n->cams, n->images, n->origins, n->dirs, n->near, n->far, n->pix, n->target,
-                     n->bg, n->xyz, n->viewdir, n->render_cam};
+                     n->bg, n->xyz, n->viewdir, n->render_cam, n->cams_base, n->cam_corr, n->cam_grad,
+                     n->cam_m, n->cam_v, n->g_cams, n->g_xyz, n->g_xyz2, n->g_origins, n->g_dirs,
+                     n->g_vd, n->g_ray_viewdir};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         nc_buf_release(all[i]);
     free(n);
@@ -189,9 +196,9 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
 #define TRY(x) do { if ((s = (x)) != NC_OK) goto fail; } while (0)
 #define BUF(field, bytes) TRY(be->buf_alloc(be, (bytes), &n->field))
     TRY(nc_mlp_desc_nerf(&net, &d));
-    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, hashed, &n->coarse));
+    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, hashed || c->refine_cams, &n->coarse));
     if (c->n_fine)
-        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, hashed, &n->fine));
+        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, hashed || c->refine_cams, &n->fine));
     if (hashed) {
         TRY(grid_create(be, &n->hash, c->seed + 2, c->hash_init, &n->net[0].grid));
         if (c->n_fine)
@@ -212,6 +219,15 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     BUF(render_cam, 4 * NC_CAM_FLOATS);
     if (c->nan_skip)
         BUF(grad_bad, 4);
+    if (c->refine_cams) { /* the cameras' backward: sample and ray gradients */
+        BUF(g_xyz, 12 * Smax);
+        BUF(g_xyz2, 12 * Smax);
+        BUF(g_origins, 12 * R);
+        BUF(g_dirs, 12 * R);
+        BUF(g_vd, 12 * Smax);
+        if (c->ndc_near > 0)
+            BUF(g_ray_viewdir, 12 * R);
+    }
     if (c->ndc_near > 0)
         BUF(ray_viewdir, 12 * R);
     if (c->contract && c->ndc_near > 0) {
@@ -304,11 +320,11 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
             continue;
         struct nc_nerf_grid *g = &n->net[k].grid;
         nc_nerf_param_set mlp = {sn[k][0], {tn[k][0][0], tn[k][0][1], tn[k][0][2]}, nets[k]->params,
-                                 nets[k]->grads, n->net[k].m, n->net[k].v, nets[k]->n_params};
+                                 nets[k]->grads, n->net[k].m, n->net[k].v, nets[k]->n_params, 1.0f, 0};
         n->sets[n->n_sets++] = mlp;
         if (g->table) {
             nc_nerf_param_set gs = {sn[k][1], {tn[k][1][0], tn[k][1][1], tn[k][1][2]}, g->table, g->grad, g->m, g->v,
-                                    nc_hash_table_floats(&n->hash)};
+                                    nc_hash_table_floats(&n->hash), 1.0f, 0};
             n->sets[n->n_sets++] = gs;
         }
     }
@@ -325,12 +341,31 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
     nc_backend *be = n->be;
     if (channels != 3 && channels != 4)
         return nc_set_error(NC_ERR_INVALID, "nerf: images need 3 or 4 channels, not %d", channels);
+    if (n->cams_base)
+        return nc_set_error(NC_ERR_INVALID, "nerf: the training views of a model refining its cameras are set once");
     nc_buf_release(n->cams);
     nc_buf_release(n->images);
     n->cams = n->images = NULL;
-    size_t ib = (size_t)n_cams * w * h * channels * sizeof(float);
-    NC_CHECK(be->buf_alloc(be, (size_t)n_cams * NC_CAM_FLOATS * sizeof(float), &n->cams));
-    NC_CHECK(be->buf_write(n->cams, 0, (size_t)n_cams * NC_CAM_FLOATS * sizeof(float), cams));
+    size_t ib = (size_t)n_cams * w * h * channels * sizeof(float), cb = (size_t)n_cams * NC_CAM_FLOATS * sizeof(float);
+    NC_CHECK(be->buf_alloc(be, cb, &n->cams));
+    NC_CHECK(be->buf_write(n->cams, 0, cb, cams));
+    if (n->cfg.refine_cams) { /* the corrections start at 0: cams = base until the first step */
+        if (n->n_sets >= NC_NERF_MAX_SETS)
+            return nc_set_error(NC_ERR_INVALID, "nerf: no room for the cameras' parameter set");
+        size_t kb = (size_t)n_cams * NC_CORR_FLOATS * sizeof(float);
+        NC_CHECK(be->buf_alloc(be, cb, &n->cams_base));
+        NC_CHECK(be->buf_write(n->cams_base, 0, cb, cams));
+        NC_CHECK(be->buf_alloc(be, cb, &n->g_cams));
+        nc_buf **kbufs[4] = {&n->cam_corr, &n->cam_grad, &n->cam_m, &n->cam_v};
+        for (int k = 0; k < 4; k++) {
+            NC_CHECK(be->buf_alloc(be, kb, kbufs[k]));
+            NC_CHECK(be->buf_fill0(*kbufs[k]));
+        }
+        nc_nerf_param_set cs = {"cams.corr", {"cams.corr", "cams.adam_m", "cams.adam_v"}, n->cam_corr, n->cam_grad,
+                                n->cam_m, n->cam_v, (size_t)n_cams * NC_CORR_FLOATS, n->cfg.cam_lr_scale,
+                                (uint32_t)(n->cfg.cam_start > 0 ? n->cfg.cam_start : 0)};
+        n->sets[n->n_sets++] = cs;
+    }
     NC_CHECK(be->buf_alloc(be, ib, &n->images));
     NC_CHECK(be->buf_write(n->images, 0, ib, images));
     n->n_cams = n_cams;
@@ -349,6 +384,10 @@ struct nc_pos_encoding {
     nc_status (*map)(nc_nerf *n, int S);
     nc_status (*forward)(nc_nerf *n, int k, int S, nc_buf *out);
     nc_status (*backward)(nc_nerf *n, int k, int S, nc_buf *dinput, int accum);
+    /* camera refinement: the gradient with respect to the (mapped) points
+     * into g, and map's backward (world points in n->xyz, dy -> dx) */
+    nc_status (*dx)(nc_nerf *n, int k, int S, nc_buf *dinput, nc_buf *g);
+    nc_status (*map_bwd)(nc_nerf *n, int S, nc_buf *dy, nc_buf *dx);
 };
 
 /* unbounded scenes: the S sample points contracted in place (the op reads a
@@ -380,10 +419,31 @@ static nc_status hash_backward(nc_nerf *n, int k, int S, nc_buf *dinput, int acc
     nc_hash_bwd_args ha = {n->xyz, dinput, n->net[k].grid.grad};
     return n->be->hash_bwd(n->be, &hp, &ha);
 }
-static const struct nc_pos_encoding ENC_FREQ = {"frequency", NULL, freq_forward, NULL},
-                                    ENC_HASH = {"hash grid", NULL, hash_forward, hash_backward},
-                                    ENC_CFREQ = {"contracted frequency", contract_points, freq_forward, NULL},
-                                    ENC_CHASH = {"contracted hash grid", contract_points, hash_forward, hash_backward};
+static nc_status freq_dx(nc_nerf *n, int k, int S, nc_buf *dinput, nc_buf *g)
+{
+    (void)k;
+    nc_encode_params e = enc_pos(n, S);
+    return n->be->encode_bwd(n->be, &e, n->xyz, dinput, g);
+}
+static nc_status hash_dx(nc_nerf *n, int k, int S, nc_buf *dinput, nc_buf *g)
+{
+    nc_hash_params hp = n->hash;
+    hp.n = S;
+    hp.accum = 0;
+    nc_hash_dx_args ha = {n->xyz, n->net[k].grid.table, dinput, g};
+    return n->be->hash_dx(n->be, &hp, &ha);
+}
+static nc_status contract_bwd(nc_nerf *n, int S, nc_buf *dy, nc_buf *dx)
+{
+    nc_contract_params cp = {S, n->cfg.contract == 2 ? 2 : 0};
+    nc_contract_bwd_args ca = {n->xyz, dy, dx};
+    return n->be->contract_bwd(n->be, &cp, &ca);
+}
+static const struct nc_pos_encoding
+    ENC_FREQ = {"frequency", NULL, freq_forward, NULL, freq_dx, NULL},
+    ENC_HASH = {"hash grid", NULL, hash_forward, hash_backward, hash_dx, NULL},
+    ENC_CFREQ = {"contracted frequency", contract_points, freq_forward, NULL, freq_dx, contract_bwd},
+    ENC_CHASH = {"contracted hash grid", contract_points, hash_forward, hash_backward, hash_dx, contract_bwd};
 
 /* One net's forward over the packed samples (t, layout) of the current rays;
  * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
@@ -431,7 +491,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
     nc_buf *in[2] = {ep, ed};
     NC_CHECK(nc_mlp_backward(m, in, S, accum));
-    if (!n->enc->backward)
+    if (!n->enc->backward && !n->cam_active)
         return NC_OK;
     /* the encoding's backward needs this net's sample points again (the
      * other net's forward has reused the buffer since) */
@@ -440,7 +500,29 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
     NC_CHECK(be->points(be, &pp, &pa));
     if (n->enc->map)
         NC_CHECK(n->enc->map(n, S));
-    return n->enc->backward(n, m != n->coarse, S, m->dinput[0], accum);
+    if (n->enc->backward)
+        NC_CHECK(n->enc->backward(n, m != n->coarse, S, m->dinput[0], accum));
+    if (!n->cam_active)
+        return NC_OK;
+    /* camera refinement: the sample points' gradient (through the map, from
+     * the world points again), added to the rays' (zeroed at each pass) */
+    nc_buf *g = n->g_xyz;
+    NC_CHECK(n->enc->dx(n, m != n->coarse, S, m->dinput[0], g));
+    if (n->enc->map_bwd) {
+        NC_CHECK(be->points(be, &pp, &pa));
+        NC_CHECK(n->enc->map_bwd(n, S, g, n->g_xyz2));
+        g = n->g_xyz2;
+    }
+    nc_buf *gv = NULL; /* the view directions' gradient through the direction encoding */
+    if (n->cfg.net.view_dep) {
+        nc_encode_params e2 = enc_dir(n, S);
+        NC_CHECK(be->encode_bwd(be, &e2, n->viewdir, m->dinput[1], n->g_vd));
+        gv = n->g_vd;
+    }
+    nc_points_bwd_params bp = {rays, 1};
+    nc_points_bwd_args ba = {n->dirs, start, count, t, g, gv, n->ray_viewdir, n->g_origins, n->g_dirs,
+                             n->g_ray_viewdir};
+    return be->points_bwd(be, &bp, &ba);
 }
 
 /* rays and samples of the current batch up to the coarse composite */
@@ -579,6 +661,14 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     const nc_nerf_config *c = &n->cfg;
     if (!n->images)
         return nc_set_error(NC_ERR_INVALID, "nerf: no training data");
+    /* camera refinement: this step's cameras from the corrections (the
+     * occupancy probes do not use them) */
+    n->cam_active = c->refine_cams && n->cams_base && step >= (uint32_t)(c->cam_start > 0 ? c->cam_start : 0);
+    nc_cam_correct_params ccp = {n->n_cams, 1, c->cam_l2};
+    if (n->cams_base) {
+        nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
+        NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
+    }
     if (c->occ_res > 0 && step % (uint32_t)c->occ_every == 0)
         NC_CHECK(occ_refresh(n, step));
     /* each pass draws its own rays: the generator's step counter is
@@ -595,6 +685,12 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
                                {c->bg[0], c->bg[1], c->bg[2]}, c->seed, rs};
         nc_gather_args ga = {n->images, n->pix, n->target, n->bg};
         NC_CHECK(be->gather(be, &gp, &ga));
+        if (n->cam_active) {
+            NC_CHECK(be->buf_fill0(n->g_origins));
+            NC_CHECK(be->buf_fill0(n->g_dirs));
+            if (n->g_ray_viewdir)
+                NC_CHECK(be->buf_fill0(n->g_ray_viewdir));
+        }
         NC_CHECK(coarse_pass(n, R, rs, c->deterministic, n->bg));
         if (c->n_fine)
             NC_CHECK(fine_pass(n, R, rs, c->deterministic, n->bg));
@@ -611,6 +707,15 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         }
         NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
                               n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, n->bg, n->net[0].g_rgb, pass > 0));
+        if (n->cam_active) { /* the pass's rays to their cameras (passes add) */
+            rp.accum = pass > 0;
+            nc_rays_bwd_args rb = {n->cams, n->pix, n->g_origins, n->g_dirs, n->g_ray_viewdir, n->g_cams};
+            NC_CHECK(be->rays_bwd(be, &rp, &rb));
+        }
+    }
+    if (n->cam_active) {
+        nc_cam_correct_bwd_args cba = {n->cams_base, n->cam_corr, n->g_cams, n->cam_grad};
+        NC_CHECK(be->cam_correct_bwd(be, &ccp, &cba));
     }
     if ((long)step == n->debug_nan_step) {
         const float nan = NAN;
@@ -630,7 +735,10 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     }
     for (int k = 0; k < n->n_sets; k++) {
         const nc_nerf_param_set *ps = &n->sets[k];
-        nc_adam_params ap = {(int)ps->count, lr, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
+        if (step < ps->first_step)
+            continue; /* not trained yet (its gradient is not computed either) */
+        float lk = ps->lr_scale > 0 ? lr * ps->lr_scale : lr;
+        nc_adam_params ap = {(int)ps->count, lk, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
         nc_adam_args aa = {ps->param, ps->grad, ps->m, ps->v, n->grad_bad};
         NC_CHECK(be->adam(be, &ap, &aa));
     }
@@ -684,6 +792,27 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
             NC_CHECK(be->buf_read(o_depth, 0, 4 * (size_t)rays, depth + first));
         if (acc)
             NC_CHECK(be->buf_read(o_acc, 0, 4 * (size_t)rays, acc + first));
+    }
+    return NC_OK;
+}
+
+nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr)
+{
+    nc_backend *be = n->be;
+    if (!n->cams)
+        return nc_set_error(NC_ERR_INVALID, "nerf: no training views");
+    if (n->cams_base) { /* as the next step will see them */
+        nc_cam_correct_params ccp = {n->n_cams, 1, n->cfg.cam_l2};
+        nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
+        NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
+    }
+    if (cams)
+        NC_CHECK(be->buf_read(n->cams, 0, (size_t)n->n_cams * NC_CAM_FLOATS * sizeof(float), cams));
+    if (corr) {
+        if (n->cam_corr)
+            NC_CHECK(be->buf_read(n->cam_corr, 0, (size_t)n->n_cams * NC_CORR_FLOATS * sizeof(float), corr));
+        else
+            memset(corr, 0, (size_t)n->n_cams * NC_CORR_FLOATS * sizeof(float));
     }
     return NC_OK;
 }

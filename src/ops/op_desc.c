@@ -69,9 +69,19 @@ static nc_status enc_setup_common(nc_op_case *c, const nc_shape *s, uint64_t see
     *p = (nc_encode_params){s->d[0], s->d[1], s->d[2], s->d[3], s->d[4], (nc_enc_kind)s->d[5]};
     size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
     nc_fill_uniform(add(c, "x", NC_F32, NC_IN, ni), ni, seed, 0, -1.5f, 1.5f);
-    if (p->kind == NC_ENC_SH) { /* unit-length rounding (rsqrt, 2 ulp) times values up to 1.2 */
+    if (p->kind == NC_ENC_SH && !bwd) { /* unit-length rounding (rsqrt, 2 ulp) times values up to 1.2 */
         add(c, "out", NC_F32, NC_OUT, no);
         tol(c, 1e-5, 1e-5, 1e-10);
+        return NC_OK;
+    }
+    if (p->kind == NC_ENC_SH) { /* 16 terms of size up to 10 per unit dout, over |d| >= 0.02 or so */
+        float *x = c->t[0].host;
+        for (size_t i = 0; i < (size_t)p->n; i++) /* not at the origin: |d| >= 0.3 */
+            if (fabsf(x[3 * i]) + fabsf(x[3 * i + 1]) + fabsf(x[3 * i + 2]) < 0.3f)
+                x[3 * i + 2] += 0.5f;
+        nc_fill_uniform(add(c, "dout", NC_F32, NC_IN, no), no, seed, 1, -1.0f, 1.0f);
+        add(c, "din", NC_F32, NC_OUT, ni);
+        tol(c, 2e-5, 1e-4, 1e-10);
         return NC_OK;
     }
     /* float32 rounding of the argument 2^l*pi*x (|x| < 1.5): half an ulp of
@@ -123,9 +133,10 @@ static const nc_op_desc op_encode_fwd = {
      {{7, 3, 1, 0, 0, 1}}, {{93, 3, 2, 0, 0, 1}}, {{65536, 3, 4, 0, 0, 1}}},
     {{262144, 3, 10, 1, 0}}, enc_fwd_setup, enc_fwd_run, enc_flops, enc_bytes};
 static const nc_op_desc op_encode_bwd = {
-    "encode_bwd", "n, dim, n_freqs, include_input, use_pi", 6,
+    "encode_bwd", "n, dim, n_freqs (SH: degree), include_input, use_pi, kind (0 freq, 1 SH)", 10,
     {{{1, 3, 10, 1, 0}}, {{7, 3, 4, 1, 0}}, {{93, 3, 10, 1, 0}}, {{93, 3, 10, 0, 1}},
-     {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}},
+     {{65536, 3, 10, 1, 0}}, {{65536, 3, 4, 1, 1}}, {{1, 3, 4, 0, 0, 1}}, {{7, 3, 1, 0, 0, 1}},
+     {{93, 3, 2, 0, 0, 1}}, {{65536, 3, 4, 0, 0, 1}}},
     {{262144, 3, 10, 1, 0}}, enc_bwd_setup, enc_bwd_run, enc_flops, enc_bytes};
 
 /* ---- linear ----------------------------------------------------------------- */

@@ -130,8 +130,8 @@ static nc_status rb_encode_bwd(nc_backend *be, const nc_encode_params *p, nc_buf
                                nc_buf *dy, nc_buf *dx)
 {
     (void)be;
-    if (p->kind != NC_ENC_FREQ)
-        return nc_set_error(NC_ERR_UNSUPPORTED, "encode_bwd: only the frequency encoding has a backward");
+    if (p->kind == NC_ENC_SH && (p->dim != 3 || p->n_freqs < 1 || p->n_freqs > 4))
+        return nc_set_error(NC_ERR_INVALID, "encode_bwd: SH needs 3-d directions and degree 1..4");
     size_t ni = (size_t)p->n * p->dim, no = (size_t)p->n * nc_encode_out_dim(p);
     double *x = din(in, ni), *g = din(dy, no), *d = calloc(ni ? ni : 1, sizeof *d);
     ref_encode_bwd(p, x, g, d);

@@ -109,6 +109,21 @@ void ref_encode_fwd(const nc_encode_params *p, const double *in, double *out)
 void ref_encode_bwd(const nc_encode_params *p, const double *in, const double *dout, double *din)
 {
     int od = nc_encode_out_dim(p);
+    if (p->kind == NC_ENC_SH) { /* central differences of ref_sh (step 1e-6) */
+        for (int i = 0; i < p->n; i++)
+            for (int d = 0; d < 3; d++) {
+                double x[3], op[16], om[16], acc = 0;
+                memcpy(x, in + (size_t)i * 3, sizeof x);
+                x[d] += 1e-6;
+                ref_sh(p->n_freqs, x, op);
+                x[d] -= 2e-6;
+                ref_sh(p->n_freqs, x, om);
+                for (int k = 0; k < od; k++)
+                    acc += dout[(size_t)i * od + k] * (op[k] - om[k]) / 2e-6;
+                din[(size_t)i * 3 + d] = acc;
+            }
+        return;
+    }
     for (int i = 0; i < p->n; i++) {
         const double *x = in + (size_t)i * p->dim;
         const double *g = dout + (size_t)i * od;
