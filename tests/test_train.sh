@@ -148,6 +148,21 @@ check "garden: orbit frames with depth maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $
 "$nerfcl" train "$garden" --out "$tmp/ub-f" $ub --iters 1 --scene-kind forward > "$tmp/ub-f.log" 2>&1; rc=$?
 check "garden: --scene-kind forward is obeyed (exit $rc)" "[ $rc -eq 0 ] && grep -q '^scene kind: forward (forced' $tmp/ub-f.log && grep -q 'rays: NDC' $tmp/ub-f.log"
 bad "unknown scene kind" "object, forward, unbounded or auto" "$nerfcl" train "$garden" --out "$tmp/x" --scene-kind 360
+# camera refinement, on by itself for poses from structure from motion
+# (data/forward's and data/garden's poses_bounds.npy), off for the
+# Blender-format objects: the corrections and their Adam moments
+# resume bit for bit across the delayed start (step 10), the run writes
+# cameras.json and prints the corrections' size, eval aligns the held-out
+# cameras and reports the PSNR with and without
+fwd="$(dirname "$data")/forward"
+rf="--preset fast --downscale 4 --set n_rays=256 --set eval_every=0 --set cam_start=10"
+resume_exact cams "$fwd" 30 13 $rf
+check "forward: cameras refined (structure from motion), cameras.json written, refine_cams in config.json" "grep -q '^cameras: refined while training (poses from structure from motion' $tmp/cams-a.log && grep -q '^cameras refined: rotation mean .* focal x ' $tmp/cams-a.log && grep -q '\"rotation_correction_deg\"' $tmp/cams-a/cameras.json && grep -q '\"refine_cams\":[[:space:]]*1' $tmp/cams-a/config.json"
+check "objects: cameras as given (Blender format); garden: refined (its poses_bounds.npy)" "grep -q '^cameras: as given (not from structure from motion)' $tmp/a.log && grep -q '^cameras: refined while training (poses from structure from motion' $tmp/garden-a.log"
+"$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
+check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json"
+bad "bad --refine-cameras" "on, off or auto" "$nerfcl" train "$fwd" --out "$tmp/x" --refine-cameras maybe
+bad "bad --perturb-cameras" "DEGREES,TRANSLATION,FOCAL" "$nerfcl" train "$data" --out "$tmp/x" --perturb-cameras 2,x
 bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
 rm -rf "$tmp/kd"; mkdir -p "$tmp/kd"
 cp "$(dirname "$0")/../kernels/"*.cl "$tmp/kd/"

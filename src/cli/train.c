@@ -1005,7 +1005,55 @@ int nc_cmd_eval(int argc, char **argv) { return render_or_eval(argc, argv, 1); }
 static void usage_render(FILE *f)
 {
     fprintf(f, "usage: nerfcl render|eval RUN [--data DIR] [--cameras test|val|train|orbit|spiral] [--frames N]\n"
-               "                          [--depth] [--opacity] [--downscale N] [--out DIR] [--limit N] [--device D]\n");
+               "                          [--depth] [--opacity] [--downscale N] [--out DIR] [--limit N] [--device D]\n"
+               "                          [--align-steps N]\n"
+               "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
+               "scene frozen (N steps, 100; 0: off) and reports the PSNR with and without that alignment.\n");
+}
+
+/* Evaluation of a run that refined its cameras: the held-out cameras were
+ * never trained, so their poses carry the capture's own errors.  Each one's
+ * correction is fitted with the scene frozen (a second model from the same
+ * checkpoint whose only trained set is the cameras', cam_start 0, no
+ * occupancy updates), from the training's focal scale, for `steps` steps at
+ * ten times the training's last camera learning rate (BARF's evaluation).
+ * Writes the aligned cameras into cams. */
+static nc_status align_views(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
+                             int steps, float *cams)
+{
+    nc_nerf_config c = rc->nerf;
+    c.refine_cams = 1;
+    c.cam_start = 0;
+    c.cam_lr_scale = 1.0f;
+    c.cam_l2 = 0.0f;
+    c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
+    nc_nerf *a = NULL;
+    long step;
+    nc_ckpt ck;
+    NC_CHECK(nc_ckpt_read(kpath, &ck));
+    const nc_ckpt_tensor *tc = nc_ckpt_find(&ck, "cams.corr");
+    float fs = tc && tc->count > 6 ? expf(tc->data[6]) : 1.0f; /* the training's focal scale */
+    nc_ckpt_free(&ck);
+    size_t cb = sizeof(float) * NC_CAM_FLOATS * (size_t)nv;
+    memcpy(cams, sc->cams, cb);
+    for (int i = 0; i < nv; i++)
+        cams[(size_t)i * NC_CAM_FLOATS] *= fs, cams[(size_t)i * NC_CAM_FLOATS + 1] *= fs;
+    nc_status s = nc_nerf_create(be, &c, &a);
+    if (s == NC_OK)
+        s = load_ckpt(kpath, a, &step);
+    for (int k = 0; s == NC_OK && k < a->n_sets; k++)
+        a->sets[k].first_step = 0xffffffffu; /* the scene frozen */
+    if (s == NC_OK)
+        s = nc_nerf_set_data(a, cams, nv, sc->w, sc->h, sc->channels, sc->images);
+    float lr = 10.0f * rc->lr1 * rc->nerf.cam_lr_scale;
+    for (int t = 1; s == NC_OK && t <= steps; t++) { /* from 1: step 0 would probe the occupancy */
+        double mc, mf;
+        s = nc_nerf_train_step(a, (uint32_t)t, lr, &mc, &mf);
+    }
+    if (s == NC_OK)
+        s = nc_nerf_cameras(a, cams, NULL);
+    nc_nerf_destroy(a);
+    return s;
 }
 
 /* render: the split's views as PNGs with PSNR; eval: also SSIM, RUN/eval.json
@@ -1013,7 +1061,7 @@ static void usage_render(FILE *f)
 static int render_or_eval(int argc, char **argv, int eval)
 {
     const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
-    int limit = 0, frames = 60, want_depth = 0, want_acc = 0, downscale = 0;
+    int limit = 0, frames = 60, want_depth = 0, want_acc = 0, downscale = 0, align_steps = 100;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -1034,6 +1082,8 @@ static int render_or_eval(int argc, char **argv, int eval)
             frames = atoi(v);
         else if (OPT("--downscale"))
             downscale = atoi(v);
+        else if (OPT("--align-steps"))
+            align_steps = atoi(v);
         else if (!strcmp(a, "--depth"))
             want_depth = 1;
         else if (!strcmp(a, "--opacity"))
@@ -1098,7 +1148,15 @@ static int render_or_eval(int argc, char **argv, int eval)
     float *img = malloc(np * 3 * 4), *gt = malloc(np * 3 * 4), *side = malloc(np * 9 * 4);
     float *dep = malloc(np * 4), *acc = malloc(np * 4), *aux = malloc(np * 3 * 4); /* depth/opacity scratch */
     int nv = limit > 0 && limit < sc.n_views ? limit : sc.n_views;
-    double sum = 0, ssum = 0, t0 = now(), trender = 0;
+    double sum = 0, ssum = 0, t0 = now(), trender = 0, asum = 0, assum = 0;
+    /* a run that refined its cameras: the held-out ones aligned too */
+    float *acams = NULL;
+    int align = eval && rc.nerf.refine_cams && align_steps > 0 && strcmp(split, "train");
+    if (align) {
+        acams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
+        if (!acams || align_views(be, &rc, kpath, &sc, nv, align_steps, acams) != NC_OK)
+            return fail(NULL);
+    }
     char metrics[65536];
     int mlen = snprintf(metrics, sizeof metrics, "{\"step\": %ld, \"split\": \"%s\", \"%s\": [", step, split,
                         eval ? "images" : "views");
@@ -1111,9 +1169,17 @@ static int render_or_eval(int argc, char **argv, int eval)
             memcpy(gt, img, np * 3 * 4);
         else
             gt_rgb(&sc, i, rc.nerf.bg, gt);
-        double p = nc_psnr(img, gt, sc.w, sc.h, 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0;
+        double p = nc_psnr(img, gt, sc.w, sc.h, 3), ss = eval ? nc_ssim(img, gt, sc.w, sc.h, 3) : 0, pa = 0, sa = 0;
         sum += p;
         ssum += ss;
+        if (align) { /* the same view from its aligned camera (the images below stay the unaligned ones) */
+            if (nc_nerf_render(n, acams + (size_t)i * NC_CAM_FLOATS, sc.w, sc.h, aux, NULL, NULL) != NC_OK)
+                return fail(NULL);
+            pa = nc_psnr(aux, gt, sc.w, sc.h, 3);
+            sa = nc_ssim(aux, gt, sc.w, sc.h, 3);
+            asum += pa;
+            assum += sa;
+        }
         const char *base = strrchr(sc.names[i], '/');
         base = base ? base + 1 : sc.names[i];
         char path[2300], tmp[2400];
@@ -1144,6 +1210,8 @@ static int render_or_eval(int argc, char **argv, int eval)
             var += (img[q] - mean) * (img[q] - mean);
         if (orbit)
             printf("%s\n", path);
+        else if (eval && align)
+            printf("%s  psnr %.2f dB  ssim %.4f  (aligned camera: %.2f dB, %.4f)\n", path, p, ss, pa, sa);
         else if (eval)
             printf("%s  psnr %.2f dB  ssim %.4f\n", path, p, ss);
         else
@@ -1158,7 +1226,13 @@ static int render_or_eval(int argc, char **argv, int eval)
     (void)secs;
     double rays_s = (double)np * nv / trender;
     char mpath[2100];
-    if (eval) {
+    if (eval && align) {
+        snprintf(metrics + mlen, sizeof metrics - mlen,
+                 "], \"psnr\": %.4f, \"ssim\": %.5f, \"psnr_aligned\": %.4f, \"ssim_aligned\": %.5f, "
+                 "\"align_steps\": %d, \"seconds_per_frame\": %.4f, \"rays_per_second\": %.1f}\n",
+                 sum / nv, ssum / nv, asum / nv, assum / nv, align_steps, trender / nv, rays_s);
+        snprintf(mpath, sizeof mpath, "%s/eval.json", run);
+    } else if (eval) {
         snprintf(metrics + mlen, sizeof metrics - mlen,
                  "], \"psnr\": %.4f, \"ssim\": %.5f, \"seconds_per_frame\": %.4f, \"rays_per_second\": %.1f}\n",
                  sum / nv, ssum / nv, trender / nv, rays_s);
@@ -1185,12 +1259,17 @@ static int render_or_eval(int argc, char **argv, int eval)
             else
                 fprintf(stderr, "nerfcl: ffmpeg could not make %s from the frames; they are in %s\n", mp4, odir);
         }
-    } else if (eval)
+    } else if (eval) {
         printf("%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                step, sum / nv, ssum / nv, mpath, trender / nv, sc.w, sc.h, rays_s);
+        if (align)
+            printf("with the held-out cameras aligned (%d steps each, the scene frozen): psnr %.2f dB, ssim %.4f; "
+                   "without: %.2f dB (the first line)\n", align_steps, asum / nv, assum / nv, sum / nv);
+    }
     else
         printf("%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame, %.0f rays/s\n", nv, split, step,
                sum / nv, trender / nv, sc.w, sc.h, rays_s);
+    free(acams);
     free(img);
     free(gt);
     free(side);
