@@ -2,6 +2,22 @@
 
 #define NC_CAM_FLOATS 28 /* backend.h: fx fy cx cy, 3x4 c2w row-major, distortion flag, 8 coefficients */
 
+/* The distortion's radial factor R(r2) = N / D and dR/dr2 at (u, v), and
+ * the Jacobian of (u, v) -> (ud, vd): [a b; b e] (symmetric). */
+inline void nc_distort_jac(float u, float v, __global const float *k, float *R, float *a, float *b, float *e)
+{
+    float r2 = u * u + v * v;
+    float N = 1.0f + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
+    float D = 1.0f + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
+    float dN = k[0] + r2 * (2.0f * k[1] + 3.0f * r2 * k[4]);
+    float dD = k[5] + r2 * (2.0f * k[6] + 3.0f * r2 * k[7]);
+    float Rr = N / D, dR = (dN * D - N * dD) / (D * D);
+    *R = Rr;
+    *a = Rr + 2.0f * u * u * dR + 2.0f * k[2] * v + 6.0f * k[3] * u;
+    *b = 2.0f * u * v * dR + 2.0f * k[2] * u + 2.0f * k[3] * v; /* d ud/dv = d vd/du */
+    *e = Rr + 2.0f * v * v * dR + 2.0f * k[3] * u + 6.0f * k[2] * v;
+}
+
 /* The normalised (u, v) that COLMAP's FULL_OPENCV distortion (backend.h, 3)
  * maps to (ud, vd): Newton's method from (ud, vd) with the analytic
  * Jacobian, 20 steps (a step that would divide by a vanishing determinant
@@ -10,17 +26,10 @@ inline float2 nc_undistort(float ud, float vd, __global const float *k)
 {
     float u = ud, v = vd;
     for (int it = 0; it < 20; it++) {
-        float r2 = u * u + v * v;
-        float N = 1.0f + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
-        float D = 1.0f + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
-        float dN = k[0] + r2 * (2.0f * k[1] + 3.0f * r2 * k[4]);
-        float dD = k[5] + r2 * (2.0f * k[6] + 3.0f * r2 * k[7]);
-        float R = N / D, dR = (dN * D - N * dD) / (D * D);
+        float r2 = u * u + v * v, R, a, b, d;
+        nc_distort_jac(u, v, k, &R, &a, &b, &d);
         float fu = u * R + 2.0f * k[2] * u * v + k[3] * (r2 + 2.0f * u * u) - ud;
         float fv = v * R + 2.0f * k[3] * u * v + k[2] * (r2 + 2.0f * v * v) - vd;
-        float a = R + 2.0f * u * u * dR + 2.0f * k[2] * v + 6.0f * k[3] * u;
-        float b = 2.0f * u * v * dR + 2.0f * k[2] * u + 2.0f * k[3] * v; /* d ud/dv = d vd/du */
-        float d = R + 2.0f * v * v * dR + 2.0f * k[3] * u + 6.0f * k[2] * v;
         float det = a * d - b * b;
         if (!(fabs(det) > 1e-12f))
             break;
@@ -244,16 +253,8 @@ __kernel void rays_bwd_ray(int n_rays, int img_w, int img_h, float pixel_offset,
         gv2 -= gd[i] * M[i][1];
     }
     if (distorted) { /* (u, v) = D^-1(ud, vd): the gradient through J_D^-1 (J_D symmetric) */
-        __global const float *k = c + 17;
-        float r2 = u * u + v * v;
-        float N = 1.0f + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
-        float D = 1.0f + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
-        float dN = k[0] + r2 * (2.0f * k[1] + 3.0f * r2 * k[4]);
-        float dD = k[5] + r2 * (2.0f * k[6] + 3.0f * r2 * k[7]);
-        float R = N / D, dR = (dN * D - N * dD) / (D * D);
-        float a = R + 2.0f * u * u * dR + 2.0f * k[2] * v + 6.0f * k[3] * u;
-        float b = 2.0f * u * v * dR + 2.0f * k[2] * u + 2.0f * k[3] * v;
-        float e = R + 2.0f * v * v * dR + 2.0f * k[3] * u + 6.0f * k[2] * v;
+        float R, a, b, e;
+        nc_distort_jac(u, v, c + 17, &R, &a, &b, &e);
         float det = a * e - b * b;
         float gud = (e * gu - b * gv2) / det, gvd = (a * gv2 - b * gu) / det;
         gu = gud;

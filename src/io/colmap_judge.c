@@ -146,6 +146,20 @@ static double transfer_error(const nc_colmap_model *m, int b, const double *xb, 
     return hypot(f[0] * (x[0] / x[2] - xb[0]), f[1] * (x[1] / x[2] - xb[1]));
 }
 
+/* room for one more element in a growing array (*cap doubles from first) */
+static int grow(void **arr, size_t n, size_t *cap, size_t elem, size_t first)
+{
+    if (n < *cap)
+        return 1;
+    size_t nc = *cap ? 2 * *cap : first;
+    void *t = realloc(*arr, elem * nc);
+    if (!t)
+        return 0;
+    *arr = t;
+    *cap = nc;
+    return 1;
+}
+
 static nc_status fail(sqlite3 *db, const char *path, const char *what)
 {
     nc_status s = nc_set_error(NC_ERR_PARSE, "%s: %s%s%s", path, what, db ? ": " : "", db ? sqlite3_errmsg(db) : "");
@@ -163,7 +177,8 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
     sqlite3 *db = NULL;
     sqlite3_stmt *st = NULL;
     db_image *di = NULL;
-    int n = 0, cap = 0, np = 0, pcap = 0;
+    int n = 0, np = 0;
+    size_t cap = 0, pcap = 0;
     pair_result *pr = NULL;
     match_edge *ed = NULL;
     size_t ne = 0, ecap = 0, nt = 0, tcap = 0;
@@ -180,14 +195,9 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
         goto out;
     }
     while (sqlite3_step(st) == SQLITE_ROW) {
-        if (n == cap) {
-            cap = cap ? 2 * cap : 64;
-            db_image *t = realloc(di, sizeof *t * (size_t)cap);
-            if (!t) {
-                s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
-                goto out;
-            }
-            di = t;
+        if (!grow((void **)&di, (size_t)n, &cap, sizeof *di, 64)) {
+            s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
+            goto out;
         }
         const char *name = (const char *)sqlite3_column_text(st, 1);
         di[n] = (db_image){.id = sqlite3_column_int64(st, 0), .mi = -1};
@@ -285,26 +295,16 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
                 continue; /* names a keypoint the image lacks */
             used++;
             agree += focal * match_distance(R, t, pure, da->uv + 2 * ia, dbb->uv + 2 * ib) <= max_err_px;
-            if (ne + 2 > ecap) {
-                ecap = ecap ? 2 * ecap : 4096;
-                match_edge *te = realloc(ed, sizeof *te * (size_t)ecap);
-                if (!te) {
-                    s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
-                    goto out;
-                }
-                ed = te;
+            if (!grow((void **)&ed, ne + 1, &ecap, sizeof *ed, 4096)) {
+                s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
+                goto out;
             }
             ed[ne++] = (match_edge){da->mi, (int)ia, dbb->mi, (int)ib};
             ed[ne++] = (match_edge){dbb->mi, (int)ib, da->mi, (int)ia};
         }
-        if (np == pcap) {
-            pcap = pcap ? 2 * pcap : 256;
-            pair_result *t = realloc(pr, sizeof *t * (size_t)pcap);
-            if (!t) {
-                s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
-                goto out;
-            }
-            pr = t;
+        if (!grow((void **)&pr, (size_t)np, &pcap, sizeof *pr, 256)) {
+            s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
+            goto out;
         }
         pr[np++] = (pair_result){da->mi, dbb->mi, used, agree};
     }
@@ -337,14 +337,9 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
             if (!ok)
                 continue; /* rays too close to parallel for a depth */
             agree = err <= max_err_px;
-            if (nt == tcap) {
-                tcap = tcap ? 2 * tcap : 4096;
-                transfer *tt = realloc(tr, sizeof *tt * tcap);
-                if (!tt) {
-                    s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
-                    goto out;
-                }
-                tr = tt;
+            if (!grow((void **)&tr, nt, &tcap, sizeof *tr, 4096)) {
+                s = nc_set_error(NC_ERR_NOMEM, "out of host memory");
+                goto out;
             }
             tr[nt++] = (transfer){ed[lo].img, ed[lo].other, ed[hi].other, agree};
         }
