@@ -120,6 +120,69 @@ static void camera_error(const float *a, const float *b, double *deg, double *di
     *dist = sqrt(d2);
 }
 
+/* the rotation nearest M (its orthogonal polar factor: R = (R + R^-T) / 2) */
+static void nearest_rotation(double R[3][3])
+{
+    for (int it = 0; it < 60; it++) {
+        double d = R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1]) - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0]) +
+                   R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0]);
+        double it_[3][3];
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++) { /* (R^-1)^T = cofactor / det */
+                int r1 = (r + 1) % 3, r2 = (r + 2) % 3, c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+                it_[r][c] = (R[r1][c1] * R[r2][c2] - R[r1][c2] * R[r2][c1]) / d;
+            }
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                R[r][c] = 0.5 * (R[r][c] + it_[r][c]);
+    }
+}
+
+/* Mean rotation (degrees) and centre errors of cameras a against truth t
+ * after the similarity that best maps a's frame onto t's (the rotation from
+ * the mean rotation offset, then scale and shift from the centres, as
+ * tests/test_colmap does): a jointly learned scene may sit in a frame turned
+ * and moved as a whole, which no view can tell. */
+static void aligned_errors(const float *a, const float *t, int n, double *rot, double *centre)
+{
+    double M[3][3] = {{0}}, ca[3] = {0}, ct[3] = {0}, num = 0, den = 0;
+    for (int i = 0; i < n; i++) /* sum Rt Ra^T */
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                for (int k = 0; k < 3; k++)
+                    M[r][c] += (double)t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * c + k];
+    nearest_rotation(M);
+    double *pa = malloc(sizeof(double) * 3 * (size_t)n);
+    for (int i = 0; i < n; i++)
+        for (int r = 0; r < 3; r++) {
+            pa[3 * i + r] = 0;
+            for (int k = 0; k < 3; k++)
+                pa[3 * i + r] += M[r][k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + 3];
+            ca[r] += pa[3 * i + r] / n;
+            ct[r] += t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3] / (double)n;
+        }
+    for (int i = 0; i < n; i++)
+        for (int r = 0; r < 3; r++) {
+            num += (t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3] - ct[r]) * (pa[3 * i + r] - ca[r]);
+            den += (pa[3 * i + r] - ca[r]) * (pa[3 * i + r] - ca[r]);
+        }
+    double sc = den > 0 ? num / den : 1;
+    *rot = *centre = 0;
+    for (int i = 0; i < n; i++) {
+        double e2 = 0, tr = 0;
+        for (int r = 0; r < 3; r++) {
+            double d = sc * (pa[3 * i + r] - ca[r]) + ct[r] - t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3];
+            e2 += d * d;
+            for (int c = 0; c < 3; c++) /* trace(Rt^T M Ra) */
+                for (int k = 0; k < 3; k++)
+                    tr += (double)t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + c] * M[k][r] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + c];
+        }
+        *rot += acos(fmax(-1.0, fmin(1.0, (tr - 1) / 2))) * 57.29577951308232 / n;
+        *centre += sqrt(e2) / n;
+    }
+    free(pa);
+}
+
 /* Camera refinement's result: the size of the corrections (printed) and the
  * refined training cameras as RUN/cameras.json, in the transforms.json
  * layout (intrinsics after the focal scale; camera-to-world 4x4, OpenGL
@@ -195,6 +258,11 @@ static nc_status report_cameras(const char *run, nc_nerf *n, const nc_scene *sc,
         printf("against the unperturbed cameras: mean rotation error %.3f deg before, %.3f after; mean centre error "
                "%.4f before, %.4f after; focal %+.2f%% before, %+.2f%% after\n", r0, r1, d0, d1,
                100.0 * (sc->cams[0] / truth[0] - 1), 100.0 * (cams[0] / truth[0] - 1));
+        double ar0, ac0, ar1, ac1;
+        aligned_errors(sc->cams, truth, nv, &ar0, &ac0);
+        aligned_errors(cams, truth, nv, &ar1, &ac1);
+        printf("after a similarity onto the unperturbed cameras: mean rotation error %.3f deg before, %.3f after; "
+               "mean centre error %.4f before, %.4f after\n", ar0, ar1, ac0, ac1);
     }
     free(cams);
     free(corr);
