@@ -161,6 +161,15 @@ check "forward: cameras refined (structure from motion), cameras.json written, r
 check "objects: cameras as given (Blender format); garden: refined (its poses_bounds.npy)" "grep -q '^cameras: as given (not from structure from motion)' $tmp/a.log && grep -q '^cameras: refined while training (poses from structure from motion' $tmp/garden-a.log"
 "$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
 check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json"
+# the controlled test at the suite's size (objects at 50x50, 400 steps, 300
+# of them refining): every training camera turned 2 degrees, moved 5% of
+# its distance, focal +10%; refinement must shrink the rotation and centre
+# errors (after a similarity onto the true cameras) and the focal error.
+# Measured here: 1.98 -> 1.90 deg, 0.193 -> 0.172, +10% -> +7.7%; the
+# issue's targets (3x, 2%) are not met at any size yet (README, Measured).
+"$nerfcl" train "$data" --out "$tmp/pert" --preset fast --downscale 4 --iters 400 --set eval_every=0 --perturb-cameras 2,0.05,0.1 --refine-cameras on > "$tmp/pert.log" 2>&1; rc=$?
+grep '^after a similarity\|^against' "$tmp/pert.log"
+check "perturbed cameras: refinement shrinks the rotation, centre and focal errors (exit $rc)" "[ $rc -eq 0 ] && sed -n 's/^after a similarity onto the unperturbed cameras: mean rotation error \([0-9.]*\) deg before, \([0-9.]*\) after; mean centre error \([0-9.]*\) before, \([0-9.]*\) after$/\1 \2 \3 \4/p' $tmp/pert.log | awk '{ exit !(NF == 4 && \$2 < \$1 && \$4 < \$3) }' && sed -n 's/.*focal +\([0-9.]*\)% before, \([-+][0-9.]*\)% after$/\1 \2/p' $tmp/pert.log | awk '{ a = \$2 < 0 ? -\$2 : \$2; exit !(NF == 2 && a < \$1) }'"
 bad "bad --refine-cameras" "on, off or auto" "$nerfcl" train "$fwd" --out "$tmp/x" --refine-cameras maybe
 bad "bad --perturb-cameras" "DEGREES,TRANSLATION,FOCAL" "$nerfcl" train "$data" --out "$tmp/x" --perturb-cameras 2,x
 bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
