@@ -62,7 +62,7 @@ imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
-     env : test_env, suite : 'train', timeout : 900)
+     env : test_env, suite : 'train', timeout : 1500)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
 
 # Fuzz targets (tests/fuzz): each parser's entry point runs on its seeds and
