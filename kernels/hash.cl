@@ -47,13 +47,29 @@ inline int nc_hash_point(int16 res_v, int l, __global const float *x, float3 bmi
     return res_a[l];
 }
 
+/* coarse to fine (BARF, per level): c2f > 0 weighs level l by
+ * (1 - cos(pi clamp(c2f - l, 0, 1))) / 2, so c2f levels are fully on and the
+ * next fades in; c2f <= 0: every level 1 (the products below are then exact) */
+inline float nc_level_w(float c2f, int l)
+{
+    if (!(c2f > 0.0f))
+        return 1.0f;
+    float a = c2f - (float)l;
+    if (a >= 1.0f)
+        return 1.0f;
+    if (a <= 0.0f)
+        return 0.0f;
+    return 0.5f * (1.0f - cospi(a));
+}
+
 inline float nc_corner_w(int j, const float *f)
 {
     return ((j & 1) ? f[0] : 1.0f - f[0]) * ((j & 2) ? f[1] : 1.0f - f[1]) * ((j & 4) ? f[2] : 1.0f - f[2]);
 }
 
 __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by, float bz,
-                       float bsize, __global const float *x, __global const float *table, __global float *out)
+                       float bsize, float c2f, __global const float *x, __global const float *table,
+                       __global float *out)
 {
     int gid = get_global_id(0);
     if (gid >= n * levels)
@@ -70,8 +86,9 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
             acc[q] += w * table[s + q];
     }
     __global float *o = out + (size_t)i * levels * feats + l * feats;
+    float lw = nc_level_w(c2f, l);
     for (int q = 0; q < feats; q++)
-        o[q] = acc[q];
+        o[q] = lw * acc[q];
 }
 
 /* add q (two's complement) to the 64-bit little-endian pair at a */
@@ -118,14 +135,15 @@ inline void nc_fx_flush(volatile __global uint *acc, const long *sum, int l, int
  * associative (mod 2^64, as the accumulator itself), so the result is the
  * same bits as one add per sample, on any device and work-group size. */
 __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by,
-                               float bz, float bsize, __global const float *x, __global const float *dout,
-                               volatile __global uint *acc, int flag_at, int run)
+                               float bz, float bsize, float c2f, __global const float *x,
+                               __global const float *dout, volatile __global uint *acc, int flag_at, int run)
 {
     volatile __global uint *bad = acc + flag_at;
     int runs = (n + run - 1) / run, gid = get_global_id(0);
     if (gid >= runs * levels)
         return;
     int l = gid / runs, i0 = (gid % runs) * run, i1 = min(i0 + run, n); /* level-major, as the forward */
+    float lw = nc_level_w(c2f, l);
     long sum[8 * NC_HASH_MERGE_FEATS];
     uint cur[3] = {0, 0, 0};
     int have = 0, res = 0;
@@ -140,7 +158,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
                                         c[2] + (j >> 2 & 1));
                 float w = nc_corner_w(j, f);
                 for (int q = 0; q < feats; q++) {
-                    long fx = nc_fx_of(w * g[q], bad);
+                    long fx = nc_fx_of(w * (lw * g[q]), bad);
                     if (fx != 0) /* most samples in empty space round to 0: no atomics */
                         nc_fx_add(acc + 2 * (s + q), fx);
                 }
@@ -160,7 +178,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
         for (int j = 0; j < 8; j++) {
             float w = nc_corner_w(j, f);
             for (int q = 0; q < feats; q++)
-                sum[j * NC_HASH_MERGE_FEATS + q] += nc_fx_of(w * g[q], bad);
+                sum[j * NC_HASH_MERGE_FEATS + q] += nc_fx_of(w * (lw * g[q]), bad);
         }
     }
     if (have)
@@ -192,7 +210,7 @@ __kernel void hash_zero(int count, __global uint *a)
  * dx = sum_l res_l / box_size * sum_corners (dout . table[corner]) dw/du
  * per axis, 0 on an axis where the point lies outside the box (clamped). */
 __kernel void hash_dx(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by, float bz,
-                      float bsize, int accum, __global const float *x, __global const float *table,
+                      float bsize, float c2f, int accum, __global const float *x, __global const float *table,
                       __global const float *dout, __global float *dx)
 {
     int i = get_global_id(0);
@@ -221,8 +239,9 @@ __kernel void hash_dx(int n, int levels, int feats, int log2_size, int16 res_v, 
             gl[1] += dot * ((j & 2) ? 1.0f : -1.0f) * w0 * w2;
             gl[2] += dot * ((j & 4) ? 1.0f : -1.0f) * w0 * w1;
         }
+        float lw = nc_level_w(c2f, l);
         for (int k = 0; k < 3; k++)
-            g[k] += gl[k] * (float)res;
+            g[k] += (lw * gl[k]) * (float)res;
     }
     for (int k = 0; k < 3; k++) {
         float v = inside[k] ? g[k] / bsize : 0.0f;

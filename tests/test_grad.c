@@ -124,11 +124,13 @@ static double hash_loss(void *v)
     return L;
 }
 
-static void test_hash(void)
+/* c2f > 0: the coarse-to-fine weights (the fading level's and the 0 ones) */
+static void test_hash(float c2f)
 {
     hash_ctx c;
     memset(&c, 0, sizeof c);
-    c.p = (nc_hash_params){.n = 5, .levels = 3, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2};
+    c.p = (nc_hash_params){.n = 5, .levels = 3, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2,
+                           .c2f = c2f};
     nc_hash_init_res(&c.p, 2, 1.5); /* 2, 3, 4: dense, dense, hashed (125 > 64) */
     size_t nx = 15, nt = nc_hash_table_floats(&c.p), no = (size_t)c.p.n * c.p.levels * c.p.feats;
     c.x = malloc(nx * sizeof(double));
@@ -140,14 +142,14 @@ static void test_hash(void)
     double *gfd = malloc(nt * sizeof(double)), *gref = malloc(nt * sizeof(double));
     fd(hash_loss, &c, c.t, nt, 1e-3, gfd);
     ref_hash_bwd(&c.p, c.x, c.g, gref);
-    CHECK(cmp_d("hash ref", gref, gfd, nt, 1e-9, 1e-7), "hash encoding reference backward vs FD");
+    CHECK(cmp_d("hash ref", gref, gfd, nt, 1e-9, 1e-7), "hash encoding reference backward vs FD (c2f %g)", c2f);
     nc_backend *bes[2] = {cl, rf};
     for (int k = 0; k < 2; k++) {
         nc_buf *x = up(bes[k], c.x, nx), *g = up(bes[k], c.g, no), *d = th_upload(bes[k], NULL, nt * 4);
         nc_hash_bwd_args a = {x, g, d};
         bes[k]->hash_bwd(bes[k], &c.p, &a);
         float *r = down(d, nt);
-        CHECK(cmp_f("hash", r, gfd, nt, 2e-6, 1e-5), "%s hash encoding backward vs FD", bes[k]->name);
+        CHECK(cmp_f("hash", r, gfd, nt, 2e-6, 1e-5), "%s hash encoding backward vs FD (c2f %g)", bes[k]->name, c2f);
         free(r);
         nc_buf_release(x);
         nc_buf_release(g);
@@ -163,11 +165,12 @@ static void test_hash(void)
 /* dL/dx of L = sum g . out: points inside the box (away from the cell
  * faces, where the derivative jumps: every fraction in [0.02, 0.98]) and
  * points outside it on one axis (0 there), FD step 1e-6 */
-static void test_hash_dx(void)
+static void test_hash_dx(float c2f)
 {
     hash_ctx c;
     memset(&c, 0, sizeof c);
-    c.p = (nc_hash_params){.n = 12, .levels = 4, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2};
+    c.p = (nc_hash_params){.n = 12, .levels = 4, .feats = 2, .log2_size = 6, .box_min = {-1, -1, -1}, .box_size = 2,
+                           .c2f = c2f};
     nc_hash_init_res(&c.p, 2, 1.6);
     size_t nx = 36, nt = nc_hash_table_floats(&c.p), no = (size_t)c.p.n * c.p.levels * c.p.feats;
     c.x = malloc(nx * sizeof(double));
@@ -192,7 +195,8 @@ static void test_hash_dx(void)
     double gfd[36], gref[36];
     fd(hash_loss, &c, c.x, nx, 1e-6, gfd);
     ref_hash_dx(&c.p, c.x, c.t, c.g, gref);
-    CHECK(cmp_d("hash dx ref", gref, gfd, nx, 1e-7, 1e-6), "hash encoding reference input gradient vs FD");
+    CHECK(cmp_d("hash dx ref", gref, gfd, nx, 1e-7, 1e-6), "hash encoding reference input gradient vs FD (c2f %g)",
+          c2f);
     CHECK(gref[30] == 0 && gref[35] == 0 && gref[31] != 0, "no gradient along an axis outside the box");
     nc_backend *bes[2] = {cl, rf};
     for (int k = 0; k < 2; k++) {
@@ -201,7 +205,8 @@ static void test_hash_dx(void)
         nc_hash_dx_args a = {x, t, g, d};
         CHECK(bes[k]->hash_dx(bes[k], &c.p, &a) == NC_OK, "%s", nc_last_error());
         float *r = down(d, nx);
-        CHECK(cmp_f("hash dx", r, gfd, nx, 1e-4, 1e-5), "%s hash encoding input gradient vs FD", bes[k]->name);
+        CHECK(cmp_f("hash dx", r, gfd, nx, 1e-4, 1e-5), "%s hash encoding input gradient vs FD (c2f %g)",
+              bes[k]->name, c2f);
         free(r);
         nc_buf_release(x);
         nc_buf_release(t);
@@ -742,8 +747,10 @@ int main(void)
     rf = th_open_ref();
     test_encoding(0, 1);
     test_encoding(1, 0);
-    test_hash();
-    test_hash_dx();
+    test_hash(0);
+    test_hash(2.3f); /* levels 0, 1 on, 2 at 0.35 */
+    test_hash_dx(0);
+    test_hash_dx(1.6f); /* level 0 on, 1 at 0.65, 2 and 3 off */
     test_hash_deterministic();
     for (int a = 0; a < NC_ACT_COUNT; a++)
         test_linear((nc_act)a);

@@ -77,6 +77,8 @@ typedef struct {
     int res[NC_HASH_MAX_LEVELS];
     float box_min[3], box_size;
     int accum;
+    float c2f; /* coarse to fine: > 0 weighs level l's features (and their
+                * gradients) by (1 - cos(pi clamp(c2f - l, 0, 1))) / 2; <= 0: all 1 */
 } nc_hash_params;
 void nc_hash_init_res(nc_hash_params *p, int base_res, double growth);
 size_t nc_hash_table_floats(const nc_hash_params *p);

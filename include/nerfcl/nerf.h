@@ -71,6 +71,13 @@ typedef struct {
      * the points' and the rays' backward) */
     int refine_cams, cam_start;
     float cam_lr_scale, cam_l2;
+    /* coarse to fine while refining (BARF, on the hash levels): at step s
+     * the first cam_c2f_from + (levels - cam_c2f_from) s / cam_c2f levels
+     * are on, the next fades in (backend.h, 1b); 0 steps: off.  A training
+     * step sets it for the steps and renders that follow; a model loaded
+     * from a checkpoint renders every level */
+    int cam_c2f;
+    float cam_c2f_from;
 } nc_nerf_config;
 #define NC_POS_HASH 2
 

@@ -325,7 +325,8 @@ static void hash_res(const nc_hash_params *p, int r[16])
         r[l] = l < p->levels ? p->res[l] : 0;
 }
 #define HASH_ARGS(p, r) (p)->n, (p)->levels, (p)->feats, (p)->log2_size, (r), (double)(p)->box_min[0], \
-                        (double)(p)->box_min[1], (double)(p)->box_min[2], (double)(p)->box_size
+                        (double)(p)->box_min[1], (double)(p)->box_min[2], (double)(p)->box_size, \
+                        (double)(p)->c2f
 
 static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
 {
@@ -333,7 +334,7 @@ static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_h
     KERNEL("hash", "hash_fwd");
     int r[16];
     hash_res(p, r);
-    NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbb", HASH_ARGS(p, r), a->x, a->table, a->out));
+    NC_CHECK(kargs(be, k, kname_, "iiiiRfffffbbb", HASH_ARGS(p, r), a->x, a->table, a->out));
     RUN1((size_t)p->n * p->levels);
     return NC_OK;
 }
@@ -346,7 +347,7 @@ static nc_status cb_hash_dx(nc_backend *be, const nc_hash_params *p, const nc_ha
     KERNEL("hash", "hash_dx");
     int r[16];
     hash_res(p, r);
-    NC_CHECK(kargs(be, k, kname_, "iiiiRffffibbbb", HASH_ARGS(p, r), p->accum, a->x, a->table, a->dout, a->dx));
+    NC_CHECK(kargs(be, k, kname_, "iiiiRfffffibbbb", HASH_ARGS(p, r), p->accum, a->x, a->table, a->dout, a->dx));
     RUN1(p->n);
     return NC_OK;
 }
@@ -371,7 +372,7 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
         int r[16];
         hash_res(p, r);
         int run = CLB(be)->cl->tun.hash_run;
-        NC_CHECK(kargs(be, k, kname_, "iiiiRffffbbbii", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at, run));
+        NC_CHECK(kargs(be, k, kname_, "iiiiRfffffbbbii", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at, run));
         RUN1(cdiv((size_t)p->n, (size_t)run) * p->levels);
     }
     KERNEL("hash", "hash_bwd_finish");

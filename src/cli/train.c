@@ -691,12 +691,15 @@ int nc_cmd_train(int argc, char **argv)
             rc.nerf.refine_cams = !strcmp(refine, "on");
         else if (!rc.nerf.refine_cams)
             rc.nerf.refine_cams = train.posed_by_sfm;
-        if (rc.nerf.refine_cams)
+        if (rc.nerf.refine_cams) {
             printf("cameras: refined while training (%s; per view a rotation and a translation, one focal scale; "
                    "from step %d at %g x the learning rate, L2 %g)\n",
                    !strcmp(refine, "on") ? "--refine-cameras on" : "poses from structure from motion",
                    rc.nerf.cam_start, (double)rc.nerf.cam_lr_scale, (double)rc.nerf.cam_l2);
-        else
+            if (rc.nerf.cam_c2f > 0 && rc.nerf.pos_enc == NC_POS_HASH)
+                printf("cameras: hash levels coarse to fine while refining: %g of %d on at step 0, all by step %d\n",
+                       (double)rc.nerf.cam_c2f_from, rc.nerf.hash_levels, rc.nerf.cam_c2f);
+        } else
             printf("cameras: as given (%s)\n", !strcmp(refine, "off") ? "--refine-cameras off"
                                                                        : "not from structure from motion");
         if (rc.nerf.ndc_near > 0)
@@ -1094,6 +1097,7 @@ static nc_status align_views(nc_backend *be, const nc_run_config *rc, const char
     c.cam_start = 0;
     c.cam_lr_scale = 1.0f;
     c.cam_l2 = 0.0f;
+    c.cam_c2f = 0; /* the trained scene, every level */
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
     nc_nerf *a = NULL;
     long step;

@@ -35,6 +35,8 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->cam_start = 100;
     c->cam_lr_scale = 0.1f;
     c->cam_l2 = 1e-3f;
+    c->cam_c2f = 0;
+    c->cam_c2f_from = 2.0f;
 }
 
 static nc_encode_params enc_pos(const nc_nerf *n, int rows)
@@ -668,6 +670,12 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     if (n->cams_base) {
         nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
         NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
+    }
+    if (c->pos_enc == NC_POS_HASH) { /* this step's coarse-to-fine levels (every hash call sees them) */
+        double lv = n->hash.levels, a = lv;
+        if (c->refine_cams && c->cam_c2f > 0)
+            a = c->cam_c2f_from + (lv - c->cam_c2f_from) * (double)step / c->cam_c2f;
+        n->hash.c2f = a < lv ? (float)(a > 0 ? a : 1e-30) : 0.0f;
     }
     if (c->occ_res > 0 && step % (uint32_t)c->occ_every == 0)
         NC_CHECK(occ_refresh(n, step));

@@ -1079,10 +1079,12 @@ static nc_status hash_setup_common(nc_op_case *c, const nc_shape *s, uint64_t se
     p->box_min[2] = -1.25f;
     p->box_size = 3.0f;
     p->accum = bwd && s->d[5];
+    if (s->d[6] & 2) /* coarse to fine: about half the levels on, one fading in, the rest 0 */
+        p->c2f = 0.5f * (float)p->levels + 0.37f;
     size_t nx = 3 * (size_t)p->n, nt = nc_hash_table_floats(p), no = (size_t)p->n * p->levels * p->feats;
     float *x = add(c, "x", NC_F32, NC_IN, nx);
     nc_fill_uniform(x, nx, seed, 0, -1.7f, 1.7f); /* some points outside the box: clamped */
-    if (s->d[6]) /* as marching makes them: runs of 48 steps of 0.01 along random rays */
+    if (s->d[6] & 1) /* as marching makes them: runs of 48 steps of 0.01 along random rays */
         for (size_t i = 0; i < (size_t)p->n; i++) {
             size_t r = i / 48, k = i % 48;
             float o[6];
@@ -1185,15 +1187,16 @@ static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1
 #define HASH_SHAPES                                                                                    \
     {{{1, 1, 2, 10, 4, 0}}, {{7, 4, 2, 12, 8, 1}}, {{93, 8, 4, 14, 16, 1}}, {{93, 2, 8, 8, 3, 0}},      \
      {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}},                 \
-     {{1000, 8, 2, 12, 4, 1, 1}}, {{12288, 16, 2, 16, 16, 0, 1}}}
+     {{1000, 8, 2, 12, 4, 1, 1}}, {{12288, 16, 2, 16, 16, 0, 1}}, {{93, 8, 4, 14, 16, 1, 2}},          \
+     {{1000, 8, 2, 12, 4, 1, 3}}}
 static const nc_op_desc op_hash_fwd = {
-    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, points along rays", 9, HASH_SHAPES,
+    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_fwd_setup, hash_fwd_run, hash_flops, hash_bytes};
 static const nc_op_desc op_hash_dx = {
-    "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, points along rays", 9, HASH_SHAPES,
+    "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_dx_setup, hash_dx_run, hash_flops, hash_bytes};
 static const nc_op_desc op_hash_bwd = {
-    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, points along rays", 9, HASH_SHAPES,
+    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
 
 /* ---- occupancy grid ----------------------------------------------------------- */

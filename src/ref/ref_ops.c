@@ -179,6 +179,16 @@ static void ref_hash_corners(const nc_hash_params *p, int l, const double *x, si
     }
 }
 
+/* level l's coarse-to-fine weight (backend.h, 1b): 1 unless c2f > 0 */
+static double ref_level_w(const nc_hash_params *p, int l)
+{
+    if (!(p->c2f > 0))
+        return 1;
+    double a = (double)p->c2f - l;
+    a = a < 0 ? 0 : a > 1 ? 1 : a;
+    return (1 - cos(3.14159265358979323846 * a)) / 2;
+}
+
 void ref_hash_fwd(const nc_hash_params *p, const double *x, const double *table, double *out)
 {
     int od = p->levels * p->feats;
@@ -191,7 +201,7 @@ void ref_hash_fwd(const nc_hash_params *p, const double *x, const double *table,
                 double acc = 0;
                 for (int j = 0; j < 8; j++)
                     acc += w[j] * table[slot[j] + f];
-                out[(size_t)i * od + l * p->feats + f] = acc;
+                out[(size_t)i * od + l * p->feats + f] = ref_level_w(p, l) * acc;
             }
         }
 }
@@ -228,7 +238,7 @@ void ref_hash_dx(const nc_hash_params *p, const double *x, const double *table, 
                     for (int m = 0; m < 3; m++)
                         if (m != k)
                             dw *= b[m] ? f[m] : 1 - f[m];
-                    g[k] += dot * dw * p->res[l] / p->box_size;
+                    g[k] += ref_level_w(p, l) * dot * dw * p->res[l] / p->box_size;
                 }
             }
         }
@@ -257,7 +267,7 @@ void ref_hash_bwd(const nc_hash_params *p, const double *x, const double *dout, 
             ref_hash_corners(p, l, x + 3 * (size_t)i, slot, w);
             for (int f = 0; f < p->feats; f++)
                 for (int j = 0; j < 8; j++) {
-                    double v = w[j] * dout[(size_t)i * od + l * p->feats + f];
+                    double v = ref_level_w(p, l) * w[j] * dout[(size_t)i * od + l * p->feats + f];
                     if (!(fabs(v) < 4194304.0))
                         bad = 1;
                     dtable[slot[j] + f] += v;
