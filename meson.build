@@ -12,6 +12,13 @@ oiio_dep = dependency('OpenImageIO')
 cjson_dep = dependency('libcjson')
 sqlite_dep = dependency('sqlite3')
 thread_dep = dependency('threads')
+# surface extraction for `nerfcl export --mesh` (OpenVDB's volumeToMesh;
+# Debian's libopenvdb-dev: its headers use TBB, no pkg-config file)
+cxx = meson.get_compiler('cpp')
+openvdb_dep = declare_dependency(dependencies : [cxx.find_library('openvdb'), dependency('tbb'), dependency('Imath')])
+if not cxx.has_header('openvdb/tools/VolumeToMesh.h')
+  error('OpenVDB headers not found: apt-get install libopenvdb-dev')
+endif
 
 # Kernels are compiled by the OpenCL driver without -cl-fast-relaxed-math;
 # the host reference must not use fast math either.
@@ -46,16 +53,22 @@ core_src = files(
   'src/io/checkpoint.c',
   'src/io/metrics.c',
   'src/io/plot.c',
+  'src/io/ply.c',
+  'src/io/mesh_cmp.c',
+  'src/app/run_config.c',
+  'src/app/run.c',
+  'src/app/export.c',
+  'src/app/isosurface_vdb.cpp',
 )
 
 nerfcl_lib = static_library('nerfcl', core_src, kernels_c,
   include_directories : [inc, include_directories('src/cl')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, m_dep, thread_dep])
 nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, m_dep, thread_dep])
 
-nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/run_config.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
   dependencies : nerfcl_dep, install : true)
 
 subdir('tests')

@@ -64,6 +64,8 @@ test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 1500)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
+test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()],
+     suite : 'io')
 
 # Fuzz targets (tests/fuzz): each parser's entry point runs on its seeds and
 # on every crash input once found and fixed (regress/) in every build; with
@@ -72,11 +74,12 @@ test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harn
 fuzz_targets = {
   'transforms' : [],
   'ckpt' : [],
-  'config' : [meson.project_source_root() / 'src' / 'cli' / 'run_config.c'],
+  'config' : [],
   'image' : [],
   'npy' : [],
   'colmap_bin' : [],
   'colmap_txt' : [],
+  'ply' : [],
 }
 foreach name, extra : fuzz_targets
   src = ['fuzz' / 'fuzz_' + name + '.c'] + extra

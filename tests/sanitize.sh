@@ -25,10 +25,10 @@ if [ ! -f "$b/build.ninja" ]; then
         -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
         > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
 fi
-targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt"}
+targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt ply"}
 limit=""
 [ -n "${FUZZ_SECONDS:-}" ] && limit="-max_total_time=$FUZZ_SECONDS"
-want="nerfcl tests/test_io tests/test_metrics tests/test_colmap tests/test_scene_kind"
+want="nerfcl tests/test_io tests/test_metrics tests/test_mesh tests/test_colmap tests/test_scene_kind"
 for t in $targets; do want="$want tests/fuzz_$t tests/fuzz_regress_$t"; done
 if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
     tail -30 "$b.build.log"

@@ -28,6 +28,9 @@ typedef struct {
 } nc_ckpt;
 
 nc_status nc_ckpt_write(const char *path, const nc_ckpt *c);
+/* Any file written the same way: PATH.tmp, fsync, rename, fsync of the
+ * directory; on failure PATH is left as it was. */
+nc_status nc_write_atomic(const char *path, const void *data, size_t len);
 /* Reads and validates (header size and every offset against the file). */
 nc_status nc_ckpt_read(const char *path, nc_ckpt *c);
 const nc_ckpt_tensor *nc_ckpt_find(const nc_ckpt *c, const char *name);

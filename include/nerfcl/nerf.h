@@ -169,6 +169,20 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
  * rgb [h][w][3], and depth/acc [h][w] when not NULL; deterministic sampling. */
 nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
                          float *acc);
+/* ... and where each pixel's expected depth lands, xyz [h][w][3] (origin +
+ * depth / opacity x the ray's direction, in the model's space: NDC for NDC
+ * rays) when not NULL */
+nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth, float *acc,
+                                float *xyz);
+/* The scene at count points xyz [count][3] (the model's space: world, or
+ * NDC for NDC rays; a contracted model maps them itself), seen along dirs
+ * [count][3] (NULL: the direction (0, 0, 1)): density sigma [count] and
+ * colour rgb [count][3] (either NULL to skip); the fine net where there is
+ * one.  In batches of the model's sample buffers. */
+nc_status nc_nerf_query(nc_nerf *n, const float *xyz, const float *dirs, long count, float *sigma, float *rgb);
+/* The occupancy mask [occ_res^3] (x fastest) as the marcher sees it; 0 when
+ * the model has none. */
+nc_status nc_nerf_occupancy(nc_nerf *n, int32_t *mask);
 /* The training cameras as corrected now (refine_cams; else as given):
  * cams [n_cams][NC_CAM_FLOATS], and the corrections [n_cams][NC_CORR_FLOATS]
  * when corr is not NULL (zeros without refinement). */

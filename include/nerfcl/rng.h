@@ -20,6 +20,7 @@ enum {
     NC_RNG_MARCH = 6,      /* offset of a marched ray's first step */
     NC_RNG_OCC = 7,        /* jitter of occupancy-grid probe points */
     NC_RNG_PERTURB = 8,    /* camera perturbation of the controlled refinement test */
+    NC_RNG_MESH = 9,       /* points sampled on a mesh (nc_mesh_compare) */
     NC_RNG_TEST = 100      /* test inputs */
 };
 

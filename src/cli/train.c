@@ -20,7 +20,8 @@
 #include "nerfcl/rng.h"
 #include "nerfcl/scene.h"
 #include "proc.h"
-#include "run_config.h"
+#include "../app/run.h"
+#include "../app/run_config.h"
 #include "core/vec3.h"
 
 int nc_cmd_train(int argc, char **argv);
@@ -55,18 +56,7 @@ static int mkdir_p(const char *path)
 
 static nc_status write_text_atomic(const char *path, const char *text)
 {
-    char tmp[2100];
-    snprintf(tmp, sizeof tmp, "%s.tmp", path);
-    FILE *f = fopen(tmp, "wb");
-    if (!f)
-        return nc_set_error(NC_ERR_IO, "%s: cannot create", tmp);
-    int ok = fputs(text, f) >= 0 && fflush(f) == 0 && fsync(fileno(f)) == 0;
-    ok = fclose(f) == 0 && ok;
-    if (!ok || rename(tmp, path) != 0) {
-        unlink(tmp);
-        return nc_set_error(NC_ERR_IO, "%s: write failed", path);
-    }
-    return NC_OK;
+    return nc_write_atomic(path, text, strlen(text));
 }
 
 /* The controlled test of camera refinement (--perturb-cameras R,T,F): every
@@ -269,82 +259,9 @@ static nc_status report_cameras(const char *run, nc_nerf *n, const nc_scene *sc,
     return s;
 }
 
-/* The checkpoint's tensors: every registered parameter set with its Adam
- * moments (nerf.h), then the occupancy density. */
-typedef struct {
-    int n;
-    char name[3 * NC_NERF_MAX_SETS + 1][64];
-    nc_buf *buf[3 * NC_NERF_MAX_SETS + 1];
-    size_t count[3 * NC_NERF_MAX_SETS + 1];
-} ckpt_slots;
 
-static void slots_of(nc_nerf *n, ckpt_slots *s)
-{
-    s->n = 0;
-    for (int k = 0; k < n->n_sets; k++) {
-        const nc_nerf_param_set *ps = &n->sets[k];
-        nc_buf *src[3] = {ps->param, ps->m, ps->v};
-        for (int p = 0; p < 3; p++) {
-            snprintf(s->name[s->n], sizeof s->name[0], "%s", ps->tensor[p]);
-            s->buf[s->n] = src[p];
-            s->count[s->n++] = ps->count;
-        }
-    }
-    if (n->occ_density) {
-        snprintf(s->name[s->n], sizeof s->name[0], "occ.density");
-        s->buf[s->n] = n->occ_density;
-        s->count[s->n++] = (size_t)n->cfg.occ_res * n->cfg.occ_res * n->cfg.occ_res;
-    }
-}
 
-static nc_status save_ckpt(const char *run, nc_nerf *n, const nc_run_config *rc, long step)
-{
-    ckpt_slots sl;
-    slots_of(n, &sl);
-    nc_ckpt c = {0};
-    nc_status s = NC_OK;
-    for (int i = 0; i < sl.n && s == NC_OK; i++) {
-        nc_ckpt_tensor *t = &c.t[c.n++];
-        snprintf(t->name, sizeof t->name, "%s", sl.name[i]);
-        t->count = sl.count[i];
-        t->data = malloc(t->count * 4);
-        s = n->be->buf_read(sl.buf[i], 0, t->count * 4, t->data);
-        for (size_t q = 0; s == NC_OK && q < t->count; q++)
-            if (!isfinite(t->data[q]))
-                s = nc_set_error(NC_ERR_NUMERIC, "%s became non-finite (element %zu is %g)", t->name, q,
-                                 (double)t->data[q]);
-    }
-    c.step = step;
-    c.config_json = nc_run_config_to_json(rc);
-    char path[2048];
-    snprintf(path, sizeof path, "%s/ckpt.safetensors", run);
-    if (s == NC_OK)
-        s = nc_ckpt_write(path, &c);
-    nc_ckpt_free(&c);
-    return s;
-}
 
-static nc_status load_ckpt(const char *path, nc_nerf *n, long *step)
-{
-    nc_ckpt c;
-    NC_CHECK(nc_ckpt_read(path, &c));
-    ckpt_slots sl;
-    slots_of(n, &sl);
-    nc_status s = NC_OK;
-    for (int i = 0; i < sl.n && s == NC_OK; i++) {
-        const nc_ckpt_tensor *t = nc_ckpt_find(&c, sl.name[i]);
-        if (!t || t->count != sl.count[i])
-            s = nc_set_error(NC_ERR_PARSE, "%s: tensor %s missing or of the wrong size for this model", path,
-                             sl.name[i]);
-        else
-            s = n->be->buf_write(sl.buf[i], 0, t->count * 4, t->data);
-    }
-    *step = c.step;
-    nc_ckpt_free(&c);
-    if (s == NC_OK)
-        s = nc_nerf_occ_reload(n);
-    return s;
-}
 
 
 /* ground truth of view i as RGB composited on bg */
@@ -379,35 +296,6 @@ static void unbounded_model(nc_nerf_config *c)
     printf("\n");
 }
 
-/* near/far of the config, or the scene's where the config leaves them 0 */
-static const char *scene_bounds(nc_nerf_config *c, const nc_scene *s)
-{
-    const char *from = "the config";
-    if (c->contract && c->box_size <= 0) { /* contracted space is the ball or cube of radius 2 */
-        c->box_min[0] = c->box_min[1] = c->box_min[2] = -2.0f;
-        c->box_size = 4.0f;
-        printf("scene box [-2 -2 -2] + 4 (contracted space: |x| > 1 is mapped into radius 2)\n");
-    }
-    if (c->ndc_near > 0 && c->box_size <= 0) { /* NDC space is the cube [-1, 1]^3 */
-        c->box_min[0] = c->box_min[1] = c->box_min[2] = -1.0f;
-        c->box_size = 2.0f;
-    }
-    if (c->box_size <= 0 && (c->pos_enc == NC_POS_HASH || c->occ_res > 0)) {
-        memcpy(c->box_min, s->box_min, sizeof c->box_min);
-        c->box_size = s->box_size;
-        printf("scene box [%.3g %.3g %.3g] + %.3g (from %s)\n", (double)c->box_min[0], (double)c->box_min[1],
-               (double)c->box_min[2], (double)c->box_size, s->box_from);
-    }
-    if (c->near <= 0) {
-        c->near = s->near;
-        from = s->bounds_from;
-    }
-    if (c->far <= 0) {
-        c->far = s->far;
-        from = s->bounds_from;
-    }
-    return from;
-}
 
 /* RUN/curve.png from the whole RUN/metrics.csv (resumed runs included):
  * train PSNR per logged step, held-out PSNR as dots */
@@ -707,7 +595,7 @@ int nc_cmd_train(int argc, char **argv)
         else if (rc.nerf.lindisp == 1)
             printf("rays: samples linear in disparity (forward-facing, NDC off)\n");
     }
-    const char *bounds = scene_bounds(&rc.nerf, &train);
+    const char *bounds = nc_run_scene_bounds(&rc.nerf, &train);
     printf("scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, train.n_views,
            train.w, train.h, train.channels == 4 ? "RGBA" : "RGB", (double)rc.nerf.near, (double)rc.nerf.far,
            bounds, have_val ? "" : "; no val split");
@@ -728,7 +616,7 @@ int nc_cmd_train(int argc, char **argv)
     if (getenv("NERFCL_DEBUG_NAN_STEP"))
         n->debug_nan_step = atol(getenv("NERFCL_DEBUG_NAN_STEP"));
     if (resume) {
-        if (load_ckpt(ckpt_path, n, &step0) != NC_OK)
+        if (nc_run_load_ckpt(ckpt_path, n, &step0) != NC_OK)
             return fail(NULL);
         printf("resumed %s at step %ld\n", ckpt_path, step0);
     } else {
@@ -781,7 +669,7 @@ int nc_cmd_train(int argc, char **argv)
             char sd[2100], cp[2200], *js = nc_run_config_to_json(&rc);
             snprintf(sd, sizeof sd, "%s/snap_%gmin", out, snap_min[snap_at]);
             snprintf(cp, sizeof cp, "%s/config.json", sd);
-            if (mkdir_p(sd) != 0 || write_text_atomic(cp, js) != NC_OK || save_ckpt(sd, n, &rc, step) != NC_OK)
+            if (mkdir_p(sd) != 0 || write_text_atomic(cp, js) != NC_OK || nc_run_save_ckpt(sd, n, &rc, step) != NC_OK)
                 fprintf(stderr, "%snerfcl: snapshot %s: %s\n", tty ? "\n" : "", sd, nc_last_error());
             free(js);
             snap_at++;
@@ -825,7 +713,7 @@ int nc_cmd_train(int argc, char **argv)
             fprintf(mcsv, "%d,%.3f,%.6g,%.4f,%s,%.6g\n", done, now() - t0, mf, nc_psnr_from_mse(mf),
                     evald ? (snprintf(bar_val, sizeof bar_val, "%.4f", val_psnr), bar_val) : "", (double)lr);
         if (rc.ckpt_every > 0 && done % rc.ckpt_every == 0) {
-            nc_status cs = save_ckpt(out, n, &rc, done);
+            nc_status cs = nc_run_save_ckpt(out, n, &rc, done);
             if (cs == NC_ERR_NUMERIC) {
                 fprintf(stderr, "%snerfcl: step %d: %s; stopping (last checkpoint %s/ckpt.safetensors kept)\n", tty ? "\n" : "", done,
                         nc_last_error(), out);
@@ -868,7 +756,7 @@ int nc_cmd_train(int argc, char **argv)
         rc_exit = 2;
     }
     if (rc_exit != 3) {
-        nc_status cs = save_ckpt(out, n, &rc, step);
+        nc_status cs = nc_run_save_ckpt(out, n, &rc, step);
         if (cs == NC_ERR_NUMERIC) {
             fprintf(stderr, "nerfcl: step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)\n", step,
                     nc_last_error(), out);
@@ -1112,7 +1000,7 @@ static nc_status align_views(nc_backend *be, const nc_run_config *rc, const char
         cams[(size_t)i * NC_CAM_FLOATS] *= fs, cams[(size_t)i * NC_CAM_FLOATS + 1] *= fs;
     nc_status s = nc_nerf_create(be, &c, &a);
     if (s == NC_OK)
-        s = load_ckpt(kpath, a, &step);
+        s = nc_run_load_ckpt(kpath, a, &step);
     for (int k = 0; s == NC_OK && k < a->n_sets; k++)
         a->sets[k].first_step = 0xffffffffu; /* the scene frozen */
     if (s == NC_OK)
@@ -1202,7 +1090,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     if (nc_scene_load_opts(data ? data : rc.data, orbit ? "train" : split, downscale > 0 ? downscale : rc.downscale,
                            &lo, &sc) != NC_OK)
         return fail(NULL);
-    scene_bounds(&rc.nerf, &sc);
+    nc_run_scene_bounds(&rc.nerf, &sc);
     if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)
         return fail("--frames must be >= 1");
     nc_backend *be;
@@ -1210,7 +1098,7 @@ static int render_or_eval(int argc, char **argv, int eval)
         return fail(NULL);
     nc_nerf *n;
     long step;
-    if (nc_nerf_create(be, &rc.nerf, &n) != NC_OK || load_ckpt(kpath, n, &step) != NC_OK)
+    if (nc_nerf_create(be, &rc.nerf, &n) != NC_OK || nc_run_load_ckpt(kpath, n, &step) != NC_OK)
         return fail(NULL);
     if (mkdir_p(odir) != 0) {
         fprintf(stderr, "nerfcl: %s: cannot create\n", odir);

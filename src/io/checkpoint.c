@@ -27,6 +27,32 @@ static nc_status write_all(int fd, const void *p, size_t n, const char *path)
     return NC_OK;
 }
 
+/* the temp file written (status s so far): fsync, close, rename over path,
+ * fsync of the directory; on any failure the temp file goes and path stays */
+static nc_status commit_tmp(int fd, const char *tmp, const char *path, nc_status s)
+{
+    if (s == NC_OK && fsync(fd) != 0)
+        s = nc_set_error(NC_ERR_IO, "%s: fsync failed", tmp);
+    if (close(fd) != 0 && s == NC_OK)
+        s = nc_set_error(NC_ERR_IO, "%s: close failed", tmp);
+    if (s != NC_OK) {
+        unlink(tmp);
+        return s;
+    }
+    if (rename(tmp, path) != 0) {
+        unlink(tmp);
+        return nc_set_error(NC_ERR_IO, "%s: cannot rename the finished file into place", path);
+    }
+    char dirbuf[4096];
+    snprintf(dirbuf, sizeof dirbuf, "%s", path);
+    int dfd = open(dirname(dirbuf), O_RDONLY);
+    if (dfd >= 0) {
+        fsync(dfd);
+        close(dfd);
+    }
+    return NC_OK;
+}
+
 nc_status nc_ckpt_write(const char *path, const nc_ckpt *c)
 {
     cJSON *h = cJSON_CreateObject(), *meta = cJSON_CreateObject();
@@ -79,26 +105,17 @@ nc_status nc_ckpt_write(const char *path, const nc_ckpt *c)
         }
     }
     free(hs);
-    if (s == NC_OK && fsync(fd) != 0)
-        s = nc_set_error(NC_ERR_IO, "%s: fsync failed", tmp);
-    if (close(fd) != 0 && s == NC_OK)
-        s = nc_set_error(NC_ERR_IO, "%s: close failed", tmp);
-    if (s != NC_OK) {
-        unlink(tmp);
-        return s;
-    }
-    if (rename(tmp, path) != 0) {
-        unlink(tmp);
-        return nc_set_error(NC_ERR_IO, "%s: cannot rename the finished checkpoint into place", path);
-    }
-    char dirbuf[4096];
-    snprintf(dirbuf, sizeof dirbuf, "%s", path);
-    int dfd = open(dirname(dirbuf), O_RDONLY);
-    if (dfd >= 0) {
-        fsync(dfd);
-        close(dfd);
-    }
-    return NC_OK;
+    return commit_tmp(fd, tmp, path, s);
+}
+
+nc_status nc_write_atomic(const char *path, const void *data, size_t len)
+{
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd < 0)
+        return nc_set_error(NC_ERR_IO, "%s: cannot create (%s)", tmp, strerror(errno));
+    return commit_tmp(fd, tmp, path, write_all(fd, data, len, tmp));
 }
 
 void nc_ckpt_free(nc_ckpt *c)

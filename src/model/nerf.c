@@ -777,6 +777,12 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
 nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth,
                          float *acc)
 {
+    return nc_nerf_render_points(n, cam, w, h, rgb, depth, acc, NULL);
+}
+
+nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth, float *acc,
+                                float *xyz)
+{
     nc_backend *be = n->be;
     const nc_nerf_config *c = &n->cfg;
     NC_CHECK(be->buf_write(n->render_cam, 0, 4 * NC_CAM_FLOATS, cam));
@@ -800,8 +806,78 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
             NC_CHECK(be->buf_read(o_depth, 0, 4 * (size_t)rays, depth + first));
         if (acc)
             NC_CHECK(be->buf_read(o_acc, 0, 4 * (size_t)rays, acc + first));
+        if (xyz) { /* o + (depth / acc) d, in the model's space */
+            float *h_o = malloc(12 * (size_t)rays), *h_d = malloc(12 * (size_t)rays), *h_t = malloc(4 * (size_t)rays);
+            float *h_a = malloc(4 * (size_t)rays);
+            nc_status s = h_o && h_d && h_t && h_a ? NC_OK : nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+            if (s == NC_OK)
+                s = be->buf_read(n->origins, 0, 12 * (size_t)rays, h_o);
+            if (s == NC_OK)
+                s = be->buf_read(n->dirs, 0, 12 * (size_t)rays, h_d);
+            if (s == NC_OK)
+                s = be->buf_read(o_depth, 0, 4 * (size_t)rays, h_t);
+            if (s == NC_OK)
+                s = be->buf_read(o_acc, 0, 4 * (size_t)rays, h_a);
+            for (int r = 0; s == NC_OK && r < rays; r++) {
+                float t = h_a[r] > 0 ? h_t[r] / h_a[r] : 0.0f;
+                for (int k = 0; k < 3; k++)
+                    xyz[3 * (first + (size_t)r) + k] = h_o[3 * r + k] + t * h_d[3 * r + k];
+            }
+            free(h_o);
+            free(h_d);
+            free(h_t);
+            free(h_a);
+            NC_CHECK(s);
+        }
     }
     return NC_OK;
+}
+
+nc_status nc_nerf_query(nc_nerf *n, const float *xyz, const float *dirs, long count, float *sigma, float *rgb)
+{
+    nc_backend *be = n->be;
+    const nc_nerf_config *c = &n->cfg;
+    int k = c->n_fine > 0;
+    nc_mlp *m = k ? n->fine : n->coarse;
+    long batch = (long)c->chunk * (k ? c->n_coarse + c->n_fine : c->n_coarse);
+    float *d = dirs ? NULL : malloc(12 * (size_t)batch);
+    if (!dirs && !d)
+        return nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+    for (long q = 0; !dirs && q < batch; q++)
+        d[3 * q] = 0.0f, d[3 * q + 1] = 0.0f, d[3 * q + 2] = 1.0f;
+    nc_status s = NC_OK;
+    for (long first = 0; first < count && s == NC_OK; first += batch) {
+        int S = (int)(count - first < batch ? count - first : batch);
+        if ((s = be->buf_write(n->xyz, 0, 12 * (size_t)S, xyz + 3 * first)) != NC_OK)
+            break;
+        if (n->enc->map && (s = n->enc->map(n, S)) != NC_OK)
+            break;
+        if ((s = n->enc->forward(n, k, S, n->net[k].enc_pos)) != NC_OK)
+            break;
+        if (c->net.view_dep) {
+            nc_encode_params e2 = enc_dir(n, S);
+            if ((s = be->buf_write(n->viewdir, 0, 12 * (size_t)S, dirs ? dirs + 3 * first : d)) != NC_OK ||
+                (s = be->encode_fwd(be, &e2, n->viewdir, n->net[k].enc_dir)) != NC_OK)
+                break;
+        }
+        nc_buf *in[2] = {n->net[k].enc_pos, n->net[k].enc_dir};
+        if ((s = nc_mlp_forward(m, in, S)) != NC_OK)
+            break;
+        if (sigma && (s = be->buf_read(nc_mlp_output(m, 0), 0, 4 * (size_t)S, sigma + first)) != NC_OK)
+            break;
+        if (rgb)
+            s = be->buf_read(nc_mlp_output(m, 1), 0, 12 * (size_t)S, rgb + 3 * first);
+    }
+    free(d);
+    return s;
+}
+
+nc_status nc_nerf_occupancy(nc_nerf *n, int32_t *mask)
+{
+    if (!n->occ)
+        return NC_OK;
+    size_t G = (size_t)n->cfg.occ_res;
+    return n->be->buf_read(n->occ, 0, 4 * G * G * G, mask);
 }
 
 nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr)

@@ -1,6 +1,6 @@
 /* Fuzz target: run configs / presets and network descriptions (JSON). */
 #include "fuzz_util.h"
-#include "cli/run_config.h"
+#include "app/run_config.h"
 #include "nerfcl/mlp.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
