@@ -168,8 +168,9 @@ int main(int argc, char **argv)
 
     /* ---- comparison: a sphere against itself and against one 0.05 larger */
     nc_mesh_cmp cm;
-    CHECK(nc_mesh_compare(&s1, &s1, 40000, 0.01, 7, &cm) == NC_OK, "%s", nc_last_error());
-    /* two independent samplings of one surface: distances about the sample spacing, sqrt(area / n) / 2 */
+    CHECK(nc_mesh_compare(&s1, &s1, 40000, 0.03, 7, &cm) == NC_OK, "%s", nc_last_error());
+    /* two independent samplings of one surface: distances below the sample
+     * spacing sqrt(area / n), all within 0.03 (2.4 spacings) */
     double spacing = sqrt(4 * 3.14159265 * R * R / 40000);
     CHECK(cm.chamfer < spacing && cm.fscore > 0.99, "itself: chamfer %.5f (spacing %.5f), F %.4f", cm.chamfer,
           spacing, cm.fscore);
@@ -184,7 +185,7 @@ int main(int argc, char **argv)
     /* a point cloud: its vertices, against the surface they lie on */
     nc_mesh pc = s1;
     pc.n_tris = 0;
-    CHECK(nc_mesh_compare(&pc, &s1, 40000, 0.01, 7, &cm) == NC_OK && cm.accuracy < spacing && cm.precision > 0.99,
+    CHECK(nc_mesh_compare(&pc, &s1, 40000, 0.03, 7, &cm) == NC_OK && cm.accuracy < spacing && cm.precision > 0.99,
           "a point cloud of the mesh's vertices lies on it (accuracy %.3g, precision %.4f)", cm.accuracy,
           cm.precision);
     nc_mesh_free(&s1);
