@@ -84,6 +84,24 @@ bad() { # name, expected-substring, command...
     err=$("$@" 2>&1 >/dev/null); rc=$?
     check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
 }
+# the scene's geometry: 300 steps of fast on 50x50 (true cameras), the
+# surface exported at a 96^3 grid and the depth points of every 4th pixel,
+# each against the true mesh (data/objects/gt_mesh.ply, Blender's): measured
+# chamfer 0.052 / F-score 0.42 at 1% of the box for the mesh, 0.045 / 0.51
+# for the points (146^3 default grid); a mesh shifted by 0.1 gives chamfer
+# above 0.1
+"$nerfcl" train "$data" --out "$tmp/geo" --preset fast --downscale 4 --iters 300 --set eval_every=0 > "$tmp/geo.log" 2>&1
+"$nerfcl" export "$tmp/geo" --mesh "$tmp/geo/mesh.ply" --point-cloud "$tmp/geo/points.ply" --resolution 96 --stride 4 --compare "$data/gt_mesh.ply" > "$tmp/geo-x.log" 2>&1; rc=$?
+gm=$(sed -n 's/^.*mesh.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
+gp=$(sed -n 's/^.*points.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
+check "export: the mesh near the true surface (chamfer, F-score: ${gm:-none}; exit $rc)" "[ $rc -eq 0 ] && echo '$gm' | awk '{ exit !(NF == 2 && \$1 < 0.08 && \$2 > 0.3) }' && grep -q 'surface at density .* (the median density where' $tmp/geo-x.log"
+check "export: the point cloud near the true surface (chamfer, F-score: ${gp:-none})" "echo '$gp' | awk '{ exit !(NF == 2 && \$1 < 0.08 && \$2 > 0.3) }'"
+check "export: binary PLY with colours and normals" "head -c 400 $tmp/geo/mesh.ply | grep -aq 'format binary_little_endian' && head -c 400 $tmp/geo/mesh.ply | grep -aq 'property uchar red' && head -c 400 $tmp/geo/mesh.ply | grep -aq 'property float nx'"
+bad "export without an output" "--mesh OUT.ply and/or --point-cloud" "$nerfcl" export "$tmp/geo"
+bad "export of a missing run" "nothing/config.json" "$nerfcl" export "$tmp/nothing" --mesh "$tmp/x.ply"
+printf 'ply\nformat ascii 1.0\nelement vertex 1\nend_header\n' > "$tmp/bad.ply"
+bad "export --compare with a bad PLY" "bad.ply: the vertex element has no x, y and z" "$nerfcl" export "$tmp/geo" --mesh "$tmp/x.ply" --compare "$tmp/bad.ply"
+bad "export --resolution out of range" "resolution must be" "$nerfcl" export "$tmp/geo" --mesh "$tmp/x.ply" --resolution 3
 mkdir -p "$tmp/s1"
 bad "missing scene" "transforms_train.json" "$nerfcl" train "$tmp/nothing" --out "$tmp/x"
 printf '{"camera_angle_x": 0.7, "frames": [' > "$tmp/s1/transforms_train.json"
