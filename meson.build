@@ -58,6 +58,7 @@ core_src = files(
   'src/app/run_config.c',
   'src/app/run.c',
   'src/app/export.c',
+  'src/app/grid.c',
 )
 
 # OpenVDB's and TBB's headers are compiled into the shim: the sanitized

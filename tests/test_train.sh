@@ -84,6 +84,19 @@ bad() { # name, expected-substring, command...
     err=$("$@" 2>&1 >/dev/null); rc=$?
     check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
 }
+# grids sized by the scene: the same scene at 100x100 and 200x200 picks
+# different finest levels, tables and occupancy grids (printed, and in
+# config.json); an explicit value stays
+for ds in 2 1; do
+    "$nerfcl" train "$data" --out "$tmp/grid$ds" --preset fast --downscale $ds --iters 1 --set eval_every=0 > "$tmp/grid$ds.log" 2>&1
+done
+g2=$(sed -n 's/^hash grid: finest level \([0-9]*\) .*table 2^\([0-9]*\) .*occupancy grid \([0-9]*\)^3.*/\1 \2 \3/p' "$tmp/grid2.log")
+g1=$(sed -n 's/^hash grid: finest level \([0-9]*\) .*table 2^\([0-9]*\) .*occupancy grid \([0-9]*\)^3.*/\1 \2 \3/p' "$tmp/grid1.log")
+cfg2=$(grep -o '"hash_max_res":[^,]*' "$tmp/grid2/config.json" | tr -dc 0-9)
+check "grids sized by the scene: 100x100 picks '${g2:-none}', 200x200 '${g1:-none}' (finest level, log2 table, occupancy; config.json ${cfg2:-none})" "echo '$g2 $g1' | awk '{ exit !(NF == 6 && \$4 > 1.8 * \$1 && \$5 > \$2 && \$6 > \$3) }' && [ '${g2%% *}' = '$cfg2' ]"
+"$nerfcl" train "$data" --out "$tmp/gridset" --preset fast --downscale 2 --iters 1 --set eval_every=0 --set hash_max_res=512 > "$tmp/gridset.log" 2>&1
+cfgs=$(grep -o '"hash_max_res":[^,]*' "$tmp/gridset/config.json" | tr -dc 0-9)
+check "an explicit hash_max_res stays (${cfgs:-none})" "[ '$cfgs' = 512 ] && grep -q '^hash grid: table 2^' $tmp/gridset.log"
 # the scene's geometry: 300 steps of fast on 50x50 (true cameras), the
 # surface exported at a 96^3 grid and the depth points of every 4th pixel,
 # each against the true mesh (data/objects/gt_mesh.ply, Blender's): measured
@@ -158,7 +171,7 @@ fi
 garden="$(dirname "$data")/garden"
 ub="--preset fast --downscale 2 --set n_rays=256 --set eval_every=0"
 resume_exact garden "$garden" 40 17 $ub
-check "garden: unbounded, marched in contracted space, far inf and the kind in config.json" "grep -q '^scene kind: unbounded (opaque images' $tmp/garden-a.log && grep -q 'occupancy grid 64^3 over contracted space' $tmp/garden-a.log && grep -q '\"far\":[[:space:]]*\"inf\"' $tmp/garden-a/config.json && grep -q '\"scene_kind\":[[:space:]]*\"unbounded\"' $tmp/garden-a/config.json"
+check "garden: unbounded, marched in contracted space, far inf and the kind in config.json" "grep -q '^scene kind: unbounded (opaque images' $tmp/garden-a.log && grep -q 'occupancy grid [0-9]*^3 over contracted space' $tmp/garden-a.log && grep -q '\"far\":[[:space:]]*\"inf\"' $tmp/garden-a/config.json && grep -q '\"scene_kind\":[[:space:]]*\"unbounded\"' $tmp/garden-a/config.json"
 "$nerfcl" eval "$tmp/garden-a" --limit 2 > "$tmp/ub-e.log" 2>&1; rc=$?
 check "garden: eval of the unbounded run (exit $rc)" "[ $rc -eq 0 ] && grep -q '2 views of test at step 40: psnr' $tmp/ub-e.log"
 "$nerfcl" render "$tmp/garden-a" --cameras orbit --frames 2 --depth > "$tmp/ub-o.log" 2>&1; rc=$?

@@ -6,9 +6,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "grid.h"
 #include "isosurface.h"
 
-#define EXPORT_MAX_RES 768
+#define EXPORT_MAX_RES 512
 
 /* the region the model holds, in its own space */
 static void model_region(const nc_nerf_config *c, float lo[3], float *size, const char **what)
@@ -155,20 +156,14 @@ nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int 
         if (c->ndc_near > 0) {
             foot = size / (w > h ? w : h);
             snprintf(res_why, sizeof res_why, "one cell per pixel of the %dx%d views", w, h);
+        } else if (c->contract) { /* cameras inside the region: at their median distance from the centre */
+            double med = nc_median_camera_distance(cams, n_views);
+            foot = med / cams[0];
+            snprintf(res_why, sizeof res_why, "a pixel at the cameras' median distance from the centre, %.3g, is "
+                     "%.3g wide", med, foot);
         } else {
-            double dmin = INFINITY;
-            for (int v = 0; v < n_views; v++) {
-                const float *cm = cams + (size_t)v * NC_CAM_FLOATS;
-                double d2 = 0, ctr[3] = {cm[7], cm[11], cm[15]};
-                for (int k = 0; k < 3; k++) { /* distance to the region (a cube) */
-                    double e = fmax(fmax(lo[k] - ctr[k], ctr[k] - (lo[k] + size)), 0.0);
-                    d2 += e * e;
-                }
-                dmin = fmin(dmin, sqrt(d2));
-            }
-            if (!(dmin > 0.05 * size)) /* cameras inside the region: its tenth */
-                dmin = 0.05 * size;
-            foot = dmin / cams[0];
+            double dmin;
+            foot = nc_pixel_footprint(cams, n_views, lo, size, &dmin);
             snprintf(res_why, sizeof res_why, "a pixel seen from the nearest camera, %.3g away, is %.3g wide", dmin,
                      foot);
         }

@@ -20,6 +20,7 @@
 #include "nerfcl/rng.h"
 #include "nerfcl/scene.h"
 #include "proc.h"
+#include "../app/grid.h"
 #include "../app/run.h"
 #include "../app/run_config.h"
 #include "core/vec3.h"
@@ -571,6 +572,10 @@ int nc_cmd_train(int argc, char **argv)
             rc.nerf.ndc_near = 0.0f;
         if (rc.nerf.ndc_near <= 0 && train.kind == NC_KIND_FORWARD) /* unbounded in depth without NDC */
             rc.nerf.lindisp = 1;
+        char grids[768];
+        nc_size_grids(&rc.nerf, &train, grids, sizeof grids); /* before the kind's model: it prints them */
+        if (grids[0])
+            printf("%s (from the scene; --set hash_max_res / hash_log2_size / occ_res to choose)\n", grids);
         if (train.kind == NC_KIND_UNBOUNDED)
             unbounded_model(&rc.nerf);
         /* camera refinement: the poses of structure from motion are a few
