@@ -15,6 +15,7 @@ thread_dep = dependency('threads')
 # surface extraction for `nerfcl export --mesh` (OpenVDB's volumeToMesh;
 # Debian's libopenvdb-dev: its headers use TBB, no pkg-config file)
 cxx = meson.get_compiler('cpp')
+mhd_dep = dependency('libmicrohttpd') # nerfcl view: the viewer's HTTP server
 openvdb_dep = declare_dependency(dependencies : [cxx.find_library('openvdb'), dependency('tbb'), dependency('Imath')])
 if not cxx.has_header('openvdb/tools/VolumeToMesh.h')
   error('OpenVDB headers not found: apt-get install libopenvdb-dev')
@@ -32,6 +33,7 @@ endif
 
 inc = include_directories('include')
 subdir('kernels')
+subdir('web')
 
 core_src = files(
   'src/core/status.c',
@@ -59,6 +61,7 @@ core_src = files(
   'src/app/run.c',
   'src/app/export.c',
   'src/app/grid.c',
+  'src/app/viewer.c',
 )
 
 # OpenVDB's and TBB's headers are compiled into the shim: the sanitized
@@ -67,14 +70,14 @@ core_src = files(
 iso_args = get_option('b_sanitize') != 'none' ? ['-fno-sanitize=all'] : []
 isovdb_lib = static_library('nerfcl_isovdb', 'src/app/isosurface_vdb.cpp', include_directories : inc,
   dependencies : openvdb_dep, cpp_args : iso_args)
-nerfcl_lib = static_library('nerfcl', core_src, kernels_c, link_whole : isovdb_lib,
+nerfcl_lib = static_library('nerfcl', core_src, kernels_c, web_c, link_whole : isovdb_lib,
   include_directories : [inc, include_directories('src/cl')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep])
 nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep])
 
-nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/view.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
   dependencies : nerfcl_dep, install : true)
 
 subdir('tests')

@@ -60,6 +60,12 @@ test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_
      env : test_env, suite : 'nerf', timeout : 900)
 imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
+imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
+# the viewer in headless Chromium (skipped, saying so, where it is not installed)
+test('viewer', find_program('python3'),
+     args : [meson.current_source_dir() / 'viewer_test.py', nerfcl_exe, imgpsnr,
+             meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
+     env : test_env, suite : 'viewer', timeout : 600)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 1500)
@@ -80,6 +86,7 @@ fuzz_targets = {
   'colmap_bin' : [],
   'colmap_txt' : [],
   'ply' : [],
+  'view' : [],
 }
 foreach name, extra : fuzz_targets
   src = ['fuzz' / 'fuzz_' + name + '.c'] + extra

@@ -25,7 +25,7 @@ if [ ! -f "$b/build.ninja" ]; then
         -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
         > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
 fi
-targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt ply"}
+targets=${FUZZ_ONLY:-"transforms ckpt config image npy colmap_bin colmap_txt ply view"}
 limit=""
 [ -n "${FUZZ_SECONDS:-}" ] && limit="-max_total_time=$FUZZ_SECONDS"
 want="nerfcl tests/test_io tests/test_metrics tests/test_mesh tests/test_colmap tests/test_scene_kind"

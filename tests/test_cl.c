@@ -28,11 +28,11 @@ int main(void)
         if (s != NC_OK)
             printf("refused %-9s: %s\n", wrong[i], nc_last_error());
     }
-    /* vector and key arguments: hash_fwd(int x4, int16 res, float x4, 3 buffers),
+    /* vector and key arguments: hash_fwd(int x4, int16 res, float x5, 3 buffers),
      * march(..., uint2 key, uint step, ...) */
     CHECK(nc_cl_kernel(c, "hash", "hash_fwd", &k) == NC_OK, "%s", nc_last_error());
-    CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiRffffbbb") == NC_OK, "hash_fwd's format passes: %s", nc_last_error());
-    CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiiffffbbb") != NC_OK, "an int where hash_fwd takes int16 is refused");
+    CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiRfffffbbb") == NC_OK, "hash_fwd's format passes: %s", nc_last_error());
+    CHECK(nc_cl_check_args(c, k, "hash_fwd", "iiiiifffffbbb") != NC_OK, "an int where hash_fwd takes int16 is refused");
     CHECK(nc_cl_kernel(c, "occ", "march", &k) == NC_OK, "%s", nc_last_error());
     CHECK(nc_cl_check_args(c, k, "march", "iiiiifffffiifkubbbbbbbbbb") == NC_OK, "march's format passes: %s",
           nc_last_error());

@@ -13,6 +13,7 @@ int nc_cmd_render(int argc, char **argv);
 int nc_cmd_eval(int argc, char **argv);
 int nc_cmd_colmap(int argc, char **argv);
 int nc_cmd_export(int argc, char **argv);
+int nc_cmd_view(int argc, char **argv);
 
 static void usage(FILE *f)
 {
@@ -22,6 +23,7 @@ static void usage(FILE *f)
             "  train DATA --out RUN      fit a scene (Blender, LLFF or COLMAP); see 'nerfcl train --help'\n"
             "  render RUN [--split test] render a split's cameras from a run, with PSNR\n"
             "  eval RUN [--split test]   PSNR and SSIM per view and mean -> RUN/eval.json\n"
+            "  view RUN [--port P]       the run in the browser (http://127.0.0.1:P/); see 'nerfcl view --help'\n"
             "  export RUN --mesh OUT.ply the scene's surface as a coloured mesh (or --point-cloud);\n"
             "                            see 'nerfcl export --help'\n"
             "  colmap PHOTOS --out SCENE camera poses from photos with COLMAP, undistorted to a\n"
@@ -80,6 +82,8 @@ int main(int argc, char **argv)
         return nc_cmd_colmap(argc - 2, argv + 2);
     if (strcmp(cmd, "export") == 0)
         return nc_cmd_export(argc - 2, argv + 2);
+    if (strcmp(cmd, "view") == 0)
+        return nc_cmd_view(argc - 2, argv + 2);
     if (strcmp(cmd, "devices") == 0)
         return cmd_devices(argc - 2, argv + 2);
     if (strcmp(cmd, "version") == 0 || strcmp(cmd, "--version") == 0) {

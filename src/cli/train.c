@@ -809,6 +809,44 @@ static float *replace_views(nc_scene *s, int frames, const char *prefix)
     return s->cams;
 }
 
+/* one camera from FILE.json: {"c2w": [12 numbers, row-major 3x4], "fx", "fy",
+ * "w", "h"} (what the viewer's page reports as window.viewerState.camera) */
+static int make_camera(nc_scene *s, const char *path)
+{
+    char *txt = nc_read_text(path);
+    if (!txt) {
+        fprintf(stderr, "nerfcl: %s: cannot read\n", path);
+        return -1;
+    }
+    cJSON *j = cJSON_Parse(txt), *m = cJSON_GetObjectItem(j, "c2w");
+    free(txt);
+    double v[16];
+    const char *names[4] = {"fx", "fy", "w", "h"};
+    int ok = j && cJSON_IsArray(m) && cJSON_GetArraySize(m) == 12;
+    for (int k = 0; ok && k < 12; k++) {
+        cJSON *e = cJSON_GetArrayItem(m, k);
+        ok = cJSON_IsNumber(e) && isfinite(v[k] = e->valuedouble) && fabs(v[k]) < 1e6;
+    }
+    for (int k = 0; ok && k < 4; k++) {
+        cJSON *e = cJSON_GetObjectItem(j, names[k]);
+        ok = cJSON_IsNumber(e) && isfinite(v[12 + k] = e->valuedouble) && v[12 + k] > 0 && v[12 + k] < 1e6;
+    }
+    ok = ok && v[14] == floor(v[14]) && v[15] == floor(v[15]) && v[14] >= 1 && v[15] >= 1 && v[14] <= 8192 &&
+         v[15] <= 8192;
+    cJSON_Delete(j);
+    if (!ok) {
+        fprintf(stderr, "nerfcl: %s: needs c2w (12 finite numbers), fx, fy > 0 and whole w, h 1..8192\n", path);
+        return -1;
+    }
+    float *c = replace_views(s, 1, "camera");
+    c[0] = (float)v[12], c[1] = (float)v[13], c[2] = (float)(0.5 * v[14]), c[3] = (float)(0.5 * v[15]);
+    for (int k = 0; k < 12; k++)
+        c[4 + k] = (float)v[k];
+    s->w = (int)v[14];
+    s->h = (int)v[15];
+    return 0;
+}
+
 /* camera-to-world from its back axis (camera +z), an up hint and position */
 static void look_pose(float *c, const double back_in[3], const double up_hint[3], const double pos[3])
 {
@@ -970,7 +1008,8 @@ static void usage_render(FILE *f)
 {
     fprintf(f, "usage: nerfcl render|eval RUN [--data DIR] [--cameras test|val|train|orbit|spiral] [--frames N]\n"
                "                          [--depth] [--opacity] [--downscale N] [--out DIR] [--limit N] [--device D]\n"
-               "                          [--align-steps N]\n"
+               "                          [--align-steps N] [--camera FILE.json]\n"
+               "--camera: one view from {\"c2w\": [3x4 row-major], \"fx\", \"fy\", \"w\", \"h\"} (the viewer's camera).\n"
                "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
                "scene frozen (N steps, 100; 0: off) and reports the PSNR with and without that alignment.\n");
 }
@@ -1025,7 +1064,7 @@ static nc_status align_views(nc_backend *be, const nc_run_config *rc, const char
  * and render | ground truth | error side by side for a look */
 static int render_or_eval(int argc, char **argv, int eval)
 {
-    const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL;
+    const char *run = NULL, *data = NULL, *split = "test", *out = NULL, *device = NULL, *camera = NULL;
     int limit = 0, frames = 60, want_depth = 0, want_acc = 0, downscale = 0, align_steps = 100;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
@@ -1043,6 +1082,8 @@ static int render_or_eval(int argc, char **argv, int eval)
             limit = atoi(v);
         else if (OPT("--cameras"))
             split = v;
+        else if (OPT("--camera"))
+            camera = v, split = "camera";
         else if (OPT("--frames"))
             frames = atoi(v);
         else if (OPT("--downscale"))
@@ -1083,7 +1124,7 @@ static int render_or_eval(int argc, char **argv, int eval)
     if (s != NC_OK)
         return fail(NULL);
     nc_scene sc;
-    int orbit = !strcmp(split, "orbit") || !strcmp(split, "spiral"); /* a generated path */
+    int orbit = !strcmp(split, "orbit") || !strcmp(split, "spiral") || camera; /* a generated path, or one camera */
     if (orbit && eval) {
         fprintf(stderr, "nerfcl eval: the %s path has no ground truth; use --split test|val|train\n", split);
         return 2;
@@ -1096,7 +1137,10 @@ static int render_or_eval(int argc, char **argv, int eval)
                            &lo, &sc) != NC_OK)
         return fail(NULL);
     nc_run_scene_bounds(&rc.nerf, &sc);
-    if (orbit && (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)
+    if (camera ? make_camera(&sc, camera) != 0 : 0)
+        return 2;
+    if (orbit && !camera &&
+        (split[0] == 'o' ? make_orbit(&sc, frames) : make_spiral(&sc, frames, rc.nerf.near, rc.nerf.far)) != 0)
         return fail("--frames must be >= 1");
     nc_backend *be;
     if (nc_backend_open(device, &be) != NC_OK)
@@ -1217,7 +1261,9 @@ static int render_or_eval(int argc, char **argv, int eval)
         snprintf(mp4, sizeof mp4, "%s/%s.mp4", odir, split);
         char *argv_ff[] = {"ffmpeg", "-y", "-loglevel", "error", "-framerate", "30", "-i", in,
                            "-pix_fmt", "yuv420p", mp4, NULL};
-        if (nc_find_program("ffmpeg", ff, sizeof ff)) { /* an argument vector: no shell quoting of the paths */
+        if (camera)
+            ; /* one still: no video */
+        else if (nc_find_program("ffmpeg", ff, sizeof ff)) { /* an argument vector: no shell quoting of the paths */
             int st = nc_run_program(ff, argv_ff, NULL);
             if (st >= 0 && WIFEXITED(st) && WEXITSTATUS(st) == 0)
                 printf("video %s\n", mp4);

@@ -214,8 +214,10 @@ nc_status nc_ply_parse(const unsigned char *data, size_t len, const char *what, 
         int is_v = !strcmp(x->name, "vertex"), is_f = !strcmp(x->name, "face");
         int ix[3] = {-1, -1, -1}, ic[3] = {-1, -1, -1}, iface = -1;
         if (is_v) {
-            if (have_vertex)
-                return nc_set_error(NC_ERR_PARSE, "%s: two vertex elements", what);
+            if (have_vertex) {
+                s = nc_set_error(NC_ERR_PARSE, "%s: two vertex elements", what);
+                break;
+            }
             have_vertex = 1;
             static const char *xyz[3] = {"x", "y", "z"}, *rgb[3] = {"red", "green", "blue"};
             for (int p = 0; p < x->n_props; p++)
@@ -225,11 +227,15 @@ nc_status nc_ply_parse(const unsigned char *data, size_t len, const char *what, 
                     if (!strcmp(x->props[p].name, rgb[k]) && x->props[p].count_type == T_NONE)
                         ic[k] = p;
                 }
-            if (ix[0] < 0 || ix[1] < 0 || ix[2] < 0)
-                return nc_set_error(NC_ERR_PARSE, "%s: the vertex element has no x, y and z", what);
-            if (!in.ascii && x->count > (in.end - in.p) / 3) /* each vertex takes at least 3 bytes */
-                return nc_set_error(NC_ERR_PARSE, "%s: truncated (%ld vertices do not fit in the file)", what,
-                                    x->count);
+            if (ix[0] < 0 || ix[1] < 0 || ix[2] < 0) {
+                s = nc_set_error(NC_ERR_PARSE, "%s: the vertex element has no x, y and z", what);
+                break;
+            }
+            if (!in.ascii && x->count > (in.end - in.p) / 3) { /* each vertex takes at least 3 bytes */
+                s = nc_set_error(NC_ERR_PARSE, "%s: truncated (%ld vertices do not fit in the file)", what,
+                                 x->count);
+                break;
+            }
             m->n_verts = (int)x->count;
             m->xyz = malloc(12 * (size_t)(x->count ? x->count : 1));
             if (ic[0] >= 0 && ic[1] >= 0 && ic[2] >= 0)
@@ -242,10 +248,14 @@ nc_status nc_ply_parse(const unsigned char *data, size_t len, const char *what, 
                 if ((!strcmp(x->props[p].name, "vertex_indices") || !strcmp(x->props[p].name, "vertex_index")) &&
                     x->props[p].count_type != T_NONE)
                     iface = p;
-            if (iface < 0)
-                return nc_set_error(NC_ERR_PARSE, "%s: the face element has no vertex_indices list", what);
-            if (!have_vertex)
-                return nc_set_error(NC_ERR_PARSE, "%s: faces before the vertices", what);
+            if (iface < 0) {
+                s = nc_set_error(NC_ERR_PARSE, "%s: the face element has no vertex_indices list", what);
+                break;
+            }
+            if (!have_vertex) {
+                s = nc_set_error(NC_ERR_PARSE, "%s: faces before the vertices", what);
+                break;
+            }
         }
         for (long i = 0; i < x->count && s == NC_OK; i++)
             for (int p = 0; p < x->n_props && s == NC_OK; p++) {
