@@ -248,18 +248,45 @@ nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int 
             ndc_to_world(c, cams, w, h, out->xyz + 3 * (size_t)i);
     if (vertex_normals(out) != 0)
         s = nc_set_error(NC_ERR_NOMEM, "export: out of memory");
-    if (s == NC_OK && o->colors) { /* the colour seen looking along the normal, into the surface */
-        float *dir = malloc(12 * (size_t)out->n_verts), *rgb = malloc(12 * (size_t)out->n_verts);
-        out->rgb = malloc(3 * (size_t)out->n_verts);
-        s = dir && rgb && out->rgb ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
-        for (size_t i = 0; s == NC_OK && i < 3 * (size_t)out->n_verts; i++)
-            dir[i] = -out->normal[i];
+    if (s == NC_OK && o->colors) {
+        /* the colour a ray sees arriving along the normal: 8 samples half a
+         * cell apart from two steps outside the vertex inwards, composited
+         * (the colour network at the threshold's density alone is what the
+         * renders weigh least); NDC models: the vertex's own colour (their
+         * space is not the normals') */
+        int K = c->ndc_near > 0 ? 1 : 8;
+        size_t nv = (size_t)out->n_verts, nq = nv * (size_t)K;
+        float *pts = malloc(12 * nq), *dir = malloc(12 * nq), *rgb = malloc(12 * nq), *sg = malloc(4 * nq);
+        out->rgb = malloc(3 * nv);
+        s = pts && dir && rgb && sg && out->rgb ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
+        double hstep = 0.5 * cell;
+        for (size_t i = 0; s == NC_OK && i < nv; i++)
+            for (int k = 0; k < K; k++)
+                for (int a = 0; a < 3; a++) {
+                    size_t q = (i * (size_t)K + (size_t)k) * 3 + (size_t)a;
+                    double off = K > 1 ? (2 - k) * hstep : 0;
+                    pts[q] = (float)(mp[3 * i + (size_t)a] + off * out->normal[3 * i + (size_t)a]);
+                    dir[q] = -out->normal[3 * i + (size_t)a];
+                }
         if (s == NC_OK)
-            s = nc_nerf_query(n, mp, dir, out->n_verts, NULL, rgb);
-        for (size_t i = 0; s == NC_OK && i < 3 * (size_t)out->n_verts; i++)
-            out->rgb[i] = to_u8(rgb[i]);
+            s = nc_nerf_query(n, pts, dir, (long)nq, sg, rgb);
+        for (size_t i = 0; s == NC_OK && i < nv; i++) {
+            double T = 1, C[3] = {0, 0, 0};
+            for (int k = 0; k < K; k++) {
+                size_t q = i * (size_t)K + (size_t)k;
+                double al = 1 - exp(-(isfinite(sg[q]) && sg[q] > 0 ? sg[q] : 0) * hstep);
+                for (int a = 0; a < 3; a++)
+                    C[a] += T * al * rgb[3 * q + (size_t)a];
+                T *= 1 - al;
+            }
+            for (int a = 0; a < 3; a++) /* normalised by the opacity met; none: the vertex's colour */
+                out->rgb[3 * i + (size_t)a] = to_u8(1 - T > 1e-4 ? (float)(C[a] / (1 - T))
+                                                              : rgb[3 * (i * (size_t)K + (size_t)(K > 1 ? 2 : 0)) + (size_t)a]);
+        }
+        free(pts);
         free(dir);
         free(rgb);
+        free(sg);
     }
     free(mp);
     if (s != NC_OK) {

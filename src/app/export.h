@@ -10,7 +10,7 @@
 typedef struct {
     int res;         /* grid cells along the region's side (0: from the cameras' pixel footprint) */
     float threshold; /* density of the surface (0: the median density where training pixels' depth lands) */
-    int colors;      /* vertex colours from the colour network */
+    int colors;      /* vertex colours: what a ray arriving along the normal sees */
 } nc_export_opts;
 
 /* The grid over what the model holds: the scene box (objects), the inner
