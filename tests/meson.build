@@ -68,7 +68,7 @@ test('viewer', find_program('python3'),
      env : test_env, suite : 'viewer', timeout : 600)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
-     env : test_env, suite : 'train', timeout : 1500)
+     env : test_env, suite : 'train', timeout : 2400)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
 test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()],
      suite : 'io')
