@@ -62,6 +62,7 @@ core_src = files(
   'src/app/export.c',
   'src/app/grid.c',
   'src/app/viewer.c',
+  'src/app/view_model.c',
 )
 
 # OpenVDB's and TBB's headers are compiled into the shim: the sanitized

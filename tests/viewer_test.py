@@ -10,6 +10,7 @@ usage: viewer_test.py NERFCL IMGPSNR DATA TMP
 Exit 0 pass, 1 fail, 77 skipped (no chromium: said so)."""
 import base64
 import json
+import re
 import os
 import shutil
 import socket
@@ -241,6 +242,50 @@ def main():
         except subprocess.TimeoutExpired:
             view.kill()
     check(view.returncode == 0, "nerfcl view stops cleanly on SIGTERM (exit %s)" % view.returncode)
+    # train --view: renders served between steps while a client keeps asking;
+    # the checkpoint is the same bytes as a run without the viewer
+    base_args = ["train", data, "--preset", "fast", "--downscale", "4", "--iters", "60", "--set", "eval_every=0"]
+    plain = subprocess.run([nerfcl] + base_args + ["--out", os.path.join(tmp, "plain")], stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+    tv = subprocess.Popen([nerfcl] + base_args + ["--out", os.path.join(tmp, "viewed"), "--view", "--port", "0"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines, got = [], [0]
+    for line in tv.stdout:
+        lines.append(line)
+        if line.startswith("viewer: http://127.0.0.1:"):
+            vbase = "http://127.0.0.1:%d" % int(line.split("127.0.0.1:")[1].split("/")[0])
+            break
+    else:
+        vbase = None
+    check(vbase is not None, "train --view says where it listens")
+    import threading
+    stop = [False]
+
+    def hammer():
+        while not stop[0] and vbase:
+            code, body = http(vbase + "/api/render?c2w=1,0,0,0,0,1,0,0,0,0,1,4&fx=40&fy=40&w=24&h=24")
+            if code == 200 and len(body) == 24 * 24 * 3:
+                got[0] += 1
+            elif code == -1:
+                break
+
+    th = threading.Thread(target=hammer)
+    th.start()
+    rest = tv.stdout.read()
+    tv.wait()
+    stop[0] = True
+    th.join(30)
+    out = "".join(lines) + rest
+    check(tv.returncode == 0 and plain.returncode == 0, "both runs finish (exit %s, %s)" % (tv.returncode,
+                                                                                         plain.returncode))
+    frames = [l for l in out.split("\n") if l.startswith("viewer: ") and "frames rendered while training" in l]
+    nframes = int(frames[0].split()[1]) if frames else 0
+    check(nframes >= 1 and got[0] >= 1, "renders were served while training (%d frames; the client got %d)"
+          % (nframes, got[0]))
+    check(re.search(r"eta \d+s  view \d+ frames \d+%", out) is not None, "the progress line shows the viewer's cost")
+    a = open(os.path.join(tmp, "plain", "ckpt.safetensors"), "rb").read()
+    b = open(os.path.join(tmp, "viewed", "ckpt.safetensors"), "rb").read()
+    check(a == b, "train --view with renders between steps = the same run without it, byte for byte")
     print("viewer_test: %d passed, %d failed" % (passed, failed))
     return 0 if failed == 0 else 1
 

@@ -22,6 +22,7 @@
 #include "proc.h"
 #include "../app/grid.h"
 #include "../app/run.h"
+#include "../app/view_model.h"
 #include "../app/run_config.h"
 #include "core/vec3.h"
 
@@ -350,7 +351,10 @@ static void usage_train(FILE *f)
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
             "                    [--holdout N] [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
             "                    [--ndc on|off|auto] [--scene-kind object|forward|unbounded|auto] [--device D|ref]\n"
+            "                    [--view [--port P] [--host ADDR]]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
+            "--view serves the viewer's page (nerfcl view) while training, at http://127.0.0.1:P/ (7007;\n"
+            "0: any free port): at most one render between two steps, the run bit-identical to one without;\n"
             "--iters sets the schedule's length, --steps how many to run now (then a checkpoint),\n"
             "--minutes a wall-clock budget; --resume continues a run exactly where it stopped;\n"
             "--snapshots 1,3,10 also saves the run as it is at those minutes (RUN/snap_<M>min/);\n"
@@ -390,8 +394,8 @@ int nc_cmd_train(int argc, char **argv)
 {
     const char *data = NULL, *out = NULL, *preset = "small", *config = NULL, *device = NULL, *resume = NULL;
     const char *bkgd = NULL, *snapshots = NULL, *ndc = "auto", *kind = NULL, *refine = "auto", *perturb = NULL;
-    const char *sets[64];
-    int n_sets = 0, iters = -1, downscale = -1, steps = -1, holdout = -1;
+    const char *sets[64], *view_host = NULL;
+    int n_sets = 0, iters = -1, downscale = -1, steps = -1, holdout = -1, view = 0, view_port = 7007;
     double minutes = -1;
     long long seed = -1;
     for (int i = 0; i < argc; i++) {
@@ -434,6 +438,18 @@ int nc_cmd_train(int argc, char **argv)
             snapshots = v;
         else if (OPT("--bkgd"))
             bkgd = v;
+        else if (OPT("--port")) {
+            char *e;
+            long p = strtol(v, &e, 10);
+            if (*e || p < 0 || p > 65535) {
+                fprintf(stderr, "nerfcl train: --port must be 0..65535 (got '%s')\n", v);
+                return 2;
+            }
+            view_port = (int)p;
+        } else if (OPT("--host"))
+            view_host = v;
+        else if (!strcmp(a, "--view"))
+            view = 1;
         else if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             usage_train(stdout);
             return 0;
@@ -661,6 +677,26 @@ int nc_cmd_train(int argc, char **argv)
         snap_min[n_snap++] = m;
         p = *e == ',' ? e + 1 : e;
     }
+    /* --view: the viewer's page while training; its renders are served
+     * between steps by this thread (the model is never shared) and change
+     * nothing training computes */
+    nc_viewer *viewer = NULL;
+    nc_view_model vm = {n, NULL, NULL, NULL, 0};
+    double view_s = 0;
+    long view_frames = 0;
+    if (view) {
+        char *js = nc_view_scene_json(&train, &rc.nerf, step0);
+        nc_viewer_opts vo = {view_host, view_port, js};
+        nc_status vs = js ? nc_viewer_start(&vo, &viewer) : nc_set_error(NC_ERR_NOMEM, "view: out of memory");
+        free(js);
+        if (vs != NC_OK)
+            return fail(NULL);
+        if (view_host && strcmp(view_host, "127.0.0.1"))
+            fprintf(stderr, "WARNING: the viewer listens on %s:%d: anyone who can reach this machine there can see "
+                    "the scene and make it render\n", view_host, nc_viewer_port(viewer));
+        printf("viewer: http://%s:%d/ (while training)\n", view_host ? view_host : "127.0.0.1", nc_viewer_port(viewer));
+        fflush(stdout);
+    }
     long step = step0;
     int rc_exit = 0;
     long skipped = 0, skipped_run = 0;
@@ -728,6 +764,9 @@ int nc_cmd_train(int argc, char **argv)
             if (cs != NC_OK)
                 fprintf(stderr, "%snerfcl: checkpoint: %s (training goes on)\n", tty ? "\n" : "", nc_last_error());
         }
+        double vms;
+        if (viewer && nc_viewer_serve(viewer, nc_view_model_render, &vm, 0, &vms)) /* at most one a step */
+            view_s += vms / 1000.0, view_frames++;
         el = now() - t0;
         if (el - last_log >= (tty ? 0.5 : 5.0) || done == stop) {
             last_log = el;
@@ -741,14 +780,23 @@ int nc_cmd_train(int argc, char **argv)
             char vtxt[32] = "-"; /* "-" until the first held-out evaluation, never "nan" */
             if (!isnan(val_psnr))
                 snprintf(vtxt, sizeof vtxt, "%.2f dB", val_psnr);
-            printf("%s[%s] it %d/%d  %.2f it/s  %.0f rays/s  loss %.5f  psnr %.2f  val %s  %.0fs  eta %.0fs%s",
+            char vwtxt[64] = "";
+            if (viewer)
+                snprintf(vwtxt, sizeof vwtxt, "  view %ld frames %.0f%%", view_frames, 100.0 * view_s / el);
+            printf("%s[%s] it %d/%d  %.2f it/s  %.0f rays/s  loss %.5f  psnr %.2f  val %s  %.0fs  eta %.0fs%s%s",
                    tty ? "\r" : "", bar, done, rc.iters, its, its * rc.nerf.n_rays, mf, nc_psnr_from_mse(mf),
-                   vtxt, el, eta > 0 ? eta : 0, tty ? "   " : "\n");
+                   vtxt, el, eta > 0 ? eta : 0, vwtxt, tty ? "   " : "\n");
             fflush(stdout);
         }
     }
     if (tty)
         printf("\n");
+    if (viewer) {
+        nc_viewer_stop(viewer);
+        printf("viewer: %ld frames rendered while training, %.1f s (%.1f%% of the run); 'nerfcl view %s' "
+               "keeps looking\n", view_frames, view_s, 100.0 * view_s / (now() - t0), out);
+        nc_view_model_free(&vm);
+    }
     if (n->stat_rays > 0)
         printf("marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",
                n->stat_samples / n->stat_rays, 100.0 * (1.0 - n->stat_samples / (n->stat_visited > 0 ? n->stat_visited : 1)));
