@@ -37,6 +37,7 @@ subdir('web')
 
 core_src = files(
   'src/core/status.c',
+  'src/core/env.c',
   'src/ops/backend.c',
   'src/ops/op_desc.c',
   'src/ref/ref_ops.c',
@@ -63,6 +64,13 @@ core_src = files(
   'src/app/grid.c',
   'src/app/viewer.c',
   'src/app/view_model.c',
+  'src/app/app.c',
+  'src/app/proc.c',
+  'src/app/campath.c',
+  'src/app/cameras.c',
+  'src/app/render.c',
+  'src/app/trainer.c',
+  'src/app/sfm.c',
 )
 
 # OpenVDB's and TBB's headers are compiled into the shim: the sanitized
@@ -78,7 +86,7 @@ nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
   dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep])
 
-nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/view.c', 'src/cli/colmap_cmd.c', 'src/cli/proc.c',
+nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/view.c', 'src/cli/colmap_cmd.c', 'src/cli/cli.c',
   dependencies : nerfcl_dep, install : true)
 
 subdir('tests')

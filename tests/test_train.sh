@@ -192,6 +192,13 @@ check "forward: cameras refined (structure from motion), cameras.json written, r
 check "objects: cameras as given (Blender format); garden: refined (its poses_bounds.npy)" "grep -q '^cameras: as given (not from structure from motion)' $tmp/a.log && grep -q '^cameras: refined while training (poses from structure from motion' $tmp/garden-a.log"
 "$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
 check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json"
+# the mesh of a forward-facing run: extracted in the NDC cube and mapped
+# back to the world, so every vertex lies in front of the near plane and
+# inside the first camera's frustum, by a projection written apart from
+# the exporter (tests/ply_frustum.py; vertices left in NDC: red)
+"$nerfcl" export "$tmp/cams-a" --mesh "$tmp/cams-a/mesh.ply" --resolution 48 > "$tmp/cams-x.log" 2>&1; rc=$?
+fr=$(python3 "$(dirname "$0")/ply_frustum.py" "$tmp/cams-a/mesh.ply" "$tmp/cams-a" 2>&1); frc=$?
+check "export of a forward-facing run: the mesh in the world inside the NDC frustum ($fr; exit $rc)" "[ $rc -eq 0 ] && [ $frc -eq 0 ] && grep -q 'NDC cube' $tmp/cams-x.log"
 # the controlled test at the suite's size (objects at 50x50, 400 steps, 300
 # of them refining): every training camera turned 2 degrees, moved 5% of
 # its distance, focal +10%; refinement must shrink the rotation and centre

@@ -86,13 +86,13 @@ nc_status nc_run_load_ckpt(const char *path, nc_nerf *n, long *step)
 }
 
 /* near/far of the config, or the scene's where the config leaves them 0 */
-const char *nc_run_scene_bounds(nc_nerf_config *c, const nc_scene *s)
+const char *nc_run_scene_bounds(nc_nerf_config *c, const nc_scene *s, const nc_app_out *o)
 {
     const char *from = "the config";
     if (c->contract && c->box_size <= 0) { /* contracted space is the ball or cube of radius 2 */
         c->box_min[0] = c->box_min[1] = c->box_min[2] = -2.0f;
         c->box_size = 4.0f;
-        printf("scene box [-2 -2 -2] + 4 (contracted space: |x| > 1 is mapped into radius 2)\n");
+        nc_say(o, "scene box [-2 -2 -2] + 4 (contracted space: |x| > 1 is mapped into radius 2)\n");
     }
     if (c->ndc_near > 0 && c->box_size <= 0) { /* NDC space is the cube [-1, 1]^3 */
         c->box_min[0] = c->box_min[1] = c->box_min[2] = -1.0f;
@@ -101,7 +101,7 @@ const char *nc_run_scene_bounds(nc_nerf_config *c, const nc_scene *s)
     if (c->box_size <= 0 && (c->pos_enc == NC_POS_HASH || c->occ_res > 0)) {
         memcpy(c->box_min, s->box_min, sizeof c->box_min);
         c->box_size = s->box_size;
-        printf("scene box [%.3g %.3g %.3g] + %.3g (from %s)\n", (double)c->box_min[0], (double)c->box_min[1],
+        nc_say(o, "scene box [%.3g %.3g %.3g] + %.3g (from %s)\n", (double)c->box_min[0], (double)c->box_min[1],
                (double)c->box_min[2], (double)c->box_size, s->box_from);
     }
     if (c->near <= 0) {
@@ -135,7 +135,7 @@ nc_status nc_run_open(const char *run, const char *data, const char *split, int 
     lo.kind = out->rc.scene_kind; /* the training run's frame */
     NC_CHECK(nc_scene_load_opts(data ? data : out->rc.data, split, downscale > 0 ? downscale : out->rc.downscale,
                                 &lo, &out->scene));
-    nc_run_scene_bounds(&out->rc.nerf, &out->scene);
+    nc_run_scene_bounds(&out->rc.nerf, &out->scene, NULL);
     NC_CHECK(nc_backend_open(device, &out->be));
     NC_CHECK(nc_nerf_create(out->be, &out->rc.nerf, &out->n));
     return nc_run_load_ckpt(kpath, out->n, &out->step);

@@ -2,6 +2,8 @@
 #include "run_config.h"
 
 #include <cjson/cJSON.h>
+
+#include "nerfcl/env.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -30,8 +32,8 @@ void nc_run_defaults(nc_run_config *rc)
 
 const char *nc_preset_dir(void)
 {
-    const char *d = getenv("NERFCL_PRESETS");
-    return d && *d ? d : NERFCL_PRESET_DIR;
+    const char *d = nc_env_read().presets;
+    return d ? d : NERFCL_PRESET_DIR;
 }
 
 char *nc_read_text(const char *path)

@@ -10,6 +10,8 @@
 
 #include <cjson/cJSON.h>
 
+#include "nerfcl/env.h"
+
 #include "cl_sources.h"
 
 const char *nc_cl_errstr(cl_int e)
@@ -183,11 +185,11 @@ static void default_tunables(nc_cl_ctx *c)
 static void load_tune_file(nc_cl_ctx *c)
 {
     char path[1024];
-    const char *f = getenv("NERFCL_TUNE_FILE");
-    if (f && *f)
-        snprintf(path, sizeof path, "%s", f);
-    else if (getenv("HOME"))
-        snprintf(path, sizeof path, "%s/.cache/nerfcl/tune.json", getenv("HOME"));
+    nc_env env = nc_env_read();
+    if (env.tune_file)
+        snprintf(path, sizeof path, "%s", env.tune_file);
+    else if (env.home)
+        snprintf(path, sizeof path, "%s/.cache/nerfcl/tune.json", env.home);
     else
         return;
     FILE *fp = fopen(path, "rb");
@@ -222,8 +224,9 @@ static void load_tune_file(nc_cl_ctx *c)
 
 nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out)
 {
+    nc_env env = nc_env_read();
     if (!spec || !*spec)
-        spec = getenv("NERFCL_DEVICE");
+        spec = env.device;
     nc_cl_ctx *c = calloc(1, sizeof *c);
     if (!c)
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
@@ -242,7 +245,7 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
         free(c);
         return nc_set_error(NC_ERR_CL, "clCreateContext on '%s': %s", c->device_name, nc_cl_errstr(err));
     }
-    c->profile = getenv("NERFCL_PROFILE") && *getenv("NERFCL_PROFILE") == '1';
+    c->profile = env.profile;
     c->queue = clCreateCommandQueue(c->context, c->device, c->profile ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
     if (err != CL_SUCCESS) {
         clReleaseContext(c->context);
@@ -254,13 +257,13 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
     c->tun.hash_run = 16;
     default_tunables(c);
     load_tune_file(c);
-    if (getenv("NERFCL_KCHUNK"))
-        c->tun.kchunk = atoi(getenv("NERFCL_KCHUNK")) > 0 ? atoi(getenv("NERFCL_KCHUNK")) : 1024;
-    if (getenv("NERFCL_HASH_RUN")) /* 1 .. 256: the hash backward's run (bench, tests) */
-        c->tun.hash_run = atoi(getenv("NERFCL_HASH_RUN"));
+    if (env.kchunk)
+        c->tun.kchunk = env.kchunk > 0 ? env.kchunk : 1024;
+    if (env.hash_run) /* 1 .. 256: the hash backward's run (bench, tests) */
+        c->tun.hash_run = env.hash_run;
     if (c->tun.hash_run < 1 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
-    const char *e = getenv("NERFCL_TUNE");
+    const char *e = env.tune;
     if (e) /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
         sscanf(e, "%d,%d,%zu,%zu,%d", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1], &c->tun.VN);
     if (c->tun.VN != 1 && c->tun.VN != 2)
@@ -299,7 +302,7 @@ void nc_cl_ctx_destroy(nc_cl_ctx *c)
 /* Source text of kernels/<name>.cl: embedded, or from $NERFCL_KERNEL_DIR. */
 static char *load_source(const char *name)
 {
-    const char *dir = getenv("NERFCL_KERNEL_DIR");
+    const char *dir = nc_env_read().kernel_dir;
     if (dir && *dir) {
         char path[1024];
         snprintf(path, sizeof path, "%s/%s.cl", dir, name);

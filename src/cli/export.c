@@ -3,6 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "cli.h"
 #include "../app/export.h"
 #include "../app/run.h"
 #include "nerfcl/mesh.h"
@@ -24,11 +25,7 @@ static void usage_export(FILE *f)
                "  (default 1%% of the scene box).\n");
 }
 
-static int fail(void)
-{
-    fprintf(stderr, "nerfcl: %s\n", nc_last_error());
-    return 2;
-}
+static int fail(void) { return nc_cli_fail("nerfcl", NC_ERR_IO); }
 
 int nc_cmd_export(int argc, char **argv)
 {

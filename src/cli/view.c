@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "cli.h"
 #include "../app/run.h"
 #include "../app/view_model.h"
 #include "../app/viewer.h"
@@ -34,14 +35,8 @@ int nc_cmd_view(int argc, char **argv)
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--port") && v) {
-            char *e;
-            long p = strtol(v, &e, 10);
-            if (*e || p < 0 || p > 65535) {
-                fprintf(stderr, "nerfcl view: --port must be 0..65535 (got '%s')\n", v);
+            if (!nc_cli_port("nerfcl view", argv[++i], &port))
                 return 2;
-            }
-            port = (int)p;
-            i++;
         } else if (!strcmp(a, "--host") && v)
             host = argv[++i];
         else if (!strcmp(a, "--device") && v)
@@ -61,9 +56,10 @@ int nc_cmd_view(int argc, char **argv)
         return 2;
     }
     nc_run r;
-    if (nc_run_open(run, NULL, "train", 0, device, &r) != NC_OK) {
-        fprintf(stderr, "nerfcl: %s\n", nc_last_error());
-        return 2;
+    nc_status s = nc_run_open(run, NULL, "train", 0, device, &r);
+    if (s != NC_OK) {
+        nc_run_close(&r);
+        return nc_cli_fail("nerfcl", s);
     }
     char *js = nc_view_scene_json(&r.scene, &r.rc.nerf, r.step);
     nc_viewer *v = NULL;
@@ -76,7 +72,7 @@ int nc_cmd_view(int argc, char **argv)
     }
     free(js);
     if (host && strcmp(host, "127.0.0.1"))
-        fprintf(stderr, "WARNING: the viewer listens on %s:%d: anyone who can reach this machine there can "
+        fprintf(stderr, "nerfcl: WARNING: the viewer listens on %s:%d: anyone who can reach this machine there can "
                 "see the scene and make it render\n", host, nc_viewer_port(v));
     printf("viewer: http://%s:%d/ (run %s at step %ld; Ctrl-C to stop)\n", host ? host : "127.0.0.1",
            nc_viewer_port(v), run, r.step);

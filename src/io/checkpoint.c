@@ -2,6 +2,8 @@
 #include "nerfcl/checkpoint.h"
 
 #include <cjson/cJSON.h>
+
+#include "nerfcl/env.h"
 #include <errno.h>
 #include <fcntl.h>
 #include <libgen.h>
@@ -95,12 +97,12 @@ nc_status nc_ckpt_write(const char *path, const nc_ckpt *c)
         s = write_all(fd, hs, hl, tmp);
     if (s == NC_OK)
         s = write_all(fd, "        ", pad, tmp);
-    const char *pause = getenv("NERFCL_DEBUG_CKPT_PAUSE_MS"); /* testing: kills mid-write */
+    int pause = nc_env_read().debug_ckpt_pause_ms; /* testing: kills mid-write */
     for (int i = 0; s == NC_OK && i < c->n; i++) {
         s = write_all(fd, c->t[i].data, c->t[i].count * 4, tmp);
-        if (i == 0 && pause && atoi(pause) > 0) {
+        if (i == 0 && pause > 0) {
             fprintf(stderr, "checkpoint: paused mid-write of %s\n", tmp);
-            struct timespec ts = {atoi(pause) / 1000, (long)(atoi(pause) % 1000) * 1000000L};
+            struct timespec ts = {pause / 1000, (long)(pause % 1000) * 1000000L};
             nanosleep(&ts, NULL);
         }
     }

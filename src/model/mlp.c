@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "nerfcl/env.h"
 #include "nerfcl/rng.h"
 
 static int src_dim(const nc_mlp_desc *d, int s)
@@ -227,8 +228,7 @@ static size_t align_up(size_t x, size_t a) { return (x + a - 1) / a * a; }
 static int fused_eligible(nc_mlp *m)
 {
     const nc_mlp_desc *d = &m->desc;
-    const char *off = getenv("NERFCL_NO_FUSED");
-    if (!m->be->mlp_fused_fwd || !m->be->fused_mlp || (off && *off == '1') || d->n_inputs > 2 || d->n_layers > NC_FUSED_MAX_LAYERS)
+    if (!m->be->mlp_fused_fwd || !m->be->fused_mlp || nc_env_read().no_fused || d->n_inputs > 2 || d->n_layers > NC_FUSED_MAX_LAYERS)
         return 0;
     int row = 0;
     nc_mlp_fused_params *p = &m->fused_p;

@@ -1,8 +1,8 @@
-/* Other programs run by the CLI (colmap, ffmpeg): found on PATH, started with
+/* Other programs the application runs (colmap, ffmpeg): found on PATH, started with
  * fork and exec of an argument vector (no shell, so no quoting of paths),
  * their output appended to a log file or discarded. */
-#ifndef NERFCL_CLI_PROC_H
-#define NERFCL_CLI_PROC_H
+#ifndef NC_APP_PROC_H
+#define NC_APP_PROC_H
 
 #include <stddef.h>
 

@@ -1,4 +1,5 @@
 #include "proc.h"
+#include "nerfcl/env.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -14,7 +15,7 @@ int nc_find_program(const char *name, char *out, size_t len)
         snprintf(out, len, "%s", name);
         return access(out, X_OK) == 0;
     }
-    const char *path = getenv("PATH");
+    const char *path = nc_env_read().path;
     while (path && *path) {
         const char *e = strchr(path, ':');
         size_t n = e ? (size_t)(e - path) : strlen(path);

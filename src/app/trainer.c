@@ -1,0 +1,468 @@
+/* The trainer (trainer.h). */
+#define _POSIX_C_SOURCE 200809L
+#include "trainer.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "nerfcl/checkpoint.h"
+#include "nerfcl/env.h"
+#include "nerfcl/metrics.h"
+#include "nerfcl/nerf.h"
+#include "nerfcl/plot.h"
+#include "nerfcl/scene.h"
+#include "cameras.h"
+#include "grid.h"
+#include "render.h"
+#include "run.h"
+#include "run_config.h"
+#include "view_model.h"
+
+struct nc_trainer {
+    nc_train_opts o;
+    const nc_app_out *out;
+    void (*progress)(void *, const nc_train_progress *);
+    void *user;
+    char run[2048];
+    nc_run_config rc;
+    nc_scene train, val;
+    int have_val;
+    float *truth_cams; /* the controlled test: the training cameras as loaded */
+    nc_backend *be;
+    nc_nerf *n;
+    FILE *mcsv;
+    float *render, *gt;
+    double t0, budget, val_psnr, view_s;
+    long step0, step, stop, skipped, skipped_run, view_frames;
+    int snap_at;
+    nc_viewer *viewer;
+    nc_view_model vm;
+};
+
+void nc_train_defaults(nc_train_opts *o)
+{
+    memset(o, 0, sizeof *o);
+    o->preset = "small";
+    o->iters = o->steps = o->downscale = o->holdout = -1;
+    o->minutes = -1;
+    o->seed = -1;
+    o->bkgd = o->ndc = o->refine = o->kind = -1;
+    o->view_port = 7007;
+}
+
+/* What an unbounded capture needs (mip-NeRF 360): points contracted into
+ * radius 2 before the encoding (a cube with contract=cube), samples uniform
+ * in g(t) = t/2 below 1 and 1 - 1/(2t) beyond, to far = inf, the last
+ * sample taking the sky; a preset's occupancy grid covers contracted space. */
+static void unbounded_model(nc_nerf_config *c, const nc_app_out *out)
+{
+    if (!c->contract)
+        c->contract = 2;
+    c->lindisp = 2;
+    c->ndc_near = 0;
+    char occ[256];
+    if (c->occ_res > 0)
+        snprintf(occ, sizeof occ, "; occupancy grid %d^3 over contracted space, %d candidates per ray, at most %d samples",
+                 c->occ_res, c->march_cand > 0 ? c->march_cand : c->n_coarse, c->n_coarse);
+    else
+        snprintf(occ, sizeof occ, "; %d stratified samples per ray", c->n_coarse);
+    nc_say(out, "unbounded model: points contracted (%s, |x| > 1 into radius 2), samples spaced as mip-NeRF 360 "
+           "(linear to t = 1, then in disparity) to far = inf%s\n", c->contract == 2 ? "ball" : "cube", occ);
+}
+
+/* RUN/curve.png from the whole RUN/metrics.csv (resumed runs included):
+ * train PSNR per logged step, held-out PSNR as dots */
+static void plot_curve(const char *run, const nc_app_out *out)
+{
+    char path[2100];
+    snprintf(path, sizeof path, "%s/metrics.csv", run);
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return;
+    size_t cap = 0, n = 0;
+    double *x = NULL, *tp = NULL, *vp = NULL;
+    char line[512];
+    while (fgets(line, sizeof line, f)) {
+        long st;
+        double t, loss, p;
+        char vbuf[64] = "";
+        if (sscanf(line, "%ld,%lf,%lf,%lf,%63[^,],", &st, &t, &loss, &p, vbuf) < 4)
+            continue;
+        if (n == cap) {
+            cap = cap ? 2 * cap : 1024;
+            double *nx = realloc(x, sizeof(double) * cap), *nt = realloc(tp, sizeof(double) * cap),
+                   *nv = realloc(vp, sizeof(double) * cap);
+            x = nx ? nx : x;
+            tp = nt ? nt : tp;
+            vp = nv ? nv : vp;
+            if (!nx || !nt || !nv)
+                break;
+        }
+        x[n] = (double)st;
+        tp[n] = p;
+        vp[n] = vbuf[0] ? atof(vbuf) : NAN;
+        n++;
+    }
+    fclose(f);
+    nc_plot_series s[2] = {{x, tp, (int)n, {0.12f, 0.47f, 0.71f}, 0, "train PSNR"},
+                           {x, vp, (int)n, {1.0f, 0.5f, 0.05f}, 1, "held-out PSNR"}};
+    nc_plot_params pp = {640, 400, "step", "PSNR (dB)"};
+    snprintf(path, sizeof path, "%s/curve.png", run);
+    if (nc_plot_png(path, &pp, s, 2) != NC_OK)
+        nc_warn(out, "%s (training is not affected)", nc_last_error());
+    free(x);
+    free(tp);
+    free(vp);
+}
+
+static nc_status write_json(const char *path, char *js)
+{
+    nc_status s = js ? nc_write_atomic(path, js, strlen(js)) : nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    free(js);
+    return s;
+}
+
+/* the run's config: from RUN/config.json when resuming, else the preset,
+ * the config file, the settings and the options, in that order */
+static nc_status merge_config(const nc_train_opts *o, nc_run_config *rc)
+{
+    if (o->resume) {
+        char cpath[2100];
+        snprintf(cpath, sizeof cpath, "%s/config.json", o->resume);
+        char *txt = nc_read_text(cpath);
+        if (!txt)
+            return nc_set_error(NC_ERR_IO, "--resume: %s: cannot read", cpath);
+        nc_run_defaults(rc);
+        nc_status s = nc_run_config_from_json(txt, cpath, rc);
+        free(txt);
+        return s;
+    }
+    NC_CHECK(nc_run_preset(o->preset, rc));
+    snprintf(rc->data, sizeof rc->data, "%s", o->data);
+    if (o->config) {
+        char *txt = nc_read_text(o->config);
+        if (!txt)
+            return nc_set_error(NC_ERR_IO, "%s: cannot read config file", o->config);
+        nc_status s = nc_run_config_from_json(txt, o->config, rc);
+        free(txt);
+        NC_CHECK(s);
+    }
+    for (int i = 0; i < o->n_sets; i++) {
+        char js[1200];
+        const char *eq = strchr(o->sets[i], '=');
+        if (!eq)
+            return nc_set_error(NC_ERR_INVALID, "--set needs KEY=VALUE, got '%s'", o->sets[i]);
+        char *end;
+        strtod(eq + 1, &end);
+        int numeric = *end == 0 && end != eq + 1;
+        snprintf(js, sizeof js, numeric ? "{\"%.*s\": %s}" : "{\"%.*s\": \"%s\"}", (int)(eq - o->sets[i]), o->sets[i],
+                 eq + 1);
+        NC_CHECK(nc_run_config_from_json(js, "--set", rc));
+    }
+    if (o->iters > 0)
+        rc->iters = o->iters;
+    if (o->downscale > 0)
+        rc->downscale = o->downscale;
+    if (o->holdout >= 0)
+        rc->holdout = o->holdout;
+    if (o->seed >= 0)
+        rc->nerf.seed = (uint64_t)o->seed;
+    if (o->bkgd == 0 || o->bkgd == 1) {
+        rc->nerf.bg[0] = rc->nerf.bg[1] = rc->nerf.bg[2] = (float)o->bkgd;
+        rc->nerf.random_bg = 0;
+    } else if (o->bkgd == 2)
+        rc->nerf.random_bg = 1;
+    if (o->kind >= 0)
+        rc->scene_kind = (nc_scene_kind)o->kind;
+    return NC_OK;
+}
+
+/* the model the capture needs, from the data (each choice said) */
+static void choose_model(nc_trainer *t)
+{
+    const nc_train_opts *o = &t->o;
+    nc_run_config *rc = &t->rc;
+    const nc_scene *tr = &t->train;
+    rc->scene_kind = tr->kind;
+    if (o->ndc == 1 || (o->ndc < 0 && tr->kind == NC_KIND_FORWARD && rc->nerf.ndc_near <= 0))
+        rc->nerf.ndc_near = 1.0f;
+    if (o->ndc == 0)
+        rc->nerf.ndc_near = 0.0f;
+    if (rc->nerf.ndc_near <= 0 && tr->kind == NC_KIND_FORWARD) /* unbounded in depth without NDC */
+        rc->nerf.lindisp = 1;
+    char grids[768];
+    nc_size_grids(&rc->nerf, tr, grids, sizeof grids); /* before the kind's model: it prints them */
+    if (grids[0])
+        nc_say(t->out, "%s (from the scene; --set hash_max_res / hash_log2_size / occ_res to choose)\n", grids);
+    if (tr->kind == NC_KIND_UNBOUNDED)
+        unbounded_model(&rc->nerf, t->out);
+    /* camera refinement: the poses of structure from motion are a few
+     * tenths of a degree off (the issue's measurements), a renderer's are exact */
+    if (o->refine >= 0)
+        rc->nerf.refine_cams = o->refine;
+    else if (!rc->nerf.refine_cams)
+        rc->nerf.refine_cams = tr->posed_by_sfm;
+    if (rc->nerf.refine_cams) {
+        nc_say(t->out, "cameras: refined while training (%s; per view a rotation and a translation, one focal scale; "
+               "from step %d at %g x the learning rate, L2 %g)\n",
+               o->refine == 1 ? "--refine-cameras on" : "poses from structure from motion", rc->nerf.cam_start,
+               (double)rc->nerf.cam_lr_scale, (double)rc->nerf.cam_l2);
+        if (rc->nerf.cam_c2f > 0 && rc->nerf.pos_enc == NC_POS_HASH)
+            nc_say(t->out, "cameras: hash levels coarse to fine while refining: %g of %d on at step 0, all by step %d\n",
+                   (double)rc->nerf.cam_c2f_from, rc->nerf.hash_levels, rc->nerf.cam_c2f);
+    } else
+        nc_say(t->out, "cameras: as given (%s)\n", o->refine == 0 ? "--refine-cameras off" : "not from structure from motion");
+    if (rc->nerf.ndc_near > 0)
+        nc_say(t->out, "rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc->nerf.ndc_near);
+    else if (rc->nerf.lindisp == 1)
+        nc_say(t->out, "rays: samples linear in disparity (forward-facing, NDC off)\n");
+}
+
+nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
+                          void (*progress)(void *user, const nc_train_progress *p), void *user, nc_trainer **tp)
+{
+    *tp = NULL;
+    nc_trainer *t = calloc(1, sizeof *t);
+    if (!t)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    *tp = t;
+    t->o = *o;
+    t->out = out;
+    t->progress = progress;
+    t->user = user;
+    t->val_psnr = NAN;
+    NC_CHECK(merge_config(o, &t->rc));
+    nc_run_config *rc = &t->rc;
+    const char *data = o->resume ? rc->data : o->data;
+    snprintf(t->run, sizeof t->run, "%s", o->resume ? o->resume : o->out);
+    if (o->minutes >= 0)
+        rc->minutes = o->minutes;
+    if (nc_mkdir_p(t->run) != 0)
+        return nc_set_error(NC_ERR_IO, "%s: cannot create the run directory: %s", t->run, strerror(errno));
+    nc_llff_options lo;
+    nc_llff_defaults(&lo);
+    lo.holdout = rc->holdout;
+    lo.kind = rc->scene_kind;
+    NC_CHECK(nc_scene_load_opts(data, "train", rc->downscale, &lo, &t->train));
+    lo.kind = t->train.kind; /* the held-out views in the training views' frame */
+    t->have_val = nc_scene_load_opts(data, "val", rc->downscale, &lo, &t->val) == NC_OK;
+    nc_say(out, "scene kind: %s (%s)\n", nc_scene_kind_name(t->train.kind), t->train.kind_why);
+    if (o->perturb) {
+        size_t cb = sizeof(float) * NC_CAM_FLOATS * (size_t)t->train.n_views;
+        if (!(t->truth_cams = malloc(cb)))
+            return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+        memcpy(t->truth_cams, t->train.cams, cb);
+        nc_cameras_perturb(&t->train, o->perturb_deg, o->perturb_trans, o->perturb_focal, rc->nerf.seed);
+        nc_say(out, "cameras perturbed: %g deg about a random axis, centre moved %g x its distance, focal x %g\n",
+               o->perturb_deg, o->perturb_trans, 1 + o->perturb_focal);
+    }
+    if (!o->resume)
+        choose_model(t);
+    const char *bounds = nc_run_scene_bounds(&rc->nerf, &t->train, out);
+    nc_say(out, "scene %s: %d training views %dx%d (%s), near %.3g far %.3g (from %s)%s\n", data, t->train.n_views,
+           t->train.w, t->train.h, t->train.channels == 4 ? "RGBA" : "RGB", (double)rc->nerf.near, (double)rc->nerf.far,
+           bounds, t->have_val ? "" : "; no val split");
+    if (t->train.note[0])
+        nc_say(out, "%s\n", t->train.note);
+    if (t->train.norm_desc[0])
+        nc_say(out, "normalised: %s\n", t->train.norm_desc);
+    NC_CHECK(nc_backend_open(o->device, &t->be));
+    nc_say(out, "device: %s\n", t->be->name);
+    NC_CHECK(nc_nerf_create(t->be, &rc->nerf, &t->n));
+    NC_CHECK(nc_nerf_set_data(t->n, t->train.cams, t->train.n_views, t->train.w, t->train.h, t->train.channels,
+                              t->train.images));
+    t->n->debug_nan_step = nc_env_read().debug_nan_step;
+    if (o->resume) {
+        char kpath[2100];
+        snprintf(kpath, sizeof kpath, "%s/ckpt.safetensors", o->resume);
+        NC_CHECK(nc_run_load_ckpt(kpath, t->n, &t->step0));
+        nc_say(out, "resumed %s at step %ld\n", kpath, t->step0);
+    } else {
+        char cpath[2100];
+        snprintf(cpath, sizeof cpath, "%s/config.json", t->run);
+        NC_CHECK(write_json(cpath, nc_run_config_to_json(rc)));
+    }
+    char mpath[2100];
+    snprintf(mpath, sizeof mpath, "%s/metrics.csv", t->run);
+    if (!(t->mcsv = fopen(mpath, o->resume ? "a" : "w")))
+        return nc_set_error(NC_ERR_IO, "%s: cannot write: %s", mpath, strerror(errno));
+    if (!o->resume)
+        fprintf(t->mcsv, "step,time_s,loss,train_psnr,val_psnr,lr\n");
+    if (t->have_val) {
+        t->render = malloc(sizeof(float) * t->val.w * t->val.h * 3);
+        t->gt = malloc(sizeof(float) * t->val.w * t->val.h * 3);
+        if (!t->render || !t->gt)
+            return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+        nc_scene_gt_rgb(&t->val, 0, rc->nerf.bg, t->gt);
+    }
+    /* --view: the viewer's page while training; its renders are served
+     * between steps by this thread (the model is never shared) and change
+     * nothing training computes */
+    t->vm.n = t->n;
+    if (o->view) {
+        char *js = nc_view_scene_json(&t->train, &rc->nerf, t->step0);
+        nc_viewer_opts vo = {o->view_host, o->view_port, js};
+        nc_status vs = js ? nc_viewer_start(&vo, &t->viewer) : nc_set_error(NC_ERR_NOMEM, "view: out of memory");
+        free(js);
+        NC_CHECK(vs);
+        if (o->view_host && strcmp(o->view_host, "127.0.0.1"))
+            nc_warn(out, "WARNING: the viewer listens on %s:%d: anyone who can reach this machine there can see "
+                    "the scene and make it render", o->view_host, nc_viewer_port(t->viewer));
+        nc_say(out, "viewer: http://%s:%d/ (while training)\n", o->view_host ? o->view_host : "127.0.0.1",
+               nc_viewer_port(t->viewer));
+    }
+    t->step = t->step0;
+    t->stop = o->steps > 0 && t->step0 + o->steps < rc->iters ? t->step0 + o->steps : rc->iters;
+    t->budget = rc->minutes > 0 ? rc->minutes * 60.0 : 0;
+    t->t0 = nc_now();
+    return NC_OK;
+}
+
+/* RUN/snap_<M>min: a run directory of its own (config + checkpoint) */
+static void snapshot(nc_trainer *t, double minutes)
+{
+    char sd[2100], cp[2200];
+    snprintf(sd, sizeof sd, "%s/snap_%gmin", t->run, minutes);
+    snprintf(cp, sizeof cp, "%s/config.json", sd);
+    nc_status s = nc_mkdir_p(sd) != 0 ? nc_set_error(NC_ERR_IO, "cannot create the directory: %s", strerror(errno)) : NC_OK;
+    if (s == NC_OK)
+        s = write_json(cp, nc_run_config_to_json(&t->rc));
+    if (s == NC_OK)
+        s = nc_run_save_ckpt(sd, t->n, &t->rc, t->step);
+    if (s != NC_OK)
+        nc_warn(t->out, "snapshot %s: %s", sd, nc_last_error());
+}
+
+nc_status nc_trainer_step(nc_trainer *t, int *more)
+{
+    nc_run_config *rc = &t->rc;
+    double el = nc_now() - t->t0;
+    *more = 0;
+    if (t->step >= t->stop || (t->budget > 0 && el >= t->budget))
+        return NC_OK;
+    if (t->snap_at < t->o.n_snap && el >= t->o.snap_min[t->snap_at] * 60.0)
+        snapshot(t, t->o.snap_min[t->snap_at++]);
+    long step = t->step;
+    float lr = rc->lr0 * powf(rc->lr1 / rc->lr0, (float)step / (float)rc->iters);
+    double mc, mf;
+    if (nc_nerf_train_step(t->n, (uint32_t)step, lr, &mc, &mf) != NC_OK)
+        return nc_set_error(NC_ERR_CL, "step %ld: %s", step + 1, nc_last_error());
+    if (t->n->last_skipped) { /* nan_policy skip: nothing changed; a run of them is a stop */
+        t->skipped++;
+        t->skipped_run++;
+        nc_warn(t->out, "step %ld: a gradient is not finite; step skipped (%ld so far)", step + 1, t->skipped);
+        if (t->skipped_run >= 10)
+            return nc_set_error(NC_ERR_NUMERIC, "%ld steps in a row had non-finite gradients; stopping (last "
+                                "checkpoint %s/ckpt.safetensors kept)", t->skipped_run, t->run);
+        t->step++;
+        *more = 1;
+        return NC_OK; /* its loss may be NaN: it changed nothing, and logs nothing */
+    }
+    t->skipped_run = 0;
+    if (!isfinite(mc) || !isfinite(mf))
+        return nc_set_error(NC_ERR_NUMERIC, "the loss became %s at step %ld; stopping (last checkpoint "
+                            "%s/ckpt.safetensors kept)", isnan(mf) || isnan(mc) ? "NaN" : "infinite", step + 1, t->run);
+    long done = step + 1;
+    t->step = done;
+    int evald = 0;
+    if (rc->eval_every > 0 && t->have_val && done % rc->eval_every == 0 &&
+        nc_nerf_render(t->n, t->val.cams, t->val.w, t->val.h, t->render, NULL, NULL) == NC_OK) {
+        t->val_psnr = nc_psnr(t->render, t->gt, t->val.w, t->val.h, 3);
+        evald = 1;
+    }
+    if (done % (rc->log_every > 0 ? rc->log_every : 10) == 0 || evald) {
+        char vb[32] = "";
+        if (evald)
+            snprintf(vb, sizeof vb, "%.4f", t->val_psnr);
+        fprintf(t->mcsv, "%ld,%.3f,%.6g,%.4f,%s,%.6g\n", done, nc_now() - t->t0, mf, nc_psnr_from_mse(mf), vb,
+                (double)lr);
+    }
+    if (rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
+        nc_status cs = nc_run_save_ckpt(t->run, t->n, rc, done);
+        if (cs == NC_ERR_NUMERIC)
+            return nc_set_error(NC_ERR_NUMERIC, "step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)",
+                                done, nc_last_error(), t->run);
+        if (cs != NC_OK)
+            nc_warn(t->out, "checkpoint: %s (training goes on)", nc_last_error());
+    }
+    double vms;
+    if (t->viewer && nc_viewer_serve(t->viewer, nc_view_model_render, &t->vm, 0, &vms)) /* at most one a step */
+        t->view_s += vms / 1000.0, t->view_frames++;
+    if (t->progress) {
+        nc_train_progress p;
+        p.done = done, p.stop = t->stop, p.iters = rc->iters;
+        p.elapsed = nc_now() - t->t0, p.budget = t->budget;
+        p.its = (done - t->step0) / p.elapsed;
+        p.rays_per_s = p.its * rc->nerf.n_rays;
+        p.loss = mf, p.psnr = nc_psnr_from_mse(mf), p.val_psnr = t->val_psnr;
+        p.eta = t->budget > 0 ? t->budget - p.elapsed : (rc->iters - done) / (p.its > 0 ? p.its : 1);
+        p.viewer = t->viewer != NULL, p.view_frames = t->view_frames, p.view_frac = t->view_s / p.elapsed;
+        t->progress(t->user, &p);
+    }
+    *more = 1;
+    return NC_OK;
+}
+
+nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
+{
+    const nc_app_out *out = t->out;
+    double el = nc_now() - t->t0;
+    if (t->viewer) {
+        nc_viewer_stop(t->viewer);
+        t->viewer = NULL;
+        nc_say(out, "viewer: %ld frames rendered while training, %.1f s (%.1f%% of the run); 'nerfcl view %s' "
+               "keeps looking\n", t->view_frames, t->view_s, 100.0 * t->view_s / el, t->run);
+    }
+    nc_nerf *n = t->n;
+    if (n->stat_rays > 0)
+        nc_say(out, "marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",
+               n->stat_samples / n->stat_rays,
+               100.0 * (1.0 - n->stat_samples / (n->stat_visited > 0 ? n->stat_visited : 1)));
+    fclose(t->mcsv);
+    t->mcsv = NULL;
+    plot_curve(t->run, out);
+    nc_status s = NC_OK;
+    if (why == NC_OK && t->have_val && nc_nerf_render(n, t->val.cams, t->val.w, t->val.h, t->render, NULL, NULL) == NC_OK)
+        nc_say(out, "held-out view %s: psnr %.2f dB\n", t->val.names[0], nc_psnr(t->render, t->gt, t->val.w, t->val.h, 3));
+    if (why == NC_OK)
+        s = nc_cameras_report(t->run, n, &t->train, t->truth_cams, out);
+    if (why == NC_ERR_NUMERIC) /* the last good checkpoint stays */
+        return s;
+    char keep[4096];
+    snprintf(keep, sizeof keep, "%s", nc_last_error()); /* the report's failure stays the one reported */
+    nc_status cs = nc_run_save_ckpt(t->run, n, &t->rc, t->step);
+    if (cs == NC_ERR_NUMERIC)
+        return nc_set_error(NC_ERR_NUMERIC, "step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)",
+                            t->step, nc_last_error(), t->run);
+    if (cs != NC_OK)
+        return cs;
+    nc_say(out, "checkpoint %s/ckpt.safetensors at step %ld (%.0f s)\n", t->run, t->step, nc_now() - t->t0);
+    if (s != NC_OK)
+        nc_set_error(s, "%s", keep);
+    return s;
+}
+
+void nc_trainer_close(nc_trainer *t)
+{
+    if (!t)
+        return;
+    if (t->viewer)
+        nc_viewer_stop(t->viewer);
+    nc_view_model_free(&t->vm);
+    if (t->mcsv)
+        fclose(t->mcsv);
+    free(t->render);
+    free(t->gt);
+    free(t->truth_cams);
+    if (t->have_val)
+        nc_scene_free(&t->val);
+    nc_scene_free(&t->train);
+    if (t->n)
+        nc_nerf_destroy(t->n);
+    if (t->be)
+        nc_backend_destroy(t->be);
+    free(t);
+}

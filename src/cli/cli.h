@@ -1,0 +1,20 @@
+/* What the front ends share: the printing of what the application layer
+ * says (stdout) and warns (stderr, after the command's name), and the
+ * parsing of option values. */
+#ifndef NC_CLI_CLI_H
+#define NC_CLI_CLI_H
+#include "nerfcl/status.h"
+#include "../app/app.h"
+
+/* a sink for the command `cmd` ("nerfcl", "nerfcl colmap"); a warning on a
+ * terminal first ends a progress line that nc_cli_progress left open */
+nc_app_out nc_cli_out(const char *cmd);
+/* a progress line: redrawn in place on a terminal, a line of its own otherwise */
+void nc_cli_progress(const char *line);
+void nc_cli_progress_end(void);
+int nc_cli_is_tty(void);
+/* "cmd: <the last error>" on stderr; returns 2 (3 for a numeric stop) */
+int nc_cli_fail(const char *cmd, nc_status s);
+/* --port P (0..65535) into *port; prints the refusal and returns 0 when bad */
+int nc_cli_port(const char *cmd, const char *v, int *port);
+#endif

@@ -1,0 +1,31 @@
+/* The only reader of the environment (include/nerfcl/env.h lists what is read). */
+#include <stdlib.h>
+
+#include "nerfcl/env.h"
+
+static const char *str(const char *name)
+{
+    const char *v = getenv(name);
+    return v && *v ? v : NULL;
+}
+
+nc_env nc_env_read(void)
+{
+    nc_env e;
+    e.device = str("NERFCL_DEVICE");
+    e.kernel_dir = str("NERFCL_KERNEL_DIR");
+    e.tune_file = str("NERFCL_TUNE_FILE");
+    e.tune = str("NERFCL_TUNE");
+    e.home = str("HOME");
+    e.path = str("PATH");
+    e.presets = str("NERFCL_PRESETS");
+    e.colmap = str("NERFCL_COLMAP");
+    const char *v;
+    e.profile = (v = str("NERFCL_PROFILE")) && *v == '1';
+    e.kchunk = (v = str("NERFCL_KCHUNK")) ? atoi(v) : 0;
+    e.hash_run = (v = str("NERFCL_HASH_RUN")) ? atoi(v) : 0;
+    e.no_fused = (v = str("NERFCL_NO_FUSED")) && *v == '1';
+    e.debug_ckpt_pause_ms = (v = str("NERFCL_DEBUG_CKPT_PAUSE_MS")) ? atoi(v) : 0;
+    e.debug_nan_step = (v = str("NERFCL_DEBUG_NAN_STEP")) ? atol(v) : -1;
+    return e;
+}
