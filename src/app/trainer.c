@@ -2,6 +2,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "trainer.h"
 
+#include <cjson/cJSON.h>
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -151,16 +152,22 @@ static nc_status merge_config(const nc_train_opts *o, nc_run_config *rc)
         NC_CHECK(s);
     }
     for (int i = 0; i < o->n_sets; i++) {
-        char js[1200];
         const char *eq = strchr(o->sets[i], '=');
-        if (!eq)
+        if (!eq || eq == o->sets[i] || eq - o->sets[i] > 255)
             return nc_set_error(NC_ERR_INVALID, "--set needs KEY=VALUE, got '%s'", o->sets[i]);
-        char *end;
-        strtod(eq + 1, &end);
-        int numeric = *end == 0 && end != eq + 1;
-        snprintf(js, sizeof js, numeric ? "{\"%.*s\": %s}" : "{\"%.*s\": \"%s\"}", (int)(eq - o->sets[i]), o->sets[i],
-                 eq + 1);
-        NC_CHECK(nc_run_config_from_json(js, "--set", rc));
+        char key[256], *end;
+        snprintf(key, sizeof key, "%.*s", (int)(eq - o->sets[i]), o->sets[i]);
+        double v = strtod(eq + 1, &end);
+        cJSON *one = cJSON_CreateObject(); /* a number where it reads as one, else a string */
+        if (*end == 0 && end != eq + 1)
+            cJSON_AddNumberToObject(one, key, v);
+        else
+            cJSON_AddStringToObject(one, key, eq + 1);
+        char *js = cJSON_PrintUnformatted(one);
+        cJSON_Delete(one);
+        nc_status s = js ? nc_run_config_from_json(js, "--set", rc) : nc_set_error(NC_ERR_NOMEM, "out of host memory");
+        free(js);
+        NC_CHECK(s);
     }
     if (o->iters > 0)
         rc->iters = o->iters;

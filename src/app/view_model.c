@@ -1,6 +1,8 @@
 /* The viewer's side of a model (view_model.h). */
 #include "view_model.h"
 
+#include <cjson/cJSON.h>
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -63,27 +65,25 @@ char *nc_view_scene_json(const nc_scene *sc, const nc_nerf_config *cf, long step
     else if (!cf->contract && cf->box_size > 0) /* an object: the box's centre */
         for (int k = 0; k < 3; k++)
             tgt[k] = cf->box_min[k] + 0.5 * cf->box_size;
-    size_t cap = 256 + (size_t)sc->n_views * 400;
-    char *s = malloc(cap);
-    if (!s)
-        return NULL;
-    size_t o = (size_t)snprintf(s, cap, "{\"w\": %d, \"h\": %d, \"step\": %ld, \"target\": [%.9g, %.9g, %.9g], "
-                                "\"up\": [%.9g, %.9g, %.9g], \"cameras\": [", sc->w, sc->h, step, tgt[0], tgt[1],
-                                tgt[2], up[0], up[1], up[2]);
-    for (int v = 0; v < sc->n_views && o < cap; v++) {
+    cJSON *root = cJSON_CreateObject(), *cams = cJSON_CreateArray();
+    cJSON_AddNumberToObject(root, "w", sc->w);
+    cJSON_AddNumberToObject(root, "h", sc->h);
+    cJSON_AddNumberToObject(root, "step", (double)step);
+    cJSON_AddItemToObject(root, "target", cJSON_CreateDoubleArray(tgt, 3));
+    cJSON_AddItemToObject(root, "up", cJSON_CreateDoubleArray(up, 3));
+    for (int v = 0; v < sc->n_views; v++) {
         const float *c = sc->cams + (size_t)v * NC_CAM_FLOATS;
-        o += (size_t)snprintf(s + o, cap - o, "%s{\"fx\": %.9g, \"fy\": %.9g, \"c2w\": [", v ? ", " : "",
-                              (double)c[0], (double)c[1]);
-        for (int i = 0; i < 12 && o < cap; i++)
-            o += (size_t)snprintf(s + o, cap - o, "%s%.9g", i ? ", " : "", (double)c[4 + i]);
-        if (o < cap)
-            o += (size_t)snprintf(s + o, cap - o, "]}");
+        cJSON *e = cJSON_CreateObject();
+        cJSON_AddNumberToObject(e, "fx", c[0]);
+        cJSON_AddNumberToObject(e, "fy", c[1]);
+        cJSON_AddItemToObject(e, "c2w", cJSON_CreateFloatArray(c + 4, 12));
+        cJSON_AddItemToArray(cams, e);
     }
-    if (o < cap)
-        snprintf(s + o, cap - o, "]}");
-    return s;
+    cJSON_AddItemToObject(root, "cameras", cams);
+    char *js = cJSON_PrintUnformatted(root);
+    cJSON_Delete(root);
+    return js;
 }
-
 
 void nc_view_model_free(nc_view_model *c)
 {
