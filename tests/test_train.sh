@@ -84,16 +84,18 @@ bad() { # name, expected-substring, command...
     err=$("$@" 2>&1 >/dev/null); rc=$?
     check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
 }
-# grids sized by the scene: the same scene at 100x100 and 200x200 picks
+# grids sized by the scene: the same scene at 50x50 and 100x100 picks
 # different finest levels, tables and occupancy grids (printed, and in
-# config.json); an explicit value stays
-for ds in 2 1; do
+# config.json); at 200x200 it asks for more than the caps (512, 2^16, 64^3)
+# and gets them, saying so; an explicit value stays
+for ds in 4 2 1; do
     "$nerfcl" train "$data" --out "$tmp/grid$ds" --preset fast --downscale $ds --iters 1 --set eval_every=0 > "$tmp/grid$ds.log" 2>&1
 done
-g2=$(sed -n 's/^hash grid: finest level \([0-9]*\) .*table 2^\([0-9]*\) .*occupancy grid \([0-9]*\)^3.*/\1 \2 \3/p' "$tmp/grid2.log")
-g1=$(sed -n 's/^hash grid: finest level \([0-9]*\) .*table 2^\([0-9]*\) .*occupancy grid \([0-9]*\)^3.*/\1 \2 \3/p' "$tmp/grid1.log")
+gl() { sed -n 's/^hash grid: finest level \([0-9]*\) .*table 2^\([0-9]*\) .*occupancy grid \([0-9]*\)^3.*/\1 \2 \3/p' "$tmp/grid$1.log"; }
+g4=$(gl 4); g2=$(gl 2); g1=$(gl 1)
 cfg2=$(grep -o '"hash_max_res":[^,]*' "$tmp/grid2/config.json" | tr -dc 0-9)
-check "grids sized by the scene: 100x100 picks '${g2:-none}', 200x200 '${g1:-none}' (finest level, log2 table, occupancy; config.json ${cfg2:-none})" "echo '$g2 $g1' | awk '{ exit !(NF == 6 && \$4 > 1.8 * \$1 && \$5 > \$2 && \$6 > \$3) }' && [ '${g2%% *}' = '$cfg2' ]"
+check "grids sized by the scene: 50x50 picks '${g4:-none}', 100x100 '${g2:-none}' (finest level, log2 table, occupancy; config.json ${cfg2:-none})" "echo '$g4 $g2' | awk '{ exit !(NF == 6 && \$4 > 1.8 * \$1 && \$5 > \$2 && \$6 > \$3) }' && [ '${g2%% *}' = '$cfg2' ]"
+check "grids sized by the scene: 200x200 asks for more than a minutes-long run fills and is capped ('${g1:-none}')" "[ '$g1' = '512 16 64' ] && grep -q 'capped at 512' $tmp/grid1.log"
 "$nerfcl" train "$data" --out "$tmp/gridset" --preset fast --downscale 2 --iters 1 --set eval_every=0 --set hash_max_res=512 > "$tmp/gridset.log" 2>&1
 cfgs=$(grep -o '"hash_max_res":[^,]*' "$tmp/gridset/config.json" | tr -dc 0-9)
 check "an explicit hash_max_res stays (${cfgs:-none})" "[ '$cfgs' = 512 ] && grep -q '^hash grid: table 2^' $tmp/gridset.log"
@@ -179,17 +181,17 @@ check "garden: orbit frames with depth maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $
 "$nerfcl" train "$garden" --out "$tmp/ub-f" $ub --iters 1 --scene-kind forward > "$tmp/ub-f.log" 2>&1; rc=$?
 check "garden: --scene-kind forward is obeyed (exit $rc)" "[ $rc -eq 0 ] && grep -q '^scene kind: forward (forced' $tmp/ub-f.log && grep -q 'rays: NDC' $tmp/ub-f.log"
 bad "unknown scene kind" "object, forward, unbounded or auto" "$nerfcl" train "$garden" --out "$tmp/x" --scene-kind 360
-# camera refinement, on by itself for poses from structure from motion
-# (data/forward's and data/garden's poses_bounds.npy), off for the
-# Blender-format objects: the corrections and their Adam moments
-# resume bit for bit across the delayed start (step 10), the run writes
-# cameras.json and prints the corrections' size, eval aligns the held-out
-# cameras and reports the PSNR with and without
+# camera refinement, asked for (--refine-cameras on; off by default: it
+# cost held-out PSNR on both captures posed by structure from motion that
+# were measured): the corrections and their Adam moments resume bit for bit
+# across the delayed start (step 10), the run writes cameras.json and
+# prints the corrections' size, eval aligns the held-out cameras and
+# reports the PSNR with and without
 fwd="$(dirname "$data")/forward"
-rf="--preset fast --downscale 4 --set n_rays=256 --set eval_every=0 --set cam_start=10"
+rf="--preset fast --downscale 4 --set n_rays=256 --set eval_every=0 --set cam_start=10 --refine-cameras on"
 resume_exact cams "$fwd" 30 13 $rf
-check "forward: cameras refined (structure from motion), cameras.json written, refine_cams in config.json" "grep -q '^cameras: refined while training (poses from structure from motion' $tmp/cams-a.log && grep -q '^cameras refined: rotation mean .* focal x ' $tmp/cams-a.log && grep -q '\"rotation_correction_deg\"' $tmp/cams-a/cameras.json && grep -q '\"refine_cams\":[[:space:]]*1' $tmp/cams-a/config.json"
-check "objects: cameras as given (Blender format); garden: refined (its poses_bounds.npy)" "grep -q '^cameras: as given (not from structure from motion)' $tmp/a.log && grep -q '^cameras: refined while training (poses from structure from motion' $tmp/garden-a.log"
+check "forward: cameras refined (--refine-cameras on), cameras.json written, refine_cams in config.json" "grep -q '^cameras: refined while training (--refine-cameras on' $tmp/cams-a.log && grep -q '^cameras refined: rotation mean .* focal x ' $tmp/cams-a.log && grep -q '\"rotation_correction_deg\"' $tmp/cams-a/cameras.json && grep -q '\"refine_cams\":[[:space:]]*1' $tmp/cams-a/config.json"
+check "by default the cameras stay as given: objects (a renderer's poses), garden (structure from motion's)" "grep -q \"^cameras: as given (a renderer's exact poses\" $tmp/a.log && grep -q '^cameras: as given (posed by structure from motion' $tmp/garden-a.log && ! [ -f $tmp/garden-a/cameras.json ]"
 "$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
 check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json"
 # the mesh of a forward-facing run: extracted in the NDC cube and mapped

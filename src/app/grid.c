@@ -76,26 +76,38 @@ void nc_size_grids(nc_nerf_config *c, const nc_scene *s, char *why, size_t why_l
         snprintf(from, sizeof from, "two cells per pixel seen from the nearest camera, %.3g from the box's content "
                  "(%.3g wide), over the box of %.3g", dist, foot, (double)size);
     }
+    /* What the scene asks for, up to what a minutes-long run can fill: on
+     * this project's 2-core CPU, grids above 512 / 2^16 / 64^3 trained
+     * worse in 10 minutes on both captures that asked for more (objects at
+     * 200x200: 658 / 2^18 / 82^3; the 360 garden: 3158 / 2^19 / 128^3, half
+     * the steps and 3.8 dB less), while the 100x100 objects' smaller grids
+     * (329 / 2^16 / 41^3) trained better than the fixed 512 / 2^16 / 64^3
+     * (README, Measured).  An explicit value is taken as it is. */
+    const int max_res = 512, max_log2 = 16, max_occ = 64;
     int res = (int)lround(cells);
     res = res < 64 ? 64 : res > 4096 ? 4096 : res;
     int n = 0;
     size_t off = 0;
     if (c->hash_max_res <= 0) {
-        c->hash_max_res = res < c->hash_base_res ? c->hash_base_res : res;
-        off += (size_t)snprintf(why + off, why_len - off, "hash grid: finest level %d (%s)", c->hash_max_res, from);
+        int want = res < c->hash_base_res ? c->hash_base_res : res;
+        c->hash_max_res = want > max_res ? max_res : want;
+        char cap[96] = "";
+        if (want > max_res)
+            snprintf(cap, sizeof cap, ": %d, capped at %d, the most a minutes-long run filled", want, max_res);
+        off += (size_t)snprintf(why + off, why_len - off, "hash grid: finest level %d (%s%s)", c->hash_max_res, from, cap);
         n++;
     }
     if (c->hash_log2_size <= 0 && off < why_len) {
         double want = (double)c->hash_max_res * c->hash_max_res / 2.0;
         int l = (int)ceil(log2(want));
-        c->hash_log2_size = l < 14 ? 14 : l > 19 ? 19 : l; /* 2^19: instant-ngp's default, the most a CPU step affords */
+        c->hash_log2_size = l < 14 ? 14 : l > max_log2 ? max_log2 : l;
         off += (size_t)snprintf(why + off, why_len - off, "%stable 2^%d slots a level (a surface crosses about "
-                                "%d^2 / 2 of the finest cells)", n++ ? "; " : "hash grid: ", c->hash_log2_size,
-                                c->hash_max_res);
+                                "%d^2 / 2 of the finest cells%s)", n++ ? "; " : "hash grid: ", c->hash_log2_size,
+                                c->hash_max_res, l > max_log2 ? "; at most 2^16" : "");
     }
     if (c->occ_res < 0 && off < why_len) {
         int g = (int)lround(c->hash_max_res / 8.0);
-        c->occ_res = g < 16 ? 16 : g > 128 ? 128 : g;
+        c->occ_res = g < 16 ? 16 : g > max_occ ? max_occ : g;
         snprintf(why + off, why_len - off, "%soccupancy grid %d^3 (an eighth of the finest level)",
                  n++ ? "; " : "", c->occ_res);
     }

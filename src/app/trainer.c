@@ -206,22 +206,27 @@ static void choose_model(nc_trainer *t)
         nc_say(t->out, "%s (from the scene; --set hash_max_res / hash_log2_size / occ_res to choose)\n", grids);
     if (tr->kind == NC_KIND_UNBOUNDED)
         unbounded_model(&rc->nerf, t->out);
-    /* camera refinement: the poses of structure from motion are a few
-     * tenths of a degree off (the issue's measurements), a renderer's are exact */
+    /* camera refinement only when asked: on both captures posed by
+     * structure from motion that were measured, it lowered the held-out
+     * PSNR (COLMAP's forward poses 25.74 -> 24.41 dB at 10 minutes; the
+     * garden's 26.99 -> 25.25 dB at 5, 15% fewer steps): their poses were
+     * already better than what refining them while the scene forms gives */
     if (o->refine >= 0)
         rc->nerf.refine_cams = o->refine;
-    else if (!rc->nerf.refine_cams)
-        rc->nerf.refine_cams = tr->posed_by_sfm;
     if (rc->nerf.refine_cams) {
         nc_say(t->out, "cameras: refined while training (%s; per view a rotation and a translation, one focal scale; "
                "from step %d at %g x the learning rate, L2 %g)\n",
-               o->refine == 1 ? "--refine-cameras on" : "poses from structure from motion", rc->nerf.cam_start,
+               o->refine == 1 ? "--refine-cameras on" : "refine_cams in the config", rc->nerf.cam_start,
                (double)rc->nerf.cam_lr_scale, (double)rc->nerf.cam_l2);
         if (rc->nerf.cam_c2f > 0 && rc->nerf.pos_enc == NC_POS_HASH)
             nc_say(t->out, "cameras: hash levels coarse to fine while refining: %g of %d on at step 0, all by step %d\n",
                    (double)rc->nerf.cam_c2f_from, rc->nerf.hash_levels, rc->nerf.cam_c2f);
-    } else
-        nc_say(t->out, "cameras: as given (%s)\n", o->refine == 0 ? "--refine-cameras off" : "not from structure from motion");
+    } else if (o->refine == 0)
+        nc_say(t->out, "cameras: as given (--refine-cameras off)\n");
+    else
+        nc_say(t->out, "cameras: as given (%s; --refine-cameras on refines them: on the captures posed by structure "
+               "from motion measured so far it cost held-out PSNR)\n",
+               tr->posed_by_sfm ? "posed by structure from motion" : "a renderer's exact poses");
     if (rc->nerf.ndc_near > 0)
         nc_say(t->out, "rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc->nerf.ndc_near);
     else if (rc->nerf.lindisp == 1)
