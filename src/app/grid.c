@@ -79,8 +79,9 @@ void nc_size_grids(nc_nerf_config *c, const nc_scene *s, char *why, size_t why_l
     /* What the scene asks for, up to what a minutes-long run can fill: on
      * this project's 2-core CPU, grids above 512 / 2^16 / 64^3 trained
      * worse in 10 minutes on both captures that asked for more (objects at
-     * 200x200: 658 / 2^18 / 82^3; the 360 garden: 3158 / 2^19 / 128^3, half
-     * the steps and 3.8 dB less), while the 100x100 objects' smaller grids
+     * 200x200: 658 / 2^18 / 82^3, 0.7 dB; the 360 garden at 5 minutes:
+     * 3158 / 2^16 / 128^3 23.34 dB, 3158 / 2^16 / 64^3 24.72, 512 / 2^16 /
+     * 64^3 25.25), while the 100x100 objects' smaller grids
      * (329 / 2^16 / 41^3) trained better than the fixed 512 / 2^16 / 64^3
      * (README, Measured).  An explicit value is taken as it is. */
     const int max_res = 512, max_log2 = 16, max_occ = 64;
