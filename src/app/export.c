@@ -184,35 +184,41 @@ nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int 
         NC_CHECK(surface_density(n, cams, n_views, w, h, &thr, &used));
         snprintf(thr_why, sizeof thr_why, "the median density where %ld rendered training pixels' depth lands", used);
     }
-    /* the density at the cell centres; empty occupancy cells skipped */
-    size_t N = (size_t)res * res * res;
-    float *f = calloc(N, sizeof(float)), *pts = malloc(12 * N), *sig = NULL;
-    size_t *where = malloc(sizeof(size_t) * N);
+    /* the density at the cell centres (4 bytes a cell, what the surface
+     * extraction reads), queried a slab of z-planes at a time (at most 2^20
+     * cells); empty occupancy cells skipped */
+    size_t N = (size_t)res * res * res, plane = (size_t)res * res;
+    size_t slab = plane * (size_t)((1u << 20) / plane > 0 ? (1u << 20) / plane : 1);
+    float *f = calloc(N, sizeof(float)), *pts = malloc(12 * slab), *sig = malloc(4 * slab);
+    size_t *where = malloc(sizeof(size_t) * slab);
     int32_t *occ = c->occ_res > 0 ? malloc(4 * (size_t)c->occ_res * c->occ_res * c->occ_res) : NULL;
-    nc_status s = f && pts && where && (occ || c->occ_res <= 0) ? NC_OK
-                                                                : nc_set_error(NC_ERR_NOMEM, "export: out of memory "
-                                                                               "for a %d^3 grid", res);
+    nc_status s = f && pts && sig && where && (occ || c->occ_res <= 0)
+                      ? NC_OK
+                      : nc_set_error(NC_ERR_NOMEM, "export: out of memory for a %d^3 grid", res);
     if (s == NC_OK && occ)
         s = nc_nerf_occupancy(n, occ);
-    size_t m = 0;
-    for (size_t q = 0; s == NC_OK && q < N; q++) {
-        size_t ix = q % res, iy = q / res % res, iz = q / ((size_t)res * res);
-        float p[3] = {(float)(lo[0] + (ix + 0.5) * cell), (float)(lo[1] + (iy + 0.5) * cell),
-                      (float)(lo[2] + (iz + 0.5) * cell)};
-        if (occ && !occupied(c, occ, p))
-            continue;
-        memcpy(pts + 3 * m, p, 12);
-        where[m++] = q;
+    size_t m = 0; /* cells probed */
+    for (size_t q0 = 0; s == NC_OK && q0 < N; q0 += slab) {
+        size_t k = 0, q1 = q0 + slab < N ? q0 + slab : N;
+        for (size_t q = q0; q < q1; q++) {
+            size_t ix = q % res, iy = q / res % res, iz = q / plane;
+            float p[3] = {(float)(lo[0] + (ix + 0.5) * cell), (float)(lo[1] + (iy + 0.5) * cell),
+                          (float)(lo[2] + (iz + 0.5) * cell)};
+            if (occ && !occupied(c, occ, p))
+                continue;
+            memcpy(pts + 3 * k, p, 12);
+            where[k++] = q;
+        }
+        if (k)
+            s = nc_nerf_query(n, pts, NULL, (long)k, sig, NULL);
+        for (size_t i = 0; s == NC_OK && i < k; i++)
+            f[where[i]] = isfinite(sig[i]) ? sig[i] : 0.0f;
+        m += k;
     }
-    if (s == NC_OK && !(sig = malloc(4 * (m ? m : 1))))
-        s = nc_set_error(NC_ERR_NOMEM, "export: out of memory");
-    if (s == NC_OK && m)
-        s = nc_nerf_query(n, pts, NULL, (long)m, sig, NULL);
-    for (size_t i = 0; s == NC_OK && i < m; i++)
-        f[where[i]] = isfinite(sig[i]) ? sig[i] : 0.0f;
     free(where);
     free(sig);
     free(occ);
+    free(pts);
     nc_iso_mesh iso = {0};
     int dims[3] = {res, res, res};
     if (s == NC_OK)
@@ -223,7 +229,6 @@ nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int 
                          "a lower --threshold", (double)thr, region, m, N);
     }
     if (s != NC_OK) {
-        free(pts);
         free(iso.xyz);
         free(iso.tris);
         return s;
@@ -236,9 +241,8 @@ nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int 
         for (int k = 0; k < 3; k++) /* index units (sample i at i) to the model's space */
             out->xyz[3 * (size_t)i + k] = (float)(lo[k] + (out->xyz[3 * (size_t)i + k] + 0.5) * cell);
     /* the model-space positions kept for the colour queries */
-    float *mp = realloc(pts, 12 * (size_t)(out->n_verts ? out->n_verts : 1));
+    float *mp = malloc(12 * (size_t)(out->n_verts ? out->n_verts : 1));
     if (!mp) {
-        free(pts);
         nc_mesh_free(out);
         return nc_set_error(NC_ERR_NOMEM, "export: out of memory");
     }

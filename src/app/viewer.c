@@ -93,13 +93,17 @@ nc_status nc_view_parse(const char *c2w, const char *fx, const char *fy, const c
     return NC_OK;
 }
 
+/* mode: MHD_RESPMEM_PERSISTENT (static text), _MUST_COPY, or _MUST_FREE
+ * (a malloc'd frame handed over: freed by the library, or here on failure) */
 static enum MHD_Result reply(struct MHD_Connection *c, unsigned code, const char *type, const void *data, size_t len,
-                             int copy)
+                             enum MHD_ResponseMemoryMode mode)
 {
-    struct MHD_Response *r = MHD_create_response_from_buffer(len, (void *)data,
-                                                             copy ? MHD_RESPMEM_MUST_COPY : MHD_RESPMEM_PERSISTENT);
-    if (!r)
+    struct MHD_Response *r = MHD_create_response_from_buffer(len, (void *)data, mode);
+    if (!r) {
+        if (mode == MHD_RESPMEM_MUST_FREE)
+            free((void *)data);
         return MHD_NO;
+    }
     MHD_add_response_header(r, "Content-Type", type);
     MHD_add_response_header(r, "Cache-Control", "no-store");
     MHD_add_response_header(r, "X-Content-Type-Options", "nosniff");
@@ -110,7 +114,7 @@ static enum MHD_Result reply(struct MHD_Connection *c, unsigned code, const char
 
 static enum MHD_Result text(struct MHD_Connection *c, unsigned code, const char *msg)
 {
-    return reply(c, code, "text/plain; charset=utf-8", msg, strlen(msg), 1);
+    return reply(c, code, "text/plain; charset=utf-8", msg, strlen(msg), MHD_RESPMEM_MUST_COPY);
 }
 
 /* a render through the slot: wait for it to be free, queue, wait for the result */
@@ -145,13 +149,11 @@ static enum MHD_Result render(nc_viewer *v, struct MHD_Connection *c, const nc_v
     v->done = 0;
     pthread_cond_broadcast(&v->cv);
     pthread_mutex_unlock(&v->mu);
-    enum MHD_Result ok;
-    if (s != NC_OK)
-        ok = text(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err);
-    else
-        ok = reply(c, MHD_HTTP_OK, "application/octet-stream", img, (size_t)rq->w * rq->h * 3, 1);
-    free(img);
-    return ok;
+    if (s != NC_OK || !img) {
+        free(img);
+        return text(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err);
+    }
+    return reply(c, MHD_HTTP_OK, "application/octet-stream", img, (size_t)rq->w * rq->h * 3, MHD_RESPMEM_MUST_FREE);
 }
 
 static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *url, const char *method,
@@ -171,9 +173,10 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
     if (strcmp(method, "GET") && strcmp(method, "HEAD"))
         return text(c, MHD_HTTP_METHOD_NOT_ALLOWED, "only GET\n");
     if (!strcmp(url, "/") || !strcmp(url, "/index.html"))
-        return reply(c, MHD_HTTP_OK, "text/html; charset=utf-8", nc_web_viewer_html, strlen(nc_web_viewer_html), 0);
+        return reply(c, MHD_HTTP_OK, "text/html; charset=utf-8", nc_web_viewer_html, strlen(nc_web_viewer_html),
+                     MHD_RESPMEM_PERSISTENT);
     if (!strcmp(url, "/api/scene"))
-        return reply(c, MHD_HTTP_OK, "application/json", v->scene_json, strlen(v->scene_json), 0);
+        return reply(c, MHD_HTTP_OK, "application/json", v->scene_json, strlen(v->scene_json), MHD_RESPMEM_PERSISTENT);
     if (!strcmp(url, "/api/render")) {
 #define ARG(name) MHD_lookup_connection_value(c, MHD_GET_ARGUMENT_KIND, name)
         nc_view_req rq;

@@ -161,9 +161,10 @@ int nc_cmd_train(int argc, char **argv)
         } else if (OPT("--snapshots"))
             snapshots = v;
         else if (OPT("--bkgd")) {
-            static const char *const bg[] = {"black", "white", "random"}; /* o.bkgd 0, 1, 2 */
-            if (!one_of(v, a, bg, 3, &o.bkgd))
+            static const char *const bg[] = {"white", "black", "random"};
+            if (!one_of(v, a, bg, 3, &k))
                 return 2;
+            o.bkgd = k == 0 ? 1 : k == 1 ? 0 : 2; /* 0 black, 1 white, 2 random */
         } else if (OPT("--port")) {
             if (!nc_cli_port("nerfcl train", v, &o.view_port))
                 return 2;

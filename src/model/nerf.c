@@ -786,30 +786,34 @@ nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, floa
     nc_backend *be = n->be;
     const nc_nerf_config *c = &n->cfg;
     NC_CHECK(be->buf_write(n->render_cam, 0, 4 * NC_CAM_FLOATS, cam));
-    size_t total = (size_t)w * h;
-    for (size_t first = 0; first < total; first += (size_t)c->chunk) {
-        int rays = (int)(total - first < (size_t)c->chunk ? total - first : (size_t)c->chunk);
+    size_t total = (size_t)w * h, ch = (size_t)c->chunk;
+    float *h_o = NULL, *h_d = NULL, *h_t = NULL, *h_a = NULL; /* xyz: one chunk's rays, read back */
+    if (xyz) {
+        h_o = malloc(12 * ch), h_d = malloc(12 * ch), h_t = malloc(4 * ch), h_a = malloc(4 * ch);
+    }
+    nc_status s = !xyz || (h_o && h_d && h_t && h_a) ? NC_OK : nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+    for (size_t first = 0; s == NC_OK && first < total; first += ch) {
+        int rays = (int)(total - first < ch ? total - first : ch);
         nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
                              c->far, c->pixel_offset, 0.0f, c->ndc_near, 0};
         nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
-        NC_CHECK(be->rays(be, &rp, &ra));
-        NC_CHECK(coarse_pass(n, rays, 0, 1, NULL));
+        s = be->rays(be, &rp, &ra);
+        if (s == NC_OK)
+            s = coarse_pass(n, rays, 0, 1, NULL);
         nc_buf *o_rgb = n->net[0].rgb, *o_depth = n->net[0].depth, *o_acc = n->net[0].acc;
-        if (c->n_fine) {
-            NC_CHECK(fine_pass(n, rays, 0, 1, NULL));
+        if (s == NC_OK && c->n_fine) {
+            s = fine_pass(n, rays, 0, 1, NULL);
             o_rgb = n->net[1].rgb;
             o_depth = n->net[1].depth;
             o_acc = n->net[1].acc;
         }
-        NC_CHECK(be->buf_read(o_rgb, 0, 12 * (size_t)rays, rgb + 3 * first));
-        if (depth)
-            NC_CHECK(be->buf_read(o_depth, 0, 4 * (size_t)rays, depth + first));
-        if (acc)
-            NC_CHECK(be->buf_read(o_acc, 0, 4 * (size_t)rays, acc + first));
+        if (s == NC_OK)
+            s = be->buf_read(o_rgb, 0, 12 * (size_t)rays, rgb + 3 * first);
+        if (s == NC_OK && depth)
+            s = be->buf_read(o_depth, 0, 4 * (size_t)rays, depth + first);
+        if (s == NC_OK && acc)
+            s = be->buf_read(o_acc, 0, 4 * (size_t)rays, acc + first);
         if (xyz) { /* o + (depth / acc) d, in the model's space */
-            float *h_o = malloc(12 * (size_t)rays), *h_d = malloc(12 * (size_t)rays), *h_t = malloc(4 * (size_t)rays);
-            float *h_a = malloc(4 * (size_t)rays);
-            nc_status s = h_o && h_d && h_t && h_a ? NC_OK : nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
             if (s == NC_OK)
                 s = be->buf_read(n->origins, 0, 12 * (size_t)rays, h_o);
             if (s == NC_OK)
@@ -823,14 +827,13 @@ nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, floa
                 for (int k = 0; k < 3; k++)
                     xyz[3 * (first + (size_t)r) + k] = h_o[3 * r + k] + t * h_d[3 * r + k];
             }
-            free(h_o);
-            free(h_d);
-            free(h_t);
-            free(h_a);
-            NC_CHECK(s);
         }
     }
-    return NC_OK;
+    free(h_o);
+    free(h_d);
+    free(h_t);
+    free(h_a);
+    return s;
 }
 
 nc_status nc_nerf_query(nc_nerf *n, const float *xyz, const float *dirs, long count, float *sigma, float *rgb)
