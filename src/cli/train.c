@@ -24,6 +24,7 @@ static void usage_train(FILE *f)
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
             "                    [--holdout N] [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
             "                    [--ndc on|off|auto] [--scene-kind object|forward|unbounded|auto] [--device D|ref]\n"
+            "                    [--refine-cameras on|off] [--perturb-cameras DEG,TRANS,FOCAL]\n"
             "                    [--view [--port P] [--host ADDR]]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
             "--view serves the viewer's page (nerfcl view) while training, at http://127.0.0.1:P/ (7007;\n"
@@ -35,6 +36,9 @@ static void usage_train(FILE *f)
             "reason): object (transparent backgrounds: a box around it), forward (all cameras within\n"
             "45 degrees of one direction: NDC rays), unbounded (opaque, from around: contraction);\n"
             "--ndc auto uses NDC rays for forward-facing captures;\n"
+            "--refine-cameras on learns a pose correction per view and one focal scale while training (off by\n"
+            "default: on the captures measured it cost held-out PSNR); --perturb-cameras 2,0.05,0.1 is its\n"
+            "controlled test (every camera turned, moved and its focal scaled; errors printed at the end);\n"
             "--holdout 8 holds out every 8th image of a capture without split files (0: none).\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
