@@ -1,5 +1,6 @@
 /* The browser viewer's server (viewer.h). */
 #include "viewer.h"
+#include "app.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
@@ -249,13 +250,11 @@ int nc_viewer_serve(nc_viewer *v, nc_view_render_fn fn, void *user, int timeout_
     nc_view_req rq = v->req;
     unsigned long t = v->ticket;
     pthread_mutex_unlock(&v->mu);
-    struct timespec t0, t1;
-    clock_gettime(CLOCK_MONOTONIC, &t0);
+    double t0 = nc_now();
     unsigned char *img = malloc((size_t)rq.w * rq.h * 3);
     nc_status s = img ? fn(user, &rq, img) : nc_set_error(NC_ERR_NOMEM, "out of memory");
-    clock_gettime(CLOCK_MONOTONIC, &t1);
     if (ms)
-        *ms = (t1.tv_sec - t0.tv_sec) * 1e3 + (t1.tv_nsec - t0.tv_nsec) * 1e-6;
+        *ms = (nc_now() - t0) * 1e3;
     pthread_mutex_lock(&v->mu);
     v->result = s == NC_OK ? img : NULL;
     if (s != NC_OK)
