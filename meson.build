@@ -16,6 +16,10 @@ thread_dep = dependency('threads')
 # Debian's libopenvdb-dev: its headers use TBB, no pkg-config file)
 cxx = meson.get_compiler('cpp')
 mhd_dep = dependency('libmicrohttpd') # nerfcl view: the viewer's HTTP server
+# data-parallel training under mpirun (src/dist/): optional; without it
+# nerfcl is one process and says so when started by mpirun
+mpi_dep = dependency('mpi', language : 'c', required : get_option('mpi'))
+mpi_args = mpi_dep.found() ? ['-DNERFCL_MPI'] : []
 openvdb_dep = declare_dependency(dependencies : [cxx.find_library('openvdb'), dependency('tbb'), dependency('Imath')])
 if not cxx.has_header('openvdb/tools/VolumeToMesh.h')
   error('OpenVDB headers not found: apt-get install libopenvdb-dev')
@@ -46,6 +50,7 @@ core_src = files(
   'src/cl/cl_backend.c',
   'src/model/mlp.c',
   'src/model/nerf.c',
+  'src/model/nerf_dist.c',
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
   'src/io/scene_kind.c',
@@ -77,14 +82,16 @@ core_src = files(
 # build leaves that one file uninstrumented (UBSan reports misaligned
 # downcasts inside TBB's concurrent_hash_map, not nerfcl's code)
 iso_args = get_option('b_sanitize') != 'none' ? ['-fno-sanitize=all'] : []
+dist_lib = static_library('nerfcl_dist', 'src/dist/dist_mpi.c', include_directories : inc,
+  dependencies : mpi_dep, c_args : mpi_args)
 isovdb_lib = static_library('nerfcl_isovdb', 'src/app/isosurface_vdb.cpp', include_directories : inc,
   dependencies : openvdb_dep, cpp_args : iso_args)
-nerfcl_lib = static_library('nerfcl', core_src, kernels_c, web_c, link_whole : isovdb_lib,
+nerfcl_lib = static_library('nerfcl', core_src, kernels_c, web_c, link_whole : [isovdb_lib, dist_lib],
   include_directories : [inc, include_directories('src/cl')],
   dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep])
 nerfcl_dep = declare_dependency(link_with : nerfcl_lib,
   include_directories : [inc, include_directories('src')],
-  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep])
+  dependencies : [opencl_dep, oiio_dep, cjson_dep, sqlite_dep, openvdb_dep, mhd_dep, m_dep, thread_dep, mpi_dep])
 
 nerfcl_exe = executable('nerfcl', 'src/cli/main.c', 'src/cli/train.c', 'src/cli/export.c', 'src/cli/view.c', 'src/cli/colmap_cmd.c', 'src/cli/cli.c',
   dependencies : nerfcl_dep, install : true)

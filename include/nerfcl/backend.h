@@ -519,6 +519,9 @@ typedef struct nc_cl_options {
 nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out);
 /* Open the backend named by spec: "ref" or an OpenCL device spec. */
 nc_status nc_backend_open(const char *spec, nc_backend **out);
+/* what this build computes with: a hash of every kernel's source and the
+ * op interface's sizes (ranks of one run must agree on it) */
+uint64_t nc_build_fingerprint(void);
 void nc_backend_destroy(nc_backend *be);
 
 #ifdef __cplusplus

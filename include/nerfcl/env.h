@@ -23,6 +23,7 @@ typedef struct {
     int no_fused;           /* NERFCL_NO_FUSED=1: the fused MLP forward off (tests) */
     int debug_ckpt_pause_ms; /* NERFCL_DEBUG_CKPT_PAUSE_MS: a pause mid-write of a checkpoint (tests: kills) */
     long debug_nan_step;    /* NERFCL_DEBUG_NAN_STEP: a NaN planted in that step's gradient (tests; -1: none) */
+    int mpi_rank;           /* OMPI_COMM_WORLD_RANK / PMIX_RANK / PMI_RANK: set by an MPI launcher (-1: none) */
 } nc_env;
 
 /* the environment as it is now (pointers into environ: valid until it changes) */

@@ -149,6 +149,9 @@ typedef struct nc_nerf {
     float march_dt;
     int march_cand;
     double stat_samples, stat_visited, stat_rays; /* marching totals since the last reset */
+    struct nc_dist *dist;          /* data-parallel: this rank renders its passes and the
+                                      gradients are reduced in pass order (NULL: one process) */
+    void *dist_state;              /* src/model/nerf_dist.c */
     long debug_nan_step;           /* testing: a NaN gradient at this step (-1: never;
                                       nerfcl train reads NERFCL_DEBUG_NAN_STEP) */
 } nc_nerf;
@@ -187,6 +190,9 @@ nc_status nc_nerf_occupancy(nc_nerf *n, int32_t *mask);
  * cams [n_cams][NC_CAM_FLOATS], and the corrections [n_cams][NC_CORR_FLOATS]
  * when corr is not NULL (zeros without refinement). */
 nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr);
+/* Data-parallel (n->dist): the passes [*first, *end) of the batch's
+ * n_passes that rank renders (contiguous, as even as they divide) */
+void nc_nerf_dist_passes(const nc_nerf *n, int rank, int *first, int *end);
 /* After loading occ_density (a checkpoint): the occupancy mask from it. */
 nc_status nc_nerf_occ_reload(nc_nerf *n);
 

@@ -41,6 +41,8 @@ struct nc_trainer {
     int snap_at;
     nc_viewer *viewer;
     nc_view_model vm;
+    nc_dist *dist;
+    int writer; /* rank 0 (or one process): writes the run directory, evaluates, reports */
 };
 
 void nc_train_defaults(nc_train_opts *o)
@@ -233,26 +235,15 @@ static void choose_model(nc_trainer *t)
         nc_say(t->out, "rays: samples linear in disparity (forward-facing, NDC off)\n");
 }
 
-nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
-                          void (*progress)(void *user, const nc_train_progress *p), void *user, nc_trainer **tp)
+static nc_status open_local(nc_trainer *t, const nc_train_opts *o, const nc_app_out *out)
 {
-    *tp = NULL;
-    nc_trainer *t = calloc(1, sizeof *t);
-    if (!t)
-        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
-    *tp = t;
-    t->o = *o;
-    t->out = out;
-    t->progress = progress;
-    t->user = user;
-    t->val_psnr = NAN;
     NC_CHECK(merge_config(o, &t->rc));
     nc_run_config *rc = &t->rc;
     const char *data = o->resume ? rc->data : o->data;
     snprintf(t->run, sizeof t->run, "%s", o->resume ? o->resume : o->out);
     if (o->minutes >= 0)
         rc->minutes = o->minutes;
-    if (nc_mkdir_p(t->run) != 0)
+    if (t->writer && nc_mkdir_p(t->run) != 0)
         return nc_set_error(NC_ERR_IO, "%s: cannot create the run directory: %s", t->run, strerror(errno));
     nc_llff_options lo;
     nc_llff_defaults(&lo);
@@ -292,11 +283,13 @@ nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
         snprintf(kpath, sizeof kpath, "%s/ckpt.safetensors", o->resume);
         NC_CHECK(nc_run_load_ckpt(kpath, t->n, &t->step0));
         nc_say(out, "resumed %s at step %ld\n", kpath, t->step0);
-    } else {
+    } else if (t->writer) {
         char cpath[2100];
         snprintf(cpath, sizeof cpath, "%s/config.json", t->run);
         NC_CHECK(write_json(cpath, nc_run_config_to_json(rc)));
     }
+    if (!t->writer)
+        return NC_OK; /* the other ranks train only */
     char mpath[2100];
     snprintf(mpath, sizeof mpath, "%s/metrics.csv", t->run);
     if (!(t->mcsv = fopen(mpath, o->resume ? "a" : "w")))
@@ -314,7 +307,7 @@ nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
      * between steps by this thread (the model is never shared) and change
      * nothing training computes */
     t->vm.n = t->n;
-    if (o->view) {
+    if (o->view) { /* rank 0's (the others have returned) */
         char *js = nc_view_scene_json(&t->train, &rc->nerf, t->step0);
         nc_viewer_opts vo = {o->view_host, o->view_port, js};
         nc_status vs = js ? nc_viewer_start(&vo, &t->viewer) : nc_set_error(NC_ERR_NOMEM, "view: out of memory");
@@ -326,6 +319,131 @@ nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
         nc_say(out, "viewer: http://%s:%d/ (while training)\n", o->view_host ? o->view_host : "127.0.0.1",
                nc_viewer_port(t->viewer));
     }
+    return NC_OK;
+}
+
+static uint64_t fnv(uint64_t h, const void *p, size_t bytes)
+{
+    const unsigned char *c = p;
+    for (size_t i = 0; i < bytes; i++)
+        h = (h ^ c[i]) * 1099511628211ull;
+    return h;
+}
+
+/* what the ranks of one run must share, and whether each opened */
+typedef struct {
+    int32_t status, passes;
+    uint64_t build, scene, config, model;
+    char msg[464];
+} rank_card;
+
+static void card_of(nc_trainer *t, nc_status s, rank_card *c)
+{
+    memset(c, 0, sizeof *c);
+    c->status = (int32_t)s;
+    if (s != NC_OK) {
+        snprintf(c->msg, sizeof c->msg, "%s", nc_last_error());
+        return;
+    }
+    c->build = nc_build_fingerprint();
+    uint64_t h = 1469598103934665603ull;
+    const nc_scene *sc = &t->train;
+    int dims[4] = {sc->n_views, sc->w, sc->h, sc->channels};
+    h = fnv(h, dims, sizeof dims);
+    h = fnv(h, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)sc->n_views);
+    c->scene = fnv(h, sc->images, sizeof(float) * (size_t)sc->n_views * sc->w * sc->h * sc->channels);
+    /* the settings, but not where each rank found the data */
+    cJSON *js = NULL;
+    char *txt = nc_run_config_to_json(&t->rc), *flat = NULL;
+    if (txt && (js = cJSON_Parse(txt))) {
+        cJSON_DeleteItemFromObject(js, "data");
+        flat = cJSON_PrintUnformatted(js);
+    }
+    c->config = flat ? fnv(1469598103934665603ull, flat, strlen(flat)) : 0;
+    free(txt);
+    free(flat);
+    cJSON_Delete(js);
+    /* the model as it starts (initialised from the seed, or a checkpoint) */
+    h = fnv(1469598103934665603ull, &t->step0, sizeof t->step0);
+    for (int k = 0; k < t->n->n_sets; k++) {
+        const nc_nerf_param_set *ps = &t->n->sets[k];
+        float *buf = malloc(4 * ps->count);
+        nc_buf *b3[3] = {ps->param, ps->m, ps->v};
+        for (int j = 0; j < 3 && buf; j++)
+            if (t->be->buf_read(b3[j], 0, 4 * ps->count, buf) == NC_OK)
+                h = fnv(h, buf, 4 * ps->count);
+        free(buf);
+    }
+    c->model = h;
+    c->passes = t->n->n_passes;
+}
+
+/* every rank's card to every rank: one failure or difference fails all
+ * ranks alike (each returns it, rank 0 reports it), so none waits forever */
+static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
+{
+    nc_dist *d = t->dist;
+    rank_card mine, *all = NULL;
+    card_of(t, s, &mine);
+    size_t lens[1024];
+    if (d->size > 1024)
+        return nc_set_error(NC_ERR_INVALID, "MPI: %d ranks is more than 1024", d->size);
+    NC_CHECK(d->allgather(d, &mine, sizeof mine, (void **)&all, lens));
+    nc_status r = NC_OK;
+    for (int k = 0; k < d->size && r == NC_OK; k++)
+        if (all[k].status != NC_OK)
+            r = k == 0 ? nc_set_error((nc_status)all[k].status, "%s", all[0].msg)
+                       : nc_set_error((nc_status)all[k].status, "rank %d: %s", k, all[k].msg);
+    for (int k = 1; k < d->size && r == NC_OK; k++) {
+        const char *what = all[k].build != all[0].build   ? "runs a different nerfcl build (its kernels or op interface "
+                                                             "differ): every rank needs the same binary"
+                           : all[k].scene != all[0].scene ? "loaded a different scene (its images or cameras differ)"
+                           : all[k].config != all[0].config ? "has different settings (preset, config or options)"
+                           : all[k].model != all[0].model   ? "starts from a different model (its checkpoint differs)"
+                                                            : NULL;
+        if (what)
+            r = nc_set_error(NC_ERR_INVALID, "MPI: rank %d %s than rank 0", k, what);
+    }
+    if (r == NC_OK && d->size > all[0].passes) {
+        const nc_nerf_config *c = &t->rc.nerf;
+        int ch = c->n_rays / d->size;
+        r = nc_set_error(NC_ERR_INVALID, "MPI: %d rays in passes of %d is %d pass%s for %d ranks; each rank renders "
+                         "whole passes: --set chunk=%d (or less) gives each rank work, and a plain run with the same "
+                         "chunk the same result", c->n_rays, c->chunk > 0 ? c->chunk : c->n_rays, all[0].passes,
+                         all[0].passes == 1 ? "" : "es", d->size, ch > 0 ? ch : 1);
+    }
+    free(all);
+    if (r == NC_OK) {
+        int f, e;
+        t->n->dist = d;
+        nc_nerf_dist_passes(t->n, 0, &f, &e);
+        nc_say(out, "mpi: %d ranks; the batch's %d passes of %d rays shared out (rank 0: %d), gradients added in pass "
+               "order: the same result as one process\n", d->size, t->n->n_passes,
+               t->rc.nerf.chunk > 0 ? t->rc.nerf.chunk : t->rc.nerf.n_rays, e - f);
+    }
+    return r;
+}
+
+nc_status nc_trainer_open(const nc_train_opts *o, const nc_app_out *out,
+                          void (*progress)(void *user, const nc_train_progress *p), void *user, nc_trainer **tp)
+{
+    *tp = NULL;
+    nc_trainer *t = calloc(1, sizeof *t);
+    if (!t)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    *tp = t;
+    t->o = *o;
+    t->out = out;
+    t->progress = progress;
+    t->user = user;
+    t->val_psnr = NAN;
+    t->dist = o->dist; /* one rank too reduces through the ranks' path (what the tests compare) */
+    t->writer = !o->dist || o->dist->rank == 0;
+    nc_status s = open_local(t, o, out);
+    if (t->dist)
+        s = agree(t, s, out);
+    NC_CHECK(s);
+    const nc_run_config *rc = &t->rc;
     t->step = t->step0;
     t->stop = o->steps > 0 && t->step0 + o->steps < rc->iters ? t->step0 + o->steps : rc->iters;
     t->budget = rc->minutes > 0 ? rc->minutes * 60.0 : 0;
@@ -353,9 +471,12 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
     nc_run_config *rc = &t->rc;
     double el = nc_now() - t->t0;
     *more = 0;
-    if (t->step >= t->stop || (t->budget > 0 && el >= t->budget))
+    int32_t go = !(t->step >= t->stop || (t->budget > 0 && el >= t->budget));
+    if (t->dist) /* rank 0's clock decides for all */
+        NC_CHECK(t->dist->bcast(t->dist, &go, sizeof go, 0));
+    if (!go)
         return NC_OK;
-    if (t->snap_at < t->o.n_snap && el >= t->o.snap_min[t->snap_at] * 60.0)
+    if (t->writer && t->snap_at < t->o.n_snap && el >= t->o.snap_min[t->snap_at] * 60.0)
         snapshot(t, t->o.snap_min[t->snap_at++]);
     long step = t->step;
     float lr = rc->lr0 * powf(rc->lr1 / rc->lr0, (float)step / (float)rc->iters);
@@ -380,19 +501,19 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
     long done = step + 1;
     t->step = done;
     int evald = 0;
-    if (rc->eval_every > 0 && t->have_val && done % rc->eval_every == 0 &&
+    if (t->writer && rc->eval_every > 0 && t->have_val && done % rc->eval_every == 0 &&
         nc_nerf_render(t->n, t->val.cams, t->val.w, t->val.h, t->render, NULL, NULL) == NC_OK) {
         t->val_psnr = nc_psnr(t->render, t->gt, t->val.w, t->val.h, 3);
         evald = 1;
     }
-    if (done % (rc->log_every > 0 ? rc->log_every : 10) == 0 || evald) {
+    if (t->mcsv && (done % (rc->log_every > 0 ? rc->log_every : 10) == 0 || evald)) {
         char vb[32] = "";
         if (evald)
             snprintf(vb, sizeof vb, "%.4f", t->val_psnr);
         fprintf(t->mcsv, "%ld,%.3f,%.6g,%.4f,%s,%.6g\n", done, nc_now() - t->t0, mf, nc_psnr_from_mse(mf), vb,
                 (double)lr);
     }
-    if (rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
+    if (t->writer && rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
         nc_status cs = nc_run_save_ckpt(t->run, t->n, rc, done);
         if (cs == NC_ERR_NUMERIC)
             return nc_set_error(NC_ERR_NUMERIC, "step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)",
@@ -403,7 +524,7 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
     double vms;
     if (t->viewer && nc_viewer_serve(t->viewer, nc_view_model_render, &t->vm, 0, &vms)) /* at most one a step */
         t->view_s += vms / 1000.0, t->view_frames++;
-    if (t->progress) {
+    if (t->progress && t->writer) {
         nc_train_progress p;
         p.done = done, p.stop = t->stop, p.iters = rc->iters;
         p.elapsed = nc_now() - t->t0, p.budget = t->budget;
@@ -429,6 +550,16 @@ nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
                "keeps looking\n", t->view_frames, t->view_s, 100.0 * t->view_s / el, t->run);
     }
     nc_nerf *n = t->n;
+    if (!t->writer)
+        return NC_OK; /* rank 0 reports and writes */
+    if (t->dist && t->dist->steps > 0) {
+        const nc_dist *d = t->dist;
+        double k = 1000.0 / (double)d->steps;
+        nc_say(out, "mpi: %d ranks, rank 0 per step: passes %.1f ms, waiting %.1f ms, exchange %.1f ms; sent %.1f KB a "
+               "step (dense %.1f KB; %.0f%% of the hash-grid blocks sparse)\n", d->size, d->t_compute * k,
+               d->t_wait * k, d->t_exchange * k, d->bytes_sent / 1024.0 / (double)d->steps,
+               d->bytes_dense / 1024.0 / (double)d->steps, d->blocks > 0 ? 100.0 * d->blocks_sparse / d->blocks : 0.0);
+    }
     if (n->stat_rays > 0)
         nc_say(out, "marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",
                n->stat_samples / n->stat_rays,

@@ -6,6 +6,7 @@
  * a callback. */
 #ifndef NC_APP_TRAINER_H
 #define NC_APP_TRAINER_H
+#include "nerfcl/dist.h"
 #include "nerfcl/status.h"
 #include "app.h"
 
@@ -30,6 +31,8 @@ typedef struct {
     int n_snap;
     int view, view_port; /* serve the viewer's page while training */
     const char *view_host;
+    nc_dist *dist;       /* data-parallel (mpirun): the ranks of this run (NULL: one process);
+                            rank 0 alone writes the run directory and reports */
 } nc_train_opts;
 
 void nc_train_defaults(nc_train_opts *o);

@@ -6,6 +6,10 @@
 #include <unistd.h>
 
 static int open_line; /* a progress line drawn without its newline */
+static struct nc_dist *dist;
+
+struct nc_dist *nc_cli_dist(void) { return dist; }
+void nc_cli_set_dist(struct nc_dist *d) { dist = d; }
 
 int nc_cli_is_tty(void) { return isatty(fileno(stdout)); }
 

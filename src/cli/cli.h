@@ -15,6 +15,9 @@ void nc_cli_progress_end(void);
 int nc_cli_is_tty(void);
 /* "cmd: <the last error>" on stderr; returns 2 (3 for a numeric stop) */
 int nc_cli_fail(const char *cmd, nc_status s);
+/* under mpirun: this process's rank and the run's ranks (NULL: one process) */
+struct nc_dist *nc_cli_dist(void);
+void nc_cli_set_dist(struct nc_dist *d);
 /* --port P (0..65535) into *port; prints the refusal and returns 0 when bad */
 int nc_cli_port(const char *cmd, const char *v, int *port);
 #endif

@@ -5,6 +5,8 @@
 
 #include "../cl/cl_ctx.h"
 #include "nerfcl/backend.h"
+#include "nerfcl/dist.h"
+#include "cli.h"
 
 #define NERFCL_VERSION "0.1.0"
 
@@ -70,6 +72,22 @@ int main(int argc, char **argv)
     if (argc < 2) {
         usage(stderr);
         return 2;
+    }
+    /* under mpirun (or srun): train's ranks; a plain run never starts MPI */
+    if (nc_dist_launched()) {
+        nc_dist *d;
+        if (nc_dist_open(&argc, &argv, &d) != NC_OK) {
+            fprintf(stderr, "nerfcl: %s\n", nc_last_error());
+            return 2;
+        }
+        int code = 2;
+        if (strcmp(argv[1], "train") == 0) {
+            nc_cli_set_dist(d);
+            code = nc_cmd_train(argc - 2, argv + 2);
+        } else if (d->rank == 0)
+            fprintf(stderr, "nerfcl %s: runs as one process; only 'nerfcl train' runs under mpirun\n", argv[1]);
+        d->close(d);
+        return code;
     }
     const char *cmd = argv[1];
     if (strcmp(cmd, "train") == 0)

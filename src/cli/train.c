@@ -204,19 +204,30 @@ int nc_cmd_train(int argc, char **argv)
     }
     o.sets = sets;
     o.n_sets = n_sets;
-    nc_app_out out = nc_cli_out("nerfcl");
+    /* under mpirun rank 0 speaks for the run; the others train quietly */
+    nc_dist *d = o.dist = nc_cli_dist();
+    int quiet = d && d->rank > 0;
+    nc_app_out out = quiet ? (nc_app_out){NULL, NULL, NULL} : nc_cli_out("nerfcl");
     progress_state ps = {nc_cli_is_tty(), 0};
     nc_trainer *t;
-    nc_status s = nc_trainer_open(&o, &out, on_progress, &ps, &t);
-    if (s != NC_OK) {
+    nc_status s = nc_trainer_open(&o, &out, quiet ? NULL : on_progress, &ps, &t);
+    if (s != NC_OK) { /* every rank has the same failure (the ranks agree on it at the start) */
         nc_trainer_close(t);
-        return nc_cli_fail("nerfcl", s);
+        return quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
     }
     int more = 1, code = 0;
     while (more && (s = nc_trainer_step(t, &more)) == NC_OK)
         ;
+    if (s != NC_OK && d && d->size > 1 && s != NC_ERR_NUMERIC) {
+        /* a failure of this rank's own (a numeric stop is every rank's):
+         * the others would wait for it forever */
+        char cmd[32];
+        snprintf(cmd, sizeof cmd, "nerfcl: rank %d", d->rank);
+        nc_cli_fail(cmd, s);
+        d->abort(d, 2);
+    }
     if (s != NC_OK)
-        code = nc_cli_fail("nerfcl", s);
+        code = quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
     nc_cli_progress_end();
     nc_status f = nc_trainer_finish(t, s);
     if (f != NC_OK) {

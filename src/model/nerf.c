@@ -4,6 +4,7 @@
 #include <math.h>
 
 #include "nerfcl/rng.h"
+#include "nerf_dist.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -133,6 +134,7 @@ void nc_nerf_destroy(nc_nerf *n)
     nc_buf_release(n->probe_dir);
     nc_buf_release(n->ray_viewdir);
     nc_buf_release(n->grad_bad);
+    nc_nerf_dist_free(n);
     free(n->h_count);
     free(n->h_start);
     free(n->h_visited);
@@ -680,8 +682,18 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     if (c->occ_res > 0 && step % (uint32_t)c->occ_every == 0)
         NC_CHECK(occ_refresh(n, step));
     /* each pass draws its own rays: the generator's step counter is
-     * step * passes + pass (a given config replays exactly) */
-    for (int pass = 0; pass < n->n_passes; pass++) {
+     * step * passes + pass (a given config replays exactly).  Across ranks
+     * each renders its passes with accumulation off and the gradients are
+     * added in pass order (nerf_dist.c): the same floats as here */
+    int p_first = 0, p_end = n->n_passes;
+    double t_passes = 0;
+    if (n->dist) {
+        nc_nerf_dist_passes(n, n->dist->rank, &p_first, &p_end);
+        NC_CHECK(nc_nerf_dist_begin(n));
+        t_passes = nc_nerf_dist_clock();
+    }
+    for (int pass = p_first; pass < p_end; pass++) {
+        int acc = n->dist ? 0 : pass > 0;
         int R = c->n_rays - pass * c->chunk < c->chunk ? c->n_rays - pass * c->chunk : c->chunk;
         uint32_t rs = step * (uint32_t)n->n_passes + (uint32_t)pass;
         float crop = step < (uint32_t)c->precrop_iters ? c->precrop_frac : 0.0f;
@@ -711,15 +723,21 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
             NC_CHECK(be->mse(be, &mp, &mf));
             NC_CHECK(net_backward(n, n->fine, R, R * (c->n_coarse + c->n_fine), n->net[1].t, n->net[1].delta,
                                   n->net[1].start, n->net[1].count, n->net[1].enc_pos, n->net[1].enc_dir, n->bg,
-                                  n->net[1].g_rgb, pass > 0));
+                                  n->net[1].g_rgb, acc));
         }
         NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
-                              n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, n->bg, n->net[0].g_rgb, pass > 0));
+                              n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, n->bg, n->net[0].g_rgb, acc));
         if (n->cam_active) { /* the pass's rays to their cameras (passes add) */
-            rp.accum = pass > 0;
+            rp.accum = acc;
             nc_rays_bwd_args rb = {n->cams, n->pix, n->g_origins, n->g_dirs, n->g_ray_viewdir, n->g_cams};
             NC_CHECK(be->rays_bwd(be, &rp, &rb));
         }
+        if (n->dist)
+            NC_CHECK(nc_nerf_dist_pack(n, pass, n->coarse_S == 0));
+    }
+    if (n->dist) {
+        n->dist->t_compute += nc_nerf_dist_clock() - t_passes;
+        NC_CHECK(nc_nerf_dist_reduce(n));
     }
     if (n->cam_active) {
         nc_cam_correct_bwd_args cba = {n->cams_base, n->cam_corr, n->g_cams, n->cam_grad};
