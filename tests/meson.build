@@ -100,6 +100,12 @@ foreach name, extra : fuzz_targets
                c_args : ['-fsanitize=fuzzer'], link_args : ['-fsanitize=fuzzer'])
   endif
 endforeach
+# data parallelism under mpirun: bit-identical to one process for 1, 2 and 3
+# ranks, a killed rank, ranks that differ (skipped without MPI)
+test('mpi', find_program('test_mpi.sh'),
+     args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.project_source_root() / 'data' / 'garden',
+             meson.current_build_dir(), meson.project_source_root() / 'kernels'],
+     env : test_env, suite : 'mpi', timeout : 1200)
 test('kill', find_program('test_kill.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'reliability', timeout : 600)

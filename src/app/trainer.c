@@ -345,7 +345,7 @@ static void card_of(nc_trainer *t, nc_status s, rank_card *c)
         snprintf(c->msg, sizeof c->msg, "%s", nc_last_error());
         return;
     }
-    c->build = nc_build_fingerprint();
+    c->build = t->be->build_id;
     uint64_t h = 1469598103934665603ull;
     const nc_scene *sc = &t->train;
     int dims[4] = {sc->n_views, sc->w, sc->h, sc->channels};
@@ -395,14 +395,15 @@ static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
             r = k == 0 ? nc_set_error((nc_status)all[k].status, "%s", all[0].msg)
                        : nc_set_error((nc_status)all[k].status, "rank %d: %s", k, all[k].msg);
     for (int k = 1; k < d->size && r == NC_OK; k++) {
-        const char *what = all[k].build != all[0].build   ? "runs a different nerfcl build (its kernels or op interface "
-                                                             "differ): every rank needs the same binary"
-                           : all[k].scene != all[0].scene ? "loaded a different scene (its images or cameras differ)"
-                           : all[k].config != all[0].config ? "has different settings (preset, config or options)"
-                           : all[k].model != all[0].model   ? "starts from a different model (its checkpoint differs)"
-                                                            : NULL;
+        const char *what =
+            all[k].build != all[0].build    ? "computes with different kernels than rank 0 (device, kernel sources, "
+                                              "build options or tuning differ): the same build and device on every rank"
+            : all[k].scene != all[0].scene  ? "loaded a different scene than rank 0 (its images or cameras differ)"
+            : all[k].config != all[0].config ? "has different settings than rank 0 (preset, config file, --set or options)"
+            : all[k].model != all[0].model   ? "starts from a different model than rank 0 (its checkpoint differs)"
+                                             : NULL;
         if (what)
-            r = nc_set_error(NC_ERR_INVALID, "MPI: rank %d %s than rank 0", k, what);
+            r = nc_set_error(NC_ERR_INVALID, "MPI: rank %d %s", k, what);
     }
     if (r == NC_OK && d->size > all[0].passes) {
         const nc_nerf_config *c = &t->rc.nerf;

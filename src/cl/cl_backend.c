@@ -764,6 +764,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     b->wg_override = opt->wg_override;
     be->name = cl->device_name;
     be->impl = b;
+    be->build_id = nc_cl_ctx_build_id(cl);
     be->buf_alloc = cb_alloc;
     be->buf_free = cb_free;
     be->buf_write = cb_write;

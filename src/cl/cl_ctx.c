@@ -332,6 +332,34 @@ static char *load_source(const char *name)
     return NULL;
 }
 
+static uint64_t fnv(uint64_t h, const void *p, size_t bytes)
+{
+    const unsigned char *b = p;
+    for (size_t i = 0; i < bytes; i++)
+        h = (h ^ b[i]) * 1099511628211ull;
+    return h;
+}
+
+uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
+{
+    uint64_t h = 1469598103934665603ull;
+    h = fnv(h, c->platform_name, strlen(c->platform_name) + 1);
+    h = fnv(h, c->device_name, strlen(c->device_name) + 1);
+    h = fnv(h, c->extra_build, strlen(c->extra_build) + 1);
+    const nc_cl_tunables *t = &c->tun;
+    long v[] = {t->TM, t->VW, t->VN, (long)t->wg1d, (long)t->wg_fused, (long)t->wg2d[0], (long)t->wg2d[1],
+                t->kchunk, t->hash_run};
+    h = fnv(h, v, sizeof v);
+    for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
+        char *txt = load_source(s->name);
+        if (!txt)
+            return 0;
+        h = fnv(h, txt, strlen(txt) + 1);
+        free(txt);
+    }
+    return h;
+}
+
 static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
 {
     char opts[512];

@@ -55,6 +55,8 @@ const char *nc_cl_errstr(cl_int err);
 /* spec: NULL or "" = $NERFCL_DEVICE, else the default (first GPU, else first CPU);
  * "P" or "P:D" indices, or a case-insensitive substring of platform or device name. */
 nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out);
+/* nc_backend.build_id of this context (0 when a kernel source cannot be read) */
+uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c);
 void nc_cl_ctx_destroy(nc_cl_ctx *c);
 /* Kernel `name` from kernels/<file>.cl (common.cl prepended), built with the
  * device's tunables plus extra options; cached. */

@@ -3,7 +3,6 @@
 #include <string.h>
 
 #include "nerfcl/backend.h"
-#include "../cl/cl_sources.h"
 
 static const char *const act_names[NC_ACT_COUNT] = {"none", "relu", "sigmoid", "softplus", "exp"};
 
@@ -90,14 +89,3 @@ void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
     }
 }
 
-uint64_t nc_build_fingerprint(void)
-{
-    uint64_t h = 1469598103934665603ull; /* FNV-1a */
-    size_t sizes[] = {sizeof(nc_hash_params), sizeof(nc_linear_params), sizeof(nc_rays_params), sizeof(nc_march_params)};
-    for (size_t i = 0; i < sizeof sizes; i++)
-        h = (h ^ ((const unsigned char *)sizes)[i]) * 1099511628211ull;
-    for (const nc_cl_source *k = nc_cl_sources; k->name; k++)
-        for (const char *c = k->text; *c; c++)
-            h = (h ^ (unsigned char)*c) * 1099511628211ull;
-    return h;
-}
