@@ -51,6 +51,7 @@ core_src = files(
   'src/model/mlp.c',
   'src/model/nerf.c',
   'src/model/nerf_dist.c',
+  'src/dist/dist_threads.c',
   'src/io/image_oiio.cpp',
   'src/io/scene.c',
   'src/io/scene_kind.c',

@@ -7,20 +7,51 @@
 # checkpoint written stays intact and resumes with another rank count to
 # the plain run's bits; ranks whose scene, settings or kernels differ are
 # refused at start with one line, as is a batch with fewer passes than
-# ranks.  Skipped (77) where nerfcl was built without MPI or mpirun is
-# missing.
+# ranks.  First the same reduction across threads of one process, one per
+# OpenCL device (--device A,B,...: here PoCL's CPU device twice and three
+# times), which needs no MPI; the MPI part is skipped (77) where nerfcl was
+# built without MPI or mpirun is missing.
 nerfcl="$1"; objects="$2"; garden="$3"; tmp="$4/mpi-test"; kernels="$5"
-command -v mpirun >/dev/null 2>&1 || { echo "SKIP: no mpirun (apt-get install openmpi-bin libopenmpi-dev)"; exit 77; }
 rm -rf "$tmp"; mkdir -p "$tmp"
 pass=0; fail=0
 check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
+
+# several devices in one process: one rank (a thread) per device
+dev="$objects --preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
+"$nerfcl" train $dev --out "$tmp/dev-plain" > "$tmp/dev-plain.log" 2>&1
+for list in 0:0,0:0 0:0,0:0,0:0; do
+    "$nerfcl" train $dev --out "$tmp/dev-$list" --device $list > "$tmp/dev-$list.log" 2>&1
+    check "--device $list: ran (exit 0)" "[ $? -eq 0 ]"
+    check "--device $list: checkpoint identical to the plain run's" \
+        "cmp -s $tmp/dev-plain/ckpt.safetensors $tmp/dev-$list/ckpt.safetensors"
+    check "--device $list: reported once" "[ \$(grep -c '^checkpoint .* at step' $tmp/dev-$list.log) -eq 1 ]"
+done
+"$nerfcl" train $dev --out "$tmp/dev-mixed" --device ref,0:0 > "$tmp/dev-mixed.log" 2>&1
+code=$?
+check "--device ref,0:0: refused (the reference computes other bits)" "[ $code -eq 2 ]"
+check "--device ref,0:0: one line" "[ \$(grep -c '^nerfcl: devices: rank 1 computes with different kernels than rank 0' $tmp/dev-mixed.log) -eq 1 ]"
+check "--device ref,0:0: nothing trained" "! grep -q '^checkpoint' $tmp/dev-mixed.log"
+"$nerfcl" train $dev --out "$tmp/dev-bad" --device 0:0,0:9 > "$tmp/dev-bad.log" 2>&1
+code=$?
+check "--device 0:0,0:9: a missing device is one line, exit 2" \
+    "[ $code -eq 2 ] && [ \$(grep -c '^nerfcl: rank 1: OpenCL device .0:9.' $tmp/dev-bad.log) -eq 1 ]"
+
+if ! command -v mpirun >/dev/null 2>&1; then
+    echo "mpi: $pass passed, $fail failed (the MPI part skipped: no mpirun; apt-get install openmpi-bin libopenmpi-dev)"
+    [ $fail -eq 0 ] || exit 1
+    exit 77
+fi
 # ranks outnumber the 2 cores (--oversubscribe); CI runs as root; no core
 # binding, so each rank's OpenCL threads are not pinned to one core
 mpi="mpirun --allow-run-as-root --oversubscribe --bind-to none"
 
 # a build without MPI says so under mpirun and stops
 $mpi -n 1 "$nerfcl" version > "$tmp/ver.log" 2>&1
-if grep -q "built without MPI" "$tmp/ver.log"; then echo "SKIP: nerfcl built without MPI"; exit 77; fi
+if grep -q "built without MPI" "$tmp/ver.log"; then
+    echo "mpi: $pass passed, $fail failed (the MPI part skipped: nerfcl built without MPI)"
+    [ $fail -eq 0 ] || exit 1
+    exit 77
+fi
 
 # same_bits NAME RANKS ARGS...: the plain run's checkpoint, then the same
 # settings under mpirun -n R for each R, compared byte for byte

@@ -460,6 +460,11 @@ long nc_pack_starts(const int32_t *count, int n, int32_t *start);
 struct nc_backend {
     const char *name;
     void *impl;
+    /* what it computes with, hashed: the device, every kernel's source as
+     * built (embedded or from NERFCL_KERNEL_DIR), the build options and
+     * tunables; two backends with the same id give the same bits (the
+     * ranks of one run must agree on it) */
+    uint64_t build_id;
     nc_status (*buf_alloc)(nc_backend *be, size_t bytes, nc_buf **out);
     void (*buf_free)(nc_buf *b);
     nc_status (*buf_write)(nc_buf *b, size_t offset, size_t bytes, const void *src);
@@ -519,9 +524,6 @@ typedef struct nc_cl_options {
 nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out);
 /* Open the backend named by spec: "ref" or an OpenCL device spec. */
 nc_status nc_backend_open(const char *spec, nc_backend **out);
-/* what this build computes with: a hash of every kernel's source and the
- * op interface's sizes (ranks of one run must agree on it) */
-uint64_t nc_build_fingerprint(void);
 void nc_backend_destroy(nc_backend *be);
 
 #ifdef __cplusplus

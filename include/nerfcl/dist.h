@@ -23,6 +23,7 @@ extern "C" {
 typedef struct nc_dist nc_dist;
 struct nc_dist {
     int rank, size;
+    const char *what; /* "mpi" (processes) or "devices" (threads, one per OpenCL device) */
     /* every rank's bytes, concatenated in rank order, to every rank:
      * *recv (malloc'd, the caller frees) and each rank's length in
      * lens[size] */
@@ -49,6 +50,9 @@ int nc_dist_launched(void);
 nc_status nc_dist_open(int *argc, char ***argv, nc_dist **out);
 /* available in this build */
 int nc_dist_built(void);
+/* n ranks that are threads of this process (one per OpenCL device):
+ * ranks[n], each closed by its own thread (src/dist/dist_threads.c) */
+nc_status nc_dist_threads(int n, nc_dist **ranks);
 
 #ifdef __cplusplus
 }

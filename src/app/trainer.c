@@ -383,11 +383,12 @@ static void card_of(nc_trainer *t, nc_status s, rank_card *c)
 static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
 {
     nc_dist *d = t->dist;
+    const char *who = strcmp(d->what, "mpi") ? d->what : "MPI"; /* the refusals' prefix */
     rank_card mine, *all = NULL;
     card_of(t, s, &mine);
     size_t lens[1024];
     if (d->size > 1024)
-        return nc_set_error(NC_ERR_INVALID, "MPI: %d ranks is more than 1024", d->size);
+        return nc_set_error(NC_ERR_INVALID, "%d ranks is more than 1024", d->size);
     NC_CHECK(d->allgather(d, &mine, sizeof mine, (void **)&all, lens));
     nc_status r = NC_OK;
     for (int k = 0; k < d->size && r == NC_OK; k++)
@@ -403,14 +404,14 @@ static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
             : all[k].model != all[0].model   ? "starts from a different model than rank 0 (its checkpoint differs)"
                                              : NULL;
         if (what)
-            r = nc_set_error(NC_ERR_INVALID, "MPI: rank %d %s", k, what);
+            r = nc_set_error(NC_ERR_INVALID, "%s: rank %d %s", who, k, what);
     }
     if (r == NC_OK && d->size > all[0].passes) {
         const nc_nerf_config *c = &t->rc.nerf;
         int ch = c->n_rays / d->size;
-        r = nc_set_error(NC_ERR_INVALID, "MPI: %d rays in passes of %d is %d pass%s for %d ranks; each rank renders "
+        r = nc_set_error(NC_ERR_INVALID, "%s: %d rays in passes of %d is %d pass%s for %d ranks; each rank renders "
                          "whole passes: --set chunk=%d (or less) gives each rank work, and a plain run with the same "
-                         "chunk the same result", c->n_rays, c->chunk > 0 ? c->chunk : c->n_rays, all[0].passes,
+                         "chunk the same result", who, c->n_rays, c->chunk > 0 ? c->chunk : c->n_rays, all[0].passes,
                          all[0].passes == 1 ? "" : "es", d->size, ch > 0 ? ch : 1);
     }
     free(all);
@@ -418,8 +419,8 @@ static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
         int f, e;
         t->n->dist = d;
         nc_nerf_dist_passes(t->n, 0, &f, &e);
-        nc_say(out, "mpi: %d ranks; the batch's %d passes of %d rays shared out (rank 0: %d), gradients added in pass "
-               "order: the same result as one process\n", d->size, t->n->n_passes,
+        nc_say(out, "%s: %d ranks; the batch's %d passes of %d rays shared out (rank 0: %d), gradients added in pass "
+               "order: the same result as one process\n", d->what, d->size, t->n->n_passes,
                t->rc.nerf.chunk > 0 ? t->rc.nerf.chunk : t->rc.nerf.n_rays, e - f);
     }
     return r;
@@ -556,8 +557,8 @@ nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
     if (t->dist && t->dist->steps > 0) {
         const nc_dist *d = t->dist;
         double k = 1000.0 / (double)d->steps;
-        nc_say(out, "mpi: %d ranks, rank 0 per step: passes %.1f ms, waiting %.1f ms, exchange %.1f ms; sent %.1f KB a "
-               "step (dense %.1f KB; %.0f%% of the hash-grid blocks sparse)\n", d->size, d->t_compute * k,
+        nc_say(out, "%s: %d ranks, rank 0 per step: passes %.1f ms, waiting %.1f ms, exchange %.1f ms; sent %.1f KB a "
+               "step (dense %.1f KB; %.0f%% of the hash-grid blocks sparse)\n", d->what, d->size, d->t_compute * k,
                d->t_wait * k, d->t_exchange * k, d->bytes_sent / 1024.0 / (double)d->steps,
                d->bytes_dense / 1024.0 / (double)d->steps, d->blocks > 0 ? 100.0 * d->blocks_sparse / d->blocks : 0.0);
     }

@@ -2,6 +2,7 @@
 #include "cl_ctx.h"
 
 #include <ctype.h>
+#include <pthread.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -91,6 +92,20 @@ int nc_cl_list_devices(FILE *f)
                     cu, (double)mem / (1024.0 * 1024.0 * 1024.0));
             count++;
         }
+    }
+    return count;
+}
+
+int nc_cl_device_specs(char (*specs)[16], int max)
+{
+    cl_platform_id plats[MAXP];
+    cl_uint np = get_platforms(plats);
+    int count = 0;
+    for (cl_uint i = 0; i < np; i++) {
+        cl_device_id devs[MAXD];
+        cl_uint nd = get_devices(plats[i], devs);
+        for (cl_uint j = 0; j < nd && count < max; j++)
+            snprintf(specs[count++], 16, "%u:%u", i, j);
     }
     return count;
 }
@@ -222,7 +237,20 @@ static void load_tune_file(nc_cl_ctx *c)
     cJSON_Delete(root);
 }
 
+static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out);
+
+/* contexts are made one at a time: an ICD's first platform query is not
+ * safe to race (PoCL 3.1 answered one of two threads with no devices) */
 nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out)
+{
+    static pthread_mutex_t mu = PTHREAD_MUTEX_INITIALIZER;
+    pthread_mutex_lock(&mu);
+    nc_status s = ctx_create(spec, extra_build, out);
+    pthread_mutex_unlock(&mu);
+    return s;
+}
+
+static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out)
 {
     nc_env env = nc_env_read();
     if (!spec || !*spec)

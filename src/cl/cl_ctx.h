@@ -70,5 +70,7 @@ nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kern
 nc_status nc_cl_check_args(nc_cl_ctx *c, cl_kernel k, const char *name, const char *fmt);
 /* Print every platform and device the ICD loader sees; returns the count. */
 int nc_cl_list_devices(FILE *f);
+/* every device's spec "P:D" (at most max); returns the count */
+int nc_cl_device_specs(char (*specs)[16], int max);
 
 #endif

@@ -8,6 +8,9 @@
 #include <string.h>
 
 #include "cli.h"
+#include <pthread.h>
+#include "nerfcl/dist.h"
+#include "../cl/cl_ctx.h"
 #include "nerfcl/scene.h"
 #include "../app/render.h"
 #include "../app/run_config.h"
@@ -23,7 +26,8 @@ static void usage_train(FILE *f)
             "usage: nerfcl train DATA --out RUN [--preset paper|small] [--config FILE.json]\n"
             "                    [--set KEY=VALUE]... [--iters N | --minutes M] [--downscale N]\n"
             "                    [--holdout N] [--seed S] [--steps N] [--bkgd white|black|random] [--snapshots M,M,...]\n"
-            "                    [--ndc on|off|auto] [--scene-kind object|forward|unbounded|auto] [--device D|ref]\n"
+            "                    [--ndc on|off|auto] [--scene-kind object|forward|unbounded|auto]\n"
+            "                    [--device D|ref|D,D,...|all]\n"
             "                    [--refine-cameras on|off] [--perturb-cameras DEG,TRANS,FOCAL]\n"
             "                    [--view [--port P] [--host ADDR]]\n"
             "       nerfcl train --resume RUN [--minutes M] [--steps N] [--device D|ref]\n"
@@ -39,7 +43,10 @@ static void usage_train(FILE *f)
             "--refine-cameras on learns a pose correction per view and one focal scale while training (off by\n"
             "default: on the captures measured it cost held-out PSNR); --perturb-cameras 2,0.05,0.1 is its\n"
             "controlled test (every camera turned, moved and its focal scaled; errors printed at the end);\n"
-            "--holdout 8 holds out every 8th image of a capture without split files (0: none).\n"
+            "--holdout 8 holds out every 8th image of a capture without split files (0: none);\n"
+            "--device 0:0,0:1 (or all) trains on several devices at once, one rank each; mpirun -n N\n"
+            "nerfcl train ... runs N ranks: either way each rank renders whole passes of the batch\n"
+            "(--set chunk=R rays each) and the result is a plain run's with the same settings, bit for bit.\n"
             "Any config field can be set with --set or a JSON file; RUN/config.json records them.\n"
             "presets (%s/*.json; --preset FILE.json for your own):\n", nc_preset_dir());
     const char *names[] = {"paper", "small", "fast", "preview"};
@@ -106,6 +113,119 @@ static void on_progress(void *user, const nc_train_progress *p)
              bar, p->done, p->iters, p->its, p->rays_per_s, p->loss, p->psnr, vtxt, p->elapsed, p->eta > 0 ? p->eta : 0,
              vwtxt);
     nc_cli_progress(line);
+}
+
+/* one rank's run (or the only one's): rank 0 speaks for the run, the
+ * others train quietly */
+static int train_rank(nc_train_opts *op)
+{
+    nc_train_opts o = *op;
+    nc_dist *d = o.dist;
+    int quiet = d && d->rank > 0;
+    nc_app_out out = quiet ? (nc_app_out){NULL, NULL, NULL} : nc_cli_out("nerfcl");
+    progress_state ps = {nc_cli_is_tty(), 0};
+    nc_trainer *t;
+    nc_status s = nc_trainer_open(&o, &out, quiet ? NULL : on_progress, &ps, &t);
+    if (s != NC_OK) { /* every rank has the same failure (the ranks agree on it at the start) */
+        nc_trainer_close(t);
+        return quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
+    }
+    int more = 1, code = 0;
+    while (more && (s = nc_trainer_step(t, &more)) == NC_OK)
+        ;
+    if (s != NC_OK && d && d->size > 1 && s != NC_ERR_NUMERIC) {
+        /* a failure of this rank's own (a numeric stop is every rank's):
+         * the others would wait for it forever */
+        char cmd[32];
+        snprintf(cmd, sizeof cmd, "nerfcl: rank %d", d->rank);
+        nc_cli_fail(cmd, s);
+        d->abort(d, 2);
+    }
+    if (s != NC_OK)
+        code = quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
+    if (!quiet)
+        nc_cli_progress_end();
+    nc_status f = nc_trainer_finish(t, s);
+    if (f != NC_OK && !quiet) {
+        int c2 = nc_cli_fail("nerfcl", f);
+        code = code ? code : c2;
+    }
+    nc_trainer_close(t);
+    return code;
+}
+
+typedef struct {
+    nc_train_opts o;
+    char spec[256];
+    int code;
+} device_rank;
+
+static void *device_thread(void *p)
+{
+    device_rank *r = p;
+    r->o.device = r->spec;
+    r->code = train_rank(&r->o);
+    return NULL;
+}
+
+/* one rank per device: threads of this process meeting in the same
+ * ordered reduction as MPI's ranks (src/dist/dist_threads.c) */
+static int train_devices(const nc_train_opts *o)
+{
+    if (o->dist) {
+        fprintf(stderr, "nerfcl train: --device %s: several devices under mpirun is not supported (one device a rank)\n",
+                o->device);
+        return 2;
+    }
+    char specs[16][256];
+    int n = 0;
+    if (!strcmp(o->device, "all")) {
+        char all[16][16];
+        n = nc_cl_device_specs(all, 16);
+        for (int k = 0; k < n; k++)
+            snprintf(specs[k], sizeof specs[k], "%s", all[k]);
+        if (n == 0) {
+            fprintf(stderr, "nerfcl train: --device all: no OpenCL device found\n");
+            return 2;
+        }
+    } else
+        for (const char *p = o->device; *p && n < 16;) {
+            size_t l = strcspn(p, ",");
+            if (l == 0 || l >= sizeof specs[0]) {
+                fprintf(stderr, "nerfcl train: --device %s: a list of devices like 0:0,0:1 (or all)\n", o->device);
+                return 2;
+            }
+            memcpy(specs[n], p, l);
+            specs[n++][l] = 0;
+            p += l + (p[l] == ',');
+        }
+    printf("devices: %d (%s), one rank each, gradients reduced in pass order\n", n, o->device);
+    nc_dist *ranks[16];
+    device_rank *r = calloc((size_t)n, sizeof *r);
+    pthread_t th[16];
+    if (!r || nc_dist_threads(n, ranks) != NC_OK) {
+        fprintf(stderr, "nerfcl train: out of host memory\n");
+        free(r);
+        return 2;
+    }
+    int started = 0, code = 0;
+    for (int k = 0; k < n; k++) {
+        r[k].o = *o;
+        r[k].o.dist = ranks[k];
+        memcpy(r[k].spec, specs[k], sizeof r[k].spec);
+        if (pthread_create(&th[k], NULL, device_thread, &r[k]) != 0) {
+            fprintf(stderr, "nerfcl train: cannot start a thread for device %s\n", specs[k]);
+            ranks[k]->abort(ranks[k], 2);
+        }
+        started++;
+    }
+    for (int k = 0; k < started; k++) {
+        pthread_join(th[k], NULL);
+        code = code ? code : r[k].code;
+        ranks[k]->close(ranks[k]);
+    }
+    free(r);
+    return code;
 }
 
 int nc_cmd_train(int argc, char **argv)
@@ -204,38 +324,11 @@ int nc_cmd_train(int argc, char **argv)
     }
     o.sets = sets;
     o.n_sets = n_sets;
-    /* under mpirun rank 0 speaks for the run; the others train quietly */
-    nc_dist *d = o.dist = nc_cli_dist();
-    int quiet = d && d->rank > 0;
-    nc_app_out out = quiet ? (nc_app_out){NULL, NULL, NULL} : nc_cli_out("nerfcl");
-    progress_state ps = {nc_cli_is_tty(), 0};
-    nc_trainer *t;
-    nc_status s = nc_trainer_open(&o, &out, quiet ? NULL : on_progress, &ps, &t);
-    if (s != NC_OK) { /* every rank has the same failure (the ranks agree on it at the start) */
-        nc_trainer_close(t);
-        return quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
-    }
-    int more = 1, code = 0;
-    while (more && (s = nc_trainer_step(t, &more)) == NC_OK)
-        ;
-    if (s != NC_OK && d && d->size > 1 && s != NC_ERR_NUMERIC) {
-        /* a failure of this rank's own (a numeric stop is every rank's):
-         * the others would wait for it forever */
-        char cmd[32];
-        snprintf(cmd, sizeof cmd, "nerfcl: rank %d", d->rank);
-        nc_cli_fail(cmd, s);
-        d->abort(d, 2);
-    }
-    if (s != NC_OK)
-        code = quiet ? (s == NC_ERR_NUMERIC ? 3 : 2) : nc_cli_fail("nerfcl", s);
-    nc_cli_progress_end();
-    nc_status f = nc_trainer_finish(t, s);
-    if (f != NC_OK) {
-        int c2 = nc_cli_fail("nerfcl", f);
-        code = code ? code : c2;
-    }
-    nc_trainer_close(t);
-    return code;
+    o.dist = nc_cli_dist();
+    /* --device A,B,... (or all): one rank per device, threads of this process */
+    if (o.device && (strchr(o.device, ',') || !strcmp(o.device, "all")))
+        return train_devices(&o);
+    return train_rank(&o);
 }
 
 int nc_cmd_render(int argc, char **argv);

@@ -102,6 +102,7 @@ nc_status nc_dist_open(int *argc, char ***argv, nc_dist **out)
     }
     MPI_Comm_rank(MPI_COMM_WORLD, &d->rank);
     MPI_Comm_size(MPI_COMM_WORLD, &d->size);
+    d->what = "mpi";
     d->allgather = d_allgather;
     d->bcast = d_bcast;
     d->barrier = d_barrier;

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <mutex>
 #include <string>
 
 #include "nerfcl/image.h"
@@ -31,30 +32,38 @@ static std::string one_line(std::string s)
  * and the sanitizers write to fd 2), and a silenced one left CI with an exit
  * code and no line. */
 namespace {
+/* process-wide: threads (one per device) load images at once, so the first
+ * to enter redirects fd 2 and the last to leave restores it */
+std::mutex quiet_mu;
+int quiet_users = 0, quiet_saved = -1;
 struct quiet_stderr {
-    int saved = -1;
     quiet_stderr()
     {
+#ifndef NERFCL_FUZZ_BUILD
+        std::lock_guard<std::mutex> g(quiet_mu);
+        if (quiet_users++ > 0)
+            return;
         std::fflush(stderr);
         int nul = ::open("/dev/null", O_WRONLY);
         if (nul < 0)
             return;
-#ifdef NERFCL_FUZZ_BUILD
-        ::close(nul);
-        return;
-#endif
-        saved = ::dup(2);
-        if (saved >= 0)
+        quiet_saved = ::dup(2);
+        if (quiet_saved >= 0)
             ::dup2(nul, 2);
         ::close(nul);
+#endif
     }
     ~quiet_stderr()
     {
-        if (saved < 0)
+#ifndef NERFCL_FUZZ_BUILD
+        std::lock_guard<std::mutex> g(quiet_mu);
+        if (--quiet_users > 0 || quiet_saved < 0)
             return;
         std::fflush(stderr);
-        ::dup2(saved, 2);
-        ::close(saved);
+        ::dup2(quiet_saved, 2);
+        ::close(quiet_saved);
+        quiet_saved = -1;
+#endif
     }
 };
 } // namespace
