@@ -42,6 +42,7 @@ subdir('web')
 core_src = files(
   'src/core/status.c',
   'src/core/env.c',
+  'src/core/quiet.c',
   'src/ops/backend.c',
   'src/ops/op_desc.c',
   'src/ref/ref_ops.c',

@@ -9,6 +9,8 @@ if cc.has_argument('-march=native')
   fma_args += '-march=native'
 endif
 executable('fma_peak', 'fma_peak.c', c_args : fma_args, dependencies : [thread_dep])
+# the memory ceilings the fast path's roofline uses: streaming bandwidth, random gathers
+executable('mem_peak', 'mem_peak.c', c_args : fma_args, dependencies : [thread_dep])
 
 openblas_dep = dependency('openblas', required : false)
 if openblas_dep.found()

@@ -36,6 +36,15 @@ code=$?
 check "--device 0:0,0:9: a missing device is one line, exit 2" \
     "[ $code -eq 2 ] && [ \$(grep -c '^nerfcl: rank 1: OpenCL device .0:9.' $tmp/dev-bad.log) -eq 1 ]"
 
+# a NaN planted in step 6's gradient (nan_policy skip): every rank skips the
+# step, rank 0 warns once (its stderr intact after the ranks' image loads and
+# kernel builds overlapped), and the run still ends as the plain one
+nan="$objects --preset fast --downscale 4 --steps 20 --set chunk=256 --set eval_every=0 --set nan_policy=skip"
+NERFCL_DEBUG_NAN_STEP=5 "$nerfcl" train $nan --out "$tmp/nan-plain" > "$tmp/nan-plain.log" 2>&1
+NERFCL_DEBUG_NAN_STEP=5 "$nerfcl" train $nan --out "$tmp/nan-2" --device 0:0,0:0 > "$tmp/nan-2.log" 2>&1
+check "NaN skip on 2 devices: one warning" "[ \$(grep -c 'step 6: a gradient is not finite; step skipped' $tmp/nan-2.log) -eq 1 ]"
+check "NaN skip on 2 devices: the plain run's checkpoint" "cmp -s $tmp/nan-plain/ckpt.safetensors $tmp/nan-2/ckpt.safetensors"
+
 if ! command -v mpirun >/dev/null 2>&1; then
     echo "mpi: $pass passed, $fail failed (the MPI part skipped: no mpirun; apt-get install openmpi-bin libopenmpi-dev)"
     [ $fail -eq 0 ] || exit 1

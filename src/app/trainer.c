@@ -515,8 +515,12 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
         fprintf(t->mcsv, "%ld,%.3f,%.6g,%.4f,%s,%.6g\n", done, nc_now() - t->t0, mf, nc_psnr_from_mse(mf), vb,
                 (double)lr);
     }
-    if (t->writer && rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
-        nc_status cs = nc_run_save_ckpt(t->run, t->n, rc, done);
+    if (rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
+        int32_t cs = t->writer ? (int32_t)nc_run_save_ckpt(t->run, t->n, rc, done) : NC_OK;
+        if (t->dist) /* rank 0's verdict (weights gone non-finite stop every rank alike) */
+            NC_CHECK(t->dist->bcast(t->dist, &cs, sizeof cs, 0));
+        if (cs == NC_ERR_NUMERIC && !t->writer)
+            return nc_set_error(NC_ERR_NUMERIC, "step %ld: the weights are not finite", done);
         if (cs == NC_ERR_NUMERIC)
             return nc_set_error(NC_ERR_NUMERIC, "step %ld: %s; stopping (last checkpoint %s/ckpt.safetensors kept)",
                                 done, nc_last_error(), t->run);

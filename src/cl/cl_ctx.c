@@ -14,6 +14,7 @@
 #include "nerfcl/env.h"
 
 #include "cl_sources.h"
+#include "../core/quiet.h"
 
 const char *nc_cl_errstr(cl_int e)
 {
@@ -414,17 +415,9 @@ static nc_status get_program(nc_cl_ctx *c, const char *file, cl_program *out)
         return nc_set_error(NC_ERR_CL, "clCreateProgramWithSource(%s.cl): %s", file, nc_cl_errstr(err));
     /* the compiler's diagnostics come back in the build log (and into our one
      * error line); some drivers also print them, so stderr is quiet meanwhile */
-    fflush(stderr);
-    int saved = dup(2), nul = open("/dev/null", O_WRONLY);
-    if (saved >= 0 && nul >= 0)
-        dup2(nul, 2);
-    if (nul >= 0)
-        close(nul);
+    nc_quiet_stderr_begin();
     err = clBuildProgram(p, 1, &c->device, opts, NULL, NULL);
-    if (saved >= 0) {
-        dup2(saved, 2);
-        close(saved);
-    }
+    nc_quiet_stderr_end();
     if (err != CL_SUCCESS) {
         char log[4096] = "";
         clGetProgramBuildInfo(p, c->device, CL_PROGRAM_BUILD_LOG, sizeof log - 1, log, NULL);

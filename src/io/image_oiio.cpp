@@ -7,10 +7,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
-#include <mutex>
 #include <string>
 
 #include "nerfcl/image.h"
+#include "../core/quiet.h"
 
 using namespace OIIO;
 
@@ -32,39 +32,13 @@ static std::string one_line(std::string s)
  * and the sanitizers write to fd 2), and a silenced one left CI with an exit
  * code and no line. */
 namespace {
-/* process-wide: threads (one per device) load images at once, so the first
- * to enter redirects fd 2 and the last to leave restores it */
-std::mutex quiet_mu;
-int quiet_users = 0, quiet_saved = -1;
-struct quiet_stderr {
-    quiet_stderr()
-    {
+struct quiet_stderr { /* src/core/quiet.c: counted, so threads may overlap */
 #ifndef NERFCL_FUZZ_BUILD
-        std::lock_guard<std::mutex> g(quiet_mu);
-        if (quiet_users++ > 0)
-            return;
-        std::fflush(stderr);
-        int nul = ::open("/dev/null", O_WRONLY);
-        if (nul < 0)
-            return;
-        quiet_saved = ::dup(2);
-        if (quiet_saved >= 0)
-            ::dup2(nul, 2);
-        ::close(nul);
+    quiet_stderr() { nc_quiet_stderr_begin(); }
+    ~quiet_stderr() { nc_quiet_stderr_end(); }
+#else
+    quiet_stderr() {}
 #endif
-    }
-    ~quiet_stderr()
-    {
-#ifndef NERFCL_FUZZ_BUILD
-        std::lock_guard<std::mutex> g(quiet_mu);
-        if (--quiet_users > 0 || quiet_saved < 0)
-            return;
-        std::fflush(stderr);
-        ::dup2(quiet_saved, 2);
-        ::close(quiet_saved);
-        quiet_saved = -1;
-#endif
-    }
 };
 } // namespace
 
