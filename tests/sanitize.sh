@@ -21,7 +21,9 @@ export LSAN_OPTIONS="suppressions=$root/tests/fuzz/lsan.supp"
 export ASAN_OPTIONS="fast_unwind_on_malloc=0:detect_leaks=1"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
 if [ ! -f "$b/build.ninja" ]; then
-    CC=clang CXX=clang++ meson setup "$b" "$root" -Dfuzz=true -Db_sanitize=address,undefined -Db_lundef=false \
+    # -Dmpi=disabled: nothing here runs under mpirun, and Open MPI's own
+    # start-up allocations are not ours to judge
+    CC=clang CXX=clang++ meson setup "$b" "$root" -Dfuzz=true -Dmpi=disabled -Db_sanitize=address,undefined -Db_lundef=false \
         -Dc_args=-fno-sanitize-recover=all -Dcpp_args=-fno-sanitize-recover=all --buildtype=debugoptimized \
         > "$b.setup.log" 2>&1 || { cat "$b.setup.log"; echo "sanitize: 0 passed, 1 failed"; exit 1; }
 fi
