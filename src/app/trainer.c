@@ -11,6 +11,7 @@
 
 #include "nerfcl/checkpoint.h"
 #include "nerfcl/env.h"
+#include "nerfcl/fnv.h"
 #include "nerfcl/metrics.h"
 #include "nerfcl/nerf.h"
 #include "nerfcl/plot.h"
@@ -322,14 +323,6 @@ static nc_status open_local(nc_trainer *t, const nc_train_opts *o, const nc_app_
     return NC_OK;
 }
 
-static uint64_t fnv(uint64_t h, const void *p, size_t bytes)
-{
-    const unsigned char *c = p;
-    for (size_t i = 0; i < bytes; i++)
-        h = (h ^ c[i]) * 1099511628211ull;
-    return h;
-}
-
 /* what the ranks of one run must share, and whether each opened */
 typedef struct {
     int32_t status, passes;
@@ -346,12 +339,12 @@ static void card_of(nc_trainer *t, nc_status s, rank_card *c)
         return;
     }
     c->build = t->be->build_id;
-    uint64_t h = 1469598103934665603ull;
+    uint64_t h = NC_FNV_INIT;
     const nc_scene *sc = &t->train;
     int dims[4] = {sc->n_views, sc->w, sc->h, sc->channels};
-    h = fnv(h, dims, sizeof dims);
-    h = fnv(h, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)sc->n_views);
-    c->scene = fnv(h, sc->images, sizeof(float) * (size_t)sc->n_views * sc->w * sc->h * sc->channels);
+    h = nc_fnv1a(h, dims, sizeof dims);
+    h = nc_fnv1a(h, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)sc->n_views);
+    c->scene = nc_fnv1a(h, sc->images, sizeof(float) * (size_t)sc->n_views * sc->w * sc->h * sc->channels);
     /* the settings, but not where each rank found the data */
     cJSON *js = NULL;
     char *txt = nc_run_config_to_json(&t->rc), *flat = NULL;
@@ -359,19 +352,19 @@ static void card_of(nc_trainer *t, nc_status s, rank_card *c)
         cJSON_DeleteItemFromObject(js, "data");
         flat = cJSON_PrintUnformatted(js);
     }
-    c->config = flat ? fnv(1469598103934665603ull, flat, strlen(flat)) : 0;
+    c->config = flat ? nc_fnv1a(NC_FNV_INIT, flat, strlen(flat)) : 0;
     free(txt);
     free(flat);
     cJSON_Delete(js);
     /* the model as it starts (initialised from the seed, or a checkpoint) */
-    h = fnv(1469598103934665603ull, &t->step0, sizeof t->step0);
+    h = nc_fnv1a(NC_FNV_INIT, &t->step0, sizeof t->step0);
     for (int k = 0; k < t->n->n_sets; k++) {
         const nc_nerf_param_set *ps = &t->n->sets[k];
         float *buf = malloc(4 * ps->count);
         nc_buf *b3[3] = {ps->param, ps->m, ps->v};
         for (int j = 0; j < 3 && buf; j++)
             if (t->be->buf_read(b3[j], 0, 4 * ps->count, buf) == NC_OK)
-                h = fnv(h, buf, 4 * ps->count);
+                h = nc_fnv1a(h, buf, 4 * ps->count);
         free(buf);
     }
     c->model = h;

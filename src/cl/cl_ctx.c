@@ -12,6 +12,7 @@
 #include <cjson/cJSON.h>
 
 #include "nerfcl/env.h"
+#include "nerfcl/fnv.h"
 
 #include "cl_sources.h"
 #include "../core/quiet.h"
@@ -361,29 +362,21 @@ static char *load_source(const char *name)
     return NULL;
 }
 
-static uint64_t fnv(uint64_t h, const void *p, size_t bytes)
-{
-    const unsigned char *b = p;
-    for (size_t i = 0; i < bytes; i++)
-        h = (h ^ b[i]) * 1099511628211ull;
-    return h;
-}
-
 uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
 {
-    uint64_t h = 1469598103934665603ull;
-    h = fnv(h, c->platform_name, strlen(c->platform_name) + 1);
-    h = fnv(h, c->device_name, strlen(c->device_name) + 1);
-    h = fnv(h, c->extra_build, strlen(c->extra_build) + 1);
+    uint64_t h = NC_FNV_INIT;
+    h = nc_fnv1a(h, c->platform_name, strlen(c->platform_name) + 1);
+    h = nc_fnv1a(h, c->device_name, strlen(c->device_name) + 1);
+    h = nc_fnv1a(h, c->extra_build, strlen(c->extra_build) + 1);
     const nc_cl_tunables *t = &c->tun;
     long v[] = {t->TM, t->VW, t->VN, (long)t->wg1d, (long)t->wg_fused, (long)t->wg2d[0], (long)t->wg2d[1],
                 t->kchunk, t->hash_run};
-    h = fnv(h, v, sizeof v);
+    h = nc_fnv1a(h, v, sizeof v);
     for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
         char *txt = load_source(s->name);
         if (!txt)
             return 0;
-        h = fnv(h, txt, strlen(txt) + 1);
+        h = nc_fnv1a(h, txt, strlen(txt) + 1);
         free(txt);
     }
     return h;
