@@ -62,10 +62,11 @@ def per_step(steps, warm):
 
 def mpi_line(text):
     m = re.search(r"mpi: (\d+) ranks, rank 0 per step: passes ([\d.]+) ms, waiting ([\d.]+) ms, exchange ([\d.]+) ms; "
-                  r"sent ([\d.]+) KB a step \(dense ([\d.]+) KB; (\d+)% of the hash-grid blocks sparse\)", text)
+                  r"sent ([\d.]+) KB a step \(dense ([\d.]+) KB; (\d+)% of the hash-grid blocks sparse; a pass touched "
+                  r"(\d+)% of a level's slots\)", text)
     if not m:
         sys.exit("bench mpi: no 'mpi:' line in nerfcl's output")
-    k = ["ranks", "passes_ms", "wait_ms", "exchange_ms", "sent_kb", "dense_kb", "sparse_pct"]
+    k = ["ranks", "passes_ms", "wait_ms", "exchange_ms", "sent_kb", "dense_kb", "sparse_pct", "touched_pct"]
     return dict(zip(k, [float(v) for v in m.groups()]))
 
 

@@ -39,6 +39,7 @@ struct nc_dist {
     double t_compute, t_wait, t_exchange; /* seconds: passes; the barrier; gather + sums */
     double bytes_sent, bytes_dense;       /* this rank's: sent; had every block gone dense */
     double blocks, blocks_sparse;         /* hash-grid blocks sent, of them sparse */
+    double slots, touched;                /* hash-table slots in those blocks, of them nonzero */
     long steps;
 };
 

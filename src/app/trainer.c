@@ -555,9 +555,11 @@ nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
         const nc_dist *d = t->dist;
         double k = 1000.0 / (double)d->steps;
         nc_say(out, "%s: %d ranks, rank 0 per step: passes %.1f ms, waiting %.1f ms, exchange %.1f ms; sent %.1f KB a "
-               "step (dense %.1f KB; %.0f%% of the hash-grid blocks sparse)\n", d->what, d->size, d->t_compute * k,
-               d->t_wait * k, d->t_exchange * k, d->bytes_sent / 1024.0 / (double)d->steps,
-               d->bytes_dense / 1024.0 / (double)d->steps, d->blocks > 0 ? 100.0 * d->blocks_sparse / d->blocks : 0.0);
+               "step (dense %.1f KB; %.0f%% of the hash-grid blocks sparse; a pass touched %.0f%% of a level's slots)\n",
+               d->what, d->size, d->t_compute * k, d->t_wait * k, d->t_exchange * k,
+               d->bytes_sent / 1024.0 / (double)d->steps, d->bytes_dense / 1024.0 / (double)d->steps,
+               d->blocks > 0 ? 100.0 * d->blocks_sparse / d->blocks : 0.0,
+               d->slots > 0 ? 100.0 * d->touched / d->slots : 0.0);
     }
     if (n->stat_rays > 0)
         nc_say(out, "marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",

@@ -164,6 +164,7 @@ nc_status nc_nerf_dist_pack(nc_nerf *n, int pass, int coarse_empty)
                     if (v[i] != 0.0f || signbit(v[i])) /* a -0 travels: it is not g + 0 */
                         st->idx[nnz++] = i;
                 d->blocks++;
+                d->slots += cnt, d->touched += nnz;
                 if (8.0 * nnz + 4 < 4.0 * cnt)
                     kind = 1, d->blocks_sparse++;
             }
