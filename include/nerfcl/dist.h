@@ -52,8 +52,13 @@ nc_status nc_dist_open(int *argc, char ***argv, nc_dist **out);
 /* available in this build */
 int nc_dist_built(void);
 /* n ranks that are threads of this process (one per OpenCL device):
- * ranks[n], each closed by its own thread (src/dist/dist_threads.c) */
-nc_status nc_dist_threads(int n, nc_dist **ranks);
+ * ranks[n], each closed by its own thread (src/dist/dist_threads.c).
+ * serialize: the ranks share a device and take turns on it: each thread
+ * calls nc_dist_threads_enter before its first OpenCL call and _leave after
+ * its last (collectives hand the turn on) */
+nc_status nc_dist_threads(int n, int serialize, nc_dist **ranks);
+void nc_dist_threads_enter(nc_dist *d);
+void nc_dist_threads_leave(nc_dist *d);
 
 #ifdef __cplusplus
 }

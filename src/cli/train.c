@@ -164,7 +164,9 @@ static void *device_thread(void *p)
 {
     device_rank *r = p;
     r->o.device = r->spec;
+    nc_dist_threads_enter(r->o.dist);
     r->code = train_rank(&r->o);
+    nc_dist_threads_leave(r->o.dist);
     return NULL;
 }
 
@@ -200,10 +202,16 @@ static int train_devices(const nc_train_opts *o)
             p += l + (p[l] == ',');
         }
     printf("devices: %d (%s), one rank each, gradients reduced in pass order\n", n, o->device);
+    /* (the duplicate check below compares the specs as written: "0:0" and a name naming the same device are not
+       caught, and overlap on it) */
     nc_dist *ranks[16];
     device_rank *r = calloc((size_t)n, sizeof *r);
     pthread_t th[16];
-    if (!r || nc_dist_threads(n, ranks) != NC_OK) {
+    int shared_device = 0; /* a device listed twice: its ranks take turns */
+    for (int a = 0; a < n; a++)
+        for (int b = a + 1; b < n; b++)
+            shared_device |= !strcmp(specs[a], specs[b]);
+    if (!r || nc_dist_threads(n, shared_device, ranks) != NC_OK) {
         fprintf(stderr, "nerfcl train: out of host memory\n");
         free(r);
         return 2;

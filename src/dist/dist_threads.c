@@ -2,7 +2,12 @@
  * per OpenCL device (`nerfcl train --device A,B,...`), the same ordered
  * reduction as across MPI ranks.  Collectives meet at a generation barrier:
  * each rank posts its bytes, all wait, each copies what it needs, all wait
- * again before the slots are reused. */
+ * again before the slots are reused.  Ranks that share one device take
+ * turns (serialize): a rank runs only while it holds the device's turn,
+ * which it gives up while it waits in a collective; PoCL 3.1 asserted in its
+ * kernel cache (pocl_release_dlhandle_cache) with three contexts on its CPU
+ * device running at once, and ranks sharing a device gain nothing from
+ * overlapping anyway. */
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,6 +19,8 @@
 typedef struct {
     pthread_mutex_t mu;
     pthread_cond_t cv;
+    pthread_mutex_t turn; /* serialize: the device's turn, released while a rank waits in a collective */
+    int serialize;
     int n, arrived;
     unsigned long gen;
     const void **ptr; /* each rank's posted bytes */
@@ -27,6 +34,8 @@ typedef struct {
 
 static void wait_all(shared *sh)
 {
+    if (sh->serialize)
+        pthread_mutex_unlock(&sh->turn);
     pthread_mutex_lock(&sh->mu);
     unsigned long g = sh->gen;
     if (++sh->arrived == sh->n) {
@@ -37,6 +46,22 @@ static void wait_all(shared *sh)
         while (g == sh->gen)
             pthread_cond_wait(&sh->cv, &sh->mu);
     pthread_mutex_unlock(&sh->mu);
+    if (sh->serialize)
+        pthread_mutex_lock(&sh->turn);
+}
+
+void nc_dist_threads_enter(nc_dist *d)
+{
+    shared *sh = ((rank_impl *)d->impl)->sh;
+    if (sh->serialize)
+        pthread_mutex_lock(&sh->turn);
+}
+
+void nc_dist_threads_leave(nc_dist *d)
+{
+    shared *sh = ((rank_impl *)d->impl)->sh;
+    if (sh->serialize)
+        pthread_mutex_unlock(&sh->turn);
 }
 
 static shared *sh_of(nc_dist *d) { return ((rank_impl *)d->impl)->sh; }
@@ -93,6 +118,7 @@ static void t_close(nc_dist *d)
     pthread_mutex_unlock(&sh->mu);
     if (last) {
         pthread_mutex_destroy(&sh->mu);
+        pthread_mutex_destroy(&sh->turn);
         pthread_cond_destroy(&sh->cv);
         free(sh->ptr);
         free(sh->len);
@@ -102,7 +128,7 @@ static void t_close(nc_dist *d)
     free(d);
 }
 
-nc_status nc_dist_threads(int n, nc_dist **ranks)
+nc_status nc_dist_threads(int n, int serialize, nc_dist **ranks)
 {
     shared *sh = calloc(1, sizeof *sh);
     if (!sh || !(sh->ptr = calloc((size_t)n, sizeof *sh->ptr)) || !(sh->len = calloc((size_t)n, sizeof *sh->len))) {
@@ -112,8 +138,10 @@ nc_status nc_dist_threads(int n, nc_dist **ranks)
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
     }
     pthread_mutex_init(&sh->mu, NULL);
+    pthread_mutex_init(&sh->turn, NULL);
     pthread_cond_init(&sh->cv, NULL);
     sh->n = n;
+    sh->serialize = serialize;
     for (int r = 0; r < n; r++) {
         nc_dist *d = calloc(1, sizeof *d);
         rank_impl *im = calloc(1, sizeof *im);
