@@ -91,10 +91,18 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
         o[q] = lw * acc[q];
 }
 
-/* add q (two's complement) to the 64-bit little-endian pair at a */
-inline void nc_fx_add(volatile __global uint *a, long q)
+/* add q (two's complement) to the 64-bit little-endian pair at a; owned:
+ * no other work-item adds to a, so a plain read-modify-write (the same sum) */
+inline void nc_fx_add(volatile __global uint *a, long q, int owned)
 {
     uint lo = (uint)q, hi = (uint)((ulong)q >> 32);
+    if (owned) {
+        __global uint *p = (__global uint *)a;
+        ulong v = (((ulong)p[1] << 32) | (ulong)p[0]) + (ulong)q;
+        p[0] = (uint)v;
+        p[1] = (uint)(v >> 32);
+        return;
+    }
     uint old = atomic_add(a, lo);
     hi += (old + lo < old) ? 1u : 0u; /* the carry out of the low word */
     if (hi)
@@ -118,13 +126,13 @@ inline long nc_fx_of(float v, volatile __global uint *bad)
 
 /* add the private sums of cell cur's 8 corners at level l */
 inline void nc_fx_flush(volatile __global uint *acc, const long *sum, int l, int res, int log2_size, int feats,
-                        const uint *cur)
+                        const uint *cur, int owned)
 {
     for (int j = 0; j < 8; j++) {
         size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1), cur[2] + (j >> 2 & 1));
         for (int q = 0; q < feats; q++)
             if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
-                nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q]);
+                nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q], owned);
     }
 }
 
@@ -133,12 +141,19 @@ inline void nc_fx_flush(volatile __global uint *acc, const long *sum, int l, int
  * coarse level: their fixed-point contributions are summed privately while
  * the cell stays the same and added once when it changes.  Integer sums are
  * associative (mod 2^64, as the accumulator itself), so the result is the
- * same bits as one add per sample, on any device and work-group size. */
+ * same bits as one add per sample, on any device and work-group size.
+ * run 0: one work-item per level over all n samples (the host's choice on
+ * CPU devices): the work-item owns its level's slots, so its adds are plain
+ * read-modify-writes (a CPU's atomics serialize its cache misses) and the
+ * level's accumulators stay in its core's cache; same sums, same bits. */
 __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int16 res_v, float bx, float by,
                                float bz, float bsize, float c2f, __global const float *x,
                                __global const float *dout, volatile __global uint *acc, int flag_at, int run)
 {
     volatile __global uint *bad = acc + flag_at;
+    int owned = run == 0;
+    if (owned)
+        run = n > 0 ? n : 1;
     int runs = (n + run - 1) / run, gid = get_global_id(0);
     if (gid >= runs * levels)
         return;
@@ -160,13 +175,13 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
                 for (int q = 0; q < feats; q++) {
                     long fx = nc_fx_of(w * (lw * g[q]), bad);
                     if (fx != 0) /* most samples in empty space round to 0: no atomics */
-                        nc_fx_add(acc + 2 * (s + q), fx);
+                        nc_fx_add(acc + 2 * (s + q), fx, owned);
                 }
             }
             continue;
         }
         if (have && (c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2])) {
-            nc_fx_flush(acc, sum, l, res, log2_size, feats, cur);
+            nc_fx_flush(acc, sum, l, res, log2_size, feats, cur, owned);
             have = 0;
         }
         if (!have) {
@@ -182,7 +197,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
         }
     }
     if (have)
-        nc_fx_flush(acc, sum, l, res, log2_size, feats, cur);
+        nc_fx_flush(acc, sum, l, res, log2_size, feats, cur, owned);
 }
 
 __kernel void hash_bwd_finish(int count, int accum, __global const uint *acc, int flag_at,

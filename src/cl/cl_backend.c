@@ -368,12 +368,19 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
         RUN1((size_t)flag_at + 1);
     }
     {
-        KERNEL("hash", "hash_bwd_scatter");
         int r[16];
         hash_res(p, r);
         int run = CLB(be)->cl->tun.hash_run;
+        KERNEL("hash", "hash_bwd_scatter");
         NC_CHECK(kargs(be, k, kname_, "iiiiRfffffbbbii", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at, run));
-        RUN1(cdiv((size_t)p->n, (size_t)run) * p->levels);
+        if (run == 0) { /* a work-item per level, one a work-group: the levels spread over the cores */
+            size_t wg = CLB(be)->wg_override, it[1] = {(size_t)p->levels};
+            CLB(be)->wg_override = wg ? wg : 1;
+            nc_status st = run_kernel(be, k, kname_, 1, it);
+            CLB(be)->wg_override = wg;
+            NC_CHECK(st);
+        } else
+            RUN1(cdiv((size_t)p->n, (size_t)run) * p->levels);
     }
     KERNEL("hash", "hash_bwd_finish");
     NC_CHECK(kargs(be, k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));

@@ -184,6 +184,7 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 4;
         c->tun.wg_fused = 0; /* 24 KB of private rows per work-item: GEMMs suit a GPU */
+        c->tun.hash_run = 16; /* many work-items, atomics */
     } else {
         /* PoCL: work-items of a group become the vectorized loop */
         c->tun.TM = 16; /* bench/run tune: best of 8..16 on Zen 5 with PoCL 3.1 */
@@ -193,6 +194,8 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg2d[0] = 16;
         c->tun.wg2d[1] = 1;
         c->tun.wg_fused = 1; /* measured on PoCL 3.1: 1 beats 4, 16 and 256 by 5-20% */
+        c->tun.hash_run = 0;  /* a level per work-item, no atomics: hash_bwd_scatter 17.6 s against 30.0 s
+                                 (runs of 16) over 300 fast steps at 100x100, PoCL 3.1, 2 cores */
     }
 }
 
@@ -284,14 +287,13 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
                             nc_cl_errstr(err));
     }
     c->tun.kchunk = 1024;
-    c->tun.hash_run = 16;
     default_tunables(c);
     load_tune_file(c);
     if (env.kchunk)
         c->tun.kchunk = env.kchunk > 0 ? env.kchunk : 1024;
-    if (env.hash_run) /* 1 .. 256: the hash backward's run (bench, tests) */
-        c->tun.hash_run = env.hash_run;
-    if (c->tun.hash_run < 1 || c->tun.hash_run > 256)
+    if (env.hash_run) /* 1 .. 256: the hash backward's run; -1: a level per work-item (bench, tests) */
+        c->tun.hash_run = env.hash_run < 0 ? 0 : env.hash_run;
+    if (c->tun.hash_run < 0 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
     const char *e = env.tune;
     if (e) /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
