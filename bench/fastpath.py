@@ -12,8 +12,16 @@ machine can do, all measured in this one run:
     each kernel's arithmetic and the run's config (below, `per_sample`), not
     from hardware counters; samples per step from nerfcl's own marching
     count (samples per ray x rays);
-  - steady state: rays/s and samples/s between step --warm and the end (the
-    occupancy grid prunes during the first steps).
+  - steady state: rays/s and samples/s between step --warm (three quarters
+    of the steps by default) and the end (the occupancy grid prunes during the first
+    steps), and the whole run's rays/s (what a user waits for); the held-out
+    PSNR at the end (20 test views);
+  - --baseline COMMIT: the same training with a release build of COMMIT
+    (a worktree, build-base-COMMIT/) in the same bench run, so the speed
+    ratios and the PSNR difference at a fixed step count come from one run;
+    with it (or --rerun) this build trains twice, timed without profiling
+    (as the baseline) and then profiled for the kernel table: checkpoints
+    compared byte for byte.
 """
 import argparse
 import json
@@ -61,8 +69,9 @@ def per_sample(cfg, table_floats, samples_per_step):
     return {
         # gathers: 8 corners x features per level; 3 weights per corner; writes L x F features
         "hash_fwd": {"flops": L * (8 * F * 2 + 8 * 3), "bytes": 4 * (3 + corners + L * F), "gathers": corners},
-        # every corner's feature gradient added in 64-bit fixed point: two 32-bit atomics per add
-        "hash_bwd_scatter": {"flops": corners * 2, "bytes": 4 * (3 + L * F) + 16 * corners, "atomics": 2 * corners},
+        # every corner's feature gradient added in 64-bit fixed point: on a CPU one read-modify-write of the
+        # pair (a level a work-item, no atomics), on a GPU two 32-bit atomics
+        "hash_bwd_scatter": {"flops": corners * 2, "bytes": 4 * (3 + L * F) + 16 * corners, "gathers": corners},
         # per table entry, once a step (read 2 words, write a float; zero 2 words)
         "hash_bwd_finish": {"flops": per_step_table, "bytes": 12 * per_step_table},
         "hash_zero": {"flops": 0, "bytes": 8 * per_step_table},
@@ -72,28 +81,86 @@ def per_sample(cfg, table_floats, samples_per_step):
     }
 
 
+def train(binary, out, steps, downscale, profile=True):
+    cmd = [binary, "train", os.path.join(ROOT, "data", "objects"), "--out", out, "--preset", "fast", "--downscale",
+           str(downscale), "--steps", str(steps), "--set", "eval_every=0", "--set", "log_every=10"]
+    env = dict(os.environ, NERFCL_PROFILE="1") if profile else dict(os.environ)
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit("bench fastpath: %s failed:\n%s" % (binary, p.stderr[-2000:]))
+    rows = [l.split(",") for l in open(os.path.join(out, "metrics.csv")).read().split("\n")[1:] if l]
+    t = {int(r[0]): float(r[1]) for r in rows}
+    spr = float(re.search(r"marching: ([\d.]+) samples per ray", p.stdout).group(1))
+    return p, t, spr
+
+
+def window(t, first, last):
+    """seconds a step between the logged steps nearest first and last"""
+    s = [k for k in sorted(t) if first <= k <= last]
+    return s[0], s[-1], (t[s[-1]] - t[s[0]]) / (s[-1] - s[0])
+
+
+def held_out(binary, run):
+    p = subprocess.run([binary, "eval", run, "--limit", "20"], capture_output=True, text=True)
+    m = re.search(r"psnr ([\d.]+) dB, ssim ([\d.]+)", p.stdout)
+    if p.returncode != 0 or not m:
+        sys.exit("bench fastpath: eval of %s failed:\n%s" % (run, (p.stdout + p.stderr)[-2000:]))
+    return float(m.group(1)), float(m.group(2))
+
+
+def baseline_build(commit):
+    """a release build of `commit` in a worktree of this clone (bench/run fastpath --baseline)"""
+    rev = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", commit], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    tree = os.path.join(ROOT, "build-base-" + rev)
+    if not os.path.isdir(tree):
+        subprocess.run(["git", "-C", ROOT, "worktree", "add", "-f", "--detach", tree, rev], check=True,
+                       capture_output=True)
+    b = os.path.join(tree, "build")
+    if not os.path.isfile(os.path.join(b, "build.ninja")):
+        subprocess.run(["meson", "setup", b, tree, "--buildtype=release", "-Dmpi=disabled"], check=True,
+                       capture_output=True)
+    subprocess.run(["ninja", "-C", b], check=True, capture_output=True)
+    return rev, os.path.join(b, "nerfcl")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=400)
-    ap.add_argument("--warm", type=int, default=100, help="steady state from this step")
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--warm", type=int, help="steady state from this step (default: three quarters of the steps; "
+                    "at 100x100 the occupancy grid prunes at about step 650)")
     ap.add_argument("--downscale", type=int, default=2)
+    ap.add_argument("--baseline", metavar="COMMIT", help="also train a release build of COMMIT first, in the same "
+                    "run: speed ratios and held-out PSNR at the same steps")
+    ap.add_argument("--rerun", action="store_true", help="train the current build twice (timed, then profiled): "
+                    "checkpoints bit-identical?")
     ap.add_argument("--json", help="write the figures here")
     a = ap.parse_args()
+    if a.warm is None:
+        a.warm = a.steps * 3 // 4
     m = machine(1.0)
     tmp = tempfile.mkdtemp(prefix="nerfcl-fastpath-")
+    base = None
+    if a.baseline:
+        rev, bbin = baseline_build(a.baseline)
+        brun = os.path.join(tmp, "base")
+        _, bt, bspr = train(bbin, brun, a.steps, a.downscale, profile=False)
+        base = {"commit": rev, "t": bt, "spr": bspr, "psnr": held_out(bbin, brun)}
     run = os.path.join(tmp, "run")
-    cmd = [os.path.join(BUILD, "nerfcl"), "train", os.path.join(ROOT, "data", "objects"), "--out", run, "--preset",
-           "fast", "--downscale", str(a.downscale), "--steps", str(a.steps), "--set", "eval_every=0", "--set",
-           "log_every=10"]
-    p = subprocess.run(cmd, env=dict(os.environ, NERFCL_PROFILE="1"), capture_output=True, text=True)
-    if p.returncode != 0:
-        sys.exit("bench fastpath: nerfcl failed:\n" + p.stderr[-2000:])
+    nbin = os.path.join(BUILD, "nerfcl")
+    timed = None
+    if base or a.rerun:
+        # timed as the baseline, without profiling (its events cost time); the profiled run below must give
+        # the same checkpoint bytes
+        timed = os.path.join(tmp, "timed")
+        _, tt, _ = train(nbin, timed, a.steps, a.downscale, profile=False)
+    p, t, spr = train(nbin, run, a.steps, a.downscale)
+    prof_t = t
+    if timed:
+        t = tt
     cfg = json.load(open(os.path.join(run, "config.json")))
-    rows = [l.split(",") for l in open(os.path.join(run, "metrics.csv")).read().split("\n")[1:] if l]
-    t = {int(r[0]): float(r[1]) for r in rows}
-    steps_w = [s for s in sorted(t) if s >= a.warm]
-    ss_time = (t[steps_w[-1]] - t[steps_w[0]]) / (steps_w[-1] - steps_w[0])
-    spr = float(re.search(r"marching: ([\d.]+) samples per ray", p.stdout).group(1))
+    w0, w1, ss_time = window(t, a.warm, a.steps)
+    psnr = held_out(nbin, run)
     n_rays = cfg["n_rays"]
     samples_step = spr * n_rays
     prof = {}
@@ -104,17 +171,40 @@ def main():
     table_floats = cfg["hash_levels"] * T * cfg["hash_feats"]
     work = per_sample(cfg, table_floats, samples_step)
     samples_all = samples_step * a.steps
+    whole = t[max(t)] / max(t)
     res = {"cpu": cpu_name(), "machine": m, "steps": a.steps, "downscale": a.downscale, "samples_per_ray": spr,
-           "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
-           "steady_samples_per_s": samples_step / ss_time, "device_s": total_dev, "kernels": {}}
+           "steady_from": w0, "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
+           "steady_samples_per_s": samples_step / ss_time, "whole_rays_per_s": n_rays / whole,
+           "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "kernels": {}}
     print("bench fastpath: %s; fast on data/objects at 1/%d (%dx%d grids: finest %s, 2^%d slots, occupancy %s^3), %d steps"
           % (res["cpu"], a.downscale, 200 // a.downscale, 200 // a.downscale, cfg["hash_max_res"],
              cfg["hash_log2_size"], cfg["occ_res"], a.steps))
     print("machine: FMA peak %.0f GFLOP/s, stream %.1f GB/s, random gathers %.3f G/s from 8 MB (%.3f from 256 MB)"
           % (m["fma_gflops"], m["stream_gbs"], m["gather8mb_greads"], m["gather256mb_greads"]))
-    print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s, %.0f samples/s (%.1f samples a ray)"
-          % (steps_w[0], steps_w[-1], 1000 * ss_time, n_rays / ss_time, samples_step / ss_time, spr))
-    print("| kernel | time | share | flops / sample | bytes / sample | GFLOP/s (of peak) | GB/s (of stream) | gathers or atomics / s (of the 8 MB gather rate) |")
+    print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s, %.0f samples/s (%.1f samples a ray over the "
+          "run); whole run %.0f rays/s; held-out %.2f dB / %.4f (20 test views)"
+          % (w0, w1, 1000 * ss_time, n_rays / ss_time, samples_step / ss_time, spr, n_rays / whole, psnr[0],
+             psnr[1]))
+    if base:
+        bw0, bw1, bss = window(base["t"], a.warm, a.steps)
+        bwhole = base["t"][max(base["t"])] / max(base["t"])
+        res["baseline"] = {"commit": base["commit"], "steady_rays_per_s": n_rays / bss,
+                           "whole_rays_per_s": n_rays / bwhole, "samples_per_ray": base["spr"],
+                           "psnr": base["psnr"][0], "ssim": base["psnr"][1]}
+        res["ratio_steady"], res["ratio_whole"] = bss / ss_time, bwhole / whole
+        print("baseline %s, same run: steady %.0f rays/s, whole run %.0f rays/s (%.1f samples a ray), held-out "
+              "%.2f dB / %.4f; this build %.2fx steady, %.2fx whole run, %+.2f dB"
+              % (base["commit"], n_rays / bss, n_rays / bwhole, base["spr"], base["psnr"][0], base["psnr"][1],
+                 res["ratio_steady"], res["ratio_whole"], psnr[0] - base["psnr"][0]))
+    if timed:
+        same = open(os.path.join(run, "ckpt.safetensors"), "rb").read() == open(
+            os.path.join(timed, "ckpt.safetensors"), "rb").read()
+        res["rerun_identical"] = same
+        pw0, pw1, pss = window(prof_t, a.warm, a.steps)
+        res["profiled_steady_ms_per_step"] = 1000 * pss
+        print("rerun (the profiled run below against the timed one): checkpoint %s; profiling costs %.0f%% a step"
+              % ("bit-identical" if same else "DIFFERS", 100 * (pss / ss_time - 1)))
+    print("| kernel | time | share | flops / sample | bytes / sample | GFLOP/s (of peak) | GB/s (of stream) | gathers or read-modify-writes / s (of the 8 MB gather rate) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for name in sorted(prof, key=lambda k: -prof[k]["s"]):
         s = prof[name]["s"]

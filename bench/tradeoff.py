@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """bench/run tradeoff [--presets preview,fast,small] [--budgets 1,3,10] [--downscale 2] [--views 20]
-                     [--sweep] [--sweep-minutes 2] [--out DIR]
+                     [--sweep] [--sweep-minutes 2] [--ablation MIN] [--out DIR]
 
 The measured speed/accuracy trade on data/objects: each preset trains once
 for the longest budget, saving snapshots at the shorter ones (train
@@ -69,6 +69,9 @@ def main():
     ap.add_argument('--views', type=int, default=20)
     ap.add_argument('--sweep', action='store_true')
     ap.add_argument('--sweep-minutes', type=float, default=1)
+    ap.add_argument('--ablation', type=float, metavar='MIN', default=0,
+                    help="also the paper's ablation: the full `small` model against no positional encoding, no view "
+                    "dependence and no hierarchical sampling, MIN minutes each (equal wall time)")
     ap.add_argument('--out', default=os.path.join(root, 'bench', 'results'))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -134,6 +137,30 @@ def main():
             w.writeheader()
             w.writerows(sw)
         print('sweep: %s' % os.path.join(a.out, 'sweep.csv'))
+    if a.ablation > 0:
+        # NeRF's Table 4 rows on the small preset: PE off (pos_freqs 0: xyz only), view dependence off, the fine
+        # net off (n_coarse 64: the same 64 samples a ray as 32 + 32)
+        variants = [('full (small)', []), ('no positional encoding', ['pos_freqs=0']),
+                    ('no view dependence', ['view_dep=0']), ('no hierarchical sampling', ['n_fine=0', 'n_coarse=64'])]
+        ab = []
+        for name, sets in variants:
+            rd = os.path.join(work, 'ablation_%d' % len(ab))
+            subprocess.run(['rm', '-rf', rd])
+            cmd = [nerfcl, 'train', data, '--out', rd, '--preset', 'small', '--downscale', str(a.downscale),
+                   '--minutes', '%g' % a.ablation, '--set', 'eval_every=0']
+            for v in sets:
+                cmd += ['--set', v]
+            log = run(cmd)
+            step, psnr, ssim = evaluate(rd, a.views)
+            ab.append(dict(variant=name, sets=' '.join(sets), minutes=a.ablation, steps=step, it_per_s=rate(log),
+                           test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
+            print('ablation %-26s step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f' % (name, step, rate(log), psnr, ssim),
+                  flush=True)
+        with open(os.path.join(a.out, 'ablation.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(ab[0].keys()))
+            w.writeheader()
+            w.writerows(ab)
+        print('ablation: %s' % os.path.join(a.out, 'ablation.csv'))
     if plot_csv(root, os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png'), 'minutes', 'test_psnr',
                 group='preset', xlabel='training time (min)', ylabel='mean test PSNR (dB)',
                 title='nerfcl presets on data/objects (100x100), 2 CPU cores'):
