@@ -214,15 +214,17 @@ static nc_status kargs(nc_backend *be, cl_kernel k, const char *name, const char
 }
 
 /* Work-group size: the tunable, capped by what the kernel allows (queried). */
-static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
-                            const size_t *items)
+/* wg1d: a 1D kernel's work-group size when the tests do not override it
+ * (0: the device's tunable) */
+static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
+                               const size_t *items, size_t wg1d)
 {
     clb *b = CLB(be);
     size_t kmax = 0;
     clGetKernelWorkGroupInfo(k, b->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
     size_t local[3] = {1, 1, 1}, global[3];
     if (dims == 1) {
-        local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg1d;
+        local[0] = b->wg_override ? b->wg_override : wg1d ? wg1d : b->cl->tun.wg1d;
     } else {
         local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
         local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
@@ -256,6 +258,12 @@ static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_ui
             }
     }
     return NC_OK;
+}
+
+static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
+                            const size_t *items)
+{
+    return run_kernel_wg(be, k, name, dims, items, 0);
 }
 
 #define KERNEL(file, name)                                   \
@@ -374,11 +382,8 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
         KERNEL("hash", "hash_bwd_scatter");
         NC_CHECK(kargs(be, k, kname_, "iiiiRfffffbbbii", HASH_ARGS(p, r), a->x, a->dout, fx, flag_at, run));
         if (run == 0) { /* a work-item per level, one a work-group: the levels spread over the cores */
-            size_t wg = CLB(be)->wg_override, it[1] = {(size_t)p->levels};
-            CLB(be)->wg_override = wg ? wg : 1;
-            nc_status st = run_kernel(be, k, kname_, 1, it);
-            CLB(be)->wg_override = wg;
-            NC_CHECK(st);
+            size_t it[1] = {(size_t)p->levels};
+            NC_CHECK(run_kernel_wg(be, k, kname_, 1, it, 1));
         } else
             RUN1(cdiv((size_t)p->n, (size_t)run) * p->levels);
     }
