@@ -78,7 +78,13 @@ def per_sample(cfg, table_floats, samples_per_step):
         "mlp_fused_fwd": {"flops": 2 * mac, "bytes": 4 * (L * F + sh + acts)},
         "mlp_fused_bwd": {"flops": 2 * mac, "bytes": 4 * (2 * acts + L * F)},
         "linear_dw_partial": {"flops": 2 * mac, "bytes": 4 * (2 * acts + L * F + sh)},
+        # the backward's compaction: every saved activation, the encodings, t and delta, read and written
+        "gather_rows": {"flops": 0, "bytes": 8 * (acts + L * F + sh + 2)},
     }
+
+
+# kernels that run over the samples before each ray's termination only (the rest are dropped first)
+LIVE_ONLY = ("hash_bwd_scatter", "mlp_fused_bwd", "linear_dw_partial", "gather_rows")
 
 
 def train(binary, out, steps, downscale, profile=True):
@@ -91,7 +97,9 @@ def train(binary, out, steps, downscale, profile=True):
     rows = [l.split(",") for l in open(os.path.join(out, "metrics.csv")).read().split("\n")[1:] if l]
     t = {int(r[0]): float(r[1]) for r in rows}
     spr = float(re.search(r"marching: ([\d.]+) samples per ray", p.stdout).group(1))
-    return p, t, spr
+    m = re.search(r"backward: over ([\d.]+)% of the samples", p.stdout)
+    live = float(m.group(1)) / 100 if m else 1.0
+    return p, t, spr, live
 
 
 def window(t, first, last):
@@ -144,7 +152,7 @@ def main():
     if a.baseline:
         rev, bbin = baseline_build(a.baseline)
         brun = os.path.join(tmp, "base")
-        _, bt, bspr = train(bbin, brun, a.steps, a.downscale, profile=False)
+        _, bt, bspr, _ = train(bbin, brun, a.steps, a.downscale, profile=False)
         base = {"commit": rev, "t": bt, "spr": bspr, "psnr": held_out(bbin, brun)}
     run = os.path.join(tmp, "run")
     nbin = os.path.join(BUILD, "nerfcl")
@@ -153,8 +161,8 @@ def main():
         # timed as the baseline, without profiling (its events cost time); the profiled run below must give
         # the same checkpoint bytes
         timed = os.path.join(tmp, "timed")
-        _, tt, _ = train(nbin, timed, a.steps, a.downscale, profile=False)
-    p, t, spr = train(nbin, run, a.steps, a.downscale)
+        _, tt, _, _ = train(nbin, timed, a.steps, a.downscale, profile=False)
+    p, t, spr, live = train(nbin, run, a.steps, a.downscale)
     prof_t = t
     if timed:
         t = tt
@@ -175,7 +183,7 @@ def main():
     res = {"cpu": cpu_name(), "machine": m, "steps": a.steps, "downscale": a.downscale, "samples_per_ray": spr,
            "steady_from": w0, "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
            "steady_samples_per_s": samples_step / ss_time, "whole_rays_per_s": n_rays / whole,
-           "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "kernels": {}}
+           "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live, "kernels": {}}
     print("bench fastpath: %s; fast on data/objects at 1/%d (%dx%d grids: finest %s, 2^%d slots, occupancy %s^3), %d steps"
           % (res["cpu"], a.downscale, 200 // a.downscale, 200 // a.downscale, cfg["hash_max_res"],
              cfg["hash_log2_size"], cfg["occ_res"], a.steps))
@@ -185,6 +193,8 @@ def main():
           "run); whole run %.0f rays/s; held-out %.2f dB / %.4f (20 test views)"
           % (w0, w1, 1000 * ss_time, n_rays / ss_time, samples_step / ss_time, spr, n_rays / whole, psnr[0],
              psnr[1]))
+    print("backward over %.1f%% of the samples (the rest past their ray's termination, dropped first): the rows "
+          "of %s below count those" % (100 * live, ", ".join(LIVE_ONLY)))
     if base:
         bw0, bw1, bss = window(base["t"], a.warm, a.steps)
         bwhole = base["t"][max(base["t"])] / max(base["t"])
@@ -212,14 +222,15 @@ def main():
         w = work.get(name)
         cells = ["", "", "", "", ""]
         if w and s > 0:
-            gf = w["flops"] * samples_all / s / 1e9
-            gb = w["bytes"] * samples_all / s / 1e9
+            ns = samples_all * (live if name in LIVE_ONLY else 1.0)
+            gf = w["flops"] * ns / s / 1e9
+            gb = w["bytes"] * ns / s / 1e9
             row.update(flops_per_sample=w["flops"], bytes_per_sample=w["bytes"], gflops=gf, gbs=gb)
             cells = ["%.0f" % w["flops"], "%.0f" % w["bytes"], "%.1f (%.0f%%)" % (gf, 100 * gf / m["fma_gflops"]),
                      "%.1f (%.0f%%)" % (gb, 100 * gb / m["stream_gbs"]), ""]
             g = w.get("gathers", w.get("atomics"))
             if g:
-                rate = g * samples_all / s / 1e9
+                rate = g * ns / s / 1e9
                 row["g_per_s"] = rate
                 cells[4] = "%.3f G (%.0f%%)" % (rate, 100 * rate / m["gather8mb_greads"])
         res["kernels"][name] = row

@@ -16,7 +16,7 @@ __kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t
                             __global const float *delta, __global const float *t,
                             __global const float *bg, __global float *out_rgb,
                             __global float *out_acc, __global float *out_depth,
-                            __global float *weights)
+                            __global float *weights, __global int *live)
 {
     int r = get_global_id(0);
     if (r >= n_rays)
@@ -24,11 +24,13 @@ __kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t
     float3 c = (float3)(0.0f);
     float acc = 0.0f, depth = 0.0f, S = 0.0f;
     int alive = 1;
-    int s0 = start[r], s1 = s0 + count[r];
+    int s0 = start[r], s1 = s0 + count[r], end = s1;
     for (int s = s0; s < s1; s++) {
         float T = exp(-S);
-        if (t_eps > 0.0f && T < t_eps)
+        if (alive && t_eps > 0.0f && T < t_eps) {
             alive = 0;
+            end = s;
+        }
         float tau = nc_tau(sigma[s], delta[s]);
         float w = alive ? T * -expm1(-tau) : 0.0f;
         weights[s] = w;
@@ -41,6 +43,8 @@ __kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t
     vstore3(c + (1.0f - acc) * b, r, out_rgb);
     out_acc[r] = acc;
     out_depth[r] = depth;
+    if (live)
+        live[r] = end - s0;
 }
 
 __kernel void composite_bwd(int n_rays, float bg0, float bg1, float bg2, float t_eps,
@@ -90,4 +94,18 @@ __kernel void composite_bwd(int n_rays, float bg0, float bg1, float bg2, float t
         d_sigma[s] = dtau == 0.0f ? 0.0f : dtau * delta[s];
         vstore3(w * g, s, d_rgb);
     }
+}
+
+/* Row gather (backend.h, 5b): one work-item per row of dst (a division per
+ * element cost more than the copy). */
+__kernel void gather_rows(int n_rows, int width, __global const int *rows, __global const float *src,
+                          __global float *dst)
+{
+    int i = get_global_id(0);
+    if (i >= n_rows)
+        return;
+    __global const float *s = src + (size_t)rows[i] * width;
+    __global float *d = dst + (size_t)i * width;
+    for (int c = 0; c < width; c++)
+        d[c] = s[c];
 }

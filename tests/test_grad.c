@@ -588,7 +588,7 @@ static double comp_loss(void *v)
 {
     comp_ctx *c = v;
     double rgb[12], acc[4], dep[4], *w = malloc((size_t)c->S * 8), L = 0;
-    ref_composite_fwd(&c->p, c->start, c->count, c->sigma, c->rgb, c->delta, c->t, c->bg, rgb, acc, dep, w);
+    ref_composite_fwd(&c->p, c->start, c->count, c->sigma, c->rgb, c->delta, c->t, c->bg, rgb, acc, dep, w, NULL);
     for (int r = 0; r < c->p.n_rays; r++) {
         L += c->grgb[3 * r] * rgb[3 * r] + c->grgb[3 * r + 1] * rgb[3 * r + 1] + c->grgb[3 * r + 2] * rgb[3 * r + 2];
         L += c->gacc[r] * acc[r] + c->gdep[r] * dep[r];

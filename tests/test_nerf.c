@@ -180,7 +180,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     double loss[2];
     float *gg[2], *gt[2], *gm[2], *t0[2], *m0p[2], *m1p[2];
     int32_t *occ[2];
-    double vis[2], smp[2];
+    double vis[2], smp[2], live[2];
     size_t nt = 0, np = 0;
     for (int k = 0; k < 2; k++) {
         CHECK(nc_nerf_create(bes[k], &cfg, &n[k]) == NC_OK, "fast: %s", nc_last_error());
@@ -215,14 +215,15 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
             th_download(n[k]->occ, occ[k], 4 * 4096);
         vis[k] = n[k]->stat_visited;
         smp[k] = n[k]->stat_samples;
+        live[k] = n[k]->stat_live;
     }
     int occupied = 0, same = 1;
     for (int q = 0; q < 4096; q++) {
         occupied += occ[1][q] != 0;
         same &= occ[0][q] == occ[1][q];
     }
-    printf("%s: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference)\n", tag,
-           occupied, vis[0], smp[0], vis[1], smp[1]);
+    printf("%s: occupancy %d of 4096 cells; steps %.0f, samples %.0f (OpenCL) / %.0f, %.0f (reference); "
+           "%.0f / %.0f of them before termination\n", tag, occupied, vis[0], smp[0], vis[1], smp[1], live[0], live[1]);
     if (marching) {
         int cap = cfg.n_coarse * 48;
         CHECK(same, "%s: the occupancy mask after the step-0 refresh is the reference's", tag);
@@ -259,6 +260,35 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
           "fast: grid after Adam vs reference");
     CHECK(adam_across("mlp", m0p[0], m0p[1], m1p[0], m1p[1], gm[0], gm[1], np, 1e-2, 1e-15, 2e-4 * rm),
           "fast: MLP after Adam vs reference");
+    if (contract == 2) {
+        /* most samples lie past their ray's termination here: the backward
+         * dropped them (backend.h 5b), on both backends alike; against the
+         * backward over every sample (keep_dead) on OpenCL: the same loss,
+         * the grid's gradient to the bit (integer sums, the dropped samples
+         * added zeros) and the MLP's up to the weight gradients' summation
+         * order */
+        CHECK(live[0] == live[1] && live[0] > 0 && live[0] < 0.95 * smp[0],
+              "%s: the backward ran over the %.0f (reference %.0f) of %.0f samples before termination", tag, live[0],
+              live[1], smp[0]);
+        nc_nerf_config all = cfg;
+        all.keep_dead = 1;
+        nc_nerf *nk = NULL;
+        double lk = 0;
+        CHECK(nc_nerf_create(bes[0], &all, &nk) == NC_OK, "%s", nc_last_error());
+        if (nk) {
+            CHECK(nc_nerf_set_data(nk, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+            CHECK(nc_nerf_train_step(nk, 0, 1e-2f, NULL, &lk) == NC_OK, "%s", nc_last_error());
+            float *ggk = read_all(nk->net[0].grid.grad, nt), *gmk = read_all(nk->coarse->grads, np);
+            CHECK(lk == loss[0] && nk->stat_live == 0, "%s: keep_dead: the same loss (%.9g, %.9g), nothing dropped", tag,
+                  lk, loss[0]);
+            CHECK(memcmp(ggk, gg[0], 4 * nt) == 0, "%s: the grid gradient without the dead samples is the same bits", tag);
+            CHECK(cmp_rms("mlp grad (dropped vs kept)", gm[0], gmk, np, 1e-5, 1e-5, 1e-10),
+                  "%s: the MLP gradient without the dead samples is the one with them", tag);
+            free(ggk);
+            free(gmk);
+            nc_nerf_destroy(nk);
+        }
+    }
     float *rgb[2];
     for (int k = 0; k < 2; k++) {
         rgb[k] = malloc(sizeof(float) * w * h * 3);

@@ -42,7 +42,7 @@ static void composite_host(nc_backend *be, int n_rays, const int32_t *start, con
         g[i] = 1.0f;
     nc_buf *gr = th_upload(be, g, 12 * n_rays), *ds = th_upload(be, NULL, 4 * S), *dc = th_upload(be, NULL, 12 * S);
     free(g);
-    nc_composite_fwd_args fa = {st, ct, sg, c, dl, tt, NULL, orgb, oacc, odep, w};
+    nc_composite_fwd_args fa = {st, ct, sg, c, dl, tt, NULL, orgb, oacc, odep, w, NULL};
     nc_composite_bwd_args ba = {st, ct, sg, c, dl, tt, NULL, gr, NULL, NULL, ds, dc};
     if (be->composite_fwd(be, &p, &fa) != NC_OK || be->composite_bwd(be, &p, &ba) != NC_OK) {
         fprintf(stderr, "FATAL: %s\n", nc_last_error());

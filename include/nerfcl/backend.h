@@ -244,7 +244,9 @@ typedef struct {
  * alpha_i = -expm1(-tau_i), T_i = exp(-sum_{j<i} tau_j), w_i = T_i alpha_i,
  * rgb = sum w c + (1 - acc) bg, acc = sum w, depth = sum w t.
  * t_eps > 0: samples from the first with T < t_eps on get w = 0 and zero grad.
- * bg: per-ray buffer [n_rays][3] when given, else params.bg. */
+ * bg: per-ray buffer [n_rays][3] when given, else params.bg.
+ * ray_live (int32 [n_rays], may be NULL): the number of samples before the
+ * first with T < t_eps (ray_count when none is), i.e. those with a gradient. */
 typedef struct {
     int n_rays;
     float bg[3];
@@ -253,6 +255,7 @@ typedef struct {
 typedef struct {
     nc_buf *ray_start, *ray_count, *sigma, *rgb, *delta, *t, *bg;
     nc_buf *out_rgb, *out_acc, *out_depth, *weights;
+    nc_buf *ray_live;
 } nc_composite_fwd_args;
 /* Gradients of the outputs in, of sigma and the sample colours out.  The
  * backward never divides by (1 - alpha): dL/dtau_k = T_{k+1} v_k - sum_{i>k} w_i v_i. */
@@ -261,6 +264,19 @@ typedef struct {
     nc_buf *g_rgb, *g_acc, *g_depth; /* g_acc and g_depth may be NULL */
     nc_buf *d_sigma, *d_rgb;
 } nc_composite_bwd_args;
+
+/* ---- 5b. row gather ---------------------------------------------------------
+ * dst[i][c] = src[rows[i]][c] for i < n_rows, c < width (rows of width
+ * floats, rows int32); dst's other rows are left as they are.  The trainer
+ * drops the samples past each ray's termination (zero gradient) before the
+ * backward this way (rows: each ray's live prefix).  src and dst must not
+ * overlap. */
+typedef struct {
+    int n_rows, width;
+} nc_gather_rows_params;
+typedef struct {
+    nc_buf *rows, *src, *dst;
+} nc_gather_rows_args;
 
 /* ---- 6. inverse-CDF resampling (the released code's sample_pdf) ------------
  * Per ray, from n_coarse sorted depths t_c and their weights w_c: bins are
@@ -494,6 +510,7 @@ struct nc_backend {
                                const nc_composite_fwd_args *);
     nc_status (*composite_bwd)(nc_backend *, const nc_composite_params *,
                                const nc_composite_bwd_args *);
+    nc_status (*gather_rows)(nc_backend *, const nc_gather_rows_params *, const nc_gather_rows_args *);
     nc_status (*resample)(nc_backend *, const nc_resample_params *, const nc_resample_args *);
     nc_status (*gather)(nc_backend *, const nc_gather_params *, const nc_gather_args *);
     nc_status (*mse)(nc_backend *, const nc_mse_params *, const nc_mse_args *);

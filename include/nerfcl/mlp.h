@@ -89,6 +89,10 @@ nc_buf *nc_mlp_output_grad(nc_mlp *m, int k);
 /* Backward after forward on the same inputs: grads (+)= dL/dparams (accum),
  * and dinput[] when asked for at creation. */
 nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum);
+/* After a forward: keep rows[0..n_rows) of every saved activation, in that
+ * order (backend.h, 5b), for a backward over those rows.  The gradient
+ * buffers take the gathered rows and the two swap (no extra memory). */
+nc_status nc_mlp_keep_rows(nc_mlp *m, nc_buf *rows, int n_rows);
 /* Initial parameters on the host (used by create; exposed for tests). */
 void nc_mlp_init_params(const nc_mlp *m, uint64_t seed, float *host);
 

@@ -27,6 +27,9 @@ typedef struct {
     int random_bg;           /* random background per ray in training (images with alpha) */
     int deterministic;       /* no jitter: stratified midpoints, resampling midpoints */
     float t_eps;             /* early termination in compositing (0: off, as the paper) */
+    int keep_dead;           /* 1: the backward also runs over the samples past termination
+                                (0: they are dropped first, backend.h 5b; the same gradients
+                                up to the weight gradients' summation order) */
     float last_delta;        /* 1e10 in the paper */
     float pixel_offset;      /* 0.5 = pixel centres */
     float beta1, beta2, adam_eps;
@@ -133,6 +136,10 @@ typedef struct nc_nerf {
         } grid;
         nc_buf *t, *delta, *start, *count; /* packed samples */
         nc_buf *enc_pos, *enc_dir, *rgb, *acc, *depth, *w, *g_rgb;
+        /* t_eps > 0: each ray's samples before termination (the forward's),
+         * their packed starts, and spares for t, delta, enc_pos, enc_dir
+         * (the backward's compaction swaps them in) */
+        nc_buf *live, *cstart, *rows, *spare[4]; /* rows: the live samples' old indices */
         nc_buf *loss, *loss_slot[NC_NERF_MAX_PASSES]; /* one loss slot per pass */
     } net[2];
     int n_passes;
@@ -149,6 +156,9 @@ typedef struct nc_nerf {
     float march_dt;
     int march_cand;
     double stat_samples, stat_visited, stat_rays; /* marching totals since the last reset */
+    double stat_live, stat_backward;  /* this process's samples before termination, of those
+                                         the forward composited (t_eps > 0) */
+    int32_t *h_live, *h_cstart, *h_ostart, *h_rows;
     struct nc_dist *dist;          /* data-parallel: this rank renders its passes and the
                                       gradients are reduced in pass order (NULL: one process) */
     void *dist_state;              /* src/model/nerf_dist.c */

@@ -45,6 +45,7 @@ typedef struct nc_op_case {
         nc_points_params points;
         nc_points_bwd_params points_bwd;
         nc_composite_params composite;
+        nc_gather_rows_params gather_rows;
         nc_resample_params resample;
         nc_gather_params gather;
         nc_mse_params mse;

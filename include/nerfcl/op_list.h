@@ -20,6 +20,7 @@ X(points) \
 X(points_bwd) \
 X(composite_fwd) \
 X(composite_bwd) \
+X(gather_rows) \
 X(resample) \
 X(gather) \
 X(mse) \

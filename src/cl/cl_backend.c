@@ -609,11 +609,21 @@ static nc_status cb_composite_fwd(nc_backend *be, const nc_composite_params *p,
                                   const nc_composite_fwd_args *a)
 {
     KERNEL("composite", "composite_fwd");
-    NC_CHECK(kargs(be, k, kname_, "iffffbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+    NC_CHECK(kargs(be, k, kname_, "iffffbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
                    (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
                    a->rgb, a->delta, a->t, a->bg, a->out_rgb, a->out_acc, a->out_depth,
-                   a->weights));
+                   a->weights, a->ray_live));
     RUN1(p->n_rays);
+    return NC_OK;
+}
+
+static nc_status cb_gather_rows(nc_backend *be, const nc_gather_rows_params *p, const nc_gather_rows_args *a)
+{
+    if (a->src == a->dst)
+        return nc_set_error(NC_ERR_INVALID, "gather_rows: src and dst must differ");
+    KERNEL("composite", "gather_rows");
+    NC_CHECK(kargs(be, k, kname_, "iibbb", p->n_rows, p->width, a->rows, a->src, a->dst));
+    RUN1(p->n_rows);
     return NC_OK;
 }
 
@@ -806,6 +816,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->points = cb_points;
     be->composite_fwd = cb_composite_fwd;
     be->composite_bwd = cb_composite_bwd;
+    be->gather_rows = cb_gather_rows;
     be->resample = cb_resample;
     be->gather = cb_gather;
     be->mse = cb_mse;

@@ -375,6 +375,19 @@ nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n)
     return NC_OK;
 }
 
+nc_status nc_mlp_keep_rows(nc_mlp *m, nc_buf *rows, int n_rows)
+{
+    for (int j = 0; j < m->desc.n_layers; j++) {
+        nc_gather_rows_params p = {n_rows, m->desc.layers[j].out};
+        nc_gather_rows_args a = {rows, m->act[j], m->dact[j]};
+        NC_CHECK(m->be->gather_rows(m->be, &p, &a));
+        nc_buf *x = m->act[j];
+        m->act[j] = m->dact[j];
+        m->dact[j] = x;
+    }
+    return NC_OK;
+}
+
 nc_buf *nc_mlp_output(nc_mlp *m, int k) { return m->act[m->desc.outputs[k]]; }
 nc_buf *nc_mlp_output_grad(nc_mlp *m, int k) { return m->dact[m->desc.outputs[k]]; }
 

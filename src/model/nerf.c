@@ -92,7 +92,8 @@ static void net_release(struct nc_nerf_net *t)
     for (int i = 0; i < NC_NERF_MAX_PASSES; i++)
         nc_buf_release(t->loss_slot[i]);
     nc_buf *all[] = {t->m, t->v, t->t, t->delta, t->start, t->count, t->enc_pos, t->enc_dir,
-                     t->rgb, t->acc, t->depth, t->w, t->g_rgb, t->loss};
+                     t->rgb, t->acc, t->depth, t->w, t->g_rgb, t->loss, t->live, t->cstart, t->rows,
+                     t->spare[0], t->spare[1], t->spare[2], t->spare[3]};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         nc_buf_release(all[i]);
 }
@@ -117,6 +118,24 @@ static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, siz
     NC_CHECK(be->buf_fill0(t->v));
     for (int i = 0; i < n->n_passes; i++)
         NC_CHECK(be->buf_view(t->loss, be->view_align * i, 4, &t->loss_slot[i]));
+    if (n->cfg.t_eps > 0 && !n->cfg.keep_dead) { /* the backward's compaction (compact_live) */
+        size_t spare[4] = {4 * S, 4 * S, 4 * S * net->pos_dim, net->view_dep ? 4 * S * net->dir_dim : 0};
+        NC_CHECK(be->buf_alloc(be, 4 * R, &t->live));
+        NC_CHECK(be->buf_alloc(be, 4 * R, &t->cstart));
+        NC_CHECK(be->buf_alloc(be, 4 * S, &t->rows));
+        for (int i = 0; i < 4; i++)
+            if (spare[i])
+                NC_CHECK(be->buf_alloc(be, spare[i], &t->spare[i]));
+        if (!n->h_live) { /* sized for the larger net (the fine one comes second) */
+            n->h_live = malloc(4 * R);
+            n->h_cstart = malloc(4 * R);
+            n->h_ostart = malloc(4 * R);
+        }
+        free(n->h_rows);
+        n->h_rows = malloc(4 * S);
+        if (!n->h_live || !n->h_cstart || !n->h_ostart || !n->h_rows)
+            return nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+    }
     return NC_OK;
 }
 
@@ -138,6 +157,10 @@ void nc_nerf_destroy(nc_nerf *n)
     free(n->h_count);
     free(n->h_start);
     free(n->h_visited);
+    free(n->h_live);
+    free(n->h_cstart);
+    free(n->h_ostart);
+    free(n->h_rows);
     nc_buf *all[] = {n->cams, n->images, n->origins, n->dirs, n->near, n->far, n->pix, n->target,
                      n->bg, n->xyz, n->viewdir, n->render_cam, n->cams_base, n->cam_corr, n->cam_grad,
                      n->cam_m, n->cam_v, n->g_cams, n->g_xyz, n->g_xyz2, n->g_origins, n->g_dirs,
@@ -449,38 +472,90 @@ static const struct nc_pos_encoding
     ENC_CFREQ = {"contracted frequency", contract_points, freq_forward, NULL, freq_dx, contract_bwd},
     ENC_CHASH = {"contracted hash grid", contract_points, hash_forward, hash_backward, hash_dx, contract_bwd};
 
-/* One net's forward over the packed samples (t, layout) of the current rays;
- * composites into rgb/acc/depth/w with background bg (per ray buffer or cfg). */
-static nc_status net_forward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, nc_buf *delta,
-                             nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
-                             nc_buf *rgb, nc_buf *acc, nc_buf *depth, nc_buf *w)
+/* Net k's forward over its packed samples (t, layout) of the current rays;
+ * composites into its rgb/acc/depth/w (and live: the samples before each
+ * ray's termination) with background bg (per ray buffer or cfg). */
+static nc_status net_forward(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
 {
     nc_backend *be = n->be;
+    struct nc_nerf_net *t = &n->net[k];
+    nc_mlp *m = k ? n->fine : n->coarse;
     nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
-    nc_composite_fwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
-                                rgb, acc, depth, w};
+    nc_composite_fwd_args ca = {t->start, t->count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), t->delta, t->t, bg,
+                                t->rgb, t->acc, t->depth, t->w, t->live};
     if (S == 0) /* every ray marched through empty space: background only */
         return be->composite_fwd(be, &cp, &ca);
     nc_points_params pp = {rays};
-    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
+    nc_points_args pa = {n->origins, n->dirs, t->start, t->count, t->t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     if (n->enc->map)
         NC_CHECK(n->enc->map(n, S));
-    NC_CHECK(n->enc->forward(n, m != n->coarse, S, ep));
+    NC_CHECK(n->enc->forward(n, k, S, t->enc_pos));
     nc_encode_params e2 = enc_dir(n, S);
     if (n->cfg.net.view_dep)
-        NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, ed));
-    nc_buf *in[2] = {ep, ed};
+        NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, t->enc_dir));
+    nc_buf *in[2] = {t->enc_pos, t->enc_dir};
     NC_CHECK(nc_mlp_forward(m, in, S));
     return be->composite_fwd(be, &cp, &ca);
 }
 
-static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t, nc_buf *delta,
-                              nc_buf *start, nc_buf *count, nc_buf *ep, nc_buf *ed, nc_buf *bg,
-                              nc_buf *g_rgb, int accum)
+static void swap_buf(nc_buf **a, nc_buf **b)
+{
+    nc_buf *x = *a;
+    *a = *b;
+    *b = x;
+}
+
+/* Net k's samples past their ray's termination carry no gradient (backend.h,
+ * 5): drop them before the backward.  The forward's live counts give the
+ * new layout (host scan; small blocking reads of the counts and starts);
+ * the per-sample buffers the backward reads (t, delta, the encodings, the
+ * MLP's activations) are gathered into spares that take their place.  On
+ * return *S is the live total and the net's cstart/live its layout
+ * (*compacted = 1), or nothing changed because no sample was dead. */
+static nc_status compact_live(nc_nerf *n, int k, int rays, int *S, int *compacted)
 {
     nc_backend *be = n->be;
-    struct nc_nerf_grid *grid = &n->net[m != n->coarse].grid;
+    struct nc_nerf_net *t = &n->net[k];
+    *compacted = 0;
+    NC_CHECK(be->buf_read(t->live, 0, 4 * (size_t)rays, n->h_live));
+    long L = nc_pack_starts(n->h_live, rays, n->h_cstart);
+    n->stat_live += (double)L;
+    n->stat_backward += (double)*S;
+    if (L == *S)
+        return NC_OK;
+    NC_CHECK(be->buf_read(t->start, 0, 4 * (size_t)rays, n->h_ostart));
+    for (int r = 0; r < rays; r++)
+        for (int i = 0; i < n->h_live[r]; i++)
+            n->h_rows[n->h_cstart[r] + i] = n->h_ostart[r] + i;
+    NC_CHECK(be->buf_write(t->cstart, 0, 4 * (size_t)rays, n->h_cstart));
+    NC_CHECK(be->buf_write(t->rows, 0, 4 * (size_t)L, n->h_rows));
+    nc_buf **what[4] = {&t->t, &t->delta, &t->enc_pos, &t->enc_dir};
+    int width[4] = {1, 1, n->cfg.net.pos_dim, n->cfg.net.view_dep ? n->cfg.net.dir_dim : 0};
+    for (int i = 0; i < 4; i++) {
+        if (!width[i])
+            continue;
+        nc_gather_rows_params gp = {(int)L, width[i]};
+        nc_gather_rows_args ga = {t->rows, *what[i], t->spare[i]};
+        NC_CHECK(be->gather_rows(be, &gp, &ga));
+        swap_buf(what[i], &t->spare[i]);
+    }
+    NC_CHECK(nc_mlp_keep_rows(k ? n->fine : n->coarse, t->rows, (int)L));
+    *S = (int)L;
+    *compacted = 1;
+    return NC_OK;
+}
+
+static nc_status net_backward(nc_nerf *n, int k, int rays, int S, nc_buf *bg, int accum)
+{
+    nc_backend *be = n->be;
+    struct nc_nerf_net *t = &n->net[k];
+    nc_mlp *m = k ? n->fine : n->coarse;
+    struct nc_nerf_grid *grid = &t->grid;
+    int compacted = 0;
+    if (S > 0 && t->live && !n->cfg.keep_dead)
+        NC_CHECK(compact_live(n, k, rays, &S, &compacted));
+    nc_buf *start = compacted ? t->cstart : t->start, *count = compacted ? t->live : t->count;
     if (S == 0) { /* no samples: nothing to add */
         if (!accum) {
             NC_CHECK(be->buf_fill0(m->grads));
@@ -490,28 +565,28 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
         return NC_OK;
     }
     nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
-    nc_composite_bwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), delta, t, bg,
-                                g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
+    nc_composite_bwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), t->delta, t->t, bg,
+                                t->g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
     NC_CHECK(be->composite_bwd(be, &cp, &ca));
-    nc_buf *in[2] = {ep, ed};
+    nc_buf *in[2] = {t->enc_pos, t->enc_dir};
     NC_CHECK(nc_mlp_backward(m, in, S, accum));
     if (!n->enc->backward && !n->cam_active)
         return NC_OK;
     /* the encoding's backward needs this net's sample points again (the
      * other net's forward has reused the buffer since) */
     nc_points_params pp = {rays};
-    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t->t, n->xyz, n->viewdir, n->ray_viewdir};
     NC_CHECK(be->points(be, &pp, &pa));
     if (n->enc->map)
         NC_CHECK(n->enc->map(n, S));
     if (n->enc->backward)
-        NC_CHECK(n->enc->backward(n, m != n->coarse, S, m->dinput[0], accum));
+        NC_CHECK(n->enc->backward(n, k, S, m->dinput[0], accum));
     if (!n->cam_active)
         return NC_OK;
     /* camera refinement: the sample points' gradient (through the map, from
      * the world points again), added to the rays' (zeroed at each pass) */
     nc_buf *g = n->g_xyz;
-    NC_CHECK(n->enc->dx(n, m != n->coarse, S, m->dinput[0], g));
+    NC_CHECK(n->enc->dx(n, k, S, m->dinput[0], g));
     if (n->enc->map_bwd) {
         NC_CHECK(be->points(be, &pp, &pa));
         NC_CHECK(n->enc->map_bwd(n, S, g, n->g_xyz2));
@@ -524,7 +599,7 @@ static nc_status net_backward(nc_nerf *n, nc_mlp *m, int rays, int S, nc_buf *t,
         gv = n->g_vd;
     }
     nc_points_bwd_params bp = {rays, 1};
-    nc_points_bwd_args ba = {n->dirs, start, count, t, g, gv, n->ray_viewdir, n->g_origins, n->g_dirs,
+    nc_points_bwd_args ba = {n->dirs, start, count, t->t, g, gv, n->ray_viewdir, n->g_origins, n->g_dirs,
                              n->g_ray_viewdir};
     return be->points_bwd(be, &bp, &ba);
 }
@@ -584,9 +659,7 @@ static void choose_modules(nc_nerf *n)
 static nc_status coarse_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
 {
     NC_CHECK(n->sampler->coarse(n, rays, step, det));
-    return net_forward(n, n->coarse, rays, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
-                       n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, bg, n->net[0].rgb, n->net[0].acc, n->net[0].depth,
-                       n->net[0].w);
+    return net_forward(n, 0, rays, n->coarse_S, bg);
 }
 
 static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf *bg)
@@ -596,9 +669,7 @@ static nc_status fine_pass(nc_nerf *n, int rays, uint32_t step, int det, nc_buf 
                              n->cfg.last_delta};
     nc_resample_args ra = {n->net[0].t, n->net[0].w, NULL, n->net[1].t, n->net[1].delta};
     NC_CHECK(be->resample(be, &rp, &ra));
-    return net_forward(n, n->fine, rays, rays * (n->cfg.n_coarse + n->cfg.n_fine), n->net[1].t, n->net[1].delta,
-                       n->net[1].start, n->net[1].count, n->net[1].enc_pos, n->net[1].enc_dir, bg, n->net[1].rgb, n->net[1].acc,
-                       n->net[1].depth, n->net[1].w);
+    return net_forward(n, 1, rays, rays * (n->cfg.n_coarse + n->cfg.n_fine), bg);
 }
 
 /* probe one slice of the occupancy grid with the coarse net (its density
@@ -721,12 +792,9 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         if (c->n_fine) {
             nc_mse_args mf = {n->net[1].rgb, n->target, n->net[1].loss_slot[pass], n->net[1].g_rgb};
             NC_CHECK(be->mse(be, &mp, &mf));
-            NC_CHECK(net_backward(n, n->fine, R, R * (c->n_coarse + c->n_fine), n->net[1].t, n->net[1].delta,
-                                  n->net[1].start, n->net[1].count, n->net[1].enc_pos, n->net[1].enc_dir, n->bg,
-                                  n->net[1].g_rgb, acc));
+            NC_CHECK(net_backward(n, 1, R, R * (c->n_coarse + c->n_fine), n->bg, acc));
         }
-        NC_CHECK(net_backward(n, n->coarse, R, n->coarse_S, n->net[0].t, n->net[0].delta, n->net[0].start,
-                              n->net[0].count, n->net[0].enc_pos, n->net[0].enc_dir, n->bg, n->net[0].g_rgb, acc));
+        NC_CHECK(net_backward(n, 0, R, n->coarse_S, n->bg, acc));
         if (n->cam_active) { /* the pass's rays to their cameras (passes add) */
             rp.accum = acc;
             nc_rays_bwd_args rb = {n->cams, n->pix, n->g_origins, n->g_dirs, n->g_ray_viewdir, n->g_cams};

@@ -664,12 +664,13 @@ static nc_status comp_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     tol(c, 1e-4, 1e-4, 1e-10);
     add(c, "weights", NC_F32, NC_OUT, S);
     tol(c, 1e-5, 1e-4, 1e-10);
+    add(c, "ray_live", NC_I32, NC_OUT, n);
     return NC_OK;
 }
 static nc_status comp_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
     nc_composite_fwd_args a = {b[0], b[1], b[2], b[3], b[4], b[5], c->shape.d[4] ? b[6] : NULL,
-                               b[7], b[8], b[9], b[10]};
+                               b[7], b[8], b[9], b[10], b[11]};
     return be->composite_fwd(be, &c->p.composite, &a);
 }
 static nc_status comp_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
@@ -704,6 +705,44 @@ static const nc_op_desc op_composite_fwd = {
 static const nc_op_desc op_composite_bwd = {
     "composite_bwd", "n_rays, max samples, variable counts, early stop, bg buffer, no acc/depth grads", 7,
     COMP_SHAPES, {{65536, 192, 0, 0, 0, 0}}, comp_bwd_setup, comp_bwd_run, comp_flops, comp_bytes};
+
+/* ---- row gather: rows as the trainer makes them (each ray's live prefix
+ * of a packed layout with variable counts), or any rows (repeats, any
+ * order); dst prefilled (rows past n_rows must stay) ---- */
+static nc_status gather_rows_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    int n = s->d[0], max = s->d[1], W = s->d[2];
+    size_t S = 0, L = 0;
+    int32_t *rows = calloc((size_t)n * max + 1, 4);
+    for (int r = 0; r < n; r++) {
+        uint32_t cnt = nc_rng_u32(seed, (uint32_t)r, 0, NC_RNG_TEST, 21) % (uint32_t)(max + 1);
+        uint32_t live = nc_rng_u32(seed, (uint32_t)r, 1, NC_RNG_TEST, 21) % (cnt + 1);
+        for (uint32_t i = 0; i < live; i++)
+            rows[L++] = (int32_t)(S + i);
+        S += cnt;
+    }
+    if (s->d[3] && S > 0) /* any rows */
+        for (size_t i = 0; i < L; i++)
+            rows[i] = (int32_t)(nc_rng_u32(seed, (uint32_t)i, 2, NC_RNG_TEST, 21) % (uint32_t)S);
+    c->p.gather_rows = (nc_gather_rows_params){(int)L, W};
+    memcpy(add(c, "rows", NC_I32, NC_IN, L), rows, 4 * L);
+    free(rows);
+    nc_fill_uniform(add(c, "src", NC_F32, NC_IN, S * W), S * W, seed, 1, -1.0f, 1.0f);
+    nc_fill_uniform(add(c, "dst", NC_F32, NC_INOUT, (L + 3) * W), (L + 3) * W, seed, 2, 5.0f, 6.0f);
+    tol(c, 0, 0, 0); /* a copy: exact */
+    return NC_OK;
+}
+static nc_status gather_rows_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    nc_gather_rows_args a = {b[0], b[1], b[2]};
+    return be->gather_rows(be, &c->p.gather_rows, &a);
+}
+static double gather_rows_flops(const nc_shape *s) { (void)s; return 0.0; }
+static double gather_rows_bytes(const nc_shape *s) { return 4.0 * s->d[0] * s->d[1] * s->d[2]; }
+static const nc_op_desc op_gather_rows = {
+    "gather_rows", "n_rays, max samples (the rows: live prefixes of counts in [0, max]), width, any rows", 6,
+    {{{1, 1, 1, 0}}, {{7, 64, 3, 0}}, {{93, 7, 64, 1}}, {{93, 128, 16, 0}}, {{1024, 128, 1, 0}}, {{5, 1024, 32, 1}}},
+    {{1024, 48, 64, 0}}, gather_rows_setup, gather_rows_run, gather_rows_flops, gather_rows_bytes};
 
 /* ---- resampling ----------------------------------------------------------------- */
 static nc_status resample_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)

@@ -329,7 +329,7 @@ static nc_status rb_composite_fwd(nc_backend *be, const nc_composite_params *p,
     double *orgb = malloc((3 * R + 1) * sizeof(double)), *oacc = malloc((R + 1) * sizeof(double));
     double *odep = malloc((R + 1) * sizeof(double)), *w = din(a->weights, S);
     ref_composite_fwd(p, a->ray_start->host, a->ray_count->host, sg, c, dl, t, bg, orgb, oacc,
-                      odep, w);
+                      odep, w, a->ray_live ? a->ray_live->host : NULL);
     free(sg);
     free(c);
     free(dl);
@@ -339,6 +339,20 @@ static nc_status rb_composite_fwd(nc_backend *be, const nc_composite_params *p,
     dout(a->out_acc, oacc, R);
     dout(a->out_depth, odep, R);
     dout(a->weights, w, S);
+    return NC_OK;
+}
+
+static nc_status rb_gather_rows(nc_backend *be, const nc_gather_rows_params *p, const nc_gather_rows_args *a)
+{
+    (void)be;
+    const int32_t *rows = a->rows->host;
+    size_t ns = 0, nd = (size_t)p->n_rows * (size_t)p->width;
+    for (int i = 0; i < p->n_rows; i++)
+        ns = (size_t)rows[i] + 1 > ns ? (size_t)rows[i] + 1 : ns;
+    double *src = din(a->src, ns * (size_t)p->width), *dst = malloc((nd + 1) * sizeof(double));
+    ref_gather_rows(p, rows, src, dst);
+    free(src);
+    dout(a->dst, dst, nd);
     return NC_OK;
 }
 
@@ -632,6 +646,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->points = rb_points;
     be->composite_fwd = rb_composite_fwd;
     be->composite_bwd = rb_composite_bwd;
+    be->gather_rows = rb_gather_rows;
     be->resample = rb_resample;
     be->gather = rb_gather;
     be->mse = rb_mse;

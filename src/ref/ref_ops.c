@@ -809,7 +809,7 @@ static int max_count(const int32_t *count, int n_rays)
 void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, double *out_rgb, double *out_acc,
-                       double *out_depth, double *weights)
+                       double *out_depth, double *weights, int32_t *live)
 {
     int m = max_count(count, p->n_rays);
     double *T = malloc(sizeof(double) * (m + 1));
@@ -817,6 +817,11 @@ void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const
     for (int r = 0; r < p->n_rays; r++) {
         int s0 = start[r], n = count[r];
         ray_weights(p, sigma + s0, delta + s0, n, T, weights + s0, dead);
+        if (live) { /* the samples not dead (they come first) */
+            live[r] = 0;
+            for (int i = 0; i < n; i++)
+                live[r] += !dead[i];
+        }
         double acc = 0.0, depth = 0.0;
         for (int i = 0; i < n; i++) {
             acc += weights[s0 + i];
@@ -835,6 +840,13 @@ void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const
     }
     free(T);
     free(dead);
+}
+
+void ref_gather_rows(const nc_gather_rows_params *p, const int32_t *rows, const double *src, double *dst)
+{
+    for (int i = 0; i < p->n_rows; i++)
+        for (int c = 0; c < p->width; c++)
+            dst[(size_t)i * p->width + c] = src[(size_t)rows[i] * p->width + c];
 }
 
 /* The loss through a ray is L = sum_i w_i v_i with v_i = g.c_i + g_acc +

@@ -52,7 +52,9 @@ void ref_points(const nc_points_params *p, const double *origins, const double *
 void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, double *out_rgb, double *out_acc,
-                       double *out_depth, double *weights);
+                       double *out_depth, double *weights, int32_t *live);
+/* backend.h, 5b */
+void ref_gather_rows(const nc_gather_rows_params *p, const int32_t *rows, const double *src, double *dst);
 void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, const double *g_rgb,
