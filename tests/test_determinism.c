@@ -49,7 +49,8 @@ static void kernel_rng_matches_host(nc_backend *cl)
 /* The hash backward sums a run of samples that share a cell privately
  * (NERFCL_HASH_RUN, 16 on GPUs) before its atomic adds, or a work-item owns
  * a level and adds without atomics (-1, CPUs' default): integer sums, so the
- * same bits as one add per sample, for any run length. */
+ * same bits as one add per sample, for any run length and any forced
+ * work-group size (7, 128). */
 static void hash_runs_identical(void)
 {
     const nc_op_desc *op = NULL;
@@ -57,35 +58,38 @@ static void hash_runs_identical(void)
         if (!strcmp(nc_op_descs[i]->name, "hash_bwd"))
             op = nc_op_descs[i];
     const char *runs[4] = {"1", "7", "64", "-1"};
-    nc_backend *be[5];
+    nc_backend *be[7];
     be[0] = th_open_cl(NULL, 0);
     for (int k = 0; k < 4; k++) {
         setenv("NERFCL_HASH_RUN", runs[k], 1);
         be[k + 1] = th_open_cl(NULL, 0);
     }
     unsetenv("NERFCL_HASH_RUN");
+    be[5] = th_open_cl(NULL, 7);
+    be[6] = th_open_cl(NULL, 128);
     for (int s = 0; s < op->n_test_shapes; s++) {
         nc_op_case c = {0};
         c.op = op;
         c.shape = op->test_shapes[s];
         op->setup(&c, &c.shape, 5);
-        void *o[5][NC_CASE_MAX_T] = {{0}};
+        void *o[7][NC_CASE_MAX_T] = {{0}};
         int ok = 1;
-        for (int k = 0; k < 5; k++)
+        for (int k = 0; k < 7; k++)
             ok &= th_run_case(be[k], &c, TH_FILL_CL_A, o[k]) == 0;
         int same = ok;
-        for (int k = 1; k < 5 && ok; k++)
+        for (int k = 1; k < 7 && ok; k++)
             for (int t = 0; t < c.n_t; t++)
                 if (c.t[t].role != NC_IN)
                     same &= memcmp(o[0][t], o[k][t], c.t[t].count * 4) == 0;
         char name[256];
         nc_op_shape_str(&c, name, sizeof name);
-        CHECK(same, "%s: the device's default, runs of 1, 7 and 64 samples and a level a work-item give the same bits", name);
-        for (int k = 0; k < 5; k++)
+        CHECK(same, "%s: the device's default, runs of 1, 7 and 64 samples, a level a work-item, and work-groups of "
+              "7 and 128 give the same bits", name);
+        for (int k = 0; k < 7; k++)
             th_free_outputs(&c, o[k]);
         nc_op_case_free(&c);
     }
-    for (int k = 0; k < 5; k++)
+    for (int k = 0; k < 7; k++)
         nc_backend_destroy(be[k]);
 }
 

@@ -20,6 +20,9 @@
 extern "C" {
 #endif
 
+/* the most ranks a run takes (callers keep lens[] of this size) */
+#define NC_DIST_MAX_RANKS 1024
+
 typedef struct nc_dist nc_dist;
 struct nc_dist {
     int rank, size;

@@ -379,9 +379,9 @@ static nc_status agree(nc_trainer *t, nc_status s, const nc_app_out *out)
     const char *who = strcmp(d->what, "mpi") ? d->what : "MPI"; /* the refusals' prefix */
     rank_card mine, *all = NULL;
     card_of(t, s, &mine);
-    size_t lens[1024];
-    if (d->size > 1024)
-        return nc_set_error(NC_ERR_INVALID, "%d ranks is more than 1024", d->size);
+    size_t lens[NC_DIST_MAX_RANKS];
+    if (d->size > NC_DIST_MAX_RANKS)
+        return nc_set_error(NC_ERR_INVALID, "%d ranks is more than %d", d->size, NC_DIST_MAX_RANKS);
     NC_CHECK(d->allgather(d, &mine, sizeof mine, (void **)&all, lens));
     nc_status r = NC_OK;
     for (int k = 0; k < d->size && r == NC_OK; k++)

@@ -265,9 +265,9 @@ nc_status nc_nerf_dist_reduce(nc_nerf *n)
         }
     }
     void *all = NULL;
-    size_t lens[1024];
-    if (d->size > 1024)
-        return nc_set_error(NC_ERR_INVALID, "MPI: %d ranks is more than 1024", d->size);
+    size_t lens[NC_DIST_MAX_RANKS];
+    if (d->size > NC_DIST_MAX_RANKS)
+        return nc_set_error(NC_ERR_INVALID, "MPI: %d ranks is more than %d", d->size, NC_DIST_MAX_RANKS);
     NC_CHECK(d->allgather(d, st->send, st->len, &all, lens));
     reader r = {all, (const unsigned char *)all};
     for (int k = 0; k < d->size; k++)
