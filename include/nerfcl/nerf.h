@@ -69,13 +69,15 @@ typedef struct {
     /* camera refinement: per training camera a rotation vector and a
      * translation, and one log focal scale for all (backend.h, 3c), learned
      * by Adam at cam_lr_scale x the step's learning rate from step cam_start
-     * on, with the L2 penalty cam_l2, the focal at cam_focal_rate x the
-     * poses' rate (0: frozen; negative: the trainer chooses from the
-     * capture, 1 where nothing chose); the loss reaches them through the
+     * on, halved every cam_lr_half steps after it (0: not decayed), with the
+     * L2 penalty cam_l2, the focal at cam_focal_rate x the poses' rate (0:
+     * frozen).  Negative cam_lr_scale, cam_l2, cam_lr_half, cam_c2f and
+     * cam_focal_rate: the trainer chooses from the capture (trainer.c); where
+     * nothing chose, the nc_nerf_cam_* values below; the loss reaches them through the
      * sample points and view directions (the encodings' input gradients,
      * the points' and the rays' backward) */
     int refine_cams, cam_start;
-    float cam_lr_scale, cam_l2, cam_focal_rate;
+    float cam_lr_scale, cam_l2, cam_focal_rate, cam_lr_half;
     /* coarse to fine while refining (BARF, on the hash levels): at step s
      * the first cam_c2f_from + (levels - cam_c2f_from) s / cam_c2f levels
      * are on, the next fades in (backend.h, 1b); 0 steps: off.  A training
@@ -85,11 +87,16 @@ typedef struct {
     float cam_c2f_from;
 } nc_nerf_config;
 #define NC_POS_HASH 2
-/* the focal's rate as the camera corrections use it (backend.h, 3c) */
+/* the camera refinement's settings as the model uses them: a negative
+ * (unchosen) field takes the value below (backend.h, 3c) */
 static inline float nc_nerf_focal_rate(const nc_nerf_config *c)
 {
     return c->cam_focal_rate < 0 ? 1.0f : c->cam_focal_rate;
 }
+static inline float nc_nerf_cam_lr(const nc_nerf_config *c) { return c->cam_lr_scale < 0 ? 0.1f : c->cam_lr_scale; }
+static inline float nc_nerf_cam_l2(const nc_nerf_config *c) { return c->cam_l2 < 0 ? 1e-3f : c->cam_l2; }
+static inline float nc_nerf_cam_half(const nc_nerf_config *c) { return c->cam_lr_half < 0 ? 0.0f : c->cam_lr_half; }
+static inline int nc_nerf_cam_c2f(const nc_nerf_config *c) { return c->cam_c2f < 0 ? 0 : c->cam_c2f; }
 
 /* The paper's defaults (Blender scenes): 4096 rays, 64 + 128 samples, PE 10/4,
  * 8x256 skip at 5, view dependence, near 2, far 6, white background. */
@@ -107,6 +114,7 @@ typedef struct {
     size_t count;
     float lr_scale;          /* its learning rate: lr_scale x the step's (0: 1) */
     uint32_t first_step;     /* trained from this step on (the cameras' delayed start) */
+    float half_life;         /* its rate halved every half_life steps after first_step (0: not) */
 } nc_nerf_param_set;
 #define NC_NERF_MAX_SETS 8
 

@@ -216,7 +216,8 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * correction is fitted with the scene frozen (a second model from the same
  * checkpoint whose only trained set is the cameras', cam_start 0, no
  * occupancy updates), from the training's focal scale, for `steps` steps at
- * ten times the training's last camera learning rate (BARF's evaluation).
+ * ten times the training's last learning rate x its camera rate, not decayed
+ * (BARF's evaluation).
  * Writes the aligned cameras into cams. */
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
                              int steps, float *cams)
@@ -226,6 +227,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     c.cam_start = 0;
     c.cam_lr_scale = 1.0f;
     c.cam_l2 = 0.0f;
+    c.cam_lr_half = 0.0f;
     c.cam_c2f = 0; /* the trained scene, every level */
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
     nc_nerf *a = NULL;
@@ -246,7 +248,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
         a->sets[k].first_step = 0xffffffffu; /* the scene frozen */
     if (s == NC_OK)
         s = nc_nerf_set_data(a, cams, nv, sc->w, sc->h, sc->channels, sc->images);
-    float lr = 10.0f * rc->lr1 * rc->nerf.cam_lr_scale;
+    float lr = 10.0f * rc->lr1 * nc_nerf_cam_lr(&rc->nerf);
     for (int t = 1; s == NC_OK && t <= steps; t++) { /* from 1: step 0 would probe the occupancy */
         double mc, mf;
         s = nc_nerf_train_step(a, (uint32_t)t, lr, &mc, &mf);

@@ -143,6 +143,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
         cJSON_AddNumberToObject(o, "cam_lr_scale", c->cam_lr_scale);
         cJSON_AddNumberToObject(o, "cam_l2", c->cam_l2);
         cJSON_AddNumberToObject(o, "cam_focal_rate", c->cam_focal_rate);
+        cJSON_AddNumberToObject(o, "cam_lr_half", c->cam_lr_half);
         cJSON_AddNumberToObject(o, "cam_c2f", c->cam_c2f);
         cJSON_AddNumberToObject(o, "cam_c2f_from", c->cam_c2f_from);
     }
@@ -276,6 +277,7 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         NUM("cam_lr_scale", c->cam_lr_scale = (float)v)
         NUM("cam_l2", c->cam_l2 = (float)v)
         NUM("cam_focal_rate", c->cam_focal_rate = (float)v)
+        NUM("cam_lr_half", c->cam_lr_half = (float)v)
         INT("cam_c2f", c->cam_c2f = (int)v)
         NUM("cam_c2f_from", c->cam_c2f_from = (float)v)
 #undef NUM

@@ -61,6 +61,41 @@ void nc_train_defaults(nc_train_opts *o)
  * radius 2 before the encoding (a cube with contract=cube), samples uniform
  * in g(t) = t/2 below 1 and 1 - 1/(2t) beyond, to far = inf, the last
  * sample taking the sky; a preset's occupancy grid covers contracted space. */
+/* The camera refinement's rate, penalty, decay and coarse to fine, each
+ * left unset (negative) chosen from the kind of capture and printed.  An
+ * object on a transparent background: its silhouettes pin every view, so
+ * the corrections move at 0.3 x the learning rate with no penalty while the
+ * hash levels fade in over 800 steps (data/objects, cameras perturbed 2 deg /
+ * 5% / +10%: rotation error 1.98 -> 0.59 deg in 1500 steps; at the other
+ * kinds' settings 1.63).  Opaque photos (forward-facing, a walk-around): the
+ * scene can bend to follow a drifting camera, and at those settings
+ * data/forward's exact poses diverged (0.39 x: 0.76 deg mean, 8.7 worst,
+ * 5.2 dB lost), so 0.1 x with an L2 of 1e-3, halved every 300 steps so the
+ * corrections' random walk settles (data/forward's exact poses: 0.07 deg
+ * mean, 0.40 dB lost; not decayed 0.12 deg, 0.73 dB). */
+static void choose_camera_rate(nc_nerf_config *c, nc_scene_kind kind, const nc_app_out *out)
+{
+    static const struct {
+        float lr, l2, half;
+        int c2f;
+        const char *why;
+    } rule[2] = {{0.1f, 1e-3f, 300.0f, 0, "opaque photos: the scene can follow a drifting camera"},
+                 {0.3f, 0.0f, 0.0f, 800, "an object on a transparent background: its silhouettes pin the views"}};
+    int r = kind == NC_KIND_OBJECT;
+    if (c->cam_lr_scale >= 0 && c->cam_l2 >= 0 && c->cam_lr_half >= 0 && c->cam_c2f >= 0)
+        return; /* all given (or a resumed run's) */
+    if (c->cam_lr_scale < 0)
+        c->cam_lr_scale = rule[r].lr;
+    if (c->cam_l2 < 0)
+        c->cam_l2 = rule[r].l2;
+    if (c->cam_lr_half < 0)
+        c->cam_lr_half = rule[r].half;
+    if (c->cam_c2f < 0)
+        c->cam_c2f = c->pos_enc == NC_POS_HASH ? rule[r].c2f : 0;
+    nc_say(out, "cameras: rate, penalty, decay and coarse to fine from the capture (%s; --set cam_lr_scale / "
+           "cam_l2 / cam_lr_half / cam_c2f to choose)\n", rule[r].why);
+}
+
 static void unbounded_model(nc_nerf_config *c, const nc_app_out *out)
 {
     if (!c->contract)
@@ -229,14 +264,18 @@ static void choose_model(nc_trainer *t)
                tr->kind == NC_KIND_FORWARD ? "forward-facing: the focal and the scene's depth trade off"
                                            : "views from around the scene fix the focal");
     }
+    if (rc->nerf.refine_cams)
+        choose_camera_rate(&rc->nerf, tr->kind, t->out);
     if (rc->nerf.refine_cams) {
-        char focal[64] = "the focal held";
+        char focal[64] = "the focal held", half[64] = "";
+        if (rc->nerf.cam_lr_half > 0)
+            snprintf(half, sizeof half, ", halved every %g steps", (double)rc->nerf.cam_lr_half);
         if (nc_nerf_focal_rate(&rc->nerf) != 0)
             snprintf(focal, sizeof focal, "one focal scale at %g x their rate", (double)nc_nerf_focal_rate(&rc->nerf));
         nc_say(t->out, "cameras: refined while training (%s; per view a rotation and a translation, %s; "
-               "from step %d at %g x the learning rate, L2 %g)\n",
+               "from step %d at %g x the learning rate%s, L2 %g)\n",
                o->refine == 1 ? "--refine-cameras on" : "refine_cams in the config", focal, rc->nerf.cam_start,
-               (double)rc->nerf.cam_lr_scale, (double)rc->nerf.cam_l2);
+               (double)rc->nerf.cam_lr_scale, half, (double)rc->nerf.cam_l2);
         if (rc->nerf.cam_c2f > 0 && rc->nerf.pos_enc == NC_POS_HASH)
             nc_say(t->out, "cameras: hash levels coarse to fine while refining: %g of %d on at step 0, all by step %d\n",
                    (double)rc->nerf.cam_c2f_from, rc->nerf.hash_levels, rc->nerf.cam_c2f);

@@ -31,13 +31,15 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->seed = 0;
     c->precrop_iters = 500; /* the released code's Blender setting */
     c->precrop_frac = 0.5f;
-    /* camera refinement when asked (off here): a tenth of the step's
-     * learning rate, from step 100, L2 1e-3 */
+    /* camera refinement when asked (off here): from step 100; the rate,
+     * penalty, decay, coarse to fine and the focal's rate from the capture
+     * (trainer.c), else nerf.h's nc_nerf_cam_* */
     c->cam_start = 100;
-    c->cam_lr_scale = 0.1f;
-    c->cam_l2 = 1e-3f;
-    c->cam_focal_rate = -1.0f; /* from the capture (trainer.c) */
-    c->cam_c2f = 0;
+    c->cam_lr_scale = -1.0f;
+    c->cam_l2 = -1.0f;
+    c->cam_lr_half = -1.0f;
+    c->cam_focal_rate = -1.0f;
+    c->cam_c2f = -1;
     c->cam_c2f_from = 2.0f;
 }
 
@@ -348,11 +350,11 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
             continue;
         struct nc_nerf_grid *g = &n->net[k].grid;
         nc_nerf_param_set mlp = {sn[k][0], {tn[k][0][0], tn[k][0][1], tn[k][0][2]}, nets[k]->params,
-                                 nets[k]->grads, n->net[k].m, n->net[k].v, nets[k]->n_params, 1.0f, 0};
+                                 nets[k]->grads, n->net[k].m, n->net[k].v, nets[k]->n_params, 1.0f, 0, 0};
         n->sets[n->n_sets++] = mlp;
         if (g->table) {
             nc_nerf_param_set gs = {sn[k][1], {tn[k][1][0], tn[k][1][1], tn[k][1][2]}, g->table, g->grad, g->m, g->v,
-                                    nc_hash_table_floats(&n->hash), 1.0f, 0};
+                                    nc_hash_table_floats(&n->hash), 1.0f, 0, 0};
             n->sets[n->n_sets++] = gs;
         }
     }
@@ -390,8 +392,8 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
             NC_CHECK(be->buf_fill0(*kbufs[k]));
         }
         nc_nerf_param_set cs = {"cams.corr", {"cams.corr", "cams.adam_m", "cams.adam_v"}, n->cam_corr, n->cam_grad,
-                                n->cam_m, n->cam_v, (size_t)n_cams * NC_CORR_FLOATS, n->cfg.cam_lr_scale,
-                                (uint32_t)(n->cfg.cam_start > 0 ? n->cfg.cam_start : 0)};
+                                n->cam_m, n->cam_v, (size_t)n_cams * NC_CORR_FLOATS, nc_nerf_cam_lr(&n->cfg),
+                                (uint32_t)(n->cfg.cam_start > 0 ? n->cfg.cam_start : 0), nc_nerf_cam_half(&n->cfg)};
         n->sets[n->n_sets++] = cs;
     }
     NC_CHECK(be->buf_alloc(be, ib, &n->images));
@@ -740,15 +742,15 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     /* camera refinement: this step's cameras from the corrections (the
      * occupancy probes do not use them) */
     n->cam_active = c->refine_cams && n->cams_base && step >= (uint32_t)(c->cam_start > 0 ? c->cam_start : 0);
-    nc_cam_correct_params ccp = {n->n_cams, 1, c->cam_l2, nc_nerf_focal_rate(c)};
+    nc_cam_correct_params ccp = {n->n_cams, 1, nc_nerf_cam_l2(c), nc_nerf_focal_rate(c)};
     if (n->cams_base) {
         nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
         NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
     }
     if (c->pos_enc == NC_POS_HASH) { /* this step's coarse-to-fine levels (every hash call sees them) */
         double lv = n->hash.levels, a = lv;
-        if (c->refine_cams && c->cam_c2f > 0)
-            a = c->cam_c2f_from + (lv - c->cam_c2f_from) * (double)step / c->cam_c2f;
+        if (c->refine_cams && nc_nerf_cam_c2f(c) > 0)
+            a = c->cam_c2f_from + (lv - c->cam_c2f_from) * (double)step / nc_nerf_cam_c2f(c);
         n->hash.c2f = a < lv ? (float)(a > 0 ? a : 1e-30) : 0.0f;
     }
     if (c->occ_res > 0 && step % (uint32_t)c->occ_every == 0)
@@ -833,6 +835,8 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         if (step < ps->first_step)
             continue; /* not trained yet (its gradient is not computed either) */
         float lk = ps->lr_scale > 0 ? lr * ps->lr_scale : lr;
+        if (ps->half_life > 0)
+            lk *= (float)exp2(-(double)(step - ps->first_step) / ps->half_life);
         nc_adam_params ap = {(int)ps->count, lk, c->beta1, c->beta2, c->adam_eps, (int)step + 1};
         nc_adam_args aa = {ps->param, ps->grad, ps->m, ps->v, n->grad_bad};
         NC_CHECK(be->adam(be, &ap, &aa));
@@ -976,7 +980,7 @@ nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr)
     if (!n->cams)
         return nc_set_error(NC_ERR_INVALID, "nerf: no training views");
     if (n->cams_base) { /* as the next step will see them */
-        nc_cam_correct_params ccp = {n->n_cams, 1, n->cfg.cam_l2, nc_nerf_focal_rate(&n->cfg)};
+        nc_cam_correct_params ccp = {n->n_cams, 1, nc_nerf_cam_l2(&n->cfg), nc_nerf_focal_rate(&n->cfg)};
         nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
         NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
     }
