@@ -389,6 +389,53 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
     }
 }
 
+/* The cameras' rate halved every cam_lr_half steps after cam_start: two
+ * models alike but for it (1 step, and none), their first update at step 3
+ * from zero corrections: the decayed one moves exactly 2^-3 as far (Adam's
+ * step scales with its rate, and a power of two scales without rounding). */
+static void test_cam_decay(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
+{
+    nc_nerf_config cfg;
+    nc_nerf_config_paper(&cfg);
+    cfg.n_rays = 64;
+    cfg.n_coarse = 16;
+    cfg.n_fine = 0;
+    cfg.pos_freqs = 3;
+    cfg.dir_freqs = 2;
+    cfg.net = (nc_nerf_net_config){2, 24, 0, 0, 0, 1, 16, NC_ACT_RELU, 0, 0};
+    cfg.deterministic = 1;
+    cfg.precrop_iters = 0;
+    cfg.seed = 29;
+    cfg.refine_cams = 1;
+    cfg.cam_start = 0;
+    size_t nk = (size_t)ncam * NC_CORR_FLOATS;
+    for (int k = 0; k < 2; k++) {
+        float *c[2];
+        for (int d = 0; d < 2; d++) {
+            nc_nerf *n;
+            cfg.cam_lr_half = d ? 1.0f : 0.0f;
+            CHECK(nc_nerf_create(bes[k], &cfg, &n) == NC_OK, "%s", nc_last_error());
+            CHECK(nc_nerf_set_data(n, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+            float sb = 0.5f;
+            bes[k]->buf_write(n->coarse->b[n->coarse->desc.outputs[0]], 0, 4, &sb);
+            double lc, lf;
+            CHECK(nc_nerf_train_step(n, 3, 5e-3f, &lc, &lf) == NC_OK, "%s", nc_last_error());
+            c[d] = malloc(sizeof(float) * nk);
+            bes[k]->buf_read(n->cam_corr, 0, sizeof(float) * nk, c[d]);
+            nc_nerf_destroy(n);
+        }
+        int same = 1, moved = 0;
+        for (size_t e = 0; e < nk; e++) {
+            same &= c[1][e] == 0.125f * c[0][e];
+            moved += c[0][e] != 0.0f;
+        }
+        CHECK(same && moved > 0, "%s: halved every step, the cameras' first update at step 3 is 2^-3 of the undecayed "
+              "one (%d corrections moved)", bes[k]->name, moved);
+        free(c[0]);
+        free(c[1]);
+    }
+}
+
 int main(void)
 {
     nc_backend *bes[2] = {th_open_cl(NULL, 0), th_open_ref()};
@@ -401,6 +448,7 @@ int main(void)
     float cams[NCAM * NC_CAM_FLOATS], *img = malloc(sizeof(float) * NCAM * W * H * 4);
     make_data(cams, NCAM, W, H, img);
     test_cam_grad(bes, cams, NCAM, W, H, img);
+    test_cam_decay(bes, cams, NCAM, W, H, img);
     nc_nerf *n[2];
     double lc[2][2], lf[2][2];
     float *grad_c[2], *grad_f[2], *par_c[2], *par_f[2], *p0_c[2], *p0_f[2];
