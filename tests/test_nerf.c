@@ -309,6 +309,24 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
     free(ucams);
 }
 
+/* the camera tests' model: small, smooth (frequency encoding, stratified
+ * midpoints), deterministic, refining from step 0 */
+static void cam_test_config(nc_nerf_config *cfg, uint64_t seed)
+{
+    nc_nerf_config_paper(cfg);
+    cfg->n_rays = 64;
+    cfg->n_coarse = 16;
+    cfg->n_fine = 0;
+    cfg->pos_freqs = 3;
+    cfg->dir_freqs = 2;
+    cfg->net = (nc_nerf_net_config){2, 24, 0, 0, 0, 1, 16, NC_ACT_RELU, 0, 0};
+    cfg->deterministic = 1;
+    cfg->precrop_iters = 0;
+    cfg->seed = seed;
+    cfg->refine_cams = 1;
+    cfg->cam_start = 0;
+}
+
 /* Camera refinement end to end: the gradient of the whole step's loss with
  * respect to every camera correction (rotation, translation, the shared
  * focal scale) from the step's backward (position encoding's input
@@ -319,18 +337,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
 static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
 {
     nc_nerf_config cfg;
-    nc_nerf_config_paper(&cfg);
-    cfg.n_rays = 64;
-    cfg.n_coarse = 16;
-    cfg.n_fine = 0;
-    cfg.pos_freqs = 3;
-    cfg.dir_freqs = 2;
-    cfg.net = (nc_nerf_net_config){2, 24, 0, 0, 0, 1, 16, NC_ACT_RELU, 0, 0};
-    cfg.deterministic = 1;
-    cfg.precrop_iters = 0;
-    cfg.seed = 23;
-    cfg.refine_cams = 1;
-    cfg.cam_start = 0;
+    cam_test_config(&cfg, 23);
     cfg.cam_l2 = 0.0f;
     for (int k = 0; k < 2; k++) {
         nc_nerf *n;
@@ -396,18 +403,7 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
 static void test_cam_decay(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
 {
     nc_nerf_config cfg;
-    nc_nerf_config_paper(&cfg);
-    cfg.n_rays = 64;
-    cfg.n_coarse = 16;
-    cfg.n_fine = 0;
-    cfg.pos_freqs = 3;
-    cfg.dir_freqs = 2;
-    cfg.net = (nc_nerf_net_config){2, 24, 0, 0, 0, 1, 16, NC_ACT_RELU, 0, 0};
-    cfg.deterministic = 1;
-    cfg.precrop_iters = 0;
-    cfg.seed = 29;
-    cfg.refine_cams = 1;
-    cfg.cam_start = 0;
+    cam_test_config(&cfg, 29);
     size_t nk = (size_t)ncam * NC_CORR_FLOATS;
     for (int k = 0; k < 2; k++) {
         float *c[2];
