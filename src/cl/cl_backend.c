@@ -198,12 +198,8 @@ static nc_status kargs(nc_backend *be, cl_kernel k, const char *name, const char
         }
         case 'b': {
             nc_buf *b = va_arg(ap, nc_buf *);
-            /* a NULL buffer as a pointer to NULL: the spec allows arg_value
-             * NULL as well, but with PoCL 3.1 that form gave test_nerf wrong
-             * results and NaN losses in about a third of its runs (1 to 4
-             * of 5 to 8 a try), this one 0 of 6 beside 1 of 6 with it */
             cl_mem m = b ? MEM(b) : NULL;
-            e = clSetKernelArg(k, i, sizeof m, &m);
+            e = clSetKernelArg(k, i, sizeof m, b ? &m : NULL);
             break;
         }
         default: e = CL_INVALID_VALUE;
