@@ -12,6 +12,7 @@
 
 static void make_data(float *cams, int n_cams, int w, int h, float *img)
 {
+    memset(cams, 0, sizeof(float) * NC_CAM_FLOATS * (size_t)n_cams); /* pinhole: no distortion */
     for (int i = 0; i < n_cams; i++) {
         float *c = cams + i * NC_CAM_FLOATS;
         double th = 0.7 * i;
@@ -443,6 +444,20 @@ int main(void)
     enum { NCAM = 3, W = 12, H = 9 };
     float cams[NCAM * NC_CAM_FLOATS], *img = malloc(sizeof(float) * NCAM * W * H * 4);
     make_data(cams, NCAM, W, H, img);
+    { /* a camera off backend.h's layout is refused, not trained on */
+        nc_nerf *nb;
+        CHECK(nc_nerf_create(bes[1], &cfg, &nb) == NC_OK, "%s", nc_last_error());
+        float bad[NCAM * NC_CAM_FLOATS];
+        for (int t = 0; t < 3; t++) {
+            memcpy(bad, cams, sizeof bad);
+            bad[NC_CAM_FLOATS + (t == 0 ? 16 : t == 1 ? 20 : 1)] = t == 0 ? 0.5f : t == 1 ? NAN : 0.0f;
+            CHECK(nc_nerf_set_data(nb, bad, NCAM, W, H, 4, img) != NC_OK && strstr(nc_last_error(), "camera 1"),
+                  "a camera with %s is refused: %s", t == 0 ? "distortion flag 0.5" : t == 1 ? "a NaN coefficient" : "fy 0",
+                  nc_last_error());
+        }
+        CHECK(nc_nerf_set_data(nb, cams, NCAM, W, H, 4, img) == NC_OK, "the test's cameras are accepted: %s", nc_last_error());
+        nc_nerf_destroy(nb);
+    }
     test_cam_grad(bes, cams, NCAM, W, H, img);
     test_cam_decay(bes, cams, NCAM, W, H, img);
     nc_nerf *n[2];

@@ -373,6 +373,15 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
         return nc_set_error(NC_ERR_INVALID, "nerf: images need 3 or 4 channels, not %d", channels);
     if (n->cams_base)
         return nc_set_error(NC_ERR_INVALID, "nerf: the training views of a model refining its cameras are set once");
+    for (int i = 0; i < n_cams; i++) { /* a camera as backend.h lays it out, or an error */
+        const float *c = cams + (size_t)i * NC_CAM_FLOATS;
+        for (int k = 0; k < NC_CAM_FLOATS; k++)
+            if (!isfinite(c[k]))
+                return nc_set_error(NC_ERR_INVALID, "nerf: camera %d: float %d is not finite", i, k);
+        if (!(c[0] > 0 && c[1] > 0) || (c[16] != 0.0f && c[16] != 1.0f))
+            return nc_set_error(NC_ERR_INVALID, "nerf: camera %d: focal lengths %g, %g (must be > 0) and distortion "
+                                "flag %g (0 or 1)", i, (double)c[0], (double)c[1], (double)c[16]);
+    }
     nc_buf_release(n->cams);
     nc_buf_release(n->images);
     n->cams = n->images = NULL;
