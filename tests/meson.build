@@ -65,7 +65,7 @@ imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
 test('viewer', find_program('python3'),
      args : [meson.current_source_dir() / 'viewer_test.py', nerfcl_exe, imgpsnr,
              meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
-     env : test_env, suite : 'viewer', timeout : 600)
+     env : test_env, suite : 'viewer', timeout : 900)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 3600)

@@ -8,6 +8,7 @@
 
 #include "app/isosurface.h"
 #include "harness.h"
+#include "nerfcl/rng.h"
 #include "nerfcl/mesh.h"
 
 /* the sphere of radius R around c, as OpenVDB extracts it from the field
@@ -188,6 +189,44 @@ int main(int argc, char **argv)
     CHECK(nc_mesh_compare(&pc, &s1, 40000, 0.03, 7, &cm) == NC_OK && cm.accuracy < spacing && cm.precision > 0.99,
           "a point cloud of the mesh's vertices lies on it (accuracy %.3g, precision %.4f)", cm.accuracy,
           cm.precision);
+    /* the nearest-neighbour search against brute force, exactly: the
+     * sphere against a cloud of its vertices plus floaters up to 3 away
+     * (points far from the other set are where a search can go wrong or slow) */
+    {
+        enum { NQ = 3000 };
+        nc_mesh fl = pc;
+        fl.n_verts = s1.n_verts + 300;
+        fl.xyz = malloc(sizeof(float) * 3 * (size_t)fl.n_verts);
+        memcpy(fl.xyz, s1.xyz, sizeof(float) * 3 * (size_t)s1.n_verts);
+        nc_fill_uniform(fl.xyz + 3 * (size_t)s1.n_verts, 900, 11, 0, -2.2f, 3.8f);
+        CHECK(nc_mesh_compare(&fl, &s1, NQ, 0.02, 5, &cm) == NC_OK, "%s", nc_last_error());
+        float *qa = malloc(sizeof(float) * 3 * NQ), *qb = malloc(sizeof(float) * 3 * NQ);
+        nc_mesh_sample(&fl, NQ, 5, qa);
+        nc_mesh_sample(&s1, NQ, 6, qb);
+        double sum[2] = {0, 0};
+        long in[2] = {0, 0};
+        for (int w = 0; w < 2; w++)
+            for (int i = 0; i < NQ; i++) {
+                const float *x = (w ? qb : qa) + 3 * i, *set = w ? qa : qb;
+                double best = INFINITY;
+                for (int j = 0; j < NQ; j++) {
+                    double d = 0;
+                    for (int k = 0; k < 3; k++)
+                        d += ((double)x[k] - set[3 * j + k]) * ((double)x[k] - set[3 * j + k]);
+                    best = d < best ? d : best;
+                }
+                sum[w] += sqrt(best);
+                in[w] += sqrt(best) <= 0.02;
+            }
+        CHECK(cm.accuracy == sum[0] / NQ && cm.completeness == sum[1] / NQ && cm.precision == (double)in[0] / NQ &&
+                  cm.recall == (double)in[1] / NQ,
+              "with floaters: accuracy %.6f, completeness %.6f, precision %.4f, recall %.4f; brute force %.6f, %.6f, "
+              "%.4f, %.4f", cm.accuracy, cm.completeness, cm.precision, cm.recall, sum[0] / NQ, sum[1] / NQ,
+              (double)in[0] / NQ, (double)in[1] / NQ);
+        free(qa);
+        free(qb);
+        free(fl.xyz);
+    }
     nc_mesh_free(&s1);
     nc_mesh_free(&s2);
     return th_finish("test_mesh");

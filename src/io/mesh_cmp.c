@@ -1,6 +1,6 @@
 /* A reconstructed surface against the true one (include/nerfcl/mesh.h):
- * points sampled on both, nearest-neighbour distances through a uniform
- * grid of cells, Chamfer distance and F-score. */
+ * points sampled on both, nearest-neighbour distances through a k-d tree,
+ * Chamfer distance and F-score. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -62,124 +62,157 @@ nc_status nc_mesh_sample(const nc_mesh *m, int n, uint64_t seed, float *xyz)
     return NC_OK;
 }
 
-/* points binned in a uniform grid (counting sort by cell) */
+/* A k-d tree over the points: idx reordered so that each node's range
+ * [lo, hi) splits at mid = (lo + hi) / 2 on the axis of its widest extent,
+ * [lo, mid) at or below the coordinate of idx[mid] and [mid, hi) at or
+ * above (a median selection); the nodes are numbered as a heap (root 1).
+ * A query costs about log n whatever its distance to the points (a uniform
+ * grid with surface-sized cells cost the cube of that distance in cells:
+ * minutes for a mesh with floaters). */
+enum { KD_LEAF = 8 };
 typedef struct {
     const float *p;
-    int n, dims[3];
-    double lo[3], h;
-    int *start, *idx; /* cell c's points: idx[start[c] .. start[c + 1]) */
-} nn_grid;
+    int n;
+    int *idx;
+    unsigned char *axis; /* per node */
+    float *split;        /* per node */
+} kd_tree;
 
-static long cell_of(const nn_grid *g, const double *x, int *c)
+static float kd_key(const kd_tree *t, int i, int ax) { return t->p[3 * (size_t)t->idx[i] + ax]; }
+
+static void kd_swap(int *a, int *b)
 {
-    for (int k = 0; k < 3; k++) {
-        long v = (long)floor((x[k] - g->lo[k]) / g->h);
-        c[k] = (int)(v < 0 ? 0 : v >= g->dims[k] ? g->dims[k] - 1 : v);
-    }
-    return ((long)c[2] * g->dims[1] + c[1]) * g->dims[0] + c[0];
+    int v = *a;
+    *a = *b;
+    *b = v;
 }
 
-static int grid_build(nn_grid *g, const float *p, int n)
+/* idx[lo, hi) reordered so that idx[k] holds the k-th smallest key on ax,
+ * with no larger key before it and no smaller one after (Hoare's select) */
+static void kd_select(kd_tree *t, int lo, int hi, int k, int ax)
 {
-    memset(g, 0, sizeof *g);
-    g->p = p;
-    g->n = n;
-    double hi[3];
-    for (int k = 0; k < 3; k++)
-        g->lo[k] = hi[k] = p[k];
-    for (int i = 0; i < n; i++)
-        for (int k = 0; k < 3; k++) {
-            double v = p[3 * (size_t)i + k];
-            g->lo[k] = v < g->lo[k] ? v : g->lo[k];
-            hi[k] = v > hi[k] ? v : hi[k];
+    hi--;
+    while (lo < hi) {
+        int m = lo + (hi - lo) / 2; /* median of three as the pivot */
+        if (kd_key(t, m, ax) < kd_key(t, lo, ax))
+            kd_swap(&t->idx[m], &t->idx[lo]);
+        if (kd_key(t, hi, ax) < kd_key(t, lo, ax))
+            kd_swap(&t->idx[hi], &t->idx[lo]);
+        if (kd_key(t, hi, ax) < kd_key(t, m, ax))
+            kd_swap(&t->idx[hi], &t->idx[m]);
+        float pv = kd_key(t, m, ax);
+        int i = lo, j = hi;
+        while (i <= j) {
+            while (kd_key(t, i, ax) < pv)
+                i++;
+            while (kd_key(t, j, ax) > pv)
+                j--;
+            if (i <= j) {
+                kd_swap(&t->idx[i], &t->idx[j]);
+                i++;
+                j--;
+            }
         }
-    double ext = 0;
+        if (k <= j)
+            hi = j;
+        else if (k >= i)
+            lo = i;
+        else
+            return;
+    }
+}
+
+static void kd_split(kd_tree *t, int lo, int hi, size_t node)
+{
+    if (hi - lo <= KD_LEAF)
+        return;
+    float mn[3], mx[3];
     for (int k = 0; k < 3; k++)
-        ext = hi[k] - g->lo[k] > ext ? hi[k] - g->lo[k] : ext;
-    /* about 2 points a cell on a surface: cells of ext / sqrt(n / 2) */
-    g->h = ext > 0 ? ext / sqrt(n / 2.0 + 1) : 1;
-    long cells = 1;
-    for (int k = 0; k < 3; k++) {
-        g->dims[k] = (int)((hi[k] - g->lo[k]) / g->h) + 1;
-        cells *= g->dims[k];
-    }
-    g->start = calloc((size_t)cells + 1, sizeof(int));
-    g->idx = malloc(sizeof(int) * (size_t)n);
-    int *cell = malloc(sizeof(int) * (size_t)n);
-    if (!g->start || !g->idx || !cell) {
-        free(cell);
+        mn[k] = mx[k] = kd_key(t, lo, k);
+    for (int i = lo + 1; i < hi; i++)
+        for (int k = 0; k < 3; k++) {
+            float v = kd_key(t, i, k);
+            mn[k] = v < mn[k] ? v : mn[k];
+            mx[k] = v > mx[k] ? v : mx[k];
+        }
+    int ax = 0;
+    for (int k = 1; k < 3; k++)
+        if (mx[k] - mn[k] > mx[ax] - mn[ax])
+            ax = k;
+    int mid = lo + (hi - lo) / 2;
+    kd_select(t, lo, hi, mid, ax);
+    t->axis[node] = (unsigned char)ax;
+    t->split[node] = kd_key(t, mid, ax);
+    kd_split(t, lo, mid, 2 * node);
+    kd_split(t, mid, hi, 2 * node + 1);
+}
+
+static int kd_build(kd_tree *t, const float *p, int n)
+{
+    memset(t, 0, sizeof *t);
+    t->p = p;
+    t->n = n;
+    size_t nodes = 2;
+    while (nodes < 2 * ((size_t)n / KD_LEAF + 1))
+        nodes *= 2;
+    t->idx = malloc(sizeof(int) * (size_t)n);
+    t->axis = calloc(2 * nodes, 1);
+    t->split = calloc(2 * nodes, sizeof(float));
+    if (!t->idx || !t->axis || !t->split)
         return -1;
-    }
-    for (int i = 0; i < n; i++) {
-        double x[3] = {p[3 * (size_t)i], p[3 * (size_t)i + 1], p[3 * (size_t)i + 2]};
-        int c[3];
-        cell[i] = (int)cell_of(g, x, c);
-        g->start[cell[i] + 1]++;
-    }
-    for (long c = 0; c < cells; c++)
-        g->start[c + 1] += g->start[c];
-    int *fill = malloc(sizeof(int) * (size_t)cells);
-    if (!fill) {
-        free(cell);
-        return -1;
-    }
-    memcpy(fill, g->start, sizeof(int) * (size_t)cells);
     for (int i = 0; i < n; i++)
-        g->idx[fill[cell[i]]++] = i;
-    free(fill);
-    free(cell);
+        t->idx[i] = i;
+    kd_split(t, 0, n, 1);
     return 0;
 }
 
-/* the distance from x to the nearest point: shells of cells around x's
- * cell until the best distance is within the shell's reach */
-static double grid_nearest(const nn_grid *g, const float *xf)
+static void kd_search(const kd_tree *t, const double *x, int lo, int hi, size_t node, double *best)
+{
+    if (hi - lo <= KD_LEAF) {
+        for (int i = lo; i < hi; i++) {
+            const float *q = t->p + 3 * (size_t)t->idx[i];
+            double d = 0;
+            for (int k = 0; k < 3; k++)
+                d += (x[k] - q[k]) * (x[k] - q[k]);
+            *best = d < *best ? d : *best;
+        }
+        return;
+    }
+    int ax = t->axis[node], mid = lo + (hi - lo) / 2;
+    double diff = x[ax] - t->split[node];
+    if (diff < 0) {
+        kd_search(t, x, lo, mid, 2 * node, best);
+        if (diff * diff < *best)
+            kd_search(t, x, mid, hi, 2 * node + 1, best);
+    } else {
+        kd_search(t, x, mid, hi, 2 * node + 1, best);
+        if (diff * diff < *best)
+            kd_search(t, x, lo, mid, 2 * node, best);
+    }
+}
+
+/* the distance from x to the nearest point */
+static double kd_nearest(const kd_tree *t, const float *xf)
 {
     double x[3] = {xf[0], xf[1], xf[2]}, best = INFINITY;
-    int c[3];
-    cell_of(g, x, c);
-    int maxr = g->dims[0] + g->dims[1] + g->dims[2];
-    for (int r = 0; r <= maxr; r++) {
-        for (int dz = -r; dz <= r; dz++)
-            for (int dy = -r; dy <= r; dy++)
-                for (int dx = -r; dx <= r; dx++) {
-                    if (abs(dx) != r && abs(dy) != r && abs(dz) != r)
-                        continue; /* the shell only */
-                    int q[3] = {c[0] + dx, c[1] + dy, c[2] + dz};
-                    if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g->dims[0] || q[1] >= g->dims[1] ||
-                        q[2] >= g->dims[2])
-                        continue;
-                    long cc = ((long)q[2] * g->dims[1] + q[1]) * g->dims[0] + q[0];
-                    for (int j = g->start[cc]; j < g->start[cc + 1]; j++) {
-                        const float *p = g->p + 3 * (size_t)g->idx[j];
-                        double d = 0;
-                        for (int k = 0; k < 3; k++)
-                            d += (x[k] - p[k]) * (x[k] - p[k]);
-                        best = d < best ? d : best;
-                    }
-                }
-        /* a point outside shells 0..r is more than r cells from x's cell,
-         * so at least r h away (x may lie outside the grid: the clamped
-         * cell only makes that bound smaller than true) */
-        if (best < INFINITY && sqrt(best) <= r * g->h)
-            break;
-    }
+    kd_search(t, x, 0, t->n, 1, &best);
     return sqrt(best);
 }
 
-static void grid_free(nn_grid *g)
+static void kd_free(kd_tree *t)
 {
-    free(g->start);
-    free(g->idx);
+    free(t->idx);
+    free(t->axis);
+    free(t->split);
 }
 
 /* mean distance of a's points to b's and the fraction within tau */
-static void one_way(const float *a, const nn_grid *gb, int n, double tau, double *mean, double *frac)
+static void one_way(const float *a, const kd_tree *gb, int n, double tau, double *mean, double *frac)
 {
     double sum = 0;
     long in = 0;
     for (int i = 0; i < n; i++) {
-        double d = grid_nearest(gb, a + 3 * (size_t)i);
+        double d = kd_nearest(gb, a + 3 * (size_t)i);
         sum += d;
         in += d <= tau;
     }
@@ -196,9 +229,9 @@ nc_status nc_mesh_compare(const nc_mesh *a, const nc_mesh *b, int n, double tau,
         s = nc_mesh_sample(a, n, seed, pa);
     if (s == NC_OK)
         s = nc_mesh_sample(b, n, seed + 1, pb);
-    nn_grid ga, gb;
+    kd_tree ga, gb;
     if (s == NC_OK) {
-        int ea = grid_build(&ga, pa, n), eb = grid_build(&gb, pb, n);
+        int ea = kd_build(&ga, pa, n), eb = kd_build(&gb, pb, n);
         if (ea || eb)
             s = nc_set_error(NC_ERR_NOMEM, "mesh: out of memory for the search grids");
         else {
@@ -208,8 +241,8 @@ nc_status nc_mesh_compare(const nc_mesh *a, const nc_mesh *b, int n, double tau,
             double pr = out->precision + out->recall;
             out->fscore = pr > 0 ? 2 * out->precision * out->recall / pr : 0;
         }
-        grid_free(&ga);
-        grid_free(&gb);
+        kd_free(&ga);
+        kd_free(&gb);
     }
     free(pa);
     free(pb);
