@@ -64,8 +64,9 @@ nc_status nc_mesh_sample(const nc_mesh *m, int n, uint64_t seed, float *xyz)
 
 /* A k-d tree over the points: idx reordered so that each node's range
  * [lo, hi) splits at mid = (lo + hi) / 2 on the axis of its widest extent,
- * [lo, mid) at or below the coordinate of idx[mid] and [mid, hi) at or
- * above (a median selection); the nodes are numbered as a heap (root 1).
+ * [lo, mid) at or below the node's split and [mid, hi) at or above (a
+ * median selection; the split is kept per node because the children's own
+ * selections then move idx[mid]); the nodes are numbered as a heap (root 1).
  * A query costs about log n whatever its distance to the points (a uniform
  * grid with surface-sized cells cost the cube of that distance in cells:
  * minutes for a mesh with floaters). */
@@ -233,7 +234,7 @@ nc_status nc_mesh_compare(const nc_mesh *a, const nc_mesh *b, int n, double tau,
     if (s == NC_OK) {
         int ea = kd_build(&ga, pa, n), eb = kd_build(&gb, pb, n);
         if (ea || eb)
-            s = nc_set_error(NC_ERR_NOMEM, "mesh: out of memory for the search grids");
+            s = nc_set_error(NC_ERR_NOMEM, "mesh: out of memory for the search trees");
         else {
             one_way(pa, &gb, n, tau, &out->accuracy, &out->precision);
             one_way(pb, &ga, n, tau, &out->completeness, &out->recall);
