@@ -113,6 +113,24 @@ inline void nc_fx_add(volatile __global uint *a, long q, int owned)
  * have 2); more take the per-sample path */
 #define NC_HASH_MERGE_FEATS 4
 
+/* v * 2^40 rounded to the nearest integer (ties to even), as
+ * convert_long_rte but without its library call: a float of magnitude 2^23
+ * or more is an integer already, and below that adding and taking away
+ * 2^23 (with v's sign) rounds it in the default rounding mode (IEEE: no fast
+ * math folds the pair away); the truncating conversion of an integer-valued
+ * float is then exact.  The vector form rounds 8 corners at once. */
+inline long nc_fx_round(float v)
+{
+    float s = v * NC_FX_SCALE, c = copysign(8388608.0f, s);
+    return convert_long(fabs(s) < 8388608.0f ? (s + c) - c : s);
+}
+
+inline long8 nc_fx_round8(float8 v)
+{
+    float8 s = v * NC_FX_SCALE, c = copysign((float8)(8388608.0f), s);
+    return convert_long8(select(s, (s + c) - c, isless(fabs(s), (float8)(8388608.0f))));
+}
+
 /* v * 2^40 as an integer, or the NaN flag raised for a contribution that is
  * not finite or not below 2^22 */
 inline long nc_fx_of(float v, volatile __global uint *bad)
@@ -121,18 +139,22 @@ inline long nc_fx_of(float v, volatile __global uint *bad)
         atomic_or(bad, 1u);
         return 0;
     }
-    return convert_long_rte(v * NC_FX_SCALE);
+    return nc_fx_round(v);
 }
 
-/* add the private sums of cell cur's 8 corners at level l */
-inline void nc_fx_flush(volatile __global uint *acc, const long *sum, int l, int res, int log2_size, int feats,
+/* add the private sums of cell cur's 8 corners at level l (sum[q]: feature
+ * q's, corner j in lane j) */
+inline void nc_fx_flush(volatile __global uint *acc, const long8 *sum, int l, int res, int log2_size, int feats,
                         const uint *cur, int owned)
 {
+    long lanes[8 * NC_HASH_MERGE_FEATS];
+    for (int q = 0; q < feats; q++)
+        vstore8(sum[q], q, lanes);
     for (int j = 0; j < 8; j++) {
         size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1), cur[2] + (j >> 2 & 1));
         for (int q = 0; q < feats; q++)
-            if (sum[j * NC_HASH_MERGE_FEATS + q] != 0)
-                nc_fx_add(acc + 2 * (s + q), sum[j * NC_HASH_MERGE_FEATS + q], owned);
+            if (lanes[q * 8 + j] != 0)
+                nc_fx_add(acc + 2 * (s + q), lanes[q * 8 + j], owned);
     }
 }
 
@@ -159,7 +181,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
         return;
     int l = gid / runs, i0 = (gid % runs) * run, i1 = min(i0 + run, n); /* level-major, as the forward */
     float lw = nc_level_w(c2f, l);
-    long sum[8 * NC_HASH_MERGE_FEATS];
+    long8 sum[NC_HASH_MERGE_FEATS];
     uint cur[3] = {0, 0, 0};
     int have = 0, res = 0;
     for (int i = i0; i < i1; i++) {
@@ -185,15 +207,23 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
             have = 0;
         }
         if (!have) {
-            for (int e = 0; e < 8 * NC_HASH_MERGE_FEATS; e++)
-                sum[e] = 0;
+            for (int q = 0; q < NC_HASH_MERGE_FEATS; q++)
+                sum[q] = (long8)(0);
             cur[0] = c[0], cur[1] = c[1], cur[2] = c[2];
             have = 1;
         }
-        for (int j = 0; j < 8; j++) {
-            float w = nc_corner_w(j, f);
-            for (int q = 0; q < feats; q++)
-                sum[j * NC_HASH_MERGE_FEATS + q] += nc_fx_of(w * (lw * g[q]), bad);
+        /* the 8 corners' weights in lanes, each the product nc_corner_w forms */
+        float8 wx = (float8)(1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0]);
+        float8 wy = (float8)(1.0f - f[1], 1.0f - f[1], f[1], f[1], 1.0f - f[1], 1.0f - f[1], f[1], f[1]);
+        float8 wz = (float8)(1.0f - f[2], 1.0f - f[2], 1.0f - f[2], 1.0f - f[2], f[2], f[2], f[2], f[2]);
+        float8 w = wx * wy * wz;
+        for (int q = 0; q < feats; q++) {
+            float8 v = w * (lw * g[q]);
+            if (any(!isless(fabs(v), (float8)(NC_FX_LIMIT)))) { /* not finite or too large: flag, add 0 */
+                atomic_or(bad, 1u);
+                v = select(v, (float8)(0.0f), !isless(fabs(v), (float8)(NC_FX_LIMIT)));
+            }
+            sum[q] += nc_fx_round8(v);
         }
     }
     if (have)

@@ -1147,7 +1147,12 @@ static nc_status hash_setup_common(nc_op_case *c, const nc_shape *s, uint64_t se
         add(c, "out", NC_F32, NC_OUT, no);
         tol(c, fwd_atol, 1e-5, nmse);
     } else {
-        nc_fill_uniform(add(c, "dout", NC_F32, NC_IN, no), no, seed, 2, -1.0f, 1.0f);
+        float *dout = add(c, "dout", NC_F32, NC_IN, no);
+        nc_fill_uniform(dout, no, seed, 2, -1.0f, 1.0f);
+        if (s->d[6] & 4) /* one NaN upstream: the whole table is NaN (the flag) */
+            dout[no / 2] = NAN;
+        if (s->d[6] & 8) /* one contribution past the fixed point's range (2^22): NaN too */
+            dout[no / 3] = 1e9f; /* times the largest corner weight, at least 1/8 */
         nc_fill_uniform(add(c, "dtable", NC_F32, NC_INOUT, nt), nt, seed, 3, -1.0f, 1.0f);
         /* the same position error moves weight between corners, a few
          * points per slot on the fine levels */
@@ -1238,8 +1243,16 @@ static const nc_op_desc op_hash_fwd = {
 static const nc_op_desc op_hash_dx = {
     "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_dx_setup, hash_dx_run, hash_flops, hash_bytes};
+/* the backward's also: 4: a NaN in dout, 8: a value past the fixed point's
+ * range (both the merged path of 2 features and the per-sample one of 8) */
+#define HASH_BWD_SHAPES                                                                                     \
+    {{{1, 1, 2, 10, 4, 0}}, {{7, 4, 2, 12, 8, 1}}, {{93, 8, 4, 14, 16, 1}}, {{93, 2, 8, 8, 3, 0}},      \
+     {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}},                 \
+     {{1000, 8, 2, 12, 4, 1, 1}}, {{12288, 16, 2, 16, 16, 0, 1}}, {{93, 8, 4, 14, 16, 1, 2}},          \
+     {{1000, 8, 2, 12, 4, 1, 3}}, {{1000, 8, 2, 12, 4, 0, 5}}, {{1000, 8, 2, 12, 4, 1, 9}},           \
+     {{93, 2, 8, 8, 3, 0, 4}}, {{93, 2, 8, 8, 3, 1, 8}}}
 static const nc_op_desc op_hash_bwd = {
-    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
+    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine + 4: a NaN in dout + 8: one past 2^22", 15, HASH_BWD_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
 
 /* ---- occupancy grid ----------------------------------------------------------- */
