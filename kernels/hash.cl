@@ -21,6 +21,29 @@ inline size_t nc_hash_slot(int l, int res, int log2_size, int feats, uint cx, ui
     return ((size_t)l * T + idx) * (size_t)feats;
 }
 
+/* the 8 corners of cell c at resolution res, as nc_hash_slot's index within
+ * the level (corner j in lane j: bit 0 x, bit 1 y, bit 2 z) */
+inline uint8 nc_hash_idx8(int res, int log2_size, const uint *c)
+{
+    uint T = 1u << log2_size;
+    ulong s = (ulong)res + 1;
+    uint8 cx = (uint8)(c[0]) + (uint8)(0, 1, 0, 1, 0, 1, 0, 1);
+    uint8 cy = (uint8)(c[1]) + (uint8)(0, 0, 1, 1, 0, 0, 1, 1);
+    uint8 cz = (uint8)(c[2]) + (uint8)(0, 0, 0, 0, 1, 1, 1, 1);
+    if (s * s * s <= (ulong)T)
+        return cx + (uint)s * (cy + (uint)s * cz);
+    return (cx ^ (cy * 2654435761u) ^ (cz * 805459861u)) & (T - 1u);
+}
+
+/* the 8 corners' trilinear weights, each the product nc_corner_w forms */
+inline float8 nc_corner_w8(const float *f)
+{
+    float8 wx = (float8)(1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0]);
+    float8 wy = (float8)(1.0f - f[1], 1.0f - f[1], f[1], f[1], 1.0f - f[1], 1.0f - f[1], f[1], f[1]);
+    float8 wz = (float8)(1.0f - f[2], 1.0f - f[2], 1.0f - f[2], 1.0f - f[2], f[2], f[2], f[2], f[2]);
+    return wx * wy * wz;
+}
+
 /* the cell and the fractions of point x at resolution res */
 inline void nc_hash_cell(__global const float *x, float3 bmin, float bsize, int res, uint *c, float *f)
 {
@@ -78,6 +101,20 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
     uint c[3];
     float f[3];
     int res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
+    __global float *o = out + (size_t)i * levels * feats + l * feats;
+    float lw = nc_level_w(c2f, l);
+    if (feats == 2) { /* the fast presets': the sums in a register pair, not a private array */
+        float2 a = (float2)(0.0f);
+        uint idx[8];
+        float w[8];
+        vstore8(nc_hash_idx8(res, log2_size, c), 0, idx);
+        vstore8(nc_corner_w8(f), 0, w);
+        __global const float *tl = table + ((size_t)l << log2_size) * 2;
+        for (int j = 0; j < 8; j++)
+            a += w[j] * vload2(idx[j], tl);
+        vstore2(lw * a, 0, o);
+        return;
+    }
     float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     for (int j = 0; j < 8; j++) {
         size_t s = nc_hash_slot(l, res, log2_size, feats, c[0] + (j & 1), c[1] + (j >> 1 & 1), c[2] + (j >> 2 & 1));
@@ -85,8 +122,6 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
         for (int q = 0; q < feats; q++)
             acc[q] += w * table[s + q];
     }
-    __global float *o = out + (size_t)i * levels * feats + l * feats;
-    float lw = nc_level_w(c2f, l);
     for (int q = 0; q < feats; q++)
         o[q] = lw * acc[q];
 }
@@ -148,10 +183,12 @@ inline void nc_fx_flush(volatile __global uint *acc, const long8 *sum, int l, in
                         const uint *cur, int owned)
 {
     long lanes[8 * NC_HASH_MERGE_FEATS];
+    uint idx[8];
     for (int q = 0; q < feats; q++)
         vstore8(sum[q], q, lanes);
+    vstore8(nc_hash_idx8(res, log2_size, cur), 0, idx);
     for (int j = 0; j < 8; j++) {
-        size_t s = nc_hash_slot(l, res, log2_size, feats, cur[0] + (j & 1), cur[1] + (j >> 1 & 1), cur[2] + (j >> 2 & 1));
+        size_t s = (((size_t)l << log2_size) + idx[j]) * (size_t)feats;
         for (int q = 0; q < feats; q++)
             if (lanes[q * 8 + j] != 0)
                 nc_fx_add(acc + 2 * (s + q), lanes[q * 8 + j], owned);
@@ -212,11 +249,7 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
             cur[0] = c[0], cur[1] = c[1], cur[2] = c[2];
             have = 1;
         }
-        /* the 8 corners' weights in lanes, each the product nc_corner_w forms */
-        float8 wx = (float8)(1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0], 1.0f - f[0], f[0]);
-        float8 wy = (float8)(1.0f - f[1], 1.0f - f[1], f[1], f[1], 1.0f - f[1], 1.0f - f[1], f[1], f[1]);
-        float8 wz = (float8)(1.0f - f[2], 1.0f - f[2], 1.0f - f[2], 1.0f - f[2], f[2], f[2], f[2], f[2]);
-        float8 w = wx * wy * wz;
+        float8 w = nc_corner_w8(f);
         for (int q = 0; q < feats; q++) {
             float8 v = w * (lw * g[q]);
             if (any(!isless(fabs(v), (float8)(NC_FX_LIMIT)))) { /* not finite or too large: flag, add 0 */
