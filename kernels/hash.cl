@@ -132,10 +132,14 @@ inline void nc_fx_add(volatile __global uint *a, long q, int owned)
 {
     uint lo = (uint)q, hi = (uint)((ulong)q >> 32);
     if (owned) {
+#ifdef __ENDIAN_LITTLE__ /* the pair is one 8-byte-aligned 64-bit word */
+        *(__global ulong *)a += (ulong)q;
+#else
         __global uint *p = (__global uint *)a;
         ulong v = (((ulong)p[1] << 32) | (ulong)p[0]) + (ulong)q;
         p[0] = (uint)v;
         p[1] = (uint)(v >> 32);
+#endif
         return;
     }
     uint old = atomic_add(a, lo);
@@ -190,7 +194,7 @@ inline void nc_fx_flush(volatile __global uint *acc, const long8 *sum, int l, in
     for (int j = 0; j < 8; j++) {
         size_t s = (((size_t)l << log2_size) + idx[j]) * (size_t)feats;
         for (int q = 0; q < feats; q++)
-            if (lanes[q * 8 + j] != 0)
+            if (owned || lanes[q * 8 + j] != 0) /* an atomic saved; owned: adding 0 costs less than the branch */
                 nc_fx_add(acc + 2 * (s + q), lanes[q * 8 + j], owned);
     }
 }
@@ -220,11 +224,13 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
     float lw = nc_level_w(c2f, l);
     long8 sum[NC_HASH_MERGE_FEATS];
     uint cur[3] = {0, 0, 0};
-    int have = 0, res = 0;
+    int res_a[16];
+    vstore16(res_v, 0, res_a);
+    int have = 0, res = res_a[l]; /* the level's resolution, for every sample */
     for (int i = i0; i < i1; i++) {
         uint c[3];
         float f[3];
-        res = nc_hash_point(res_v, l, x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, c, f);
+        nc_hash_cell(x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, res, c, f);
         __global const float *g = dout + (size_t)i * levels * feats + l * feats;
         if (feats > NC_HASH_MERGE_FEATS) { /* one add per sample and corner */
             for (int j = 0; j < 8; j++) {
