@@ -361,6 +361,24 @@ inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, floa
         y[(size_t)(r0 + l) * out + o] = u.s[l];
 }
 
+/* four columns o..o+3 of rows r0.. at once: a row's four floats are one
+ * 16-byte access rather than four strided scalar ones (the column stores
+ * cost the fused forward as much as its fmas); u[c] holds column o + c */
+inline void nc_store_cols4(__global float *y, int r0, int nr, int ld, int o, const nc_f16u *u)
+{
+    for (int l = 0; l < nr; l++)
+        vstore4((float4)(u[0].s[l], u[1].s[l], u[2].s[l], u[3].s[l]), 0, y + (size_t)(r0 + l) * ld + o);
+}
+
+/* rows past nr repeat the last row (as the scalar loads do) */
+inline void nc_load_cols4(__global const float *y, int r0, int nr, int ld, int o, nc_f16u *u)
+{
+    for (int l = 0; l < 16; l++) {
+        float4 v = vload4(0, y + (size_t)(r0 + min(l, nr - 1)) * ld + o);
+        u[0].s[l] = v.x, u[1].s[l] = v.y, u[2].s[l] = v.z, u[3].s[l] = v.w;
+    }
+}
+
 /* the width of input s, from the layers that read it (0: unused) */
 inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
 {
@@ -386,7 +404,14 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
     for (int s = 0; s < 2; s++) {
         int k = nc_fused_in_width(tab, n_layers, s);
         __global const float *x = s == 0 ? in0 : in1;
-        for (int q = 0; q < k; q++) {
+        int q = 0;
+        for (; q + 4 <= k; q += 4) {
+            nc_f16u u[4];
+            nc_load_cols4(x, r0, nr, k, q, u);
+            for (int c = 0; c < 4; c++)
+                xin[s][q + c] = u[c].v;
+        }
+        for (; q < k; q++) {
             nc_f16u u;
             for (int l = 0; l < 16; l++)
                 u.s[l] = x[(size_t)(r0 + min(l, nr - 1)) * k + q];
@@ -422,6 +447,18 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
                 }
                 koff += k;
             }
+#if NC_FO == 4
+            if (o + 4 <= out) {
+                nc_f16u v[4];
+#pragma unroll
+                for (int u = 0; u < 4; u++) {
+                    v[u].v = nc_act16(act, a[u]);
+                    h[ho + o + u] = v[u].v;
+                }
+                nc_store_cols4(y, r0, nr, out, o, v);
+                continue;
+            }
+#endif
 #pragma unroll
             for (int u = 0; u < NC_FO; u++)
                 if (o + u < out) {
@@ -466,7 +503,19 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         __global float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
                                          : j == 6 ? d6 : d7;
         int is_out = (out_mask >> j) & 1;
-        for (int o = 0; o < out; o++) { /* dz over the 16 rows, written over d */
+        int o = 0;
+        for (; o + 4 <= out; o += 4) { /* four columns at a time, as below */
+            nc_f16u yv[4], dv[4], gz[4];
+            nc_load_cols4(y, r0, nr, out, o, yv);
+            if (is_out)
+                nc_load_cols4(d, r0, nr, out, o, dv);
+            for (int c = 0; c < 4; c++) {
+                gz[c].v = (g[ho + o + c] + (is_out ? dv[c].v : (float16)(0.0f))) * nc_act_grad16(act, yv[c].v);
+                g[ho + o + c] = gz[c].v;
+            }
+            nc_store_cols4(d, r0, nr, out, o, gz);
+        }
+        for (; o < out; o++) { /* dz over the 16 rows, written over d */
             nc_f16u yv, dv;
             for (int l = 0; l < 16; l++) {
                 size_t at = (size_t)(r0 + min(l, nr - 1)) * out + o;
@@ -513,8 +562,14 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         __global float *gx = s == 0 ? gx0 : gx1;
         if (!gx)
             continue;
-        int k = nc_fused_in_width(tab, n_layers, s);
-        for (int q = 0; q < k; q++) {
+        int k = nc_fused_in_width(tab, n_layers, s), q = 0;
+        for (; q + 4 <= k; q += 4) {
+            nc_f16u u[4];
+            for (int c = 0; c < 4; c++)
+                u[c].v = gin[s][q + c];
+            nc_store_cols4(gx, r0, nr, k, q, u);
+        }
+        for (; q < k; q++) {
             nc_f16u u;
             u.v = gin[s][q];
             for (int l = 0; l < nr; l++)
