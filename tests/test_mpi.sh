@@ -17,13 +17,14 @@ pass=0; fail=0
 check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $1"; fi; }
 
 # several devices in one process: one rank (a thread) per device
+# (the plain run is also same_bits' for "fast" below: the same settings)
 dev="$objects --preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
-"$nerfcl" train $dev --out "$tmp/dev-plain" > "$tmp/dev-plain.log" 2>&1
+"$nerfcl" train $dev --out "$tmp/fast-plain" > "$tmp/fast-plain.log" 2>&1
 for list in 0:0,0:0 0:0,0:0,0:0; do
     "$nerfcl" train $dev --out "$tmp/dev-$list" --device $list > "$tmp/dev-$list.log" 2>&1
     check "--device $list: ran (exit 0)" "[ $? -eq 0 ]"
     check "--device $list: checkpoint identical to the plain run's" \
-        "cmp -s $tmp/dev-plain/ckpt.safetensors $tmp/dev-$list/ckpt.safetensors"
+        "cmp -s $tmp/fast-plain/ckpt.safetensors $tmp/dev-$list/ckpt.safetensors"
     check "--device $list: reported once" "[ \$(grep -c '^checkpoint .* at step' $tmp/dev-$list.log) -eq 1 ]"
 done
 "$nerfcl" train $dev --out "$tmp/dev-mixed" --device ref,0:0 > "$tmp/dev-mixed.log" 2>&1
@@ -62,11 +63,12 @@ if grep -q "built without MPI" "$tmp/ver.log"; then
     exit 77
 fi
 
-# same_bits NAME RANKS ARGS...: the plain run's checkpoint, then the same
-# settings under mpirun -n R for each R, compared byte for byte
+# same_bits NAME RANKS ARGS...: the plain run's checkpoint (unless already
+# made, with the same settings), then the same settings under mpirun -n R
+# for each R, compared byte for byte
 same_bits() {
     name=$1; ranks=$2; shift 2
-    "$nerfcl" train "$@" --out "$tmp/$name-plain" > "$tmp/$name-plain.log" 2>&1
+    [ -f "$tmp/$name-plain/ckpt.safetensors" ] || "$nerfcl" train "$@" --out "$tmp/$name-plain" > "$tmp/$name-plain.log" 2>&1
     check "$name: plain run" "[ -f $tmp/$name-plain/ckpt.safetensors ]"
     check "$name: a plain run says nothing of MPI" "! grep -q '^mpi:' $tmp/$name-plain.log"
     for r in $ranks; do
@@ -82,6 +84,7 @@ same_bits() {
 }
 
 fast="--preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
+[ "$objects $fast" = "$dev" ] || rm -rf "$tmp/fast-plain" # not the same settings: its own plain run
 same_bits fast "1 2 3" "$objects" $fast
 check "fast: the 2 ranks' metrics as the plain run's (steps, losses)" \
     "[ \"\$(cut -d, -f1,3,4 $tmp/fast-plain/metrics.csv)\" = \"\$(cut -d, -f1,3,4 $tmp/fast-2/metrics.csv)\" ]"
