@@ -74,6 +74,9 @@ static void bench_mlp(nc_backend *be, const char *key, const nc_nerf_net_config 
     printf("%s  \"%s_fwd_gflops\": %.2f, \"%s_fwdbwd_gflops\": %.2f, \"%s_fwd_s\": %.5f, \"%s_fwdbwd_s\": %.5f",
            first ? "" : ",\n", key, ff / tf[reps / 2] * 1e-9, key, fb / tb[reps / 2] * 1e-9, key, tf[reps / 2], key,
            tb[reps / 2]);
+    /* the spread: min and max of the runs (the rates above are of the median) */
+    printf(",\n  \"%s_fwd_s_min\": %.5f, \"%s_fwd_s_max\": %.5f, \"%s_fwdbwd_s_min\": %.5f, \"%s_fwdbwd_s_max\": %.5f", key,
+           tf[0], key, tf[reps - 1], key, tb[0], key, tb[reps - 1]);
     free(tf);
     free(tb);
     for (int i = 0; i < d.n_inputs; i++)
@@ -133,7 +136,9 @@ int main(int argc, char **argv)
             ti[r] = bench_now() - t0;
     }
     qsort(ti, (size_t)reps, sizeof(double), bench_cmpd);
-    printf(",\n  \"paper_iter_rays\": %d,\n  \"paper_iter_s\": %.5f\n}\n", rays, ti[reps / 2]);
+    printf(",\n  \"paper_iter_rays\": %d,\n  \"paper_iter_s\": %.5f,\n  \"paper_iter_s_min\": %.5f,\n"
+           "  \"paper_iter_s_max\": %.5f\n}\n",
+           rays, ti[reps / 2], ti[0], ti[reps - 1]);
     free(ti);
     free(cams);
     free(img);

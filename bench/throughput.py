@@ -75,23 +75,33 @@ def main():
             print('bench: torch could not be installed; PyTorch step skipped')
     peak = fig['fma_peak_gflops']
     sgemm = fig.get('sgemm_gflops')
-    print('\ndevice: %s; %d cores; each figure is the median of %d runs after a warm-up\n' % (fig['device'], nproc, a.reps))
-    print('%-40s %12s %10s %10s' % ('what', 'GFLOP/s', '% peak', '% sgemm'))
-    def row(name, g):
-        print('%-40s %12.1f %9.0f%% %9s' % (name, g, 100 * g / peak, ('%.0f%%' % (100 * g / sgemm)) if sgemm else '-'))
+    print('\ndevice: %s; %d cores; each figure is the median of %d runs after a warm-up (the MLP rows: the\n'
+          'rates at the slowest and fastest run beside it)\n' % (fig['device'], nproc, a.reps))
+    print('%-40s %12s %10s %10s %16s' % ('what', 'GFLOP/s', '% peak', '% sgemm', 'min - max'))
+    def row(name, g, key=None):
+        spread = ''
+        if key and key + '_s_min' in fig: # GFLOP/s at the slowest and the fastest run
+            spread = '%.1f - %.1f' % (g * fig[key + '_s'] / fig[key + '_s_max'], g * fig[key + '_s'] / fig[key + '_s_min'])
+        print('%-40s %12.1f %9.0f%% %9s %16s' % (name, g, 100 * g / peak, ('%.0f%%' % (100 * g / sgemm)) if sgemm else '-',
+                                                spread))
     row('FMA peak (fma_peak, all cores)', peak)
     if sgemm:
         row('OpenBLAS sgemm 65536x256x256 (%s)' % fig['sgemm_kernel'], sgemm)
         row('  without OPENBLAS_CORETYPE (%s)' % fig['sgemm_unpinned_kernel'], fig['sgemm_unpinned_gflops'])
-    row('nerfcl MLP 8x256 skip5 forward', fig['mlp256_fwd_gflops'])
-    row('nerfcl MLP 8x256 skip5 forward+backward', fig['mlp256_fwdbwd_gflops'])
-    row('nerfcl MLP 3x64 forward', fig['mlp64_fwd_gflops'])
-    row('nerfcl MLP 3x64 forward+backward', fig['mlp64_fwdbwd_gflops'])
+    row('nerfcl MLP 8x256 skip5 forward', fig['mlp256_fwd_gflops'], 'mlp256_fwd')
+    row('nerfcl MLP 8x256 skip5 forward+backward', fig['mlp256_fwdbwd_gflops'], 'mlp256_fwdbwd')
+    row('nerfcl MLP 3x64 forward', fig['mlp64_fwd_gflops'], 'mlp64_fwd')
+    row('nerfcl MLP 3x64 forward+backward', fig['mlp64_fwdbwd_gflops'], 'mlp64_fwdbwd')
+    def spread(key): # min / median / max seconds
+        return '%8.3f s (min %.3f, max %.3f)' % (fig[key], fig.get(key + '_min', fig[key]), fig.get(key + '_max', fig[key]))
     print('\npaper-config iteration (%d rays, 64+128 samples, 2 nets, Adam):' % fig['paper_iter_rays'])
-    print('  nerfcl  %8.3f s' % fig['paper_iter_s'])
+    print('  nerfcl  %s' % spread('paper_iter_s'))
     if 'torch_paper_iter_s' in fig:
-        print('  PyTorch %8.3f s  (torch %s, %d threads)' % (fig['torch_paper_iter_s'], fig['torch_version'], fig['torch_threads']))
-        print('  ratio   %8.2fx faster than PyTorch' % (fig['torch_paper_iter_s'] / fig['paper_iter_s']))
+        print('  PyTorch %s  (torch %s, %d threads)' % (spread('torch_paper_iter_s'), fig['torch_version'], fig['torch_threads']))
+        print('  ratio   %8.2fx faster than PyTorch (medians; %.2fx - %.2fx from the extremes)' % (
+            fig['torch_paper_iter_s'] / fig['paper_iter_s'],
+            fig.get('torch_paper_iter_s_min', fig['torch_paper_iter_s']) / fig.get('paper_iter_s_max', fig['paper_iter_s']),
+            fig.get('torch_paper_iter_s_max', fig['torch_paper_iter_s']) / fig.get('paper_iter_s_min', fig['paper_iter_s'])))
     if a.json:
         with open(a.json, 'w') as f:
             json.dump(fig, f, indent=1)

@@ -110,7 +110,8 @@ def main():
         if it > 0:
             times.append(time.perf_counter() - t0)
     times.sort()
-    print(json.dumps({"torch_paper_iter_s": times[len(times) // 2], "torch_threads": a.threads,
+    print(json.dumps({"torch_paper_iter_s": times[len(times) // 2], "torch_paper_iter_s_min": times[0],
+                      "torch_paper_iter_s_max": times[-1], "torch_threads": a.threads,
                       "torch_version": torch.__version__}))
 
 
