@@ -309,13 +309,23 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
 #undef SAME
     /* the bias gradient's partial sums, rows in order, while the chunk's dz
      * is in cache (dbpart[ch][o]; linear_reduce adds the chunks in order) */
-    if (dbpart && c0 == 0)
-        for (int m = 0; m < NC_TM && o0 + m < nout; m++) {
-            float s = 0.0f;
-            for (int r = 0; r < rows; r++)
-                s += dzc[(size_t)r * nout + o0 + m];
-            dbpart[(size_t)ch * nout + o0 + m] = s;
+    /* The NC_TM sums run side by side (named variables, each over the rows
+     * in order: the same sums as one output at a time, whose single chain
+     * of dependent adds cost these work-items several times their GEMM) */
+    if (dbpart && c0 == 0) {
+#define BINIT(m, _a, _b) float bs_##m = 0.0f; int bo_##m = min(o0 + m, nout - 1);
+        NC_REP(BINIT, _, _)
+#undef BINIT
+        for (int r = 0; r < rows; r++) {
+            __global const float *dr = dzc + (size_t)r * nout;
+#define BADD(m, _a, _b) bs_##m += dr[bo_##m];
+            NC_REP(BADD, _, _)
+#undef BADD
         }
+#define BSTORE(m, _a, _b) if (o0 + m < nout) dbpart[(size_t)ch * nout + o0 + m] = bs_##m;
+        NC_REP(BSTORE, _, _)
+#undef BSTORE
+    }
 }
 
 /* dst[i / cols * ld + off + i % cols] (+)= sum_c part[c][i], chunks in order. */
