@@ -18,7 +18,8 @@ check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL
 
 # several devices in one process: one rank (a thread) per device
 # (the plain run is also same_bits' for "fast" below: the same settings)
-dev="$objects --preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
+fast="--preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
+dev="$objects $fast"
 "$nerfcl" train $dev --out "$tmp/fast-plain" > "$tmp/fast-plain.log" 2>&1
 for list in 0:0,0:0 0:0,0:0,0:0; do
     "$nerfcl" train $dev --out "$tmp/dev-$list" --device $list > "$tmp/dev-$list.log" 2>&1
@@ -83,8 +84,6 @@ same_bits() {
     done
 }
 
-fast="--preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
-[ "$objects $fast" = "$dev" ] || rm -rf "$tmp/fast-plain" # not the same settings: its own plain run
 same_bits fast "1 2 3" "$objects" $fast
 check "fast: the 2 ranks' metrics as the plain run's (steps, losses)" \
     "[ \"\$(cut -d, -f1,3,4 $tmp/fast-plain/metrics.csv)\" = \"\$(cut -d, -f1,3,4 $tmp/fast-2/metrics.csv)\" ]"
