@@ -9,15 +9,18 @@
 #define NC_FX_LIMIT 4194304.0f       /* 2^22: |v| * 2^40 stays below 2^62 */
 
 /* slot of corner c at level l (res = N_l), times feats */
+/* a corner's index within its level (T slots, res + 1 corners a side):
+ * dense where the level fits, else the spatial hash; one expression for
+ * the scalar and the 8-lane (uint8) forms below */
+#define NC_HASH_INDEX(T, s, cx, cy, cz)                                                                           \
+    ((s) * (s) * (s) <= (ulong)(T) ? (cx) + (uint)(s) * ((cy) + (uint)(s) * (cz))                                  \
+                                   : ((cx) ^ ((cy) * 2654435761u) ^ ((cz) * 805459861u)) & ((T) - 1u))
+
 inline size_t nc_hash_slot(int l, int res, int log2_size, int feats, uint cx, uint cy, uint cz)
 {
     uint T = 1u << log2_size;
     ulong s = (ulong)res + 1;
-    uint idx;
-    if (s * s * s <= (ulong)T)
-        idx = cx + (uint)s * (cy + (uint)s * cz);
-    else
-        idx = (cx ^ (cy * 2654435761u) ^ (cz * 805459861u)) & (T - 1u);
+    uint idx = NC_HASH_INDEX(T, s, cx, cy, cz);
     return ((size_t)l * T + idx) * (size_t)feats;
 }
 
@@ -30,9 +33,7 @@ inline uint8 nc_hash_idx8(int res, int log2_size, const uint *c)
     uint8 cx = (uint8)(c[0]) + (uint8)(0, 1, 0, 1, 0, 1, 0, 1);
     uint8 cy = (uint8)(c[1]) + (uint8)(0, 0, 1, 1, 0, 0, 1, 1);
     uint8 cz = (uint8)(c[2]) + (uint8)(0, 0, 0, 0, 1, 1, 1, 1);
-    if (s * s * s <= (ulong)T)
-        return cx + (uint)s * (cy + (uint)s * cz);
-    return (cx ^ (cy * 2654435761u) ^ (cz * 805459861u)) & (T - 1u);
+    return NC_HASH_INDEX(T, s, cx, cy, cz);
 }
 
 /* the 8 corners' trilinear weights, each the product nc_corner_w forms */
