@@ -326,6 +326,131 @@ static void cam_test_config(nc_nerf_config *cfg, uint64_t seed)
     cfg->seed = seed;
     cfg->refine_cams = 1;
     cfg->cam_start = 0;
+    cfg->cam_gauge = 0; /* test_cam_gauge turns it on */
+}
+
+/* The three conditions that say corrections hold no common rigid motion or
+ * scale (nerf.h's nc_cam_gauge_fix, written out from its least squares):
+ * sum_i tau_i = 0, sum_i c_i . tau_i = 0, sum_i (lam w_i + c_i x tau_i) = 0,
+ * lam the centres' mean squared distance from the origin.  The largest of
+ * the seven sums, over the largest of the terms summed. */
+static double gauge_residual(const float *corr, const double *c, int n, int with_scale)
+{
+    double lam = 0, t[7] = {0}, big = 0;
+    for (int i = 0; i < n; i++)
+        lam += (c[3 * i] * c[3 * i] + c[3 * i + 1] * c[3 * i + 1] + c[3 * i + 2] * c[3 * i + 2]) / n;
+    for (int i = 0; i < n; i++) {
+        const float *w = corr + (size_t)i * NC_CORR_FLOATS;
+        const double *p = c + 3 * i;
+        double tau[3] = {w[3], w[4], w[5]};
+        double cx[3] = {p[1] * tau[2] - p[2] * tau[1], p[2] * tau[0] - p[0] * tau[2], p[0] * tau[1] - p[1] * tau[0]};
+        for (int k = 0; k < 3; k++) {
+            t[k] += lam * w[k] + cx[k];
+            t[3 + k] += tau[k];
+            t[6] += p[k] * tau[k];
+            big = fmax(big, fmax(fabs(lam * w[k]), fmax(fabs(cx[k]), fabs(p[k] * tau[k]))));
+        }
+    }
+    double worst = 0;
+    for (int k = 0; k < (with_scale ? 7 : 6); k++)
+        worst = fmax(worst, fabs(t[k]));
+    return big > 0 ? worst / big : 0;
+}
+
+/* The cameras' gauge: nc_cam_gauge_fix on its own (a pure rig motion goes
+ * to zero, a general one keeps what differs between views and meets the
+ * conditions, the focal untouched, a second pass changes nothing), then in
+ * training steps on both backends: with cam_gauge the corrections meet the
+ * conditions after every step, without it they do not. */
+static void test_cam_gauge(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img)
+{
+    enum { N = 7 };
+    double cen[N * 3];
+    float corr[N * NC_CORR_FLOATS], rig[N * NC_CORR_FLOATS], two[N * NC_CORR_FLOATS];
+    nc_fill_uniform(two, N * 3, 5, 0, -4.0f, 4.0f);
+    for (int i = 0; i < N * 3; i++)
+        cen[i] = two[i] + (i % 3 == 2 ? 1.5 : 0.0); /* not centred on the origin */
+    nc_fill_uniform(corr, N * NC_CORR_FLOATS, 6, 0, -0.03f, 0.03f);
+    const double W[3] = {0.02, -0.01, 0.015}, T[3] = {0.1, 0.05, -0.2}, sc = 0.04;
+    for (int i = 0; i < N; i++) { /* a rig motion: w = W, tau = W x c + T + s c */
+        const double *p = cen + 3 * i;
+        double wc[3] = {W[1] * p[2] - W[2] * p[1], W[2] * p[0] - W[0] * p[2], W[0] * p[1] - W[1] * p[0]};
+        for (int k = 0; k < 3; k++) {
+            rig[i * NC_CORR_FLOATS + k] = (float)W[k];
+            rig[i * NC_CORR_FLOATS + 3 + k] = (float)(wc[k] + T[k] + sc * p[k]);
+        }
+        rig[i * NC_CORR_FLOATS + 6] = i == 0 ? 0.25f : 0.0f;
+        rig[i * NC_CORR_FLOATS + 7] = 0.0f;
+    }
+    CHECK(nc_cam_gauge_fix(rig, cen, N, 1) == 0, "the gauge fit solves for %d cameras", N);
+    double left = 0;
+    for (int i = 0; i < N; i++)
+        for (int k = 0; k < 6; k++)
+            left = fmax(left, fabs(rig[i * NC_CORR_FLOATS + k]));
+    CHECK(left < 1e-6 && rig[6] == 0.25f, "a rig's common motion and scale are taken away whole (%.3g left; focal %g "
+          "kept)", left, (double)rig[6]);
+    double before = gauge_residual(corr, cen, N, 1);
+    memcpy(two, corr, sizeof corr);
+    CHECK(nc_cam_gauge_fix(corr, cen, N, 1) == 0, "the gauge fit solves");
+    double after = gauge_residual(corr, cen, N, 1), moved = 0;
+    for (int i = 0; i < N * NC_CORR_FLOATS; i++)
+        moved = fmax(moved, fabs(corr[i] - two[i]));
+    int slots = 1;
+    for (int i = 0; i < N; i++)
+        slots &= corr[i * NC_CORR_FLOATS + 6] == two[i * NC_CORR_FLOATS + 6] &&
+                 corr[i * NC_CORR_FLOATS + 7] == two[i * NC_CORR_FLOATS + 7];
+    printf("gauge: random corrections' common part %.3g before, %.3g after (relative); moved by up to %.3g\n", before,
+           after, moved);
+    CHECK(before > 1e-2 && after < 1e-5 && moved > 1e-3 && slots, "random corrections lose their common part only "
+          "(residual %.3g -> %.3g, focal and spare slots kept)", before, after);
+    memcpy(two, corr, sizeof corr);
+    nc_cam_gauge_fix(two, cen, N, 1);
+    double again = 0;
+    for (int i = 0; i < N * NC_CORR_FLOATS; i++)
+        again = fmax(again, fabs(corr[i] - two[i]));
+    CHECK(again < 1e-7, "a second fix changes nothing (%.3g)", again);
+    memcpy(two, corr, sizeof corr); /* cam_gauge 1: the rigid motion only, the scale's sum left */
+    nc_fill_uniform(two, N * NC_CORR_FLOATS, 7, 0, -0.03f, 0.03f);
+    CHECK(nc_cam_gauge_fix(two, cen, N, 0) == 0, "the rigid fit solves");
+    double r6 = gauge_residual(two, cen, N, 0), r7 = gauge_residual(two, cen, N, 1);
+    CHECK(r6 < 1e-5 && r7 > 1e-3, "the rigid fix takes the common rotation and shift away (%.3g) and leaves the "
+          "scale (%.3g)", r6, r7);
+    double same[6] = {1, 2, 3, 1, 2, 3};
+    CHECK(nc_cam_gauge_fix(corr, same, 2, 1) != 0, "two cameras at one place: the fit is refused (singular)");
+
+    nc_nerf_config cfg;
+    cam_test_config(&cfg, 31);
+    double *cc = malloc(sizeof(double) * ncam * 3);
+    for (int i = 0; i < ncam; i++)
+        for (int k = 0; k < 3; k++)
+            cc[3 * i + k] = cams[i * NC_CAM_FLOATS + 4 + 4 * k + 3];
+    size_t nk = (size_t)ncam * NC_CORR_FLOATS;
+    float *got = malloc(sizeof(float) * nk);
+    for (int k = 0; k < 2; k++)
+        for (int g = 0; g < 2; g++) {
+            nc_nerf *n;
+            cfg.cam_gauge = 2 * g;
+            CHECK(nc_nerf_create(bes[k], &cfg, &n) == NC_OK, "%s", nc_last_error());
+            CHECK(nc_nerf_set_data(n, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+            float sb = 0.5f;
+            bes[k]->buf_write(n->coarse->b[n->coarse->desc.outputs[0]], 0, 4, &sb);
+            double worst = 0, lc, lf;
+            for (uint32_t st = 0; st < 6; st++) {
+                CHECK(nc_nerf_train_step(n, st, 5e-3f, &lc, &lf) == NC_OK, "%s", nc_last_error());
+                bes[k]->buf_read(n->cam_corr, 0, sizeof(float) * nk, got);
+                worst = fmax(worst, gauge_residual(got, cc, ncam, 1));
+            }
+            printf("%s: cam_gauge %d: the corrections' common part after each of 6 steps: worst %.3g\n", bes[k]->name,
+                   cfg.cam_gauge, worst);
+            if (g)
+                CHECK(worst < 1e-5, "%s: with cam_gauge the corrections hold no common motion after a step (%.3g)",
+                      bes[k]->name, worst);
+            else
+                CHECK(worst > 1e-3, "%s: without it they do (%.3g: the check can tell)", bes[k]->name, worst);
+            nc_nerf_destroy(n);
+        }
+    free(got);
+    free(cc);
 }
 
 /* Camera refinement end to end: the gradient of the whole step's loss with
@@ -460,6 +585,7 @@ int main(void)
     }
     test_cam_grad(bes, cams, NCAM, W, H, img);
     test_cam_decay(bes, cams, NCAM, W, H, img);
+    test_cam_gauge(bes, cams, NCAM, W, H, img);
     nc_nerf *n[2];
     double lc[2][2], lf[2][2];
     float *grad_c[2], *grad_f[2], *par_c[2], *par_f[2], *p0_c[2], *p0_f[2];

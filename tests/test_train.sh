@@ -214,6 +214,7 @@ check "the focal held on a forward-facing capture (it trades with the depth ther
 check "the cameras' rate from the capture: decayed with a penalty on opaque photos, faster and coarse to fine around an object" "grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (opaque photos' $tmp/cams-a.log && grep -q '\"cam_lr_half\":[[:space:]]*300' $tmp/cams-a/config.json && grep -q '\"cam_l2\":[[:space:]]*0.001' $tmp/cams-a/config.json && grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (an object' $tmp/pert.log && grep -q '\"cam_l2\":[[:space:]]*0,' $tmp/pert/config.json && grep -q '\"cam_c2f\":[[:space:]]*800' $tmp/pert/config.json"
 bad "bad --refine-cameras" "on, off or auto" "$nerfcl" train "$fwd" --out "$tmp/x" --refine-cameras maybe
 bad "bad --perturb-cameras" "DEGREES,TRANSLATION,FOCAL" "$nerfcl" train "$data" --out "$tmp/x" --perturb-cameras 2,x
+bad "bad cam_gauge" "cam_gauge is 0 (free), 1 (rigid) or 2" "$nerfcl" train "$data" --out "$tmp/x" --refine-cameras on --set cam_gauge=3
 bad "batch larger than the device" "try a smaller batch" "$nerfcl" train "$data" --out "$tmp/x" $tiny --set n_rays=200000000 --set chunk=200000000 --iters 1
 rm -rf "$tmp/kd"; mkdir -p "$tmp/kd"
 cp "$(dirname "$0")/../kernels/"*.cl "$tmp/kd/"

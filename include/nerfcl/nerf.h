@@ -85,6 +85,12 @@ typedef struct {
      * from a checkpoint renders every level */
     int cam_c2f;
     float cam_c2f_from;
+    /* after each update the corrections' common part taken away
+     * (nc_cam_gauge_fix): 1 their rigid motion, 2 that and their scale;
+     * 0 (the default) left free.  Measured (README, camera refinement):
+     * on the perturbed objects 1 gave a sharper scene (aligned held-out
+     * PSNR +1.4 dB at 3000 steps) but worse poses and focal */
+    int cam_gauge;
 } nc_nerf_config;
 #define NC_POS_HASH 2
 /* the camera refinement's settings as the model uses them: a negative
@@ -139,6 +145,8 @@ typedef struct nc_nerf {
     nc_buf *g_cams, *g_xyz, *g_xyz2, *g_origins, *g_dirs; /* the cameras' backward */
     nc_buf *g_vd, *g_ray_viewdir;
     int cam_active;          /* this step differentiates the cameras */
+    double *cam_centre;      /* cam_gauge: the base cameras' centres [n_cams][3] */
+    float *h_corr;           /* cam_gauge: the corrections read back [n_cams][NC_CORR_FLOATS] */
     int n_cams, img_w, img_h, channels;
     /* per batch */
     nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg, *xyz, *viewdir;
@@ -215,6 +223,17 @@ nc_status nc_nerf_occupancy(nc_nerf *n, int32_t *mask);
  * cams [n_cams][NC_CAM_FLOATS], and the corrections [n_cams][NC_CORR_FLOATS]
  * when corr is not NULL (zeros without refinement). */
 nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr);
+/* Camera refinement's gauge.  Moving every camera by one rigid motion and
+ * one scale, the scene with them, changes no image: nothing in the loss
+ * holds the corrections' common part, and left free it drifts, taking the
+ * scene away from where the held-out cameras (never corrected) look.
+ * corr [n_cams][NC_CORR_FLOATS] (backend.h, 3c) loses its least-squares
+ * fit by such a motion, linearised at the base cameras' centres centre
+ * [n_cams][3]: w_i = W, tau_i = W x c_i + T + s c_i, the rotation rows
+ * weighted by the centres' mean squared distance from the origin (both
+ * then in scene units).  The focal and the unused slot are not touched.
+ * In double; 0, or -1 when the 7 x 7 system is singular (corr unchanged). */
+int nc_cam_gauge_fix(float *corr, const double *centre, int n_cams, int with_scale);
 /* Data-parallel (n->dist): the passes [*first, *end) of the batch's
  * n_passes that rank renders (contiguous, as even as they divide) */
 void nc_nerf_dist_passes(const nc_nerf *n, int rank, int *first, int *end);

@@ -229,6 +229,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     c.cam_l2 = 0.0f;
     c.cam_lr_half = 0.0f;
     c.cam_c2f = 0; /* the trained scene, every level */
+    c.cam_gauge = 0; /* each held-out camera on its own */
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
     nc_nerf *a = NULL;
     long step;

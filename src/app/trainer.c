@@ -258,11 +258,14 @@ static void choose_model(nc_trainer *t)
          * so refining the focal there only lets it drift (data/forward's
          * exact poses: x 0.92 in 1500 steps, 1.2 of the 1.9 dB refinement
          * cost); around an object or a walk-around the views pin it */
-        rc->nerf.cam_focal_rate = tr->kind == NC_KIND_FORWARD ? 0.0f : 1.0f;
-        nc_say(t->out, "cameras: focal %s (%s; --set cam_focal_rate=R to choose)\n",
-               tr->kind == NC_KIND_FORWARD ? "held" : "refined at the poses' rate",
-               tr->kind == NC_KIND_FORWARD ? "forward-facing: the focal and the scene's depth trade off"
-                                           : "views from around the scene fix the focal");
+        static const struct {
+            float rate;
+            const char *what, *why;
+        } rule[2] = {{1.0f, "refined at the poses' rate", "views from around the scene fix the focal"},
+                     {0.0f, "held", "forward-facing: the focal and the scene's depth trade off"}};
+        int f = tr->kind == NC_KIND_FORWARD;
+        rc->nerf.cam_focal_rate = rule[f].rate;
+        nc_say(t->out, "cameras: focal %s (%s; --set cam_focal_rate=R to choose)\n", rule[f].what, rule[f].why);
     }
     if (rc->nerf.refine_cams)
         choose_camera_rate(&rc->nerf, tr->kind, t->out);

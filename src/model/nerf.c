@@ -41,6 +41,7 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->cam_focal_rate = -1.0f;
     c->cam_c2f = -1;
     c->cam_c2f_from = 2.0f;
+    c->cam_gauge = 0;
 }
 
 static nc_encode_params enc_pos(const nc_nerf *n, int rows)
@@ -158,6 +159,8 @@ void nc_nerf_destroy(nc_nerf *n)
     nc_buf_release(n->grad_bad);
     nc_nerf_dist_free(n);
     free(n->h_count);
+    free(n->cam_centre);
+    free(n->h_corr);
     free(n->h_start);
     free(n->h_visited);
     free(n->h_live);
@@ -179,6 +182,9 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
 {
     if (c->n_rays < 1 || c->n_coarse < 3 || c->n_fine < 0)
         return nc_set_error(NC_ERR_INVALID, "nerf: need n_rays >= 1, n_coarse >= 3, n_fine >= 0");
+    if (c->cam_gauge < 0 || c->cam_gauge > 2)
+        return nc_set_error(NC_ERR_INVALID, "nerf: cam_gauge is 0 (free), 1 (rigid) or 2 (rigid and scale), not %d",
+                            c->cam_gauge);
     int chunk = c->chunk > 0 && c->chunk < c->n_rays ? c->chunk : c->n_rays;
     if ((c->n_rays + chunk - 1) / chunk > NC_NERF_MAX_PASSES)
         return nc_set_error(NC_ERR_INVALID, "nerf: %d rays in chunks of %d is more than %d passes",
@@ -404,6 +410,15 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
                                 n->cam_m, n->cam_v, (size_t)n_cams * NC_CORR_FLOATS, nc_nerf_cam_lr(&n->cfg),
                                 (uint32_t)(n->cfg.cam_start > 0 ? n->cfg.cam_start : 0), nc_nerf_cam_half(&n->cfg)};
         n->sets[n->n_sets++] = cs;
+        if (n->cfg.cam_gauge) {
+            n->cam_centre = malloc((size_t)n_cams * 3 * sizeof(double));
+            n->h_corr = malloc(kb);
+            if (!n->cam_centre || !n->h_corr)
+                return nc_set_error(NC_ERR_NOMEM, "nerf: out of memory for %d cameras", n_cams);
+            for (int i = 0; i < n_cams; i++)
+                for (int k = 0; k < 3; k++)
+                    n->cam_centre[3 * i + k] = cams[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + 3];
+        }
     }
     NC_CHECK(be->buf_alloc(be, ib, &n->images));
     NC_CHECK(be->buf_write(n->images, 0, ib, images));
@@ -856,6 +871,12 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         NC_CHECK(be->buf_read(n->grad_bad, 0, sizeof bad, &bad));
         n->last_skipped = bad != 0;
     }
+    if (n->cam_active && n->cam_centre && !n->last_skipped) { /* the corrections' common part away */
+        size_t kb = (size_t)n->n_cams * NC_CORR_FLOATS * sizeof(float);
+        NC_CHECK(be->buf_read(n->cam_corr, 0, kb, n->h_corr));
+        if (nc_cam_gauge_fix(n->h_corr, n->cam_centre, n->n_cams, c->cam_gauge == 2) == 0)
+            NC_CHECK(be->buf_write(n->cam_corr, 0, kb, n->h_corr));
+    }
     /* the step's blocking reads: the losses */
     double lc = 0.0, lf = 0.0;
     for (int pass = 0; pass < n->n_passes; pass++) {
@@ -981,6 +1002,87 @@ nc_status nc_nerf_occupancy(nc_nerf *n, int32_t *mask)
         return NC_OK;
     size_t G = (size_t)n->cfg.occ_res;
     return n->be->buf_read(n->occ, 0, 4 * G * G * G, mask);
+}
+
+/* nerf.h: the 7 gauge numbers g = (W, T, s) by the normal equations
+ * sum_i J_i^T J_i g = sum_i J_i^T r_i, r_i = (sqrt(lam) w_i, tau_i),
+ * J_i = [sqrt(lam) I, 0, 0; -[c_i]x, I, c_i], solved by Gaussian
+ * elimination with partial pivoting */
+int nc_cam_gauge_fix(float *corr, const double *centre, int n_cams, int with_scale)
+{
+    const int np = with_scale ? 7 : 6;
+    if (n_cams < 2)
+        return -1;
+    double lam = 0.0;
+    for (int i = 0; i < n_cams; i++)
+        for (int k = 0; k < 3; k++)
+            lam += centre[3 * i + k] * centre[3 * i + k] / n_cams;
+    if (!(lam > 0.0))
+        return -1;
+    double A[7][8] = {{0}};
+    for (int i = 0; i < n_cams; i++) {
+        const double *c = centre + 3 * i;
+        const float *w = corr + (size_t)i * NC_CORR_FLOATS;
+        double J[6][7] = {{0}}, r[6];
+        for (int k = 0; k < 3; k++) {
+            J[k][k] = sqrt(lam);
+            r[k] = sqrt(lam) * w[k];
+            J[3 + k][3 + k] = 1.0;
+            J[3 + k][6] = c[k];
+            r[3 + k] = w[3 + k];
+        }
+        /* W x c = -[c]x W: row k of -[c]x */
+        J[3][1] = c[2];
+        J[3][2] = -c[1];
+        J[4][0] = -c[2];
+        J[4][2] = c[0];
+        J[5][0] = c[1];
+        J[5][1] = -c[0];
+        for (int a = 0; a < 7; a++)
+            for (int row = 0; row < 6; row++) {
+                for (int b = 0; b < 7; b++)
+                    A[a][b] += J[row][a] * J[row][b];
+                A[a][7] += J[row][a] * r[row];
+            }
+    }
+    if (!with_scale) /* the scale's column and row out: the rigid motion's 6 x 6 system */
+        for (int a = 0; a < 6; a++)
+            A[a][6] = A[a][7];
+    double scale = 0.0;
+    for (int a = 0; a < np; a++)
+        scale = fmax(scale, fabs(A[a][a]));
+    for (int col = 0; col < np; col++) {
+        int piv = col;
+        for (int row = col + 1; row < np; row++)
+            if (fabs(A[row][col]) > fabs(A[piv][col]))
+                piv = row;
+        if (!(fabs(A[piv][col]) > 1e-12 * scale))
+            return -1;
+        for (int b = 0; b <= np; b++) {
+            double t = A[col][b];
+            A[col][b] = A[piv][b];
+            A[piv][b] = t;
+        }
+        for (int row = 0; row < np; row++)
+            if (row != col) {
+                double f = A[row][col] / A[col][col];
+                for (int b = col; b <= np; b++)
+                    A[row][b] -= f * A[col][b];
+            }
+    }
+    double g[7] = {0};
+    for (int a = 0; a < np; a++)
+        g[a] = A[a][np] / A[a][a];
+    for (int i = 0; i < n_cams; i++) {
+        const double *c = centre + 3 * i;
+        float *w = corr + (size_t)i * NC_CORR_FLOATS;
+        double wc[3] = {g[1] * c[2] - g[2] * c[1], g[2] * c[0] - g[0] * c[2], g[0] * c[1] - g[1] * c[0]};
+        for (int k = 0; k < 3; k++) {
+            w[k] = (float)(w[k] - g[k]);
+            w[3 + k] = (float)(w[3 + k] - (wc[k] + g[3 + k] + g[6] * c[k]));
+        }
+    }
+    return 0;
 }
 
 nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr)
