@@ -80,56 +80,88 @@ static void nearest_rotation(double R[3][3])
     }
 }
 
-/* Mean rotation (degrees) and centre errors of cameras a against truth t
- * after the similarity that best maps a's frame onto t's (the rotation from
- * the mean rotation offset, then scale and shift from the centres, as
- * tests/test_colmap does): a jointly learned scene may sit in a frame turned
- * and moved as a whole, which no view can tell. */
-static void aligned_errors(const float *a, const float *t, int n, double *rot, double *centre)
+/* The similarity that best maps cameras a's frame onto t's: the rotation Q
+ * nearest sum_i Rt_i Ra_i^T (the mean rotation offset), then the scale sc
+ * and shift off from the centres turned by Q (least squares, as
+ * tests/test_colmap does): x_t ~ sc Q x_a + off, R_t ~ Q R_a. */
+static void similarity_fit(const float *a, const float *t, int n, double Q[3][3], double *scale, double off[3])
 {
-    double M[3][3] = {{0}}, ca[3] = {0}, ct[3] = {0}, num = 0, den = 0;
+    double ca[3] = {0}, ct[3] = {0}, num = 0, den = 0;
+    memset(Q, 0, sizeof(double) * 9);
     for (int i = 0; i < n; i++) /* sum Rt Ra^T */
         for (int r = 0; r < 3; r++)
             for (int c = 0; c < 3; c++)
                 for (int k = 0; k < 3; k++)
-                    M[r][c] += (double)t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * c + k];
-    nearest_rotation(M);
+                    Q[r][c] += (double)t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * c + k];
+    nearest_rotation(Q);
     double *pa = malloc(sizeof(double) * 3 * (size_t)n);
-    for (int i = 0; i < n; i++)
+    for (int i = 0; pa && i < n; i++)
         for (int r = 0; r < 3; r++) {
             pa[3 * i + r] = 0;
             for (int k = 0; k < 3; k++)
-                pa[3 * i + r] += M[r][k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + 3];
+                pa[3 * i + r] += Q[r][k] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + 3];
             ca[r] += pa[3 * i + r] / n;
             ct[r] += t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3] / (double)n;
         }
-    for (int i = 0; i < n; i++)
+    for (int i = 0; pa && i < n; i++)
         for (int r = 0; r < 3; r++) {
             num += (t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3] - ct[r]) * (pa[3 * i + r] - ca[r]);
             den += (pa[3 * i + r] - ca[r]) * (pa[3 * i + r] - ca[r]);
         }
-    double sc = den > 0 ? num / den : 1;
-    *rot = *centre = 0;
-    for (int i = 0; i < n; i++) {
-        double e2 = 0, tr = 0;
-        for (int r = 0; r < 3; r++) {
-            double d = sc * (pa[3 * i + r] - ca[r]) + ct[r] - t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + 3];
-            e2 += d * d;
-            for (int c = 0; c < 3; c++) /* trace(Rt^T M Ra) */
-                for (int k = 0; k < 3; k++)
-                    tr += (double)t[(size_t)i * NC_CAM_FLOATS + 4 + 4 * k + c] * M[k][r] * a[(size_t)i * NC_CAM_FLOATS + 4 + 4 * r + c];
-        }
-        *rot += acos(fmax(-1.0, fmin(1.0, (tr - 1) / 2))) * 57.29577951308232 / n;
-        *centre += sqrt(e2) / n;
-    }
     free(pa);
+    *scale = den > 0 ? num / den : 1;
+    for (int r = 0; r < 3; r++)
+        off[r] = ct[r] - *scale * ca[r];
+}
+
+/* camera c (NC_CAM_FLOATS) moved by the similarity: R' = Q R, centre' =
+ * sc Q centre + off, the focal lengths times fs */
+static void similarity_apply(float *c, double Q[3][3], double scale, const double off[3], double fs)
+{
+    double R[3][3], p[3];
+    for (int r = 0; r < 3; r++) {
+        p[r] = off[r];
+        for (int k = 0; k < 3; k++) {
+            R[r][k] = Q[r][0] * c[4 + k] + Q[r][1] * c[8 + k] + Q[r][2] * c[12 + k];
+            p[r] += scale * Q[r][k] * c[4 + 4 * k + 3];
+        }
+    }
+    for (int r = 0; r < 3; r++) {
+        for (int k = 0; k < 3; k++)
+            c[4 + 4 * r + k] = (float)R[r][k];
+        c[4 + 4 * r + 3] = (float)p[r];
+    }
+    c[0] = (float)(c[0] * fs);
+    c[1] = (float)(c[1] * fs);
+}
+
+/* Mean rotation (degrees) and centre errors of cameras a against truth t
+ * after the similarity that best maps a's frame onto t's: a jointly
+ * learned scene may sit in a frame turned and moved as a whole, which no
+ * view can tell. */
+static void aligned_errors(const float *a, const float *t, int n, double *rot, double *centre)
+{
+    double Q[3][3], sc, off[3];
+    similarity_fit(a, t, n, Q, &sc, off);
+    float *m = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)n);
+    *rot = *centre = 0;
+    for (int i = 0; m && i < n; i++) {
+        double dg, ds;
+        memcpy(m + (size_t)i * NC_CAM_FLOATS, a + (size_t)i * NC_CAM_FLOATS, sizeof(float) * NC_CAM_FLOATS);
+        similarity_apply(m + (size_t)i * NC_CAM_FLOATS, Q, sc, off, 1.0);
+        camera_error(m + (size_t)i * NC_CAM_FLOATS, t + (size_t)i * NC_CAM_FLOATS, &dg, &ds);
+        *rot += dg / n;
+        *centre += ds / n;
+    }
+    free(m);
 }
 
 /* Camera refinement's result: the size of the corrections (printed) and the
  * refined training cameras as RUN/cameras.json, in the transforms.json
  * layout (intrinsics after the focal scale; camera-to-world 4x4, OpenGL
  * axes) in the run's normalised frame, with each view's correction. */
-nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, const float *truth, const nc_app_out *o)
+nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, const float *truth, double lens,
+                            const nc_app_out *o)
 {
     if (!n->cams_base)
         return NC_OK;
@@ -181,6 +213,19 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
         cJSON_AddItemToArray(frames, f);
     }
     cJSON_AddItemToObject(root, "frames", frames);
+    /* where a camera given in the capture's frame, never trained (a
+     * held-out view), sits in the refined one: the similarity of the given
+     * training cameras onto the refined, and the refined lens */
+    double Q[3][3], scl, off[3], fsl = lens * exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]);
+    similarity_fit(sc->cams, cams, nv, Q, &scl, off);
+    cJSON *ho = cJSON_CreateObject(), *qa = cJSON_CreateArray();
+    for (int r = 0; r < 3; r++)
+        cJSON_AddItemToArray(qa, cJSON_CreateDoubleArray(Q[r], 3));
+    cJSON_AddNumberToObject(ho, "scale", scl);
+    cJSON_AddItemToObject(ho, "rotation", qa);
+    cJSON_AddItemToObject(ho, "translation", cJSON_CreateDoubleArray(off, 3));
+    cJSON_AddNumberToObject(ho, "focal_scale", fsl);
+    cJSON_AddItemToObject(root, "held_out", ho);
     char *js = cJSON_Print(root), path[2100];
     cJSON_Delete(root);
     snprintf(path, sizeof path, "%s/cameras.json", run);
@@ -190,6 +235,11 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
         nc_say(o, "cameras refined: rotation mean %.3f / worst %.3f deg, translation mean %.2f%% / worst %.2f%% of the "
                "cameras' extent, focal x %.4f; %s\n", rs / nv, rw, 100 * ts / nv, 100 * tw,
                exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]), path);
+    if (s == NC_OK)
+        nc_say(o, "held-out cameras go into the refined frame by the training cameras' similarity (scale %.4f, turned "
+               "%.3f deg, shifted %.4f) and lens (focal x %.4f): eval and render of a held-out split\n", scl,
+               acos(fmax(-1.0, fmin(1.0, (Q[0][0] + Q[1][1] + Q[2][2] - 1) / 2))) * 57.29577951308232,
+               sqrt(off[0] * off[0] + off[1] * off[1] + off[2] * off[2]), fsl);
     if (s == NC_OK && truth) { /* the controlled test: errors against the unperturbed cameras */
         double r0 = 0, r1 = 0, d0 = 0, d1 = 0, dg, ds;
         for (int i = 0; i < nv; i++) {
@@ -215,12 +265,13 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * never trained, so their poses carry the capture's own errors.  Each one's
  * correction is fitted with the scene frozen (a second model from the same
  * checkpoint whose only trained set is the cameras', cam_start 0, no
- * occupancy updates), from the training's focal scale, for `steps` steps at
+ * occupancy updates), from sc's cameras (placed: nc_cameras_place; else
+ * with the training's focal scale), for `steps` steps at
  * ten times the training's last learning rate x its camera rate, not decayed
  * (BARF's evaluation).
  * Writes the aligned cameras into cams. */
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
-                             int steps, float *cams)
+                             int steps, int placed, float *cams)
 {
     nc_nerf_config c = rc->nerf;
     c.refine_cams = 1;
@@ -236,7 +287,8 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     nc_ckpt ck;
     NC_CHECK(nc_ckpt_read(kpath, &ck));
     const nc_ckpt_tensor *tc = nc_ckpt_find(&ck, "cams.corr");
-    float fs = tc && tc->count > 6 ? expf(nc_nerf_focal_rate(&rc->nerf) * tc->data[6]) : 1.0f; /* the training's focal scale */
+    /* the training's focal scale, unless placing them applied its lens */
+    float fs = !placed && tc && tc->count > 6 ? expf(nc_nerf_focal_rate(&rc->nerf) * tc->data[6]) : 1.0f;
     nc_ckpt_free(&ck);
     size_t cb = sizeof(float) * NC_CAM_FLOATS * (size_t)nv;
     memcpy(cams, sc->cams, cb);
@@ -260,3 +312,54 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     return s;
 }
 
+
+/* A run that refined its cameras: the first nv cameras of sc (given in the
+ * capture's frame, never trained) into the refined frame, from
+ * RUN/cameras.json's held_out (nc_cameras_report).  1 placed, 0 no such
+ * record (a run stopped before its end: the cameras stay as given). */
+int nc_cameras_place(const char *run, nc_scene *sc, int nv, const nc_app_out *o)
+{
+    char path[2100];
+    snprintf(path, sizeof path, "%s/cameras.json", run);
+    FILE *fp = fopen(path, "rb");
+    if (!fp) {
+        nc_say(o, "held-out cameras as given (no %s: the run did not finish)\n", path);
+        return 0;
+    }
+    char *buf = NULL;
+    long len = fseek(fp, 0, SEEK_END) == 0 ? ftell(fp) : -1;
+    if (len > 0 && len < (64L << 20) && fseek(fp, 0, SEEK_SET) == 0 && (buf = malloc((size_t)len + 1)) &&
+        fread(buf, 1, (size_t)len, fp) == (size_t)len)
+        buf[len] = 0;
+    else
+        free(buf), buf = NULL;
+    fclose(fp);
+    cJSON *root = buf ? cJSON_Parse(buf) : NULL, *ho = cJSON_GetObjectItemCaseSensitive(root, "held_out");
+    free(buf);
+    double Q[3][3], off[3], scl = 0, fs = 0;
+    int ok = cJSON_IsObject(ho);
+    cJSON *v = ok ? cJSON_GetObjectItemCaseSensitive(ho, "scale") : NULL;
+    ok = ok && cJSON_IsNumber(v) && (scl = v->valuedouble) > 0;
+    v = ok ? cJSON_GetObjectItemCaseSensitive(ho, "focal_scale") : NULL;
+    ok = ok && cJSON_IsNumber(v) && (fs = v->valuedouble) > 0;
+    cJSON *qa = ok ? cJSON_GetObjectItemCaseSensitive(ho, "rotation") : NULL,
+          *ta = ok ? cJSON_GetObjectItemCaseSensitive(ho, "translation") : NULL;
+    ok = ok && cJSON_GetArraySize(qa) == 3 && cJSON_GetArraySize(ta) == 3;
+    for (int r = 0; ok && r < 3; r++) {
+        cJSON *row = cJSON_GetArrayItem(qa, r), *tv = cJSON_GetArrayItem(ta, r);
+        ok = cJSON_GetArraySize(row) == 3 && cJSON_IsNumber(tv) && isfinite(off[r] = tv->valuedouble);
+        for (int k = 0; ok && k < 3; k++) {
+            cJSON *q = cJSON_GetArrayItem(row, k);
+            ok = cJSON_IsNumber(q) && isfinite(Q[r][k] = q->valuedouble);
+        }
+    }
+    cJSON_Delete(root);
+    if (!ok || !isfinite(scl) || !isfinite(fs)) {
+        nc_say(o, "held-out cameras as given (%s: no valid held_out record)\n", path);
+        return 0;
+    }
+    for (int i = 0; i < nv; i++)
+        similarity_apply(sc->cams + (size_t)i * NC_CAM_FLOATS, Q, scl, off, fs);
+    nc_say(o, "held-out cameras placed in the refined frame (%s: scale %.4f, focal x %.4f)\n", path, scl, fs);
+    return 1;
+}

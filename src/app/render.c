@@ -116,13 +116,13 @@ static void make_video(const char *odir, const char *split, const nc_app_out *ou
 
 typedef struct { /* what one render needs, freed in one place */
     nc_run r;
-    float *img, *gt, *side, *dep, *acc, *aux, *acams;
+    float *img, *gt, *side, *dep, *acc, *aux, *acams, *given;
     cJSON *root;
 } render_job;
 
 static nc_status job_free(render_job *j, nc_status s)
 {
-    free(j->img), free(j->gt), free(j->side), free(j->dep), free(j->acc), free(j->aux), free(j->acams);
+    free(j->img), free(j->gt), free(j->side), free(j->dep), free(j->acc), free(j->aux), free(j->acams), free(j->given);
     cJSON_Delete(j->root);
     nc_run_close(&j->r);
     return s;
@@ -160,12 +160,22 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     if (!j.img || !j.gt || !j.side || !j.dep || !j.acc || !j.aux)
         return job_free(&j, nc_set_error(NC_ERR_NOMEM, "render: out of host memory for %dx%d frames", sc->w, sc->h));
     int nv = o->limit > 0 && o->limit < sc->n_views ? o->limit : sc->n_views;
-    double sum = 0, ssum = 0, trender = 0, asum = 0, assum = 0;
-    /* a run that refined its cameras: the held-out ones aligned too */
-    int align = o->eval && rc->nerf.refine_cams && o->align_steps > 0 && strcmp(split, "train");
+    double sum = 0, ssum = 0, trender = 0, asum = 0, assum = 0, gsum = 0, gssum = 0;
+    /* a run that refined its cameras: the held-out views, given in the
+     * capture's frame, moved into the refined one (eval keeps the given
+     * cameras' PSNR too), and in eval each aligned */
+    int held_out = rc->nerf.refine_cams && !path && strcmp(split, "train"), placed = 0;
+    if (held_out) {
+        j.given = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
+        if (!j.given)
+            return job_free(&j, nc_set_error(NC_ERR_NOMEM, "out of host memory"));
+        memcpy(j.given, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
+        placed = nc_cameras_place(o->run, sc, nv, out);
+    }
+    int align = o->eval && held_out && o->align_steps > 0;
     if (align) {
         j.acams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
-        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, o->align_steps, j.acams)
+        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, o->align_steps, placed, j.acams)
                     : nc_set_error(NC_ERR_NOMEM, "out of host memory");
         if (s != NC_OK)
             return job_free(&j, s);
@@ -184,9 +194,17 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         else
             nc_scene_gt_rgb(sc, i, rc->nerf.bg, j.gt);
         double p = nc_psnr(j.img, j.gt, sc->w, sc->h, 3), ss = o->eval ? nc_ssim(j.img, j.gt, sc->w, sc->h, 3) : 0;
-        double pa = 0, sa = 0;
+        double pa = 0, sa = 0, pg = 0, sg = 0;
         sum += p;
         ssum += ss;
+        if (placed && o->eval) { /* the same view from its camera as given */
+            if ((s = nc_nerf_render(j.r.n, j.given + (size_t)i * NC_CAM_FLOATS, sc->w, sc->h, j.aux, NULL, NULL)) != NC_OK)
+                return job_free(&j, s);
+            pg = nc_psnr(j.aux, j.gt, sc->w, sc->h, 3);
+            sg = nc_ssim(j.aux, j.gt, sc->w, sc->h, 3);
+            gsum += pg;
+            gssum += sg;
+        }
         if (align) { /* the same view from its aligned camera (the images below stay the unaligned ones) */
             if ((s = nc_nerf_render(j.r.n, j.acams + (size_t)i * NC_CAM_FLOATS, sc->w, sc->h, j.aux, NULL, NULL)) != NC_OK)
                 return job_free(&j, s);
@@ -227,6 +245,9 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
             var += (j.img[q] - mean) * (j.img[q] - mean);
         if (path)
             nc_say(out, "%s\n", file);
+        else if (o->eval && align && placed)
+            nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (camera as given: %.2f dB, %.4f; aligned camera: %.2f dB, %.4f)\n",
+                   file, p, ss, pg, sg, pa, sa);
         else if (o->eval && align)
             nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (aligned camera: %.2f dB, %.4f)\n", file, p, ss, pa, sa);
         else if (o->eval)
@@ -238,6 +259,10 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         cJSON_AddNumberToObject(v, "psnr", p);
         if (o->eval)
             cJSON_AddNumberToObject(v, "ssim", ss);
+        if (placed && o->eval) {
+            cJSON_AddNumberToObject(v, "psnr_given", pg);
+            cJSON_AddNumberToObject(v, "ssim_given", sg);
+        }
         if (align) {
             cJSON_AddNumberToObject(v, "psnr_aligned", pa);
             cJSON_AddNumberToObject(v, "ssim_aligned", sa);
@@ -249,6 +274,12 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     cJSON_AddNumberToObject(j.root, o->eval ? "psnr" : "mean_psnr", sum / nv);
     if (o->eval)
         cJSON_AddNumberToObject(j.root, "ssim", ssum / nv);
+    if (held_out)
+        cJSON_AddBoolToObject(j.root, "held_out_placed", placed);
+    if (placed && o->eval) {
+        cJSON_AddNumberToObject(j.root, "psnr_given", gsum / nv);
+        cJSON_AddNumberToObject(j.root, "ssim_given", gssum / nv);
+    }
     if (align) {
         cJSON_AddNumberToObject(j.root, "psnr_aligned", asum / nv);
         cJSON_AddNumberToObject(j.root, "ssim_aligned", assum / nv);
@@ -275,6 +306,10 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     } else if (o->eval) {
         nc_say(out, "%d views of %s at step %ld: psnr %.2f dB, ssim %.4f (%s); %.2f s per %dx%d frame, %.0f rays/s\n",
                nv, split, j.r.step, sum / nv, ssum / nv, mpath, trender / nv, sc->w, sc->h, rays_s);
+        if (placed)
+            nc_say(out, "the first line has the held-out cameras placed in the refined frame (the training cameras' "
+                   "similarity and lens; no held-out image used); as given: psnr %.2f dB, ssim %.4f\n", gsum / nv,
+                   gssum / nv);
         if (align)
             nc_say(out, "with the held-out cameras aligned (%d steps each, the scene frozen): psnr %.2f dB, ssim %.4f; "
                    "without: %.2f dB (the first line)\n", o->align_steps, asum / nv, assum / nv, sum / nv);

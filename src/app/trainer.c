@@ -33,6 +33,7 @@ struct nc_trainer {
     nc_scene train, val;
     int have_val;
     float *truth_cams; /* the controlled test: the training cameras as loaded */
+    double lens;       /* and its focal error (1 + F), which the held-out views share */
     nc_backend *be;
     nc_nerf *n;
     FILE *mcsv;
@@ -317,6 +318,7 @@ static nc_status open_local(nc_trainer *t, const nc_train_opts *o, const nc_app_
         if (!(t->truth_cams = malloc(cb)))
             return nc_set_error(NC_ERR_NOMEM, "out of host memory");
         memcpy(t->truth_cams, t->train.cams, cb);
+        t->lens = 1 + o->perturb_focal;
         nc_cameras_perturb(&t->train, o->perturb_deg, o->perturb_trans, o->perturb_focal, rc->nerf.seed);
         nc_say(out, "cameras perturbed: %g deg about a random axis, centre moved %g x its distance, focal x %g\n",
                o->perturb_deg, o->perturb_trans, 1 + o->perturb_focal);
@@ -633,7 +635,7 @@ nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
     if (why == NC_OK && t->have_val && nc_nerf_render(n, t->val.cams, t->val.w, t->val.h, t->render, NULL, NULL) == NC_OK)
         nc_say(out, "held-out view %s: psnr %.2f dB\n", t->val.names[0], nc_psnr(t->render, t->gt, t->val.w, t->val.h, 3));
     if (why == NC_OK)
-        s = nc_cameras_report(t->run, n, &t->train, t->truth_cams, out);
+        s = nc_cameras_report(t->run, n, &t->train, t->truth_cams, t->truth_cams ? t->lens : 1.0, out);
     if (why == NC_ERR_NUMERIC) /* the last good checkpoint stays */
         return s;
     char keep[4096];
