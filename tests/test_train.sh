@@ -212,7 +212,7 @@ grep '^after a similarity\|^against' "$tmp/pert.log"
 check "perturbed cameras: refinement shrinks the rotation, centre and focal errors (exit $rc)" "[ $rc -eq 0 ] && sed -n 's/^after a similarity onto the unperturbed cameras: mean rotation error \([0-9.]*\) deg before, \([0-9.]*\) after; mean centre error \([0-9.]*\) before, \([0-9.]*\) after$/\1 \2 \3 \4/p' $tmp/pert.log | awk '{ exit !(NF == 4 && \$2 < \$1 && \$4 < \$3) }' && sed -n 's/.*focal +\([0-9.]*\)% before, \([-+][0-9.]*\)% after$/\1 \2/p' $tmp/pert.log | awk '{ a = \$2 < 0 ? -\$2 : \$2; exit !(NF == 2 && a < \$1) }'"
 # the held-out views (true poses, the capture's lens: its +10% error too)
 # placed in the refined frame by the training cameras' similarity and lens:
-# nearer the images than as given (at this size 16.7 -> 20.8 dB)
+# nearer the images than as given (at this size, 6 views: 15.7 -> 21.9 dB)
 "$nerfcl" eval "$tmp/pert" --limit 6 --align-steps 0 > "$tmp/pert-e.log" 2>&1; rc=$?
 check "eval places the held-out cameras in the refined frame: a higher PSNR than as given (exit $rc)" "[ $rc -eq 0 ] && grep -q '^held-out cameras placed in the refined frame' $tmp/pert-e.log && grep -q '\"held_out\"' $tmp/pert/cameras.json && python3 -c 'import json,sys; e=json.load(open(sys.argv[1])); sys.exit(not (e[\"held_out_placed\"] is True and e[\"psnr\"] > e[\"psnr_given\"] + 1))' $tmp/pert/eval.json"
 check "the focal held on a forward-facing capture (it trades with the depth there), refined around an object" "grep -q '^cameras: focal held (forward-facing' $tmp/cams-a.log && grep -q '^cameras refined: .* focal x 1.0000;' $tmp/cams-a.log && grep -q '\"cam_focal_rate\":[[:space:]]*0' $tmp/cams-a/config.json && grep -q '^cameras: focal refined at the poses. rate' $tmp/pert.log"
