@@ -258,7 +258,10 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
 
 /* PoCL's kernel cache is $POCL_CACHE_DIR, else $XDG_CACHE_HOME/pocl/kcache,
  * else ~/.cache/pocl/kcache; the lock file is nerfcl.lock in it (made if
- * missing).  -1 (no locking) on other platforms or where it cannot be made. */
+ * missing).  -1 (no locking) on other platforms or where it cannot be made.
+ * Each context opens its own descriptor: flock's lock belongs to the open
+ * file description, so two contexts of one process (dist_threads' ranks)
+ * exclude each other as two processes do. */
 static int open_cache_lock(const nc_cl_ctx *c, const nc_env *env)
 {
     if (!strstr(c->platform_name, "Portable Computing Language"))
