@@ -216,7 +216,7 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     /* where a camera given in the capture's frame, never trained (a
      * held-out view), sits in the refined one: the similarity of the given
      * training cameras onto the refined, and the refined lens */
-    double Q[3][3], scl, off[3], fsl = lens * exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]);
+    double Q[3][3], scl, off[3], fsl = exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]);
     similarity_fit(sc->cams, cams, nv, Q, &scl, off);
     cJSON *ho = cJSON_CreateObject(), *qa = cJSON_CreateArray();
     for (int r = 0; r < 3; r++)
@@ -225,6 +225,7 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     cJSON_AddItemToObject(ho, "rotation", qa);
     cJSON_AddItemToObject(ho, "translation", cJSON_CreateDoubleArray(off, 3));
     cJSON_AddNumberToObject(ho, "focal_scale", fsl);
+    cJSON_AddNumberToObject(ho, "lens", lens); /* the controlled test's focal error, 1 else */
     cJSON_AddItemToObject(root, "held_out", ho);
     char *js = cJSON_Print(root), path[2100];
     cJSON_Delete(root);
@@ -239,7 +240,7 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
         nc_say(o, "held-out cameras go into the refined frame by the training cameras' similarity (scale %.4f, turned "
                "%.3f deg, shifted %.4f) and lens (focal x %.4f): eval and render of a held-out split\n", scl,
                acos(fmax(-1.0, fmin(1.0, (Q[0][0] + Q[1][1] + Q[2][2] - 1) / 2))) * 57.29577951308232,
-               sqrt(off[0] * off[0] + off[1] * off[1] + off[2] * off[2]), fsl);
+               sqrt(off[0] * off[0] + off[1] * off[1] + off[2] * off[2]), lens * fsl);
     if (s == NC_OK && truth) { /* the controlled test: errors against the unperturbed cameras */
         double r0 = 0, r1 = 0, d0 = 0, d1 = 0, dg, ds;
         for (int i = 0; i < nv; i++) {
@@ -315,9 +316,10 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
 
 /* A run that refined its cameras: the first nv cameras of sc (given in the
  * capture's frame, never trained) into the refined frame, from
- * RUN/cameras.json's held_out (nc_cameras_report).  1 placed, 0 no such
- * record (a run stopped before its end: the cameras stay as given). */
-int nc_cameras_place(const char *run, nc_scene *sc, int nv, const nc_app_out *o)
+ * RUN/cameras.json's held_out (nc_cameras_report); given (a copy of them)
+ * gets the capture's lens (the controlled test's focal error) only.  1
+ * placed, 0 no such record (a run stopped before its end: both stay). */
+int nc_cameras_place(const char *run, nc_scene *sc, float *given, int nv, const nc_app_out *o)
 {
     char path[2100];
     snprintf(path, sizeof path, "%s/cameras.json", run);
@@ -336,12 +338,14 @@ int nc_cameras_place(const char *run, nc_scene *sc, int nv, const nc_app_out *o)
     fclose(fp);
     cJSON *root = buf ? cJSON_Parse(buf) : NULL, *ho = cJSON_GetObjectItemCaseSensitive(root, "held_out");
     free(buf);
-    double Q[3][3], off[3], scl = 0, fs = 0;
+    double Q[3][3], off[3], scl = 0, fs = 0, lens = 1;
     int ok = cJSON_IsObject(ho);
     cJSON *v = ok ? cJSON_GetObjectItemCaseSensitive(ho, "scale") : NULL;
     ok = ok && cJSON_IsNumber(v) && (scl = v->valuedouble) > 0;
     v = ok ? cJSON_GetObjectItemCaseSensitive(ho, "focal_scale") : NULL;
     ok = ok && cJSON_IsNumber(v) && (fs = v->valuedouble) > 0;
+    v = ok ? cJSON_GetObjectItemCaseSensitive(ho, "lens") : NULL;
+    ok = ok && (!v || (cJSON_IsNumber(v) && (lens = v->valuedouble) > 0));
     cJSON *qa = ok ? cJSON_GetObjectItemCaseSensitive(ho, "rotation") : NULL,
           *ta = ok ? cJSON_GetObjectItemCaseSensitive(ho, "translation") : NULL;
     ok = ok && cJSON_GetArraySize(qa) == 3 && cJSON_GetArraySize(ta) == 3;
@@ -354,12 +358,18 @@ int nc_cameras_place(const char *run, nc_scene *sc, int nv, const nc_app_out *o)
         }
     }
     cJSON_Delete(root);
-    if (!ok || !isfinite(scl) || !isfinite(fs)) {
+    if (!ok || !isfinite(scl) || !isfinite(fs) || !isfinite(lens)) {
         nc_say(o, "held-out cameras as given (%s: no valid held_out record)\n", path);
         return 0;
     }
-    for (int i = 0; i < nv; i++)
-        similarity_apply(sc->cams + (size_t)i * NC_CAM_FLOATS, Q, scl, off, fs);
+    double I[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, zero[3] = {0, 0, 0};
+    for (int i = 0; i < nv; i++) { /* the capture's lens on both; the refined frame and lens on the placed */
+        similarity_apply(given + (size_t)i * NC_CAM_FLOATS, I, 1.0, zero, lens);
+        similarity_apply(sc->cams + (size_t)i * NC_CAM_FLOATS, Q, scl, off, lens * fs);
+    }
+    if (lens != 1)
+        nc_say(o, "held-out cameras with the capture's lens (the controlled test's focal x %.4f, as the training's)\n",
+               lens);
     nc_say(o, "held-out cameras placed in the refined frame (%s: scale %.4f, focal x %.4f)\n", path, scl, fs);
     return 1;
 }

@@ -18,10 +18,11 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
                             const nc_app_out *o);
 /* RUN/cameras.json also says where a camera given in the capture's frame
  * goes in the refined one (held_out: the similarity of the given training
- * cameras onto the refined, and the refined lens, times lens: the
- * controlled test's focal error, which the held-out views share); this
- * moves the first nv cameras of sc there: 1, or 0 (said) without it */
-int nc_cameras_place(const char *run, nc_scene *sc, int nv, const nc_app_out *o);
+ * cameras onto the refined, the refined lens, and lens: the controlled
+ * test's focal error, the capture's, which the held-out views share); this
+ * moves the first nv cameras of sc there and gives the copy `given` the
+ * capture's lens: 1, or 0 (said) without the record */
+int nc_cameras_place(const char *run, nc_scene *sc, float *given, int nv, const nc_app_out *o);
 /* the first nv cameras of sc, each one's correction fitted with the scene of
  * checkpoint kpath frozen, for `steps` steps, into cams */
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,

@@ -170,7 +170,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         if (!j.given)
             return job_free(&j, nc_set_error(NC_ERR_NOMEM, "out of host memory"));
         memcpy(j.given, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
-        placed = nc_cameras_place(o->run, sc, nv, out);
+        placed = nc_cameras_place(o->run, sc, j.given, nv, out);
     }
     int align = o->eval && held_out && o->align_steps > 0;
     if (align) {
