@@ -87,7 +87,7 @@ def main():
     os.environ['NERFCL_PRESETS'] = os.path.join(work, 'presets')
     budgets = sorted(float(b) for b in a.budgets.split(','))
     rows = []
-    for preset in a.presets.split(','):
+    for preset in [p for p in a.presets.split(',') if p]:  # --presets '': the ablation or sweep alone
         rd = os.path.join(work, preset)
         subprocess.run(['rm', '-rf', rd])
         snaps = ','.join('%g' % b for b in budgets[:-1])
@@ -106,11 +106,12 @@ def main():
                              it_per_s=its, render_s_200=r200, samples_per_ray=spr, skipped_pct=skip))
             print('%-8s %5.1f min  step %6d  psnr %6.2f dB  ssim %.4f  (%.2f it/s, render %.2f s/200x200, '
                   '%.1f samples/ray, %.1f%% skipped)' % (preset, b, step, psnr, ssim, its, r200, spr, skip), flush=True)
-    with open(os.path.join(a.out, 'tradeoff.csv'), 'w', newline='') as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
-    print('table: %s' % os.path.join(a.out, 'tradeoff.csv'))
+    if rows:  # the table (and its plot below) only from a run that made it
+        with open(os.path.join(a.out, 'tradeoff.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+            w.writeheader()
+            w.writerows(rows)
+        print('table: %s' % os.path.join(a.out, 'tradeoff.csv'))
     if a.sweep:
         knobs = [('n_coarse', [64]), ('march_dt', [0.04]), ('hash_log2_size', [14]), ('hash_levels', [8]),
                  ('width', [32]), ('n_rays', [512]), ('view_dep', [0])]
@@ -161,7 +162,7 @@ def main():
             w.writeheader()
             w.writerows(ab)
         print('ablation: %s' % os.path.join(a.out, 'ablation.csv'))
-    if plot_csv(root, os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png'), 'minutes', 'test_psnr',
+    if rows and plot_csv(root, os.path.join(a.out, 'tradeoff.csv'), os.path.join(a.out, 'tradeoff.png'), 'minutes', 'test_psnr',
                 group='preset', xlabel='training time (min)', ylabel='mean test PSNR (dB)',
                 title='nerfcl presets on data/objects (100x100), 2 CPU cores'):
         print('plot: %s' % os.path.join(a.out, 'tradeoff.png'))
