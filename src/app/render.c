@@ -128,6 +128,21 @@ static nc_status job_free(render_job *j, nc_status s)
     return s;
 }
 
+/* one more render of view gt from camera cam into j->aux: its PSNR and
+ * SSIM, added to the sums */
+static nc_status score_view(render_job *j, const nc_scene *sc, const float *cam, double *p, double *ss, double *psum,
+                            double *ssum)
+{
+    nc_status s = nc_nerf_render(j->r.n, cam, sc->w, sc->h, j->aux, NULL, NULL);
+    if (s != NC_OK)
+        return s;
+    *p = nc_psnr(j->aux, j->gt, sc->w, sc->h, 3);
+    *ss = nc_ssim(j->aux, j->gt, sc->w, sc->h, 3);
+    *psum += *p;
+    *ssum += *ss;
+    return NC_OK;
+}
+
 nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
 {
     const char *split = o->camera ? "camera" : o->split;
@@ -197,22 +212,12 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         double pa = 0, sa = 0, pg = 0, sg = 0;
         sum += p;
         ssum += ss;
-        if (placed && o->eval) { /* the same view from its camera as given */
-            if ((s = nc_nerf_render(j.r.n, j.given + (size_t)i * NC_CAM_FLOATS, sc->w, sc->h, j.aux, NULL, NULL)) != NC_OK)
-                return job_free(&j, s);
-            pg = nc_psnr(j.aux, j.gt, sc->w, sc->h, 3);
-            sg = nc_ssim(j.aux, j.gt, sc->w, sc->h, 3);
-            gsum += pg;
-            gssum += sg;
-        }
-        if (align) { /* the same view from its aligned camera (the images below stay the unaligned ones) */
-            if ((s = nc_nerf_render(j.r.n, j.acams + (size_t)i * NC_CAM_FLOATS, sc->w, sc->h, j.aux, NULL, NULL)) != NC_OK)
-                return job_free(&j, s);
-            pa = nc_psnr(j.aux, j.gt, sc->w, sc->h, 3);
-            sa = nc_ssim(j.aux, j.gt, sc->w, sc->h, 3);
-            asum += pa;
-            assum += sa;
-        }
+        /* the same view from its camera as given, and from its aligned one
+         * (the images below stay those of the first) */
+        if (placed && o->eval && (s = score_view(&j, sc, j.given + (size_t)i * NC_CAM_FLOATS, &pg, &sg, &gsum, &gssum)))
+            return job_free(&j, s);
+        if (align && (s = score_view(&j, sc, j.acams + (size_t)i * NC_CAM_FLOATS, &pa, &sa, &asum, &assum)))
+            return job_free(&j, s);
         const char *base = strrchr(sc->names[i], '/');
         base = base ? base + 1 : sc->names[i];
         char file[2300], tmp[2400];
