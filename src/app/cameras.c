@@ -323,20 +323,12 @@ int nc_cameras_place(const char *run, nc_scene *sc, float *given, int nv, const 
 {
     char path[2100];
     snprintf(path, sizeof path, "%s/cameras.json", run);
-    FILE *fp = fopen(path, "rb");
-    if (!fp) {
+    char *buf = nc_read_text(path);
+    if (!buf) {
         nc_say(o, "held-out cameras as given (no %s: the run did not finish)\n", path);
         return 0;
     }
-    char *buf = NULL;
-    long len = fseek(fp, 0, SEEK_END) == 0 ? ftell(fp) : -1;
-    if (len > 0 && len < (64L << 20) && fseek(fp, 0, SEEK_SET) == 0 && (buf = malloc((size_t)len + 1)) &&
-        fread(buf, 1, (size_t)len, fp) == (size_t)len)
-        buf[len] = 0;
-    else
-        free(buf), buf = NULL;
-    fclose(fp);
-    cJSON *root = buf ? cJSON_Parse(buf) : NULL, *ho = cJSON_GetObjectItemCaseSensitive(root, "held_out");
+    cJSON *root = cJSON_Parse(buf), *ho = cJSON_GetObjectItemCaseSensitive(root, "held_out");
     free(buf);
     double Q[3][3], off[3], scl = 0, fs = 0, lens = 1;
     int ok = cJSON_IsObject(ho);
