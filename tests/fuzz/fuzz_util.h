@@ -8,24 +8,55 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+#include <errno.h>
+#include <dirent.h>
+#include <sys/stat.h>
 
 #include "nerfcl/status.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
-/* $TMPDIR/nerfcl-fuzz-<pid>, created on first use */
+static char fz_dir_path[512];
+
+/* a directory and what it holds (the targets write files and
+ * subdirectories only; links are removed, never followed) */
+static inline void fz_rmtree(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (d) {
+        struct dirent *e;
+        char p[1024];
+        struct stat st;
+        while ((e = readdir(d)))
+            if (strcmp(e->d_name, ".") && strcmp(e->d_name, "..")) {
+                snprintf(p, sizeof p, "%s/%s", dir, e->d_name);
+                if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode))
+                    fz_rmtree(p);
+                else
+                    unlink(p);
+            }
+        closedir(d);
+    }
+    rmdir(dir);
+}
+
+/* the scratch directory, removed at exit; a crash keeps it */
+static inline void fz_cleanup(void)
+{
+    fz_rmtree(fz_dir_path);
+}
+
+/* $TMPDIR/nerfcl-fuzz-<pid>, created on first use, removed at exit */
 static inline const char *fz_dir(void)
 {
-    static char dir[512];
-    if (!dir[0]) {
+    if (!fz_dir_path[0]) {
         const char *t = getenv("TMPDIR");
-        snprintf(dir, sizeof dir, "%s/nerfcl-fuzz-%d", t && *t ? t : "/tmp", (int)getpid());
-        char cmd[600];
-        snprintf(cmd, sizeof cmd, "mkdir -p '%s'", dir);
-        if (system(cmd) != 0)
+        snprintf(fz_dir_path, sizeof fz_dir_path, "%s/nerfcl-fuzz-%d", t && *t ? t : "/tmp", (int)getpid());
+        if (mkdir(fz_dir_path, 0700) != 0 && errno != EEXIST)
             abort();
+        atexit(fz_cleanup);
     }
-    return dir;
+    return fz_dir_path;
 }
 
 static inline void fz_write(const char *path, const uint8_t *data, size_t size)
