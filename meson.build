@@ -43,6 +43,7 @@ core_src = files(
   'src/core/status.c',
   'src/core/env.c',
   'src/core/quiet.c',
+  'src/core/geom.c',
   'src/ops/backend.c',
   'src/ops/op_desc.c',
   'src/ref/ref_ops.c',

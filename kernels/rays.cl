@@ -313,17 +313,19 @@ inline void nc_so3_exp(float w0, float w1, float w2, float E[3][3])
 }
 
 /* One work-item per camera. */
-__kernel void cam_correct_fwd(int n_cams, int shared_focal, float focal_rate, __global const float *base,
-                              __global const float *corr, __global float *cams)
+__kernel void cam_correct_fwd(int n_cams, int shared_focal, float focal_rate, float dolly_rate, float px, float py,
+                              float pz, __global const float *base, __global const float *corr, __global float *cams)
 {
     int c = get_global_id(0);
     if (c >= n_cams)
         return;
     __global const float *b = base + (size_t)c * NC_CAM_FLOATS, *w = corr + (size_t)c * NC_CORR_FLOATS;
     __global float *o = cams + (size_t)c * NC_CAM_FLOATS;
-    float E[3][3];
+    float E[3][3], pv[3] = {px, py, pz};
     nc_so3_exp(w[0], w[1], w[2], E);
-    float e = exp(focal_rate * (shared_focal ? corr[6] : w[6]));
+    int dolly = shared_focal && dolly_rate > 0.0f;
+    float ls = focal_rate * (shared_focal ? corr[6] : w[6]);
+    float e = exp(dolly ? ls + dolly_rate * corr[7] : ls), d = dolly ? exp(dolly_rate * corr[7]) : 1.0f;
     for (int k = 0; k < NC_CAM_FLOATS; k++)
         o[k] = b[k];
     o[0] = b[0] * e;
@@ -331,14 +333,17 @@ __kernel void cam_correct_fwd(int n_cams, int shared_focal, float focal_rate, __
     for (int i = 0; i < 3; i++) {
         for (int j = 0; j < 3; j++)
             o[4 + 4 * i + j] = E[i][0] * b[4 + j] + E[i][1] * b[8 + j] + E[i][2] * b[12 + j];
-        o[4 + 4 * i + 3] = b[4 + 4 * i + 3] + w[3 + i];
+        float ctr = b[4 + 4 * i + 3];
+        o[4 + 4 * i + 3] = (dolly ? pv[i] + d * (ctr - pv[i]) : ctr) + w[3 + i];
     }
 }
 
 /* One work-item per camera: its corrections' gradients (the log focal
- * scale's too; cam_correct_focal sums those when the focal is shared). */
-__kernel void cam_correct_bwd(int n_cams, int shared_focal, float l2, float focal_rate, __global const float *base,
-                              __global const float *corr, __global const float *g_cams, __global float *g_corr)
+ * scale's and the dolly's too; cam_correct_focal sums those when the focal
+ * is shared). */
+__kernel void cam_correct_bwd(int n_cams, int shared_focal, float l2, float focal_rate, float dolly_rate, float px,
+                              float py, float pz, __global const float *base, __global const float *corr,
+                              __global const float *g_cams, __global float *g_corr)
 {
     int c = get_global_id(0);
     if (c >= n_cams)
@@ -376,24 +381,36 @@ __kernel void cam_correct_bwd(int n_cams, int shared_focal, float l2, float foca
         g[i] = s + l2 * w[i];
         g[3 + i] = G[4 + 4 * i + 3] + l2 * w[3 + i];
     }
-    float e = exp(focal_rate * (shared_focal ? corr[6] : w[6]));
-    g[6] = focal_rate * ((G[0] * b[0] + G[1] * b[1]) * e);
+    int dolly = shared_focal && dolly_rate > 0.0f;
+    float ls = focal_rate * (shared_focal ? corr[6] : w[6]);
+    float e = exp(dolly ? ls + dolly_rate * corr[7] : ls), gf = (G[0] * b[0] + G[1] * b[1]) * e;
+    g[6] = focal_rate * gf;
     if (!shared_focal)
         g[6] += l2 * w[6];
     g[7] = 0.0f;
+    if (dolly) { /* the centre's e^(m u) (centre - p) and the focal's e^(m u) */
+        float d = exp(dolly_rate * corr[7]), pv[3] = {px, py, pz}, gc = 0.0f;
+        for (int i = 0; i < 3; i++)
+            gc += (b[4 + 4 * i + 3] - pv[i]) * G[4 + 4 * i + 3];
+        g[7] = dolly_rate * (d * gc + gf);
+    }
 }
 
-/* One work-item: the shared focal's gradient, the cameras' summed in order. */
-__kernel void cam_correct_focal(int n_cams, float l2, __global const float *corr, __global float *g_corr)
+/* One work-item: the shared focal's gradient (and the dolly's), the
+ * cameras' summed in order. */
+__kernel void cam_correct_focal(int n_cams, float l2, int dolly, __global const float *corr, __global float *g_corr)
 {
     if (get_global_id(0) != 0)
         return;
-    float s = 0.0f;
+    float s = 0.0f, u = 0.0f;
     for (int c = 0; c < n_cams; c++) {
         s += g_corr[(size_t)c * NC_CORR_FLOATS + 6];
+        u += g_corr[(size_t)c * NC_CORR_FLOATS + 7];
         g_corr[(size_t)c * NC_CORR_FLOATS + 6] = 0.0f;
+        g_corr[(size_t)c * NC_CORR_FLOATS + 7] = 0.0f;
     }
     g_corr[6] = s + l2 * corr[6];
+    g_corr[7] = dolly ? u + l2 * corr[7] : 0.0f;
 }
 
 /* The points' backward (backend.h, 4b): one work-item per ray, its samples in order. */

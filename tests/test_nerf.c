@@ -465,16 +465,22 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
     nc_nerf_config cfg;
     cam_test_config(&cfg, 23);
     cfg.cam_l2 = 0.0f;
-    for (int k = 0; k < 2; k++) {
+    for (int kd = 0; kd < 4; kd++) { /* each backend without the dolly, then with it */
+        int k = kd % 2, dolly = kd / 2;
+        cfg.cam_dolly = (float)dolly;
         nc_nerf *n;
         CHECK(nc_nerf_create(bes[k], &cfg, &n) == NC_OK, "%s", nc_last_error());
         CHECK(nc_nerf_set_data(n, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+        if (dolly) /* the test's cameras all look at the origin */
+            CHECK(fabs(n->cam_pivot[0]) + fabs(n->cam_pivot[1]) + fabs(n->cam_pivot[2]) < 1e-5,
+                  "the dolly's pivot is where the optical axes meet: (%g, %g, %g)", (double)n->cam_pivot[0],
+                  (double)n->cam_pivot[1], (double)n->cam_pivot[2]);
         float sb = 0.5f; /* a live density path (see main) */
         bes[k]->buf_write(n->coarse->b[n->coarse->desc.outputs[0]], 0, 4, &sb);
         size_t nk = (size_t)ncam * NC_CORR_FLOATS;
         float *corr = malloc(sizeof(float) * nk), *g = malloc(sizeof(float) * nk);
         nc_fill_uniform(corr, nk, 41, 0, -0.02f, 0.02f); /* off the exponential map's origin */
-        for (int c = 0; c < ncam; c++)
+        for (int c = dolly; c < ncam; c++)
             corr[c * NC_CORR_FLOATS + 7] = 0.0f;
         bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
         double l0, lp, lm, lf;
@@ -484,8 +490,8 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
         double worst = 0, gmax = 0;
         for (size_t e = 0; e < nk; e++) {
             int slot = (int)(e % NC_CORR_FLOATS);
-            if (slot == 7 || (slot == 6 && e != 6))
-                continue; /* unused; the shared focal lives in camera 0 */
+            if ((slot == 7 && !(dolly && e == 7)) || (slot == 6 && e != 6))
+                continue; /* unused; the shared focal and the dolly live in camera 0 */
             double hstep = slot < 3 ? 1e-3 : slot < 6 ? 2e-3 : 1e-3, keep = corr[e];
             corr[e] = (float)(keep + hstep);
             bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
@@ -504,10 +510,10 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
                 printf("  corr[%zu] grad %.6g fd %.6g\n", e, g[e], fdv);
         }
         bes[k]->buf_write(n->cam_corr, 0, sizeof(float) * nk, corr);
-        printf("%s: camera gradients of %d corrections vs FD of the step's loss: worst |diff| %.3g (largest %.3g)\n",
-               bes[k]->name, checked, worst, gmax);
-        CHECK(bad == 0 && gmax > 0, "%s: every camera correction's gradient within 5%% of FD of the loss (%d bad of %d)",
-              bes[k]->name, bad, checked);
+        printf("%s%s: camera gradients of %d corrections vs FD of the step's loss: worst |diff| %.3g (largest %.3g)\n",
+               bes[k]->name, dolly ? " (dolly)" : "", checked, worst, gmax);
+        CHECK(bad == 0 && gmax > 0, "%s%s: every camera correction's gradient within 5%% of FD of the loss (%d bad of %d)",
+              bes[k]->name, dolly ? " (dolly)" : "", bad, checked);
         /* trained alone (the nets' learning rate 0 is not available; both
          * train): the loss at a fixed batch falls */
         double la, lb;
@@ -515,7 +521,8 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
         for (uint32_t st = 10; st < 40; st++)
             nc_nerf_train_step(n, st, 5e-3f, &lb, &lf);
         nc_nerf_train_step(n, 9, 0.0f, &lb, &lf);
-        CHECK(lb < la, "%s: training with refinement lowers the loss (%.5f -> %.5f)", bes[k]->name, la, lb);
+        CHECK(lb < la, "%s%s: training with refinement lowers the loss (%.5f -> %.5f)", bes[k]->name,
+              dolly ? " (dolly)" : "", la, lb);
         free(corr);
         free(g);
         nc_nerf_destroy(n);

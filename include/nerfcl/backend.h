@@ -176,23 +176,33 @@ typedef struct {
 
 /* ---- 3c. camera corrections (camera refinement) -------------------------------
  * Per camera NC_CORR_FLOATS numbers: a rotation vector w (3), a translation
- * tau (3), a log focal scale s, and one unused: the corrected camera is
- *   R' = exp(w) R (turned about its own centre), centre' = centre + tau,
- *   fx' = fx e^(k s), fy' = fy e^(k s) (cx, cy, the distortion as they were;
- *   k = focal_rate: Adam moves s about as fast as a pose number, so k is
- *   the focal's rate relative to the poses', 0 freezing it),
+ * tau (3), a log focal scale s, and a dolly u (camera 0's only): the
+ * corrected camera is
+ *   R' = exp(w) R (turned about its own centre),
+ *   centre' = centre + tau, or with a dolly (m = dolly_rate > 0, shared
+ *     focal only) p + e^(m u) (centre - p) + tau, p the pivot,
+ *   fx' = fx e^(k s + m u), fy' = fy e^(k s + m u) (cx, cy, the distortion
+ *   as they were; k = focal_rate: Adam moves s about as fast as a pose
+ *   number, so k is the focal's rate relative to the poses', 0 freezing it),
  * exp by Rodrigues' formula.  shared_focal: camera 0's s is every camera's
- * (one lens).  The backward maps the gradients of the corrected cameras'
- * numbers (rays_bwd's g_cams) to those of the corrections, with the left
- * Jacobian of SO(3) at w:  dL/dw = J_l(w)^T sum_j R'_j x G_j  (R'_j, G_j the
- * columns of R' and of dL/dR'), dL/dtau = dL/dcentre', dL/ds =
- * k (fx' dL/dfx' + fy' dL/dfy') (summed over the cameras into camera 0's slot,
- * in camera order, when shared_focal; the others' s gradients are 0). */
+ * (one lens).  The dolly moves every camera towards or away from the pivot
+ * and the focal with it, so that what lies at the pivot keeps its size in
+ * the images: the one direction (a longer lens and a farther rig) that the
+ * images tell apart only by perspective, given its own number.  The backward
+ * maps the gradients of the corrected cameras' numbers (rays_bwd's g_cams)
+ * to those of the corrections, with the left Jacobian of SO(3) at w:
+ * dL/dw = J_l(w)^T sum_j R'_j x G_j  (R'_j, G_j the columns of R' and of
+ * dL/dR'), dL/dtau = dL/dcentre', dL/ds = k (fx' dL/dfx' + fy' dL/dfy'),
+ * dL/du = m (e^(m u) (centre - p) . dL/dcentre' + fx' dL/dfx' + fy' dL/dfy')
+ * (s and u summed over the cameras into camera 0's slots, in camera order,
+ * when shared_focal; the others' are 0). */
 #define NC_CORR_FLOATS 8
 typedef struct {
     int n_cams, shared_focal;
     float l2;         /* the backward adds l2 x corr (the gradient of l2/2 |corr|^2) */
     float focal_rate; /* k above */
+    float dolly_rate; /* m above (0: no dolly, the cameras as without it, bit for bit) */
+    float pivot[3];   /* p above */
 } nc_cam_correct_params;
 typedef struct {
     nc_buf *base, *corr, *cams; /* [n_cams][NC_CAM_FLOATS], [n_cams][NC_CORR_FLOATS], out cams */

@@ -91,6 +91,12 @@ typedef struct {
      * on the perturbed objects 1 gave a sharper scene (aligned held-out
      * PSNR +1.4 dB at 3000 steps) but worse poses and focal */
     int cam_gauge;
+    /* the dolly (backend.h, 3c): every camera towards or away from the
+     * point nearest their optical axes and the focal with it, one number at
+     * cam_dolly x the poses' rate (0: none; needs the focal shared and
+     * axes that meet: an inward-facing capture).  Negative: the trainer
+     * chooses */
+    float cam_dolly;
 } nc_nerf_config;
 #define NC_POS_HASH 2
 /* the camera refinement's settings as the model uses them: a negative
@@ -103,6 +109,11 @@ static inline float nc_nerf_cam_lr(const nc_nerf_config *c) { return c->cam_lr_s
 static inline float nc_nerf_cam_l2(const nc_nerf_config *c) { return c->cam_l2 < 0 ? 1e-3f : c->cam_l2; }
 static inline float nc_nerf_cam_half(const nc_nerf_config *c) { return c->cam_lr_half < 0 ? 0.0f : c->cam_lr_half; }
 static inline int nc_nerf_cam_c2f(const nc_nerf_config *c) { return c->cam_c2f < 0 ? 0 : c->cam_c2f; }
+static inline float nc_nerf_cam_dolly(const nc_nerf_config *c) { return c->cam_dolly < 0 ? 0.0f : c->cam_dolly; }
+/* the refined cameras' focal scale from the corrections (camera 0's s and
+ * the dolly u), and the dolly's scale of their distances to the pivot */
+double nc_nerf_focal_scale(const nc_nerf_config *c, const float *corr);
+double nc_nerf_dolly_scale(const nc_nerf_config *c, const float *corr);
 
 /* The paper's defaults (Blender scenes): 4096 rays, 64 + 128 samples, PE 10/4,
  * 8x256 skip at 5, view dependence, near 2, far 6, white background. */
@@ -146,6 +157,7 @@ typedef struct nc_nerf {
     nc_buf *g_vd, *g_ray_viewdir;
     int cam_active;          /* this step differentiates the cameras */
     double *cam_centre;      /* cam_gauge: the base cameras' centres [n_cams][3] */
+    float cam_pivot[3];      /* the dolly's pivot: the point nearest the base cameras' optical axes */
     float *h_corr;           /* cam_gauge: the corrections read back [n_cams][NC_CORR_FLOATS] */
     int n_cams, img_w, img_h, channels;
     /* per batch */

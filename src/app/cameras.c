@@ -193,7 +193,11 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     cJSON_AddNumberToObject(root, "cx", c0[2]);
     cJSON_AddNumberToObject(root, "cy", c0[3]);
     cJSON_AddNumberToObject(root, "camera_angle_x", 2.0 * atan(0.5 * sc->w / c0[0]));
-    cJSON_AddNumberToObject(root, "focal_scale", exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]));
+    cJSON_AddNumberToObject(root, "focal_scale", nc_nerf_focal_scale(&n->cfg, corr));
+    if (nc_nerf_cam_dolly(&n->cfg) > 0) { /* the rig's distances to the pivot scaled, the focal with them */
+        cJSON_AddNumberToObject(root, "dolly_scale", nc_nerf_dolly_scale(&n->cfg, corr));
+        cJSON_AddItemToObject(root, "dolly_pivot", cJSON_CreateFloatArray(n->cam_pivot, 3));
+    }
     for (int i = 0; i < nv; i++) {
         const float *w = corr + (size_t)i * NC_CORR_FLOATS, *c = cams + (size_t)i * NC_CAM_FLOATS;
         double ang = sqrt((double)w[0] * w[0] + (double)w[1] * w[1] + (double)w[2] * w[2]) * 57.29577951308232;
@@ -216,7 +220,7 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     /* where a camera given in the capture's frame, never trained (a
      * held-out view), sits in the refined one: the similarity of the given
      * training cameras onto the refined, and the refined lens */
-    double Q[3][3], scl, off[3], fsl = exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]);
+    double Q[3][3], scl, off[3], fsl = nc_nerf_focal_scale(&n->cfg, corr);
     similarity_fit(sc->cams, cams, nv, Q, &scl, off);
     cJSON *ho = cJSON_CreateObject(), *qa = cJSON_CreateArray();
     for (int r = 0; r < 3; r++)
@@ -227,15 +231,17 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     cJSON_AddNumberToObject(ho, "focal_scale", fsl);
     cJSON_AddNumberToObject(ho, "lens", lens); /* the controlled test's focal error, 1 else */
     cJSON_AddItemToObject(root, "held_out", ho);
-    char *js = cJSON_Print(root), path[2100];
+    char *js = cJSON_Print(root), path[2100], dolly[96] = "";
+    if (nc_nerf_cam_dolly(&n->cfg) > 0)
+        snprintf(dolly, sizeof dolly, " (of it x %.4f with the rig's distances to the pivot, the dolly)",
+                 nc_nerf_dolly_scale(&n->cfg, corr));
     cJSON_Delete(root);
     snprintf(path, sizeof path, "%s/cameras.json", run);
     s = js ? nc_write_atomic(path, js, strlen(js)) : nc_set_error(NC_ERR_NOMEM, "out of host memory");
     free(js);
     if (s == NC_OK)
         nc_say(o, "cameras refined: rotation mean %.3f / worst %.3f deg, translation mean %.2f%% / worst %.2f%% of the "
-               "cameras' extent, focal x %.4f; %s\n", rs / nv, rw, 100 * ts / nv, 100 * tw,
-               exp((double)nc_nerf_focal_rate(&n->cfg) * corr[6]), path);
+               "cameras' extent, focal x %.4f%s; %s\n", rs / nv, rw, 100 * ts / nv, 100 * tw, fsl, dolly, path);
     if (s == NC_OK)
         nc_say(o, "held-out cameras go into the refined frame by the training cameras' similarity (scale %.4f, turned "
                "%.3f deg, shifted %.4f) and lens (focal x %.4f): eval and render of a held-out split\n", scl,
@@ -282,6 +288,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     c.cam_lr_half = 0.0f;
     c.cam_c2f = 0; /* the trained scene, every level */
     c.cam_gauge = 0; /* each held-out camera on its own */
+    c.cam_dolly = 0.0f;
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
     nc_nerf *a = NULL;
     long step;
@@ -289,7 +296,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     NC_CHECK(nc_ckpt_read(kpath, &ck));
     const nc_ckpt_tensor *tc = nc_ckpt_find(&ck, "cams.corr");
     /* the training's focal scale, unless placing them applied its lens */
-    float fs = !placed && tc && tc->count > 6 ? expf(nc_nerf_focal_rate(&rc->nerf) * tc->data[6]) : 1.0f;
+    float fs = !placed && tc && tc->count > 7 ? (float)nc_nerf_focal_scale(&rc->nerf, tc->data) : 1.0f;
     nc_ckpt_free(&ck);
     size_t cb = sizeof(float) * NC_CAM_FLOATS * (size_t)nv;
     memcpy(cams, sc->cams, cb);

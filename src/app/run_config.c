@@ -147,6 +147,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
         cJSON_AddNumberToObject(o, "cam_c2f", c->cam_c2f);
         cJSON_AddNumberToObject(o, "cam_c2f_from", c->cam_c2f_from);
         cJSON_AddNumberToObject(o, "cam_gauge", c->cam_gauge);
+        cJSON_AddNumberToObject(o, "cam_dolly", c->cam_dolly);
     }
     cJSON_AddNumberToObject(o, "occ_res", c->occ_res);
     if (c->occ_res > 0) {
@@ -282,6 +283,7 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         INT("cam_c2f", c->cam_c2f = (int)v)
         NUM("cam_c2f_from", c->cam_c2f_from = (float)v)
         INT("cam_gauge", c->cam_gauge = (int)v)
+        NUM("cam_dolly", c->cam_dolly = (float)v)
 #undef NUM
 #undef INT
 #undef NUM_LIMIT

@@ -268,6 +268,19 @@ static void choose_model(nc_trainer *t)
         rc->nerf.cam_focal_rate = rule[f].rate;
         nc_say(t->out, "cameras: focal %s (%s; --set cam_focal_rate=R to choose)\n", rule[f].what, rule[f].why);
     }
+    if (rc->nerf.refine_cams && rc->nerf.cam_dolly < 0) {
+        /* a longer lens with the rig farther from what it looks at gives
+         * the same images but for perspective: the weakest direction the
+         * corrections have, which per-view translations follow only
+         * together (and their penalty and decay hold them back); one
+         * number for it where the focal is refined */
+        int on = nc_nerf_focal_rate(&rc->nerf) > 0 && tr->kind != NC_KIND_FORWARD;
+        rc->nerf.cam_dolly = on ? 1.0f : 0.0f;
+        nc_say(t->out, "cameras: %s (%s; --set cam_dolly=R to choose)\n",
+               on ? "the dolly refined (the rig's distance to where its axes meet, the focal with it) at the poses' rate"
+                  : "no dolly",
+               on ? "views from around the scene: their axes meet" : "the focal held");
+    }
     if (rc->nerf.refine_cams)
         choose_camera_rate(&rc->nerf, tr->kind, t->out);
     if (rc->nerf.refine_cams) {

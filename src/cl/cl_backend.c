@@ -564,8 +564,9 @@ static nc_status cb_points_bwd(nc_backend *be, const nc_points_bwd_params *p, co
 static nc_status cb_cam_correct_fwd(nc_backend *be, const nc_cam_correct_params *p, const nc_cam_correct_fwd_args *a)
 {
     KERNEL("rays", "cam_correct_fwd");
-    NC_CHECK(kargs(be, k, kname_, "iifbbb", p->n_cams, p->shared_focal, (double)p->focal_rate, a->base, a->corr,
-                   a->cams));
+    NC_CHECK(kargs(be, k, kname_, "iifffffbbb", p->n_cams, p->shared_focal, (double)p->focal_rate,
+                   (double)p->dolly_rate, (double)p->pivot[0], (double)p->pivot[1], (double)p->pivot[2], a->base,
+                   a->corr, a->cams));
     RUN1(p->n_cams);
     return NC_OK;
 }
@@ -574,14 +575,15 @@ static nc_status cb_cam_correct_bwd(nc_backend *be, const nc_cam_correct_params 
 {
     {
         KERNEL("rays", "cam_correct_bwd");
-        NC_CHECK(kargs(be, k, kname_, "iiffbbbb", p->n_cams, p->shared_focal, (double)p->l2, (double)p->focal_rate,
-                       a->base, a->corr, a->g_cams, a->g_corr));
+        NC_CHECK(kargs(be, k, kname_, "iiffffffbbbb", p->n_cams, p->shared_focal, (double)p->l2,
+                       (double)p->focal_rate, (double)p->dolly_rate, (double)p->pivot[0], (double)p->pivot[1],
+                       (double)p->pivot[2], a->base, a->corr, a->g_cams, a->g_corr));
         RUN1(p->n_cams);
     }
     if (!p->shared_focal)
         return NC_OK;
     KERNEL("rays", "cam_correct_focal");
-    NC_CHECK(kargs(be, k, kname_, "ifbb", p->n_cams, (double)p->l2, a->corr, a->g_corr));
+    NC_CHECK(kargs(be, k, kname_, "ifibb", p->n_cams, (double)p->l2, p->dolly_rate > 0, a->corr, a->g_corr));
     RUN1(1);
     return NC_OK;
 }

@@ -19,4 +19,9 @@ static inline void nc_cross3(const double a[3], const double b[3], double o[3])
     o[2] = a[0] * b[1] - a[1] * b[0];
 }
 
+/* The point nearest every optical axis of n cameras (3x4 camera-to-world,
+ * 12 doubles each), least squares; the cameras' centroid (returning 0) when
+ * the axes are near parallel or n < 2 (geom.c). */
+int nc_axes_focus(const double *c2w, int n, double x[3]);
+
 #endif

@@ -47,10 +47,6 @@ typedef struct {
  * box of the loaded views (include/nerfcl/scene.h says what each kind gets). */
 nc_status nc_scene_finish(nc_scene *s, const nc_scene_frames *f, const nc_llff_options *o);
 
-/* The point nearest every optical axis of n cameras (3x4 camera-to-world,
- * 12 doubles each), least squares; the cameras' centroid (returning 0) when
- * the axes are near parallel or n < 2. */
-int nc_axes_focus(const double *c2w, int n, double x[3]);
 
 /* A whole file (at most max bytes), malloc'd with a NUL after it. */
 unsigned char *nc_read_file(const char *path, size_t max, size_t *size, nc_status *st);

@@ -26,9 +26,8 @@ int nc_scene_kind_from_name(const char *s)
     return -1;
 }
 
-/* camera i's viewing direction (-back) and centre */
+/* camera i's viewing direction (-back) */
 static void view_dir(const double *m, double d[3]) { d[0] = -m[2], d[1] = -m[6], d[2] = -m[10]; }
-static void centre(const double *m, double c[3]) { c[0] = m[3], c[1] = m[7], c[2] = m[11]; }
 
 nc_scene_kind nc_scene_classify(const double *c2w, int n, double transparent, char *why, size_t len)
 {
@@ -64,43 +63,6 @@ nc_scene_kind nc_scene_classify(const double *c2w, int n, double transparent, ch
     snprintf(why, len, "opaque images; the %d cameras' directions reach %.1f degrees from their mean (over 45: "
              "they look from around the scene, which extends to every distance)", n, worst);
     return NC_KIND_UNBOUNDED;
-}
-
-/* The point nearest every optical axis (least squares); the centroid of the
- * cameras when the axes are (near) parallel.  Returns 1 for the axes' point. */
-int nc_axes_focus(const double *c2w, int n, double x[3])
-{
-    double A[3][3] = {{0}}, b[3] = {0}, c[3] = {0};
-    for (int i = 0; i < n; i++) {
-        double o[3], d[3];
-        centre(c2w + 12 * (size_t)i, o);
-        view_dir(c2w + 12 * (size_t)i, d);
-        nc_normalize3(d);
-        for (int r = 0; r < 3; r++) {
-            c[r] += o[r] / n;
-            for (int k = 0; k < 3; k++) {
-                double P = (r == k) - d[r] * d[k];
-                A[r][k] += P;
-                b[r] += P * o[k];
-            }
-        }
-    }
-    memcpy(x, c, sizeof c);
-    /* Cramer's rule, refused when A is near singular */
-    double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
-                 A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
-    double tr = A[0][0] + A[1][1] + A[2][2];
-    if (n < 2 || !(fabs(det) > 1e-6 * tr * tr * tr))
-        return 0;
-    for (int k = 0; k < 3; k++) {
-        double M[3][3];
-        memcpy(M, A, sizeof M);
-        for (int r = 0; r < 3; r++)
-            M[r][k] = b[r];
-        x[k] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-                M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / det;
-    }
-    return 1;
 }
 
 /* Bounds from camera positions alone (12 doubles per camera): around the

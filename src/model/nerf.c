@@ -1,4 +1,5 @@
 /* The NeRF pipeline; see include/nerfcl/nerf.h. */
+#include "../core/vec3.h"
 #include "nerfcl/nerf.h"
 
 #include <math.h>
@@ -42,6 +43,7 @@ void nc_nerf_config_paper(nc_nerf_config *c)
     c->cam_c2f = -1;
     c->cam_c2f_from = 2.0f;
     c->cam_gauge = 0;
+    c->cam_dolly = -1.0f;
 }
 
 static nc_encode_params enc_pos(const nc_nerf *n, int rows)
@@ -185,6 +187,8 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     if (c->cam_gauge < 0 || c->cam_gauge > 2)
         return nc_set_error(NC_ERR_INVALID, "nerf: cam_gauge is 0 (free), 1 (rigid) or 2 (rigid and scale), not %d",
                             c->cam_gauge);
+    if (!isfinite(c->cam_dolly))
+        return nc_set_error(NC_ERR_INVALID, "nerf: cam_dolly is a rate (0: no dolly), not %g", (double)c->cam_dolly);
     int chunk = c->chunk > 0 && c->chunk < c->n_rays ? c->chunk : c->n_rays;
     if ((c->n_rays + chunk - 1) / chunk > NC_NERF_MAX_PASSES)
         return nc_set_error(NC_ERR_INVALID, "nerf: %d rays in chunks of %d is more than %d passes",
@@ -371,6 +375,47 @@ fail:
     return s;
 }
 
+/* The dolly's pivot: the point nearest every camera's optical axis
+ * (nc_axes_focus, double).  Axes that do not meet (near parallel: a
+ * forward-facing capture, where the focal and the scene's depth trade off
+ * anyway) are refused. */
+static nc_status cam_pivot(const float *cams, int n_cams, float *pivot)
+{
+    double *m = malloc(sizeof(double) * 12 * (size_t)(n_cams > 0 ? n_cams : 1)), x[3];
+    if (!m)
+        return nc_set_error(NC_ERR_NOMEM, "nerf: out of memory for %d cameras", n_cams);
+    for (int i = 0; i < n_cams; i++)
+        for (int k = 0; k < 12; k++)
+            m[12 * (size_t)i + k] = cams[(size_t)i * NC_CAM_FLOATS + 4 + k];
+    int met = nc_axes_focus(m, n_cams, x);
+    free(m);
+    if (!met)
+        return nc_set_error(NC_ERR_INVALID, "nerf: cam_dolly needs cameras whose optical axes meet (an inward-facing "
+                            "capture); these %d are nearly parallel", n_cams);
+    for (int k = 0; k < 3; k++)
+        pivot[k] = (float)x[k];
+    return NC_OK;
+}
+
+double nc_nerf_focal_scale(const nc_nerf_config *c, const float *corr)
+{
+    return exp((double)nc_nerf_focal_rate(c) * corr[6] + (double)nc_nerf_cam_dolly(c) * corr[7]);
+}
+
+double nc_nerf_dolly_scale(const nc_nerf_config *c, const float *corr)
+{
+    return exp((double)nc_nerf_cam_dolly(c) * corr[7]);
+}
+
+/* the camera corrections' parameters as this model applies them */
+static nc_cam_correct_params cam_params(const nc_nerf *n)
+{
+    const nc_nerf_config *c = &n->cfg;
+    nc_cam_correct_params p = {n->n_cams, 1, nc_nerf_cam_l2(c), nc_nerf_focal_rate(c), nc_nerf_cam_dolly(c),
+                               {n->cam_pivot[0], n->cam_pivot[1], n->cam_pivot[2]}};
+    return p;
+}
+
 nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int h, int channels,
                            const float *images)
 {
@@ -410,6 +455,8 @@ nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int
                                 n->cam_m, n->cam_v, (size_t)n_cams * NC_CORR_FLOATS, nc_nerf_cam_lr(&n->cfg),
                                 (uint32_t)(n->cfg.cam_start > 0 ? n->cfg.cam_start : 0), nc_nerf_cam_half(&n->cfg)};
         n->sets[n->n_sets++] = cs;
+        if (nc_nerf_cam_dolly(&n->cfg) > 0)
+            NC_CHECK(cam_pivot(cams, n_cams, n->cam_pivot));
         if (n->cfg.cam_gauge) {
             n->cam_centre = malloc((size_t)n_cams * 3 * sizeof(double));
             n->h_corr = malloc(kb);
@@ -766,7 +813,7 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
     /* camera refinement: this step's cameras from the corrections (the
      * occupancy probes do not use them) */
     n->cam_active = c->refine_cams && n->cams_base && step >= (uint32_t)(c->cam_start > 0 ? c->cam_start : 0);
-    nc_cam_correct_params ccp = {n->n_cams, 1, nc_nerf_cam_l2(c), nc_nerf_focal_rate(c)};
+    nc_cam_correct_params ccp = cam_params(n);
     if (n->cams_base) {
         nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
         NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
@@ -1091,7 +1138,7 @@ nc_status nc_nerf_cameras(nc_nerf *n, float *cams, float *corr)
     if (!n->cams)
         return nc_set_error(NC_ERR_INVALID, "nerf: no training views");
     if (n->cams_base) { /* as the next step will see them */
-        nc_cam_correct_params ccp = {n->n_cams, 1, nc_nerf_cam_l2(&n->cfg), nc_nerf_focal_rate(&n->cfg)};
+        nc_cam_correct_params ccp = cam_params(n);
         nc_cam_correct_fwd_args cfa = {n->cams_base, n->cam_corr, n->cams};
         NC_CHECK(be->cam_correct_fwd(be, &ccp, &cfa));
     }

@@ -438,12 +438,15 @@ static const nc_op_desc op_rays_bwd = {
  * training makes), 1: the extremes in turn per camera (w exactly 0, 1e-5,
  * 0.45 and 0.55 about a series' switch, 3.1 near pi, tau 0; cameras down
  * an axis every other one); d[3] the L2 in hundredths; d[4] the focal's
- * rate in hundredths (0: 1, -1: 0, the focal frozen). */
+ * rate in hundredths (0: 1, -1: 0, the focal frozen); d[5] the dolly's rate
+ * in hundredths (0: none; every camera's u random then, only camera 0's
+ * counting, and without a shared focal none), about a random pivot. */
 static nc_status cam_correct_setup(nc_op_case *c, const nc_shape *s, uint64_t seed, int bwd)
 {
     nc_cam_correct_params *p = &c->p.cam_correct;
     float k = s->d[4] == 0 ? 1.0f : s->d[4] < 0 ? 0.0f : 0.01f * (float)s->d[4];
-    *p = (nc_cam_correct_params){s->d[0], s->d[1], 0.01f * (float)s->d[3], k};
+    *p = (nc_cam_correct_params){s->d[0], s->d[1], 0.01f * (float)s->d[3], k, 0.01f * (float)s->d[5], {0, 0, 0}};
+    nc_fill_uniform(p->pivot, 3, seed, 23, -1.0f, 1.0f);
     float *base = add(c, "base", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
     float *corr = add(c, "corr", NC_F32, NC_IN, (size_t)p->n_cams * NC_CORR_FLOATS);
     nc_fill_uniform(corr, (size_t)p->n_cams * NC_CORR_FLOATS, seed, 21, -1.0f, 1.0f);
@@ -454,7 +457,7 @@ static nc_status cam_correct_setup(nc_op_case *c, const nc_shape *s, uint64_t se
         for (int k = 0; k < 3; k++)
             w[k] *= 0.05f, w[3 + k] *= 0.1f;
         w[6] *= 0.1f;
-        w[7] = 0.0f;
+        w[7] = s->d[5] ? 0.1f * w[7] : 0.0f;
         if (s->d[2]) {
             static const float mag[6] = {0.0f, 1e-5f, 0.45f, 0.55f, 3.1f, 0.01f};
             float n = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
@@ -502,12 +505,15 @@ static double cam_correct_flops(const nc_shape *s) { return 150.0 * s->d[0]; }
 static double cam_correct_bytes(const nc_shape *s) { return 4.0 * (2 * NC_CAM_FLOATS + NC_CORR_FLOATS) * s->d[0]; }
 #define CAM_CORRECT_SHAPES                                                                                       \
     {{{1, 0, 0}}, {{1, 1, 1}}, {{12, 0, 1}}, {{12, 1, 1, 3}}, {{97, 1, 0, 1}}, {{1000, 0, 0, 2}},                   \
-     {{12, 1, 1, 3, 10}}, {{97, 1, 0, 1, -1}}, {{1000, 0, 0, 2, 3}}}
+     {{12, 1, 1, 3, 10}}, {{97, 1, 0, 1, -1}}, {{1000, 0, 0, 2, 3}}, {{12, 1, 1, 3, 10, 50}},                     \
+     {{97, 1, 0, 1, 0, 100}}, {{1, 1, 0, 0, -1, 100}}, {{12, 0, 0, 0, 0, 100}}}
 static const nc_op_desc op_cam_correct_fwd = {
-    "cam_correct_fwd", "n cameras, shared focal, extremes, L2 x 100, focal rate x 100", 9, CAM_CORRECT_SHAPES,
+    "cam_correct_fwd", "n cameras, shared focal, extremes, L2 x 100, focal rate x 100, dolly rate x 100", 13,
+    CAM_CORRECT_SHAPES,
     {{10000, 1, 0}}, cam_correct_fwd_setup, cam_correct_fwd_run, cam_correct_flops, cam_correct_bytes};
 static const nc_op_desc op_cam_correct_bwd = {
-    "cam_correct_bwd", "n cameras, shared focal, extremes, L2 x 100, focal rate x 100", 9, CAM_CORRECT_SHAPES,
+    "cam_correct_bwd", "n cameras, shared focal, extremes, L2 x 100, focal rate x 100, dolly rate x 100", 13,
+    CAM_CORRECT_SHAPES,
     {{10000, 1, 0}}, cam_correct_bwd_setup, cam_correct_bwd_run, cam_correct_flops, cam_correct_bytes};
 
 /* ---- stratified sampling ------------------------------------------------------ */

@@ -622,7 +622,10 @@ void ref_cam_correct_fwd(const nc_cam_correct_params *p, const double *base, con
         const double *b = base + (size_t)c * NC_CAM_FLOATS, *w = corr + (size_t)c * NC_CORR_FLOATS;
         double *o = cams + (size_t)c * NC_CAM_FLOATS, E[3][3];
         ref_rotation(w, E);
-        double e = exp((double)p->focal_rate * (p->shared_focal ? corr[6] : w[6]));
+        /* the dolly (camera 0's u, shared focal only): the centre scaled by
+         * e^(m u) about the pivot, the focal by the same factor */
+        double m = p->shared_focal && p->dolly_rate > 0 ? (double)p->dolly_rate : 0.0;
+        double e = exp((double)p->focal_rate * (p->shared_focal ? corr[6] : w[6]) + m * corr[7]), d = exp(m * corr[7]);
         for (int k = 0; k < NC_CAM_FLOATS; k++)
             o[k] = b[k];
         o[0] = b[0] * e;
@@ -633,7 +636,8 @@ void ref_cam_correct_fwd(const nc_cam_correct_params *p, const double *base, con
                 for (int m = 0; m < 3; m++)
                     o[4 + 4 * i + j] += E[i][m] * b[4 + 4 * m + j];
             }
-            o[4 + 4 * i + 3] = b[4 + 4 * i + 3] + w[3 + i];
+            double ctr = b[4 + 4 * i + 3];
+            o[4 + 4 * i + 3] = (m > 0 ? p->pivot[i] + d * (ctr - p->pivot[i]) : ctr) + w[3 + i];
         }
     }
 }
@@ -648,8 +652,9 @@ void ref_cam_correct_bwd(const nc_cam_correct_params *p, const double *base, con
     memcpy(w, corr, sizeof(double) * nc);
     for (size_t k = 0; k < nc; k++) {
         g_corr[k] = 0;
-        if (k % NC_CORR_FLOATS == 7 || (p->shared_focal && k % NC_CORR_FLOATS == 6 && k != 6))
-            continue; /* unused; a shared focal is camera 0's */
+        int dolly = p->shared_focal && p->dolly_rate > 0;
+        if ((k % NC_CORR_FLOATS == 7 && !(dolly && k == 7)) || (p->shared_focal && k % NC_CORR_FLOATS == 6 && k != 6))
+            continue; /* unused; a shared focal and the dolly are camera 0's */
         double h = 1e-6, keep = w[k];
         w[k] = keep + h;
         ref_cam_correct_fwd(p, base, w, cp);
