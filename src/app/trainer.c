@@ -247,9 +247,10 @@ static void choose_model(nc_trainer *t)
         unbounded_model(&rc->nerf, t->out);
     /* camera refinement only when asked: on both captures posed by
      * structure from motion that were measured, it lowered the held-out
-     * PSNR (COLMAP's forward poses 25.74 -> 24.41 dB at 10 minutes; the
-     * garden's 26.99 -> 25.25 dB at 5, 15% fewer steps): their poses were
-     * already better than what refining them while the scene forms gives */
+     * PSNR, with the held-out cameras placed in the refined frame too
+     * (COLMAP's forward poses 25.82 -> 25.26 dB at 1500 steps; the garden's
+     * 28.69 -> 27.37 at 850): their poses were already better than what
+     * refining them while the scene forms gives */
     if (o->refine >= 0)
         rc->nerf.refine_cams = o->refine;
     if (rc->nerf.refine_cams && rc->nerf.cam_focal_rate < 0) {
@@ -272,14 +273,22 @@ static void choose_model(nc_trainer *t)
         /* a longer lens with the rig farther from what it looks at gives
          * the same images but for perspective: the weakest direction the
          * corrections have, which per-view translations follow only
-         * together (and their penalty and decay hold them back); one
-         * number for it where the focal is refined */
-        int on = nc_nerf_focal_rate(&rc->nerf) > 0 && tr->kind != NC_KIND_FORWARD;
-        rc->nerf.cam_dolly = on ? 1.0f : 0.0f;
-        nc_say(t->out, "cameras: %s (%s; --set cam_dolly=R to choose)\n",
-               on ? "the dolly refined (the rig's distance to where its axes meet, the focal with it) at the poses' rate"
-                  : "no dolly",
-               on ? "views from around the scene: their axes meet" : "the focal held");
+         * together (their penalty and decay hold them back), so one number
+         * for it.  Measured (README, camera refinement): around an object
+         * it brought a +10% focal back to +0.2% in 3000 steps (+4.3%
+         * without); on the garden's exact poses it wandered (focal x 1.023,
+         * held-out -0.8 dB placed): a weakly pinned number that Adam moves
+         * at full rate; forward-facing captures hold the focal */
+        static const struct {
+            float rate;
+            const char *what, *why;
+        } rule[3] = {{1.0f, "the dolly refined (the rig's distance to where its axes meet, the focal with it) at the "
+                            "poses' rate", "an object: a wrong lens shows only in perspective"},
+                     {0.0f, "no dolly", "the focal held"},
+                     {0.0f, "no dolly", "a walk-around: it wanders on exact poses"}};
+        int r = nc_nerf_focal_rate(&rc->nerf) == 0 ? 1 : tr->kind == NC_KIND_OBJECT ? 0 : 2;
+        rc->nerf.cam_dolly = rule[r].rate;
+        nc_say(t->out, "cameras: %s (%s; --set cam_dolly=R to choose)\n", rule[r].what, rule[r].why);
     }
     if (rc->nerf.refine_cams)
         choose_camera_rate(&rc->nerf, tr->kind, t->out);
