@@ -204,9 +204,10 @@ check "export of a forward-facing run: the mesh in the world inside the NDC frus
 # the controlled test at the suite's size (objects at 50x50, 400 steps, 300
 # of them refining): every training camera turned 2 degrees, moved 5% of
 # its distance, focal +10%; refinement must shrink the rotation and centre
-# errors (after a similarity onto the true cameras) and the focal error.
-# Measured here: 1.98 -> 1.90 deg, 0.193 -> 0.172, +10% -> +7.7%; the
-# issue's targets (3x, 2%) are not met at any size yet (README, Measured).
+# errors (after a similarity onto the true cameras) and the focal error
+# at least 3x (the dolly's work). Measured here: 1.98 -> 1.68 deg, 0.193 ->
+# 0.134, +10% -> -2.3% (+8.4% without the dolly: red); at 100x100 and 3000
+# steps the focal comes back within 2% (README, camera refinement).
 "$nerfcl" train "$data" --out "$tmp/pert" --preset fast --downscale 4 --iters 400 --set eval_every=0 --perturb-cameras 2,0.05,0.1 --refine-cameras on > "$tmp/pert.log" 2>&1; rc=$?
 grep '^after a similarity\|^against' "$tmp/pert.log"
 check "perturbed cameras: refinement shrinks the rotation and centre errors, the focal's 3x (the dolly) (exit $rc)" "[ $rc -eq 0 ] && sed -n 's/^after a similarity onto the unperturbed cameras: mean rotation error \([0-9.]*\) deg before, \([0-9.]*\) after; mean centre error \([0-9.]*\) before, \([0-9.]*\) after$/\1 \2 \3 \4/p' $tmp/pert.log | awk '{ exit !(NF == 4 && \$2 < \$1 && \$4 < \$3) }' && sed -n 's/.*focal +\([0-9.]*\)% before, \([-+][0-9.]*\)% after$/\1 \2/p' $tmp/pert.log | awk '{ a = \$2 < 0 ? -\$2 : \$2; exit !(NF == 2 && 3 * a < \$1) }'"
