@@ -193,9 +193,11 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     cJSON_AddNumberToObject(root, "cx", c0[2]);
     cJSON_AddNumberToObject(root, "cy", c0[3]);
     cJSON_AddNumberToObject(root, "camera_angle_x", 2.0 * atan(0.5 * sc->w / c0[0]));
-    cJSON_AddNumberToObject(root, "focal_scale", nc_nerf_focal_scale(&n->cfg, corr));
-    if (nc_nerf_cam_dolly(&n->cfg) > 0) { /* the rig's distances to the pivot scaled, the focal with them */
-        cJSON_AddNumberToObject(root, "dolly_scale", nc_nerf_dolly_scale(&n->cfg, corr));
+    double fsl = nc_nerf_focal_scale(&n->cfg, corr), dsl = nc_nerf_dolly_scale(&n->cfg, corr);
+    int dolly_on = nc_nerf_cam_dolly(&n->cfg) > 0;
+    cJSON_AddNumberToObject(root, "focal_scale", fsl);
+    if (dolly_on) { /* the rig's distances to the pivot scaled, the focal with them */
+        cJSON_AddNumberToObject(root, "dolly_scale", dsl);
         cJSON_AddItemToObject(root, "dolly_pivot", cJSON_CreateFloatArray(n->cam_pivot, 3));
     }
     for (int i = 0; i < nv; i++) {
@@ -220,7 +222,7 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     /* where a camera given in the capture's frame, never trained (a
      * held-out view), sits in the refined one: the similarity of the given
      * training cameras onto the refined, and the refined lens */
-    double Q[3][3], scl, off[3], fsl = nc_nerf_focal_scale(&n->cfg, corr);
+    double Q[3][3], scl, off[3];
     similarity_fit(sc->cams, cams, nv, Q, &scl, off);
     cJSON *ho = cJSON_CreateObject(), *qa = cJSON_CreateArray();
     for (int r = 0; r < 3; r++)
@@ -232,9 +234,8 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
     cJSON_AddNumberToObject(ho, "lens", lens); /* the controlled test's focal error, 1 else */
     cJSON_AddItemToObject(root, "held_out", ho);
     char *js = cJSON_Print(root), path[2100], dolly[96] = "";
-    if (nc_nerf_cam_dolly(&n->cfg) > 0)
-        snprintf(dolly, sizeof dolly, " (of it x %.4f with the rig's distances to the pivot, the dolly)",
-                 nc_nerf_dolly_scale(&n->cfg, corr));
+    if (dolly_on)
+        snprintf(dolly, sizeof dolly, " (of it x %.4f with the rig's distances to the pivot, the dolly)", dsl);
     cJSON_Delete(root);
     snprintf(path, sizeof path, "%s/cameras.json", run);
     s = js ? nc_write_atomic(path, js, strlen(js)) : nc_set_error(NC_ERR_NOMEM, "out of host memory");

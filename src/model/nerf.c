@@ -376,9 +376,9 @@ fail:
 }
 
 /* The dolly's pivot: the point nearest every camera's optical axis
- * (nc_axes_focus, double).  Axes that do not meet (near parallel: a
- * forward-facing capture, where the focal and the scene's depth trade off
- * anyway) are refused. */
+ * (nc_axes_focus, double).  Axes nc_axes_focus finds parallel are refused;
+ * a forward-facing capture's usually pass (they meet far ahead), but the
+ * trainer never chooses the dolly there (the focal is held). */
 static nc_status cam_pivot(const float *cams, int n_cams, float *pivot)
 {
     double *m = malloc(sizeof(double) * 12 * (size_t)(n_cams > 0 ? n_cams : 1)), x[3];
