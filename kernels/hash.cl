@@ -112,7 +112,7 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
         vstore8(nc_corner_w8(f), 0, w);
         __global const float *tl = table + ((size_t)l << log2_size) * 2;
         for (int j = 0; j < 8; j++)
-            a += w[j] * vload2(idx[j], tl);
+            a = fma((float2)(w[j]), vload2(idx[j], tl), a); /* fma: the same bits as hash_fwd8 on any device */
         vstore2(lw * a, 0, o);
         return;
     }
@@ -125,6 +125,70 @@ __kernel void hash_fwd(int n, int levels, int feats, int log2_size, int16 res_v,
     }
     for (int q = 0; q < feats; q++)
         o[q] = lw * acc[q];
+}
+
+/* The CPU's form of hash_fwd for 2 features: one work-item per (level, 8
+ * consecutive points), the points in the lanes of 8-wide vectors.  PoCL
+ * runs hash_fwd's work-items as scalar code, where each point's cell,
+ * corner slots and weights cost more than its lookups; here they are vector
+ * operations over 8 points.  Per point the same operations in the same order
+ * as hash_fwd (nc_hash_cell, NC_HASH_INDEX, nc_corner_w8's products, the
+ * fmas corner by corner), so the same bits; lanes past n repeat point n - 1
+ * and are not stored. */
+__kernel void hash_fwd8(int n, int levels, int log2_size, int16 res_v, float bx, float by, float bz, float bsize,
+                        float c2f, __global const float *x, __global const float *table, __global float *out)
+{
+    int runs = (n + 7) / 8, gid = get_global_id(0);
+    if (gid >= runs * levels)
+        return;
+    int l = gid / runs, i0 = (gid % runs) * 8; /* level-major, as hash_fwd */
+    int res_a[16];
+    vstore16(res_v, 0, res_a);
+    int res = res_a[l];
+    float p[3][8];
+    for (int k = 0; k < 8; k++) {
+        __global const float *xi = x + 3 * (size_t)min(i0 + k, n - 1);
+        p[0][k] = xi[0], p[1][k] = xi[1], p[2][k] = xi[2];
+    }
+    float bm[3] = {bx, by, bz};
+    uint8 c[3];
+    float8 f[3], g[3]; /* g: 1 - f */
+    for (int a = 0; a < 3; a++) { /* nc_hash_cell, lane-wise */
+        float8 u = vload8(0, p[a]);
+        u = (u - bm[a]) / bsize;
+        u = select(select(u, (float8)(1.0f), isgreater(u, (float8)(1.0f))), (float8)(0.0f), isless(u, (float8)(0.0f)));
+        float8 pos = u * (float)res;
+        int8 ci = convert_int8(floor(pos));
+        ci = select(ci, (int8)(res - 1), ci >= (int8)(res));
+        c[a] = as_uint8(ci);
+        f[a] = pos - convert_float8(ci);
+        g[a] = 1.0f - f[a];
+    }
+    uint T = 1u << log2_size;
+    ulong s = (ulong)res + 1;
+    __global const float *tl = table + ((size_t)l << log2_size) * 2;
+    float8 ax = (float8)(0.0f), ay = (float8)(0.0f);
+    for (int j = 0; j < 8; j++) {
+        uint8 cx = c[0] + (uint)(j & 1), cy = c[1] + (uint)(j >> 1 & 1), cz = c[2] + (uint)(j >> 2 & 1);
+        uint idx[8];
+        vstore8(NC_HASH_INDEX(T, s, cx, cy, cz), 0, idx);
+        float8 w = ((j & 1) ? f[0] : g[0]) * ((j & 2) ? f[1] : g[1]) * ((j & 4) ? f[2] : g[2]);
+        float v[2][8];
+        for (int k = 0; k < 8; k++) {
+            float2 t = vload2(idx[k], tl);
+            v[0][k] = t.x, v[1][k] = t.y;
+        }
+        ax = fma(w, vload8(0, v[0]), ax);
+        ay = fma(w, vload8(0, v[1]), ay);
+    }
+    float lw = nc_level_w(c2f, l);
+    ax *= lw;
+    ay *= lw;
+    float o[2][8];
+    vstore8(ax, 0, o[0]);
+    vstore8(ay, 0, o[1]);
+    for (int k = 0; k < 8 && i0 + k < n; k++)
+        vstore2((float2)(o[0][k], o[1][k]), 0, out + (size_t)(i0 + k) * levels * 2 + l * 2);
 }
 
 /* add q (two's complement) to the 64-bit little-endian pair at a; owned:

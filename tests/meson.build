@@ -45,6 +45,15 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   endforeach
 endforeach
 
+# the hash forward's other form (a work-item per point and level, the GPUs'):
+# the CPU's default is hash_fwd8 (8 points a work-item) for 2 features
+hash1_env = environment()
+hash1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+hash1_env.set('NERFCL_HASH_FWD8', '0')
+test('ops-hash_fwd-per-point', test_ops, args : ['hash_fwd'], env : hash1_env, suite : 'ops', timeout : 900)
+test('oclgrind-hash_fwd-per-point', oclgrind_sh, args : [test_ops, 'hash_fwd'], env : hash1_env, suite : 'oclgrind',
+     timeout : 900)
+
 test('grad', executable('test_grad', 'test_grad.c', dependencies : harness_dep),
      env : test_env, suite : 'grad', timeout : 600)
 test('numerics', executable('test_numerics', 'test_numerics.c', dependencies : harness_dep),

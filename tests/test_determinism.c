@@ -93,6 +93,42 @@ static void hash_runs_identical(void)
         nc_backend_destroy(be[k]);
 }
 
+/* The hash forward for 2 features has two forms (kernels/hash.cl): a
+ * work-item per point and level (GPUs), 8 points a work-item in vector lanes
+ * (CPUs): the same operations per point, so the same bits, on every shape. */
+static void hash_fwd_forms_identical(void)
+{
+    const nc_op_desc *op = NULL;
+    for (int i = 0; nc_op_descs[i]; i++)
+        if (!strcmp(nc_op_descs[i]->name, "hash_fwd"))
+            op = nc_op_descs[i];
+    nc_backend *be[2];
+    for (int k = 0; k < 2; k++) {
+        setenv("NERFCL_HASH_FWD8", k ? "1" : "0", 1);
+        be[k] = th_open_cl(NULL, 0);
+    }
+    unsetenv("NERFCL_HASH_FWD8");
+    for (int s = 0; s < op->n_test_shapes; s++) {
+        nc_op_case c = {0};
+        c.op = op;
+        c.shape = op->test_shapes[s];
+        op->setup(&c, &c.shape, 6);
+        void *o[2][NC_CASE_MAX_T] = {{0}};
+        int ok = th_run_case(be[0], &c, TH_FILL_CL_A, o[0]) == 0 && th_run_case(be[1], &c, TH_FILL_CL_B, o[1]) == 0;
+        for (int t = 0; t < c.n_t && ok; t++)
+            if (c.t[t].role != NC_IN)
+                ok &= memcmp(o[0][t], o[1][t], c.t[t].count * 4) == 0;
+        char name[256];
+        nc_op_shape_str(&c, name, sizeof name);
+        CHECK(ok, "%s: hash_fwd and hash_fwd8 give the same bits", name);
+        for (int k = 0; k < 2; k++)
+            th_free_outputs(&c, o[k]);
+        nc_op_case_free(&c);
+    }
+    for (int k = 0; k < 2; k++)
+        nc_backend_destroy(be[k]);
+}
+
 int main(void)
 {
     philox_kat();
@@ -100,6 +136,7 @@ int main(void)
     nc_backend *wg8 = th_open_cl(NULL, 8), *wg32 = th_open_cl(NULL, 32);
     kernel_rng_matches_host(cl);
     hash_runs_identical();
+    hash_fwd_forms_identical();
     for (int i = 0; nc_op_descs[i]; i++) {
         const nc_op_desc *op = nc_op_descs[i];
         /* a mid-sized shape with tails: the third test shape */

@@ -338,9 +338,17 @@ static void hash_res(const nc_hash_params *p, int r[16])
 static nc_status cb_hash_fwd(nc_backend *be, const nc_hash_params *p, const nc_hash_fwd_args *a)
 {
     NC_CHECK(hash_check(p));
-    KERNEL("hash", "hash_fwd");
     int r[16];
     hash_res(p, r);
+    if (p->feats == 2 && CLB(be)->cl->tun.hash_fwd8) { /* 8 points a work-item (kernels/hash.cl) */
+        KERNEL("hash", "hash_fwd8");
+        NC_CHECK(kargs(be, k, kname_, "iiiRfffffbbb", p->n, p->levels, p->log2_size, r, (double)p->box_min[0],
+                       (double)p->box_min[1], (double)p->box_min[2], (double)p->box_size, (double)p->c2f, a->x,
+                       a->table, a->out));
+        RUN1(cdiv((size_t)p->n, 8) * p->levels);
+        return NC_OK;
+    }
+    KERNEL("hash", "hash_fwd");
     NC_CHECK(kargs(be, k, kname_, "iiiiRfffffbbb", HASH_ARGS(p, r), a->x, a->table, a->out));
     RUN1((size_t)p->n * p->levels);
     return NC_OK;

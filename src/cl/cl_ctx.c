@@ -188,6 +188,7 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg2d[1] = 4;
         c->tun.wg_fused = 0; /* 24 KB of private rows per work-item: GEMMs suit a GPU */
         c->tun.hash_run = 16; /* many work-items, atomics */
+        c->tun.hash_fwd8 = 0; /* a work-item per point and level: the lanes are work-items */
     } else {
         /* PoCL: work-items of a group become the vectorized loop.  The
          * register block follows the device's native float vector: 16
@@ -208,6 +209,7 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg_fused = 1; /* measured on PoCL 3.1: 1 beats 4, 16 and 256 by 5-20% */
         c->tun.hash_run = 0;  /* a level per work-item, no atomics: hash_bwd_scatter 17.6 s against 30.0 s
                                  (runs of 16) over 300 fast steps at 100x100, PoCL 3.1, 2 cores */
+        c->tun.hash_fwd8 = 1; /* PoCL runs a work-item as scalar code: 8 points in its vector lanes */
     }
 }
 
@@ -376,6 +378,8 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
         c->tun.kchunk = env.kchunk > 0 ? env.kchunk : 1024;
     if (env.hash_run) /* 1 .. 256: the hash backward's run; -1: a level per work-item (bench, tests) */
         c->tun.hash_run = env.hash_run < 0 ? 0 : env.hash_run;
+    if (env.hash_fwd8 >= 0)
+        c->tun.hash_fwd8 = env.hash_fwd8;
     if (c->tun.hash_run < 0 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
     const char *e = env.tune;
@@ -458,7 +462,7 @@ uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
     h = nc_fnv1a(h, c->extra_build, strlen(c->extra_build) + 1);
     const nc_cl_tunables *t = &c->tun;
     long v[] = {t->TM, t->VW, t->VN, (long)t->wg1d, (long)t->wg_fused, (long)t->wg2d[0], (long)t->wg2d[1],
-                t->kchunk, t->hash_run};
+                t->kchunk, t->hash_run, t->hash_fwd8};
     h = nc_fnv1a(h, v, sizeof v);
     for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
         char *txt = load_source(s->name);

@@ -24,6 +24,8 @@ typedef struct {
     int kchunk;     /* batch rows per weight-gradient partial sum */
     int hash_run;   /* consecutive samples per work-item of the hash backward (summed privately
                        while they share a cell; 1: one work-item per sample) */
+    int hash_fwd8;  /* 1: the hash forward for 2 features as hash_fwd8 (8 points a work-item, in
+                       vector lanes), 0: hash_fwd (a work-item per point and level); same bits */
 } nc_cl_tunables;
 
 typedef struct {

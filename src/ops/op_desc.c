@@ -1242,13 +1242,13 @@ static double hash_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (3 + s->d[1
     {{1, 1, 2, 10, 4, 0}}, {{7, 4, 2, 12, 8, 1}}, {{93, 8, 4, 14, 16, 1}}, {{93, 2, 8, 8, 3, 0}},       \
     {{1000, 3, 1, 20, 2, 0}}, {{4096, 16, 2, 16, 16, 0}}, {{65536, 16, 2, 18, 16, 1}},                  \
     {{1000, 8, 2, 12, 4, 1, 1}}, {{12288, 16, 2, 16, 16, 0, 1}}, {{93, 8, 4, 14, 16, 1, 2}},           \
-    {{1000, 8, 2, 12, 4, 1, 3}}
+    {{1000, 8, 2, 12, 4, 1, 3}}, {{1003, 8, 2, 12, 4, 0, 3}}
 #define HASH_SHAPES {HASH_SHAPE_LIST}
 static const nc_op_desc op_hash_fwd = {
-    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
+    "hash_fwd", "n, levels, feats, log2_size, base_res (growth 1.5), -, 1: points along rays + 2: coarse to fine", 12, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_fwd_setup, hash_fwd_run, hash_flops, hash_bytes};
 static const nc_op_desc op_hash_dx = {
-    "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 11, HASH_SHAPES,
+    "hash_dx", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine", 12, HASH_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_dx_setup, hash_dx_run, hash_flops, hash_bytes};
 /* the backward's also: 4: a NaN in dout, 8: a value past the fixed point's
  * range (both the merged path of 2 features and the per-sample one of 8) */
@@ -1256,7 +1256,7 @@ static const nc_op_desc op_hash_dx = {
     {HASH_SHAPE_LIST, {{1000, 8, 2, 12, 4, 0, 5}}, {{1000, 8, 2, 12, 4, 1, 9}}, {{93, 2, 8, 8, 3, 0, 4}}, \
      {{93, 2, 8, 8, 3, 1, 8}}}
 static const nc_op_desc op_hash_bwd = {
-    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine + 4: a NaN in dout + 8: one past 2^22", 15, HASH_BWD_SHAPES,
+    "hash_bwd", "n, levels, feats, log2_size, base_res (growth 1.5), accum, 1: points along rays + 2: coarse to fine + 4: a NaN in dout + 8: one past 2^22", 16, HASH_BWD_SHAPES,
     {{262144, 16, 2, 19, 16, 0}}, hash_bwd_setup, hash_bwd_run, hash_flops, hash_bytes};
 
 /* ---- occupancy grid ----------------------------------------------------------- */
