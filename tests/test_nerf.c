@@ -529,6 +529,36 @@ static void test_cam_grad(nc_backend **bes, const float *cams, int ncam, int w, 
     }
 }
 
+/* The dolly needs a pivot where the optical axes meet: cameras that all
+ * look the same way (a rig slid sideways, axes parallel) are refused with
+ * one line saying so; the same cameras without the dolly are accepted. */
+static void test_dolly_refusal(nc_backend *be, const float *cams, int ncam, int w, int h, const float *img)
+{
+    float *par = malloc(sizeof(float) * (size_t)ncam * NC_CAM_FLOATS);
+    memcpy(par, cams, sizeof(float) * (size_t)ncam * NC_CAM_FLOATS);
+    for (int i = 0; i < ncam; i++) {
+        float *m = par + (size_t)i * NC_CAM_FLOATS + 4; /* camera to world, 3 x 4: identity, slid along x */
+        const float row[3][4] = {{1, 0, 0, 0.2f * (float)i - 0.5f}, {0, 1, 0, 0.1f}, {0, 0, 1, 4.0f}};
+        memcpy(m, row, sizeof row);
+    }
+    nc_nerf_config cfg;
+    cam_test_config(&cfg, 37);
+    for (int dolly = 0; dolly < 2; dolly++) {
+        cfg.cam_dolly = (float)dolly;
+        nc_nerf *n;
+        CHECK(nc_nerf_create(be, &cfg, &n) == NC_OK, "%s", nc_last_error());
+        nc_status st = nc_nerf_set_data(n, par, ncam, w, h, 4, img);
+        const char *msg = nc_last_error();
+        if (dolly)
+            CHECK(st != NC_OK && strstr(msg, "cam_dolly") && strstr(msg, "parallel") && !strchr(msg, '\n'),
+                  "parallel optical axes with the dolly: refused in one line (%s)", st == NC_OK ? "accepted" : msg);
+        else
+            CHECK(st == NC_OK, "the same cameras without the dolly are accepted (%s)", st == NC_OK ? "ok" : msg);
+        nc_nerf_destroy(n);
+    }
+    free(par);
+}
+
 /* The cameras' rate halved every cam_lr_half steps after cam_start: two
  * models alike but for it (1 step, and none), their first update at step 3
  * from zero corrections: the decayed one moves exactly 2^-3 as far (Adam's
@@ -591,6 +621,7 @@ int main(void)
         nc_nerf_destroy(nb);
     }
     test_cam_grad(bes, cams, NCAM, W, H, img);
+    test_dolly_refusal(bes[1], cams, NCAM, W, H, img);
     test_cam_decay(bes, cams, NCAM, W, H, img);
     test_cam_gauge(bes, cams, NCAM, W, H, img);
     nc_nerf *n[2];
