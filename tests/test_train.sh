@@ -59,6 +59,8 @@ check "nan_policy skip: step 5 skipped, the run finishes (exit $rc: $(cat $tmp/n
 check "after a skipped step the weights are finite and render (exit $rc)" "[ $rc -eq 0 ] && grep -q 'psnr [0-9][0-9.]* dB' $tmp/nanskip.eval && ! grep -qi 'psnr -*nan' $tmp/nanskip.eval"
 "$nerfcl" eval "$tmp/a" --limit 2 > "$tmp/e.log" 2>&1; rc=$?
 check "eval writes RUN/eval.json with psnr and ssim (exit $rc)" "[ $rc -eq 0 ] && grep -q '\"ssim\"' $tmp/a/eval.json && grep -q '\"psnr\"' $tmp/a/eval.json && [ -f $tmp/a/eval_test/r_0.png ]"
+"$nerfcl" eval "$tmp/a" --limit 2 --align-steps 3 > "$tmp/ea.log" 2>&1; rc=$?
+check "eval --align-steps aligns a run that did not refine its cameras too; plain eval does not (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (3 steps each, the scene frozen): psnr' $tmp/ea.log && grep -q 'psnr_aligned' $tmp/a/eval.json && ! grep -q 'aligned' $tmp/e.log"
 # before the first held-out evaluation the progress line shows "-", not "nan"
 "$nerfcl" train "$data" --out "$tmp/noval" $tiny --set eval_every=1000 --iters 2 > "$tmp/noval.log" 2>&1; rc=$?
 check "no held-out PSNR yet reads 'val -' (exit $rc)" "[ $rc -eq 0 ] && grep -q 'val -  ' $tmp/noval.log && ! grep -qi 'nan' $tmp/noval.log"
@@ -84,6 +86,7 @@ bad() { # name, expected-substring, command...
     err=$("$@" 2>&1 >/dev/null); rc=$?
     check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
 }
+bad "eval --align-steps below 0" "--align-steps -3: a whole number of steps" "$nerfcl" eval "$tmp/a" --align-steps -3
 # grids sized by the scene: the same scene at 50x50 and 100x100 picks
 # different finest levels, tables and occupancy grids (printed, and in
 # config.json); at 200x200 it asks for more than the caps (512, 2^16, 64^3)

@@ -23,7 +23,7 @@ void nc_render_defaults(nc_render_opts *o)
     memset(o, 0, sizeof *o);
     o->split = "test";
     o->frames = 60;
-    o->align_steps = 100;
+    o->align_steps = -1; /* 100 for a run that refined its cameras, else off */
 }
 
 /* ground truth of view i as RGB composited on bg */
@@ -187,10 +187,14 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         memcpy(j.given, sc->cams, sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
         placed = nc_cameras_place(o->run, sc, j.given, nv, out);
     }
-    int align = o->eval && held_out && o->align_steps > 0;
+    /* aligned: by default a run that refined its cameras (its held-out ones
+     * were never trained); asked for, any run's (like against like: the
+     * capture's held-out poses carry its errors with or without refinement) */
+    int steps = o->align_steps >= 0 ? o->align_steps : rc->nerf.refine_cams ? 100 : 0;
+    int align = o->eval && !path && strcmp(split, "train") && steps > 0;
     if (align) {
         j.acams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
-        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, o->align_steps, placed, j.acams)
+        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, steps, placed, j.acams)
                     : nc_set_error(NC_ERR_NOMEM, "out of host memory");
         if (s != NC_OK)
             return job_free(&j, s);
@@ -288,7 +292,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     if (align) {
         cJSON_AddNumberToObject(j.root, "psnr_aligned", asum / nv);
         cJSON_AddNumberToObject(j.root, "ssim_aligned", assum / nv);
-        cJSON_AddNumberToObject(j.root, "align_steps", o->align_steps);
+        cJSON_AddNumberToObject(j.root, "align_steps", steps);
     }
     cJSON_AddNumberToObject(j.root, "seconds_per_frame", trender / nv);
     cJSON_AddNumberToObject(j.root, "rays_per_second", rays_s);
@@ -317,7 +321,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
                    gssum / nv);
         if (align)
             nc_say(out, "with the held-out cameras aligned (%d steps each, the scene frozen): psnr %.2f dB, ssim %.4f; "
-                   "without: %.2f dB (the first line)\n", o->align_steps, asum / nv, assum / nv, sum / nv);
+                   "without: %.2f dB (the first line)\n", steps, asum / nv, assum / nv, sum / nv);
     } else
         nc_say(out, "%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                j.r.step, sum / nv, trender / nv, sc->w, sc->h, rays_s);

@@ -21,7 +21,8 @@ typedef struct {
     int frames;         /* of a generated path */
     int depth, opacity; /* also write these */
     int downscale;      /* 0: the training's */
-    int align_steps;    /* eval of a run that refined its cameras: steps per held-out camera (0: off) */
+    int align_steps;    /* eval: steps per held-out camera's alignment (0: off; -1: 100 for a run that
+                           refined its cameras, else off) */
 } nc_render_opts;
 
 void nc_render_defaults(nc_render_opts *o);

@@ -351,7 +351,8 @@ static void usage_render(FILE *f)
                "                          [--align-steps N] [--camera FILE.json]\n"
                "--camera: one view from {\"c2w\": [3x4 row-major], \"fx\", \"fy\", \"w\", \"h\"} (the viewer's camera).\n"
                "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
-               "scene frozen (N steps, 100; 0: off) and reports the PSNR with and without that alignment.\n");
+               "scene frozen (N steps, 100; 0: off) and reports the PSNR with and without that alignment;\n"
+               "--align-steps N > 0 does the same for a run that did not (a like-for-like comparison).\n");
 }
 
 static int render_or_eval(int argc, char **argv, int eval)
@@ -379,8 +380,15 @@ static int render_or_eval(int argc, char **argv, int eval)
             o.frames = atoi(v);
         else if (OPT("--downscale"))
             o.downscale = atoi(v);
-        else if (OPT("--align-steps"))
-            o.align_steps = atoi(v);
+        else if (OPT("--align-steps")) {
+            char *end;
+            long n = strtol(v, &end, 10);
+            if (*end || end == v || n < 0 || n > 100000) {
+                fprintf(stderr, "nerfcl: --align-steps %s: a whole number of steps, 0..100000\n", v);
+                return 2;
+            }
+            o.align_steps = (int)n;
+        }
         else if (!strcmp(a, "--depth"))
             o.depth = 1;
         else if (!strcmp(a, "--opacity"))
