@@ -62,6 +62,28 @@ inline void nc_hash_cell(__global const float *x, float3 bmin, float bsize, int 
     }
 }
 
+/* nc_hash_cell for the 8 points from i, lane-wise (lanes past n repeat point
+ * n - 1), into cb / fb as [axis][lane]: the same operations per point, so
+ * the same cells and fractions */
+inline void nc_hash_cell8(__global const float *x, int i, int n, float3 bmin, float bsize, int res, uint *cb,
+                          float *fb)
+{
+    float p[3][8], bm[3] = {bmin.x, bmin.y, bmin.z};
+    for (int k = 0; k < 8; k++) {
+        __global const float *xi = x + 3 * (size_t)min(i + k, n - 1);
+        p[0][k] = xi[0], p[1][k] = xi[1], p[2][k] = xi[2];
+    }
+    for (int a = 0; a < 3; a++) {
+        float8 u = (vload8(0, p[a]) - bm[a]) / bsize;
+        u = select(select(u, (float8)(1.0f), isgreater(u, (float8)(1.0f))), (float8)(0.0f), isless(u, (float8)(0.0f)));
+        float8 pos = u * (float)res;
+        int8 ci = convert_int8(floor(pos));
+        ci = select(ci, (int8)(res - 1), ci >= (int8)(res));
+        vstore8(as_uint8(ci), a, cb);
+        vstore8(pos - convert_float8(ci), a, fb);
+    }
+}
+
 /* level l's resolution, and the cell and fractions of point x there */
 inline int nc_hash_point(int16 res_v, int l, __global const float *x, float3 bmin, float bsize, uint *c, float *f)
 {
@@ -153,7 +175,7 @@ __kernel void hash_fwd8(int n, int levels, int log2_size, int16 res_v, float bx,
     float bm[3] = {bx, by, bz};
     uint8 c[3];
     float8 f[3], g[3]; /* g: 1 - f */
-    for (int a = 0; a < 3; a++) { /* nc_hash_cell, lane-wise */
+    for (int a = 0; a < 3; a++) { /* nc_hash_cell8 in registers (through its arrays: 10% slower here) */
         float8 u = vload8(0, p[a]);
         u = (u - bm[a]) / bsize;
         u = select(select(u, (float8)(1.0f), isgreater(u, (float8)(1.0f))), (float8)(0.0f), isless(u, (float8)(0.0f)));
@@ -292,10 +314,14 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
     int res_a[16];
     vstore16(res_v, 0, res_a);
     int have = 0, res = res_a[l]; /* the level's resolution, for every sample */
+    uint cb[24];
+    float fb[24];
     for (int i = i0; i < i1; i++) {
-        uint c[3];
-        float f[3];
-        nc_hash_cell(x + 3 * (size_t)i, (float3)(bx, by, bz), bsize, res, c, f);
+        int k = (i - i0) & 7;
+        if (k == 0)
+            nc_hash_cell8(x, i, i1, (float3)(bx, by, bz), bsize, res, cb, fb);
+        uint c[3] = {cb[k], cb[8 + k], cb[16 + k]};
+        float f[3] = {fb[k], fb[8 + k], fb[16 + k]};
         __global const float *g = dout + (size_t)i * levels * feats + l * feats;
         if (feats > NC_HASH_MERGE_FEATS) { /* one add per sample and corner */
             for (int j = 0; j < 8; j++) {
