@@ -66,11 +66,9 @@ def per_sample(cfg, table_floats, samples_per_step):
     mac = sum(a * b for a, b in layers)
     acts = sum(b for _, b in layers)             # every layer's output, kept for the backward
     per_step_table = table_floats / samples_per_step
-    return {
+    work = {
         # gathers: 8 corners x features per level; 3 weights per corner; writes L x F features
         "hash_fwd": {"flops": L * (8 * F * 2 + 8 * 3), "bytes": 4 * (3 + corners + L * F), "gathers": corners},
-        # the CPU's form of the same forward (8 points a work-item): the same work per sample
-        "hash_fwd8": {"flops": L * (8 * F * 2 + 8 * 3), "bytes": 4 * (3 + corners + L * F), "gathers": corners},
         # every corner's feature gradient added in 64-bit fixed point: on a CPU one read-modify-write of the
         # pair (a level a work-item, no atomics), on a GPU two 32-bit atomics
         "hash_bwd_scatter": {"flops": corners * 2, "bytes": 4 * (3 + L * F) + 16 * corners, "gathers": corners},
@@ -83,6 +81,8 @@ def per_sample(cfg, table_floats, samples_per_step):
         # the backward's compaction: every saved activation, the encodings, t and delta, read and written
         "gather_rows": {"flops": 0, "bytes": 8 * (acts + L * F + sh + 2)},
     }
+    work["hash_fwd8"] = work["hash_fwd"]  # the CPU's form of the same forward (8 points a work-item)
+    return work
 
 
 # kernels that run over the samples before each ray's termination only (the rest are dropped first)

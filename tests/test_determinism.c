@@ -46,6 +46,38 @@ static void kernel_rng_matches_host(nc_backend *cl)
     free(nr); free(fr); free(t);
 }
 
+/* every test shape of op_name on the backends be[0..nb) (at most 8, each
+ * destroyed after): the outputs must be the same bits as be[0]'s */
+static void same_bits_on_backends(const char *op_name, nc_backend **be, int nb, uint64_t seed, const char *what)
+{
+    const nc_op_desc *op = NULL;
+    for (int i = 0; nc_op_descs[i]; i++)
+        if (!strcmp(nc_op_descs[i]->name, op_name))
+            op = nc_op_descs[i];
+    for (int s = 0; s < op->n_test_shapes; s++) {
+        nc_op_case c = {0};
+        c.op = op;
+        c.shape = op->test_shapes[s];
+        op->setup(&c, &c.shape, seed);
+        void *o[8][NC_CASE_MAX_T] = {{0}};
+        int ok = 1;
+        for (int k = 0; k < nb; k++) /* the first with one NaN fill, the rest with another */
+            ok &= th_run_case(be[k], &c, k ? TH_FILL_CL_B : TH_FILL_CL_A, o[k]) == 0;
+        for (int k = 1; k < nb && ok; k++)
+            for (int t = 0; t < c.n_t; t++)
+                if (c.t[t].role != NC_IN)
+                    ok &= memcmp(o[0][t], o[k][t], c.t[t].count * 4) == 0;
+        char name[256];
+        nc_op_shape_str(&c, name, sizeof name);
+        CHECK(ok, "%s: %s give the same bits", name, what);
+        for (int k = 0; k < nb; k++)
+            th_free_outputs(&c, o[k]);
+        nc_op_case_free(&c);
+    }
+    for (int k = 0; k < nb; k++)
+        nc_backend_destroy(be[k]);
+}
+
 /* The hash backward sums a run of samples that share a cell privately
  * (NERFCL_HASH_RUN, 16 on GPUs) before its atomic adds, or a work-item owns
  * a level and adds without atomics (-1, CPUs' default): integer sums, so the
@@ -53,10 +85,6 @@ static void kernel_rng_matches_host(nc_backend *cl)
  * work-group size (7, 128). */
 static void hash_runs_identical(void)
 {
-    const nc_op_desc *op = NULL;
-    for (int i = 0; nc_op_descs[i]; i++)
-        if (!strcmp(nc_op_descs[i]->name, "hash_bwd"))
-            op = nc_op_descs[i];
     const char *runs[4] = {"1", "7", "64", "-1"};
     nc_backend *be[7];
     be[0] = th_open_cl(NULL, 0);
@@ -67,30 +95,9 @@ static void hash_runs_identical(void)
     unsetenv("NERFCL_HASH_RUN");
     be[5] = th_open_cl(NULL, 7);
     be[6] = th_open_cl(NULL, 128);
-    for (int s = 0; s < op->n_test_shapes; s++) {
-        nc_op_case c = {0};
-        c.op = op;
-        c.shape = op->test_shapes[s];
-        op->setup(&c, &c.shape, 5);
-        void *o[7][NC_CASE_MAX_T] = {{0}};
-        int ok = 1;
-        for (int k = 0; k < 7; k++)
-            ok &= th_run_case(be[k], &c, TH_FILL_CL_A, o[k]) == 0;
-        int same = ok;
-        for (int k = 1; k < 7 && ok; k++)
-            for (int t = 0; t < c.n_t; t++)
-                if (c.t[t].role != NC_IN)
-                    same &= memcmp(o[0][t], o[k][t], c.t[t].count * 4) == 0;
-        char name[256];
-        nc_op_shape_str(&c, name, sizeof name);
-        CHECK(same, "%s: the device's default, runs of 1, 7 and 64 samples, a level a work-item, and work-groups of "
-              "7 and 128 give the same bits", name);
-        for (int k = 0; k < 7; k++)
-            th_free_outputs(&c, o[k]);
-        nc_op_case_free(&c);
-    }
-    for (int k = 0; k < 7; k++)
-        nc_backend_destroy(be[k]);
+    same_bits_on_backends("hash_bwd", be, 7, 5,
+                          "the device's default, runs of 1, 7 and 64 samples, a level a work-item, and work-groups of "
+                          "7 and 128");
 }
 
 /* The hash forward for 2 features has two forms (kernels/hash.cl): a
@@ -98,35 +105,13 @@ static void hash_runs_identical(void)
  * (CPUs): the same operations per point, so the same bits, on every shape. */
 static void hash_fwd_forms_identical(void)
 {
-    const nc_op_desc *op = NULL;
-    for (int i = 0; nc_op_descs[i]; i++)
-        if (!strcmp(nc_op_descs[i]->name, "hash_fwd"))
-            op = nc_op_descs[i];
     nc_backend *be[2];
     for (int k = 0; k < 2; k++) {
         setenv("NERFCL_HASH_FWD8", k ? "1" : "0", 1);
         be[k] = th_open_cl(NULL, 0);
     }
     unsetenv("NERFCL_HASH_FWD8");
-    for (int s = 0; s < op->n_test_shapes; s++) {
-        nc_op_case c = {0};
-        c.op = op;
-        c.shape = op->test_shapes[s];
-        op->setup(&c, &c.shape, 6);
-        void *o[2][NC_CASE_MAX_T] = {{0}};
-        int ok = th_run_case(be[0], &c, TH_FILL_CL_A, o[0]) == 0 && th_run_case(be[1], &c, TH_FILL_CL_B, o[1]) == 0;
-        for (int t = 0; t < c.n_t && ok; t++)
-            if (c.t[t].role != NC_IN)
-                ok &= memcmp(o[0][t], o[1][t], c.t[t].count * 4) == 0;
-        char name[256];
-        nc_op_shape_str(&c, name, sizeof name);
-        CHECK(ok, "%s: hash_fwd and hash_fwd8 give the same bits", name);
-        for (int k = 0; k < 2; k++)
-            th_free_outputs(&c, o[k]);
-        nc_op_case_free(&c);
-    }
-    for (int k = 0; k < 2; k++)
-        nc_backend_destroy(be[k]);
+    same_bits_on_backends("hash_fwd", be, 2, 6, "hash_fwd and hash_fwd8");
 }
 
 int main(void)
