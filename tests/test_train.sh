@@ -86,7 +86,7 @@ bad() { # name, expected-substring, command...
     err=$("$@" 2>&1 >/dev/null); rc=$?
     check "$name (exit $rc: $err)" "[ $rc -eq 2 ] && [ \$(printf '%s\n' \"\$err\" | wc -l) -eq 1 ] && printf '%s' \"\$err\" | grep -q -- \"$want\""
 }
-bad "eval --align-steps below 0" "--align-steps -3: a whole number of steps" "$nerfcl" eval "$tmp/a" --align-steps -3
+bad "eval --align-steps below 0" "--align-steps -3: a whole number, 0..100000" "$nerfcl" eval "$tmp/a" --align-steps -3
 # grids sized by the scene: the same scene at 50x50 and 100x100 picks
 # different finest levels, tables and occupancy grids (printed, and in
 # config.json); at 200x200 it asks for more than the caps (512, 2^16, 64^3)

@@ -1,6 +1,8 @@
 /* The front ends' shared printing and value parsing (cli.h). */
 #include "cli.h"
 
+#include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <unistd.h>
@@ -57,14 +59,29 @@ int nc_cli_fail(const char *cmd, nc_status s)
     return s == NC_ERR_NUMERIC ? 3 : 2;
 }
 
-int nc_cli_port(const char *cmd, const char *v, int *port)
+int nc_cli_port(const char *cmd, const char *v, int *port) { return nc_cli_int(cmd, "--port", v, 0, 65535, port); }
+
+int nc_cli_int(const char *cmd, const char *opt, const char *v, long lo, long hi, int *out)
 {
     char *e;
-    long p = strtol(v, &e, 10);
-    if (!*v || *e || p < 0 || p > 65535) {
-        fprintf(stderr, "%s: --port must be 0..65535 (got '%s')\n", cmd, v);
+    errno = 0;
+    long n = strtol(v, &e, 10);
+    if (!*v || *e || errno || n < lo || n > hi) {
+        fprintf(stderr, "%s: %s %s: a whole number, %ld..%ld\n", cmd, opt, v, lo, hi);
         return 0;
     }
-    *port = (int)p;
+    *out = (int)n;
+    return 1;
+}
+
+int nc_cli_real(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out)
+{
+    char *e;
+    double x = strtod(v, &e);
+    if (!*v || *e || !isfinite(x) || x < lo || x > hi) {
+        fprintf(stderr, "%s: %s %s: a number, %g..%g\n", cmd, opt, v, lo, hi);
+        return 0;
+    }
+    *out = x;
     return 1;
 }

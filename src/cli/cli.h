@@ -20,4 +20,8 @@ struct nc_dist *nc_cli_dist(void);
 void nc_cli_set_dist(struct nc_dist *d);
 /* --port P (0..65535) into *port; prints the refusal and returns 0 when bad */
 int nc_cli_port(const char *cmd, const char *v, int *port);
+/* --opt V as a whole number (a real) in lo..hi into *out; prints
+ * "cmd: OPT V: a whole number, LO..HI" and returns 0 when V is not one */
+int nc_cli_int(const char *cmd, const char *opt, const char *v, long lo, long hi, int *out);
+int nc_cli_real(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out);
 #endif

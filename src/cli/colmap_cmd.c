@@ -42,6 +42,8 @@ int nc_cmd_colmap(int argc, char **argv)
 {
     nc_sfm_opts o;
     nc_sfm_defaults(&o);
+    const char *cmd = "nerfcl colmap";
+    int ok = 1;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 #define OPT(name) (!strcmp(a, name) && v && (i++, 1))
@@ -54,13 +56,13 @@ int nc_cmd_colmap(int argc, char **argv)
         else if (OPT("--vocab-tree"))
             o.vocab = v;
         else if (OPT("--focal"))
-            o.focal = atof(v);
+            ok = nc_cli_real(cmd, a, v, 0, 1e7, &o.focal);
         else if (OPT("--min-matches"))
-            o.min_matches = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 0, 1000000, &o.min_matches);
         else if (OPT("--min-registered"))
-            o.min_reg = atof(v);
+            ok = nc_cli_real(cmd, a, v, 1e-6, 1, &o.min_reg);
         else if (OPT("--threads"))
-            o.threads = atoi(v);
+            ok = nc_cli_int(cmd, a, v, -1, 4096, &o.threads);
         else if (OPT("--colmap"))
             o.colmap = v;
         else if (!strcmp(a, "--separate-cameras"))
@@ -77,6 +79,8 @@ int nc_cmd_colmap(int argc, char **argv)
             usage(stderr);
             return 2;
         }
+        if (!ok)
+            return 2;
 #undef OPT
     }
     if (!o.photos || !o.out) {

@@ -2,6 +2,7 @@
  * layer's trainer and renderer (src/app/trainer.c, render.c) driven, what
  * they say printed. */
 #include <dirent.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -242,7 +243,8 @@ int nc_cmd_train(int argc, char **argv)
     nc_train_defaults(&o);
     const char *sets[64], *snapshots = NULL;
     static const char *const on_off_auto[] = {"on", "off", "auto"};
-    int n_sets = 0;
+    const char *cmd = "nerfcl train";
+    int n_sets = 0, ok = 1;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -257,17 +259,23 @@ int nc_cmd_train(int argc, char **argv)
         else if (OPT("--set") && n_sets < 64)
             sets[n_sets++] = v;
         else if (OPT("--iters"))
-            o.iters = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 1, 100000000, &o.iters);
         else if (OPT("--steps"))
-            o.steps = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 1, 100000000, &o.steps);
         else if (OPT("--minutes"))
-            o.minutes = atof(v);
+            ok = nc_cli_real(cmd, a, v, 0, 1e6, &o.minutes);
         else if (OPT("--downscale"))
-            o.downscale = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 1, 64, &o.downscale);
         else if (OPT("--holdout"))
-            o.holdout = atoi(v);
-        else if (OPT("--seed"))
-            o.seed = atoll(v);
+            ok = nc_cli_int(cmd, a, v, 0, 1000000, &o.holdout);
+        else if (OPT("--seed")) {
+            char *e;
+            o.seed = strtoll(v, &e, 10);
+            if (!*v || *e || o.seed < 0 || o.seed == LLONG_MAX) {
+                fprintf(stderr, "%s: --seed %s: a whole number, 0..2^63-2\n", cmd, v);
+                return 2;
+            }
+        }
         else if (OPT("--device"))
             o.device = v;
         else if (OPT("--resume"))
@@ -298,8 +306,7 @@ int nc_cmd_train(int argc, char **argv)
                 return 2;
             o.bkgd = k == 0 ? 1 : k == 1 ? 0 : 2; /* 0 black, 1 white, 2 random */
         } else if (OPT("--port")) {
-            if (!nc_cli_port("nerfcl train", v, &o.view_port))
-                return 2;
+            ok = nc_cli_port(cmd, v, &o.view_port);
         } else if (OPT("--host"))
             o.view_host = v;
         else if (!strcmp(a, "--view"))
@@ -314,6 +321,8 @@ int nc_cmd_train(int argc, char **argv)
             usage_train(stderr);
             return 2;
         }
+        if (!ok)
+            return 2;
 #undef OPT
     }
     if (!o.resume && (!o.data || !o.out)) {
@@ -360,6 +369,8 @@ static int render_or_eval(int argc, char **argv, int eval)
     nc_render_opts o;
     nc_render_defaults(&o);
     o.eval = eval;
+    const char *cmd = eval ? "nerfcl eval" : "nerfcl render";
+    int ok = 1;
     for (int i = 0; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -373,22 +384,15 @@ static int render_or_eval(int argc, char **argv, int eval)
         else if (OPT("--device"))
             o.device = v;
         else if (OPT("--limit"))
-            o.limit = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 0, 1000000, &o.limit);
         else if (OPT("--camera"))
             o.camera = v;
         else if (OPT("--frames"))
-            o.frames = atoi(v);
+            ok = nc_cli_int(cmd, a, v, 1, 100000, &o.frames);
         else if (OPT("--downscale"))
-            o.downscale = atoi(v);
-        else if (OPT("--align-steps")) {
-            char *end;
-            long n = strtol(v, &end, 10);
-            if (*end || end == v || n < 0 || n > 100000) {
-                fprintf(stderr, "nerfcl: --align-steps %s: a whole number of steps, 0..100000\n", v);
-                return 2;
-            }
-            o.align_steps = (int)n;
-        }
+            ok = nc_cli_int(cmd, a, v, 1, 64, &o.downscale);
+        else if (OPT("--align-steps"))
+            ok = nc_cli_int(cmd, a, v, 0, 100000, &o.align_steps);
         else if (!strcmp(a, "--depth"))
             o.depth = 1;
         else if (!strcmp(a, "--opacity"))
@@ -399,6 +403,8 @@ static int render_or_eval(int argc, char **argv, int eval)
             usage_render(stderr);
             return 2;
         }
+        if (!ok)
+            return 2;
 #undef OPT
     }
     if (!o.run) {
