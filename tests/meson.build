@@ -71,13 +71,17 @@ imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
 imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
 # the viewer in headless Chromium (skipped, saying so, where it is not installed)
+# the five longest tests (train 11 min, mpi 7, colmap-cli 5, kill and the
+# viewer 3 each on 2 cores of a Zen 5) start first, longest first, so the
+# short ones fill in around them rather than one long test running alone
+# at the end (priority)
 test('viewer', find_program('python3'),
      args : [meson.current_source_dir() / 'viewer_test.py', nerfcl_exe, imgpsnr,
              meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
-     env : test_env, suite : 'viewer', timeout : 900)
+     env : test_env, suite : 'viewer', timeout : 900, priority : 6)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
-     env : test_env, suite : 'train', timeout : 3600)
+     env : test_env, suite : 'train', timeout : 3600, priority : 10)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
 test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()],
      suite : 'io')
@@ -114,10 +118,10 @@ endforeach
 test('mpi', find_program('test_mpi.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.project_source_root() / 'data' / 'garden',
              meson.current_build_dir(), meson.project_source_root() / 'kernels'],
-     env : test_env, suite : 'mpi', timeout : 3000)
+     env : test_env, suite : 'mpi', timeout : 3000, priority : 9)
 test('kill', find_program('test_kill.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
-     env : test_env, suite : 'reliability', timeout : 600)
+     env : test_env, suite : 'reliability', timeout : 600, priority : 7)
 test_colmap = executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson'), dependency('sqlite3')])
 test('colmap', test_colmap,
      args : [meson.current_build_dir(), meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap'],
@@ -125,6 +129,6 @@ test('colmap', test_colmap,
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
-     env : test_env, suite : 'colmap', timeout : 1500)
+     env : test_env, suite : 'colmap', timeout : 1500, priority : 8)
 test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
      args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io', timeout : 300)
