@@ -50,6 +50,7 @@ core_src = files(
   'src/ref/ref_backend.c',
   'src/cl/cl_ctx.c',
   'src/cl/cl_backend.c',
+  'src/cl/cl_tune.c',
   'src/model/mlp.c',
   'src/model/nerf.c',
   'src/model/nerf_dist.c',

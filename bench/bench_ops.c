@@ -102,8 +102,9 @@ int main(int argc, char **argv)
         return 2;
     }
     if (jf)
-        fprintf(jf, "{\"device\": \"%s\", \"ops\": [\n", cl->name);
+        fprintf(jf, "{\"device\": \"%s\", \"tunables\": \"%s\", \"ops\": [\n", cl->name, cl->tunables);
     printf("device: %s; min / median / max of %d runs after a warm-up (the rates of the median)\n", cl->name, reps);
+    printf("tunables: %s\n", cl->tunables);
     printf("%-14s %-24s %28s %9s %9s %10s %8s\n", "op", "shape", "opencl ms (min/med/max)", "GFLOP/s", "GB/s", "ref ms",
            "speedup");
     int first = 1;

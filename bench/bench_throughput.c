@@ -102,7 +102,7 @@ int main(int argc, char **argv)
     nc_backend *be;
     if (nc_backend_open(NULL, &be) != NC_OK)
         die();
-    printf("{\n  \"device\": \"%s\",\n", be->name);
+    printf("{\n  \"device\": \"%s\",\n  \"tunables\": \"%s\",\n", be->name, be->tunables);
     nc_nerf_net_config paper = {8, 256, 5, 63, 27, 1, 128, NC_ACT_RELU, 0, 0};
     nc_nerf_net_config narrow = {3, 64, 0, 63, 27, 1, 64, NC_ACT_RELU, 0, 0};
     bench_mlp(be, "mlp256", &paper, 65536, reps, 1);

@@ -44,6 +44,11 @@ def cpu_name():
     return "unknown CPU"
 
 
+def tunables(nbin):
+    out = subprocess.run([nbin, "devices"], capture_output=True, text=True).stdout
+    return next((l.split(": ", 1)[1] for l in out.splitlines() if l.startswith("tunables: ")), "unknown")
+
+
 def machine(secs):
     fma = float(subprocess.run([os.path.join(BUILD, "bench", "fma_peak"), str(secs)], capture_output=True,
                                text=True, check=True).stdout.split()[0])
@@ -182,13 +187,14 @@ def main():
     work = per_sample(cfg, table_floats, samples_step)
     samples_all = samples_step * a.steps
     whole = t[max(t)] / max(t)
-    res = {"cpu": cpu_name(), "machine": m, "steps": a.steps, "downscale": a.downscale, "samples_per_ray": spr,
+    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale, "samples_per_ray": spr,
            "steady_from": w0, "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
            "steady_samples_per_s": samples_step / ss_time, "whole_rays_per_s": n_rays / whole,
            "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live, "kernels": {}}
     print("bench fastpath: %s; fast on data/objects at 1/%d (%dx%d grids: finest %s, 2^%d slots, occupancy %s^3), %d steps"
           % (res["cpu"], a.downscale, 200 // a.downscale, 200 // a.downscale, cfg["hash_max_res"],
              cfg["hash_log2_size"], cfg["occ_res"], a.steps))
+    print("tunables: %s" % res["tunables"])
     print("machine: FMA peak %.0f GFLOP/s, stream %.1f GB/s, random gathers %.3f G/s from 8 MB (%.3f from 256 MB)"
           % (m["fma_gflops"], m["stream_gbs"], m["gather8mb_greads"], m["gather256mb_greads"]))
     print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s, %.0f samples/s (%.1f samples a ray over the "

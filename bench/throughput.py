@@ -75,8 +75,8 @@ def main():
             print('bench: torch could not be installed; PyTorch step skipped')
     peak = fig['fma_peak_gflops']
     sgemm = fig.get('sgemm_gflops')
-    print('\ndevice: %s; %d cores; each figure is the median of %d runs after a warm-up (the MLP rows: the\n'
-          'rates at the slowest and fastest run beside it)\n' % (fig['device'], nproc, a.reps))
+    print('\ndevice: %s; %d cores; tunables: %s; each figure is the median of %d runs after a warm-up (the MLP\n'
+          'rows: the rates at the slowest and fastest run beside it)\n' % (fig['device'], nproc, fig['tunables'], a.reps))
     print('%-40s %12s %10s %10s %16s' % ('what', 'GFLOP/s', '% peak', '% sgemm', 'min - max'))
     def row(name, g, key=None):
         spread = ''

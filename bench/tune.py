@@ -34,7 +34,8 @@ def main():
                     os.path.expanduser('~/.cache/nerfcl/tune.json'))
     ap.add_argument('--reps', type=int, default=3)
     a = ap.parse_args()
-    dev = subprocess.run([bench, '--only', 'none', '--no-ref'], capture_output=True, text=True).stdout
+    dev = subprocess.run([bench, '--only', 'none', '--no-ref'], capture_output=True, text=True,
+                         env=dict(os.environ, NERFCL_AUTOTUNE='0')).stdout
     device = dev.splitlines()[0].split('device: ')[1].split(';')[0]
     best = None
     for tm in (4, 8, 12, 16):
@@ -66,9 +67,13 @@ def main():
     table[device] = {'TM': tm, 'VW': vw, 'VN': vn, 'wg': list(wg), 'kchunk': bestk[1],
                      'fwd_bwd_ms': round(bestk[0], 1)}
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, 'w') as f:
+    tmp = a.out + '.tmp.%d' % os.getpid()  # temp file, fsync, rename: nerfcl may read it meanwhile
+    with open(tmp, 'w') as f:
         json.dump(table, f, indent=1)
         f.write('\n')
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, a.out)
     print('%s: TM %d VW %d VN %d wg %dx%d kchunk %d -> %s' % (device, tm, vw, vn, wg[0], wg[1], bestk[1], a.out))
 
 

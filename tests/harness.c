@@ -8,7 +8,7 @@ th_counts th_total;
 
 nc_backend *th_open_cl(const char *extra, size_t wg_override)
 {
-    nc_cl_options o = {NULL, extra, wg_override};
+    nc_cl_options o = {NULL, extra, wg_override, 0};
     nc_backend *be = NULL;
     if (nc_cl_backend_create(&o, &be) != NC_OK) {
         fprintf(stderr, "FATAL: the tests need a real OpenCL device: %s\n", nc_last_error());

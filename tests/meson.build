@@ -3,6 +3,9 @@ harness_dep = declare_dependency(link_with : harness, dependencies : nerfcl_dep)
 
 test_env = environment()
 test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+# the built-in GEMM block, not one tuned on first use (the timing would land
+# in a test's output, and tests/test_tune.sh checks tuning on its own)
+test_env.set('NERFCL_AUTOTUNE', '0')
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
 # one test per op, from the op list that also builds nc_op_descs[]
@@ -31,6 +34,7 @@ endforeach
 basic_env = environment()
 basic_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 basic_env.set('POCL_DEVICES', 'basic')
+basic_env.set('NERFCL_AUTOTUNE', '0')
 basic_env.set('NERFCL_TEST_DEVICE_IS', 'basic')
 test('pocl-basic-ops', test_ops, env : basic_env, suite : 'pocl-basic', timeout : 900)
 # the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
@@ -40,6 +44,7 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   tile_env = environment()
   tile_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
   tile_env.set('NERFCL_TUNE', tile[1])
+  tile_env.set('NERFCL_AUTOTUNE', '0')
   foreach op : ['linear_fwd', 'linear_bwd']
     test('ops-' + op + '-' + tile[0], test_ops, args : [op], env : tile_env, suite : 'ops', timeout : 900)
   endforeach
@@ -48,6 +53,7 @@ endforeach
 # the hash forward's other form (a work-item per point and level, the GPUs'):
 # the CPU's default is hash_fwd8 (8 points a work-item) for 2 features
 hash1_env = environment()
+hash1_env.set('NERFCL_AUTOTUNE', '0')
 hash1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 hash1_env.set('NERFCL_HASH_FWD8', '0')
 test('ops-hash_fwd-per-point', test_ops, args : ['hash_fwd'], env : hash1_env, suite : 'ops', timeout : 900)
@@ -63,8 +69,10 @@ test('determinism', executable('test_determinism', 'test_determinism.c', depende
 test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
      env : test_env, suite : 'mlp', timeout : 300)
 test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
-     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io', timeout : 300)
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : test_env, suite : 'io', timeout : 300)
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
+test('tune', find_program('test_tune.sh'), args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects',
+     meson.current_build_dir()], env : test_env, suite : 'cli', timeout : 600)
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
 imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
@@ -82,8 +90,8 @@ test('viewer', find_program('python3'),
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 3600, priority : 10)
-test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), suite : 'io')
-test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()],
+test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), env : test_env, suite : 'io')
+test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()], env : test_env,
      suite : 'io')
 
 # Fuzz targets (tests/fuzz): each parser's entry point runs on its seeds and
@@ -125,10 +133,10 @@ test('kill', find_program('test_kill.sh'),
 test_colmap = executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson'), dependency('sqlite3')])
 test('colmap', test_colmap,
      args : [meson.current_build_dir(), meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap'],
-     suite : 'io', timeout : 300)
+     env : test_env, suite : 'io', timeout : 300)
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
      env : test_env, suite : 'colmap', timeout : 1500, priority : 8)
 test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
-     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], suite : 'io', timeout : 300)
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : test_env, suite : 'io', timeout : 300)

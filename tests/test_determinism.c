@@ -114,9 +114,34 @@ static void hash_fwd_forms_identical(void)
     same_bits_on_backends("hash_fwd", be, 2, 6, "hash_fwd and hash_fwd8");
 }
 
+/* The GEMM's register block and work-group size (the tunables tuned on
+ * first use, cl_tune.c) leave every output the same chain of fmas over k in
+ * order, so the same bits: the built-in block against the ops tests' 5 x 1
+ * x 8, 7 x 2 x 16 and 3 x 2 x 8 with 4 x 4 work-groups (their kernels
+ * shared through PoCL's cache), on every linear and fused-MLP shape (the
+ * fused backward's weight gradients are GEMMs).  This is why the build id
+ * leaves them out and ranks tuned apart agree. */
+static void gemm_blocks_identical(void)
+{
+    static const char *const ops[] = {"linear_fwd", "linear_bwd", "mlp_fused_bwd"};
+    static const char *const blocks[] = {"5,8,16,1,1", "7,16,16,1,2", "3,8,4,4,2"};
+    for (int o = 0; o < 3; o++) {
+        nc_backend *be[4];
+        unsetenv("NERFCL_TUNE");
+        be[0] = th_open_cl(NULL, 0);
+        for (int k = 0; k < 3; k++) {
+            setenv("NERFCL_TUNE", blocks[k], 1);
+            be[k + 1] = th_open_cl(NULL, 0);
+        }
+        unsetenv("NERFCL_TUNE");
+        same_bits_on_backends(ops[o], be, 4, 7, "the built-in GEMM block and 5x1x8, 7x2x16, 3x2x8 (4x4 groups)");
+    }
+}
+
 int main(void)
 {
     philox_kat();
+    gemm_blocks_identical();
     nc_backend *cl = th_open_cl(NULL, 0);
     nc_backend *wg8 = th_open_cl(NULL, 8), *wg32 = th_open_cl(NULL, 32);
     kernel_rng_matches_host(cl);

@@ -494,6 +494,9 @@ struct nc_backend {
      * tunables; two backends with the same id give the same bits (the
      * ranks of one run must agree on it) */
     uint64_t build_id;
+    /* the tunables it runs with and where they came from, one line (benches
+     * print it): "GEMM block 8 rows x 2 vectors of 16, ... (tuning file F)" */
+    const char *tunables;
     nc_status (*buf_alloc)(nc_backend *be, size_t bytes, nc_buf **out);
     void (*buf_free)(nc_buf *b);
     nc_status (*buf_write)(nc_buf *b, size_t offset, size_t bytes, const void *src);
@@ -550,6 +553,8 @@ typedef struct nc_cl_options {
     const char *device;         /* NULL: $NERFCL_DEVICE, else first GPU, else first CPU */
     const char *extra_build;    /* extra OpenCL build options, e.g. -cl-denorms-are-zero */
     size_t wg_override;         /* 0: per-device default; else the 1D work-group size */
+    int retune;                 /* 1: time the GEMM blocks now and save the fastest, even where the
+                                   tuning file has an entry (nerfcl devices --tune; CPU devices) */
 } nc_cl_options;
 nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out);
 /* Open the backend named by spec: "ref" or an OpenCL device spec. */

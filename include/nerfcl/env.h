@@ -19,6 +19,7 @@ typedef struct {
     const char *path;       /* PATH: where other programs (colmap, ffmpeg) are looked for */
     const char *presets;    /* NERFCL_PRESETS: the presets' directory */
     const char *colmap;     /* NERFCL_COLMAP: the colmap program (else "colmap" on PATH) */
+    int autotune;           /* NERFCL_AUTOTUNE=0: no GEMM tuning on a device's first use (tests; 1 otherwise) */
     int profile;            /* NERFCL_PROFILE=1: per-kernel times at exit */
     int kchunk;             /* NERFCL_KCHUNK: the ray chunk of fused kernels (0: unset) */
     int hash_run;           /* NERFCL_HASH_RUN: the hash backward's run length (0: unset) */

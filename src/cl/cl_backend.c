@@ -19,6 +19,7 @@ typedef struct {
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
     nc_buf *raysg;   /* the rays' backward: per-ray camera gradients [n_rays][16] */
     size_t in_use;   /* bytes of live buffers (views excluded) */
+    char tunables[1400]; /* nc_backend.tunables */
 } clb;
 
 #define CLB(be) ((clb *)(be)->impl)
@@ -796,7 +797,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     b->wg_override = opt->wg_override;
     be->name = cl->device_name;
     be->impl = b;
-    be->build_id = nc_cl_ctx_build_id(cl);
+    be->build_id = 0; /* below, once the tunables are settled */
     be->buf_alloc = cb_alloc;
     be->buf_free = cb_free;
     be->buf_write = cb_write;
@@ -842,6 +843,14 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->occ_points = cb_occ_points;
     be->occ_update = cb_occ_update;
     be->march = cb_march;
+    nc_status ts = nc_cl_tune_first_use(be, cl, opt->retune);
+    if (ts != NC_OK) {
+        be->destroy(be);
+        return ts;
+    }
+    be->build_id = nc_cl_ctx_build_id(cl);
+    nc_cl_tune_describe(cl, b->tunables, sizeof b->tunables);
+    be->tunables = b->tunables;
     *out = be;
     return NC_OK;
 }

@@ -5,6 +5,7 @@
 #include <errno.h>
 #include <pthread.h>
 #include <fcntl.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -213,29 +214,47 @@ static void default_tunables(nc_cl_ctx *c)
     }
 }
 
-/* Per-device tunables written by bench/run tune: $NERFCL_TUNE_FILE, else
- * ~/.cache/nerfcl/tune.json: {"<device name>": {"TM": 16, "VW": 16, "VN": 1, "wg": [16, 1],
- * "kchunk": 1024}}.  A missing file or device keeps the built-in defaults. */
-static void load_tune_file(nc_cl_ctx *c)
+/* Per-device tunables written by bench/run tune or on first use
+ * (cl_tune.c): $NERFCL_TUNE_FILE, else ~/.cache/nerfcl/tune.json:
+ * {"<device name>": {"TM": 16, "VW": 16, "VN": 1, "wg": [16, 1], "kchunk": 1024}}.
+ * A missing file or device keeps the built-in defaults. */
+static void tune_path(nc_cl_ctx *c, const nc_env *env)
 {
-    char path[1024];
-    nc_env env = nc_env_read();
-    if (env.tune_file)
-        snprintf(path, sizeof path, "%s", env.tune_file);
-    else if (env.home)
-        snprintf(path, sizeof path, "%s/.cache/nerfcl/tune.json", env.home);
-    else
-        return;
-    FILE *fp = fopen(path, "rb");
+    c->tune_path[0] = 0;
+    if (env->tune_file)
+        snprintf(c->tune_path, sizeof c->tune_path, "%s", env->tune_file);
+    else if (env->home)
+        snprintf(c->tune_path, sizeof c->tune_path, "%s/.cache/nerfcl/tune.json", env->home);
+}
+
+/* the tuning file parsed (NULL: none; *malformed when it is there but not JSON) */
+static cJSON *read_tune_file(const char *path, int *malformed)
+{
+    *malformed = 0;
+    FILE *fp = path[0] ? fopen(path, "rb") : NULL;
     if (!fp)
-        return;
+        return NULL;
     char buf[65536];
     size_t n = fread(buf, 1, sizeof buf - 1, fp);
     fclose(fp);
     buf[n] = 0;
     cJSON *root = cJSON_Parse(buf);
+    *malformed = !cJSON_IsObject(root);
+    if (*malformed) {
+        cJSON_Delete(root);
+        root = NULL;
+    }
+    return root;
+}
+
+static int load_tune_entry(nc_cl_ctx *c)
+{
+    int malformed;
+    cJSON *root = read_tune_file(c->tune_path, &malformed);
+    c->tune_malformed = malformed; /* said by nc_cl_tune_first_use */
     cJSON *d = root ? cJSON_GetObjectItemCaseSensitive(root, c->device_name) : NULL;
-    if (cJSON_IsObject(d)) {
+    int found = cJSON_IsObject(d);
+    if (found) {
         cJSON *v;
         if (cJSON_IsNumber(v = cJSON_GetObjectItemCaseSensitive(d, "TM")))
             c->tun.TM = v->valueint;
@@ -250,10 +269,108 @@ static void load_tune_file(nc_cl_ctx *c)
             c->tun.wg2d[0] = (size_t)cJSON_GetArrayItem(v, 0)->valueint;
             c->tun.wg2d[1] = (size_t)cJSON_GetArrayItem(v, 1)->valueint;
         }
-    } else if (!root) {
-        fprintf(stderr, "nerfcl: %s: malformed tuning file, using built-in defaults\n", path);
     }
     cJSON_Delete(root);
+    return found;
+}
+
+/* the GEMM tunables brought into range (a hand-edited file, NERFCL_TUNE) */
+static void clamp_tunables(nc_cl_tunables *t)
+{
+    if (t->VN != 1 && t->VN != 2)
+        t->VN = 1;
+    if (t->VW != 8 && t->VW != 16)
+        t->VW = 16;
+    if (t->TM < 1 || t->TM > 16)
+        t->TM = 8;
+    if (t->wg2d[0] < 1 || t->wg2d[1] < 1 || t->wg2d[0] > 1024 || t->wg2d[1] > 1024)
+        t->wg2d[0] = 16, t->wg2d[1] = 1;
+    if (t->kchunk < 1)
+        t->kchunk = 1024;
+}
+
+int nc_cl_tune_reload(nc_cl_ctx *c)
+{
+    if (!load_tune_entry(c))
+        return 0;
+    clamp_tunables(&c->tun);
+    c->tune_src = NC_TUNE_FILE;
+    return 1;
+}
+
+nc_status nc_cl_tune_save(nc_cl_ctx *c, double ms, const char *by)
+{
+    if (!c->tune_path[0])
+        return nc_set_error(NC_ERR_IO, "no tuning file: neither NERFCL_TUNE_FILE nor HOME is set");
+    int malformed;
+    cJSON *root = read_tune_file(c->tune_path, &malformed);
+    if (malformed)
+        return nc_set_error(NC_ERR_PARSE, "%s: malformed tuning file (left as it is)", c->tune_path);
+    if (!root)
+        root = cJSON_CreateObject();
+    cJSON *d = cJSON_GetObjectItemCaseSensitive(root, c->device_name);
+    if (!cJSON_IsObject(d)) {
+        cJSON_DeleteItemFromObjectCaseSensitive(root, c->device_name);
+        d = cJSON_AddObjectToObject(root, c->device_name);
+    }
+    const char *keys[] = {"TM", "VW", "VN", "wg", "fwd_bwd_ms", "by"};
+    for (size_t i = 0; i < sizeof keys / sizeof *keys; i++)
+        cJSON_DeleteItemFromObjectCaseSensitive(d, keys[i]);
+    cJSON_AddNumberToObject(d, "TM", c->tun.TM);
+    cJSON_AddNumberToObject(d, "VW", c->tun.VW);
+    cJSON_AddNumberToObject(d, "VN", c->tun.VN);
+    int wg[2] = {(int)c->tun.wg2d[0], (int)c->tun.wg2d[1]};
+    cJSON_AddItemToObject(d, "wg", cJSON_CreateIntArray(wg, 2));
+    cJSON_AddNumberToObject(d, "fwd_bwd_ms", round(ms * 10) / 10);
+    cJSON_AddStringToObject(d, "by", by);
+    char *txt = cJSON_Print(root);
+    cJSON_Delete(root);
+    if (!txt)
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    char dir[1024], tmp[1100];
+    snprintf(dir, sizeof dir, "%s", c->tune_path);
+    char *slash = strrchr(dir, '/');
+    if (slash && slash != dir) { /* mkdir -p the file's directory */
+        *slash = 0;
+        for (char *q = dir + 1; *q; q++)
+            if (*q == '/') {
+                *q = 0;
+                mkdir(dir, 0755);
+                *q = '/';
+            }
+        mkdir(dir, 0755);
+    }
+    snprintf(tmp, sizeof tmp, "%s.tmp.%ld", c->tune_path, (long)getpid());
+    FILE *fp = fopen(tmp, "wb");
+    int ok = fp && fputs(txt, fp) >= 0 && fputc('\n', fp) != EOF && fflush(fp) == 0 && fsync(fileno(fp)) == 0;
+    ok = (fp && fclose(fp) == 0) && ok;
+    free(txt);
+    if (!ok || rename(tmp, c->tune_path) != 0) {
+        int e = errno;
+        unlink(tmp);
+        return nc_set_error(NC_ERR_IO, "%s: cannot write the tuning file (%s)", c->tune_path, strerror(e));
+    }
+    return NC_OK;
+}
+
+void nc_cl_tune_describe(const nc_cl_ctx *c, char *buf, size_t n)
+{
+    const nc_cl_tunables *t = &c->tun;
+    const char *src[] = {"built-in defaults", "tuning file", "NERFCL_TUNE", "tuned now, saved to"};
+    int named = c->tune_src == NC_TUNE_FILE || c->tune_src == NC_TUNE_NOW || c->tune_malformed;
+    snprintf(buf, n, "GEMM block %d rows x %d vector%s of %d, work-group %zux%zu (%s%s%s%s)", t->TM, t->VN,
+             t->VN > 1 ? "s" : "", t->VW, t->wg2d[0], t->wg2d[1], src[c->tune_src],
+             c->tune_malformed ? "; malformed: " : named ? " " : "", named ? c->tune_path : "",
+             c->tune_malformed ? " (left as it is)" : "");
+}
+
+void nc_cl_ctx_drop_programs(nc_cl_ctx *c)
+{
+    for (int i = 0; i < c->n_kernels; i++)
+        clReleaseKernel(c->kernels[i].kernel);
+    for (int i = 0; i < c->n_programs; i++)
+        clReleaseProgram(c->programs[i].program);
+    c->n_kernels = c->n_programs = 0;
 }
 
 static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx **out);
@@ -373,7 +490,8 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
     }
     c->tun.kchunk = 1024;
     default_tunables(c);
-    load_tune_file(c);
+    tune_path(c, &env);
+    c->tune_src = load_tune_entry(c) ? NC_TUNE_FILE : NC_TUNE_BUILTIN;
     if (env.kchunk)
         c->tun.kchunk = env.kchunk > 0 ? env.kchunk : 1024;
     if (env.hash_run) /* 1 .. 256: the hash backward's run; -1: a level per work-item (bench, tests) */
@@ -383,18 +501,11 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
     if (c->tun.hash_run < 0 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
     const char *e = env.tune;
-    if (e) /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
+    if (e) { /* "TM,VW[,WG0,WG1[,VN]]": override the GEMM tunables (bench/tuning, tests) */
         sscanf(e, "%d,%d,%zu,%zu,%d", &c->tun.TM, &c->tun.VW, &c->tun.wg2d[0], &c->tun.wg2d[1], &c->tun.VN);
-    if (c->tun.VN != 1 && c->tun.VN != 2)
-        c->tun.VN = 1;
-    if (c->tun.VW != 8 && c->tun.VW != 16)
-        c->tun.VW = 16;
-    if (c->tun.TM < 1 || c->tun.TM > 16)
-        c->tun.TM = 8;
-    if (c->tun.wg2d[0] < 1 || c->tun.wg2d[1] < 1)
-        c->tun.wg2d[0] = 16, c->tun.wg2d[1] = 1;
-    if (c->tun.kchunk < 1)
-        c->tun.kchunk = 1024;
+        c->tune_src = NC_TUNE_ENV;
+    }
+    clamp_tunables(&c->tun);
     snprintf(c->extra_build, sizeof c->extra_build, "%s", extra_build ? extra_build : "");
     c->cache_lock = open_cache_lock(c, &env);
     *out = c;
@@ -461,8 +572,11 @@ uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
     h = nc_fnv1a(h, c->device_name, strlen(c->device_name) + 1);
     h = nc_fnv1a(h, c->extra_build, strlen(c->extra_build) + 1);
     const nc_cl_tunables *t = &c->tun;
-    long v[] = {t->TM, t->VW, t->VN, (long)t->wg1d, (long)t->wg_fused, (long)t->wg2d[0], (long)t->wg2d[1],
-                t->kchunk, t->hash_run, t->hash_fwd8};
+    /* not the GEMM's block (TM, VW, VN) or work-group: every output is the
+     * same chain of fmas over k in order whatever the block (kernels/linear.cl),
+     * so they do not change a bit (test_determinism checks) and ranks tuned
+     * apart still agree; the weight gradient's chunk does (its partial sums) */
+    long v[] = {(long)t->wg1d, (long)t->wg_fused, t->kchunk, t->hash_run, t->hash_fwd8};
     h = nc_fnv1a(h, v, sizeof v);
     for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
         char *txt = load_source(s->name);

@@ -56,7 +56,12 @@ typedef struct {
     int profile;
     int n_kernels;
     int cache_lock; /* PoCL: a file lock beside its kernel cache, -1 elsewhere */
+    int tune_malformed; /* the tuning file is there but not JSON (left alone, not tuned) */
+    int tune_src;   /* where the GEMM tunables came from: NC_TUNE_BUILTIN, _FILE, _ENV, _NOW */
+    char tune_path[1024]; /* the tuning file ("" where there is none: no $HOME) */
 } nc_cl_ctx;
+
+enum { NC_TUNE_BUILTIN = 0, NC_TUNE_FILE = 1, NC_TUNE_ENV = 2, NC_TUNE_NOW = 3 };
 
 const char *nc_cl_errstr(cl_int err);
 /* spec: NULL or "" = $NERFCL_DEVICE, else the default (first GPU, else first CPU);
@@ -65,6 +70,23 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
 /* nc_backend.build_id of this context (0 when a kernel source cannot be read) */
 uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c);
 void nc_cl_ctx_destroy(nc_cl_ctx *c);
+/* Release every cached program and kernel (a tuning sweep's candidates). */
+void nc_cl_ctx_drop_programs(nc_cl_ctx *c);
+/* The tunables as one line: "TM 8 x 2 vectors of 16, work-group 16x1 (tuning file PATH)". */
+void nc_cl_tune_describe(const nc_cl_ctx *c, char *buf, size_t n);
+/* Re-read this device's entry from the tuning file: 1 when it has one (the
+ * GEMM block and work-group applied), else 0. */
+int nc_cl_tune_reload(nc_cl_ctx *c);
+/* Write the GEMM block and work-group as this device's entry in the tuning
+ * file (other devices' entries and this one's other keys kept; temp file,
+ * fsync, rename) with `ms` the sweep's time and `by` who chose it. */
+nc_status nc_cl_tune_save(nc_cl_ctx *c, double ms, const char *by);
+/* Tune on first use (src/cl/cl_tune.c): where this CPU device has no entry
+ * in the tuning file and nothing overrides it (or always, with force), time
+ * the GEMM register blocks on two training shapes, keep the fastest and
+ * save it; other processes wait on the file's lock and read the result. */
+struct nc_backend;
+nc_status nc_cl_tune_first_use(struct nc_backend *be, nc_cl_ctx *c, int force);
 /* Kernel `name` from kernels/<file>.cl (common.cl prepended), built with the
  * device's tunables plus extra options; cached. */
 nc_status nc_cl_kernel(nc_cl_ctx *c, const char *file, const char *name, cl_kernel *out);

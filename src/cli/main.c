@@ -31,7 +31,10 @@ static void usage(FILE *f)
             "  colmap PHOTOS --out SCENE camera poses from photos with COLMAP, undistorted to a\n"
             "                            scene train takes; see 'nerfcl colmap --help'\n"
             "  devices [--device SPEC]   list OpenCL platforms and devices; with --device, show\n"
-            "                            which one SPEC selects (index P[:D] or a name substring)\n"
+            "          [--tune]          which one SPEC selects (index P[:D] or a name substring);\n"
+            "                            the GEMM tunables and where they come from; --tune times\n"
+            "                            them again and saves the fastest (a CPU device tunes on\n"
+            "                            first use where the tuning file has no entry)\n"
             "  version                   print the version\n"
             "Device selection everywhere: --device SPEC or $NERFCL_DEVICE; default first GPU,\n"
             "else first CPU.  'ref' selects the scalar C reference backend.\n");
@@ -40,9 +43,12 @@ static void usage(FILE *f)
 static int cmd_devices(int argc, char **argv)
 {
     const char *spec = NULL;
+    int tune = 0;
     for (int i = 0; i < argc; i++) {
         if (strcmp(argv[i], "--device") == 0 && i + 1 < argc)
             spec = argv[++i];
+        else if (strcmp(argv[i], "--tune") == 0)
+            tune = 1;
         else {
             fprintf(stderr, "nerfcl devices: unknown option '%s'\n", argv[i]);
             return 2;
@@ -54,11 +60,26 @@ static int cmd_devices(int argc, char **argv)
         return 2;
     }
     nc_cl_ctx *c;
+    if (tune) { /* the backend times the blocks as it opens */
+        nc_cl_options o = {0};
+        o.device = spec;
+        o.retune = 1;
+        nc_backend *be;
+        if (nc_cl_backend_create(&o, &be) != NC_OK) {
+            fprintf(stderr, "nerfcl devices: %s\n", nc_last_error());
+            return 2;
+        }
+        nc_backend_destroy(be);
+        return 0;
+    }
     if (nc_cl_ctx_create(spec, NULL, &c) != NC_OK) {
         fprintf(stderr, "nerfcl: %s\n", nc_last_error());
         return 2;
     }
     printf("selected: %s / %s\n", c->platform_name, c->device_name);
+    char d[1400];
+    nc_cl_tune_describe(c, d, sizeof d);
+    printf("tunables: %s\n", d);
     nc_cl_ctx_destroy(c);
     return 0;
 }

@@ -24,6 +24,7 @@ nc_env nc_env_read(void)
     e.colmap = str("NERFCL_COLMAP");
     const char *v;
     e.profile = (v = str("NERFCL_PROFILE")) && *v == '1';
+    e.autotune = !((v = str("NERFCL_AUTOTUNE")) && *v == '0');
     e.kchunk = (v = str("NERFCL_KCHUNK")) ? atoi(v) : 0;
     e.hash_run = (v = str("NERFCL_HASH_RUN")) ? atoi(v) : 0;
     e.hash_fwd8 = (v = str("NERFCL_HASH_FWD8")) ? (*v == '1' ? 1 : 0) : -1;

@@ -621,6 +621,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     if (!be)
         return nc_set_error(NC_ERR_NOMEM, "reference backend: out of host memory");
     be->name = "ref";
+    be->tunables = "none (the scalar C reference)";
     be->build_id = 0x7265660a; /* one reference: its ops are the C in this build */
     be->buf_alloc = rb_alloc;
     be->buf_free = rb_free;
