@@ -74,7 +74,10 @@ def main():
         else:
             print('bench: torch could not be installed; PyTorch step skipped')
     peak = fig['fma_peak_gflops']
-    sgemm = fig.get('sgemm_gflops')
+    # the % sgemm column against the faster of the two OpenBLAS runs: an
+    # environment's OPENBLAS_CORETYPE can pin a kernel half as fast (Haswell's
+    # on an AVX-512 Zen 5: 145 against 318 GFLOP/s unpinned)
+    sgemm = max(fig.get('sgemm_gflops') or 0, fig.get('sgemm_unpinned_gflops') or 0) or None
     print('\ndevice: %s; %d cores; tunables: %s; each figure is the median of %d runs after a warm-up (the MLP\n'
           'rows: the rates at the slowest and fastest run beside it)\n' % (fig['device'], nproc, fig['tunables'], a.reps))
     print('%-40s %12s %10s %10s %16s' % ('what', 'GFLOP/s', '% peak', '% sgemm', 'min - max'))
@@ -86,7 +89,7 @@ def main():
                                                 spread))
     row('FMA peak (fma_peak, all cores)', peak)
     if sgemm:
-        row('OpenBLAS sgemm 65536x256x256 (%s)' % fig['sgemm_kernel'], sgemm)
+        row('OpenBLAS sgemm 65536x256x256 (%s)' % fig['sgemm_kernel'], fig['sgemm_gflops'])
         row('  without OPENBLAS_CORETYPE (%s)' % fig['sgemm_unpinned_kernel'], fig['sgemm_unpinned_gflops'])
     row('nerfcl MLP 8x256 skip5 forward', fig['mlp256_fwd_gflops'], 'mlp256_fwd')
     row('nerfcl MLP 8x256 skip5 forward+backward', fig['mlp256_fwdbwd_gflops'], 'mlp256_fwdbwd')

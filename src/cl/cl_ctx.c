@@ -214,6 +214,24 @@ static void default_tunables(nc_cl_ctx *c)
     }
 }
 
+void nc_cl_mkdirs(const char *path, int parent)
+{
+    char dir[1024];
+    snprintf(dir, sizeof dir, "%s", path);
+    char *slash = parent ? strrchr(dir, '/') : NULL;
+    if (parent && (!slash || slash == dir))
+        return;
+    if (slash)
+        *slash = 0;
+    for (char *q = dir + 1; *q; q++)
+        if (*q == '/') {
+            *q = 0;
+            mkdir(dir, 0755);
+            *q = '/';
+        }
+    mkdir(dir, 0755);
+}
+
 /* Per-device tunables written by bench/run tune or on first use
  * (cl_tune.c): $NERFCL_TUNE_FILE, else ~/.cache/nerfcl/tune.json:
  * {"<device name>": {"TM": 16, "VW": 16, "VN": 1, "wg": [16, 1], "kchunk": 1024}}.
@@ -327,19 +345,8 @@ nc_status nc_cl_tune_save(nc_cl_ctx *c, double ms, const char *by)
     cJSON_Delete(root);
     if (!txt)
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
-    char dir[1024], tmp[1100];
-    snprintf(dir, sizeof dir, "%s", c->tune_path);
-    char *slash = strrchr(dir, '/');
-    if (slash && slash != dir) { /* mkdir -p the file's directory */
-        *slash = 0;
-        for (char *q = dir + 1; *q; q++)
-            if (*q == '/') {
-                *q = 0;
-                mkdir(dir, 0755);
-                *q = '/';
-            }
-        mkdir(dir, 0755);
-    }
+    char tmp[1100];
+    nc_cl_mkdirs(c->tune_path, 1);
     snprintf(tmp, sizeof tmp, "%s.tmp.%ld", c->tune_path, (long)getpid());
     FILE *fp = fopen(tmp, "wb");
     int ok = fp && fputs(txt, fp) >= 0 && fputc('\n', fp) != EOF && fflush(fp) == 0 && fsync(fileno(fp)) == 0;
@@ -356,7 +363,8 @@ nc_status nc_cl_tune_save(nc_cl_ctx *c, double ms, const char *by)
 void nc_cl_tune_describe(const nc_cl_ctx *c, char *buf, size_t n)
 {
     const nc_cl_tunables *t = &c->tun;
-    const char *src[] = {"built-in defaults", "tuning file", "NERFCL_TUNE", "tuned now, saved to"};
+    const char *src[] = {"built-in defaults", "tuning file", "NERFCL_TUNE", "tuned now, saved to",
+                         "tuned now, not saved"};
     int named = c->tune_src == NC_TUNE_FILE || c->tune_src == NC_TUNE_NOW || c->tune_malformed;
     snprintf(buf, n, "GEMM block %d rows x %d vector%s of %d, work-group %zux%zu (%s%s%s%s)", t->TM, t->VN,
              t->VN > 1 ? "s" : "", t->VW, t->wg2d[0], t->wg2d[1], src[c->tune_src],
@@ -394,13 +402,7 @@ static int open_cache_lock(const nc_cl_ctx *c, const nc_env *env)
         snprintf(dir, sizeof dir, "%s/.cache/pocl/kcache", env->home);
     else
         return -1;
-    for (char *q = dir + 1; *q; q++) /* mkdir -p */
-        if (*q == '/') {
-            *q = 0;
-            mkdir(dir, 0755);
-            *q = '/';
-        }
-    mkdir(dir, 0755);
+    nc_cl_mkdirs(dir, 0);
     snprintf(path, sizeof path, "%s/nerfcl.lock", dir);
     return open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
 }

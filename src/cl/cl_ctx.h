@@ -57,11 +57,11 @@ typedef struct {
     int n_kernels;
     int cache_lock; /* PoCL: a file lock beside its kernel cache, -1 elsewhere */
     int tune_malformed; /* the tuning file is there but not JSON (left alone, not tuned) */
-    int tune_src;   /* where the GEMM tunables came from: NC_TUNE_BUILTIN, _FILE, _ENV, _NOW */
+    int tune_src;   /* where the GEMM tunables came from: NC_TUNE_BUILTIN, _FILE, _ENV, _NOW, _UNSAVED */
     char tune_path[1024]; /* the tuning file ("" where there is none: no $HOME) */
 } nc_cl_ctx;
 
-enum { NC_TUNE_BUILTIN = 0, NC_TUNE_FILE = 1, NC_TUNE_ENV = 2, NC_TUNE_NOW = 3 };
+enum { NC_TUNE_BUILTIN = 0, NC_TUNE_FILE = 1, NC_TUNE_ENV = 2, NC_TUNE_NOW = 3, NC_TUNE_UNSAVED = 4 };
 
 const char *nc_cl_errstr(cl_int err);
 /* spec: NULL or "" = $NERFCL_DEVICE, else the default (first GPU, else first CPU);
@@ -70,6 +70,8 @@ nc_status nc_cl_ctx_create(const char *spec, const char *extra_build, nc_cl_ctx 
 /* nc_backend.build_id of this context (0 when a kernel source cannot be read) */
 uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c);
 void nc_cl_ctx_destroy(nc_cl_ctx *c);
+/* mkdir -p path (parent: the directory that holds path) */
+void nc_cl_mkdirs(const char *path, int parent);
 /* Release every cached program and kernel (a tuning sweep's candidates). */
 void nc_cl_ctx_drop_programs(nc_cl_ctx *c);
 /* The tunables as one line: "TM 8 x 2 vectors of 16, work-group 16x1 (tuning file PATH)". */

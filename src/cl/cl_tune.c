@@ -14,7 +14,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/file.h>
-#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -123,19 +122,8 @@ static void set_cand(nc_cl_ctx *c, const tune_cand *k)
 
 static int open_lock(const char *path)
 {
-    char dir[1024], lock[1100];
-    snprintf(dir, sizeof dir, "%s", path);
-    char *slash = strrchr(dir, '/');
-    if (slash && slash != dir) { /* mkdir -p the file's directory */
-        *slash = 0;
-        for (char *q = dir + 1; *q; q++)
-            if (*q == '/') {
-                *q = 0;
-                mkdir(dir, 0755);
-                *q = '/';
-            }
-        mkdir(dir, 0755);
-    }
+    char lock[1100];
+    nc_cl_mkdirs(path, 1);
     snprintf(lock, sizeof lock, "%s.lock", path);
     int fd = open(lock, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     while (fd >= 0 && flock(fd, LOCK_EX) != 0 && errno == EINTR) {
@@ -224,13 +212,12 @@ nc_status nc_cl_tune_first_use(nc_backend *be, nc_cl_ctx *c, int force)
         return NC_OK;
     }
     set_cand(c, &best);
-    st = nc_cl_tune_save(c, best_ms, "nerfcl, first use");
-    if (st == NC_OK)
-        c->tune_src = NC_TUNE_NOW;
+    st = nc_cl_tune_save(c, best_ms, force ? "nerfcl devices --tune" : "nerfcl, first use");
+    c->tune_src = st == NC_OK ? NC_TUNE_NOW : NC_TUNE_UNSAVED;
     char d[1400];
     nc_cl_tune_describe(c, d, sizeof d);
     fprintf(stderr, "nerfcl: tuning: %s: %.1f ms for both shapes, the built-in block %.1f ms%s%s\n", d, best_ms,
-            dflt_ms, st == NC_OK ? "" : "; not saved: ", st == NC_OK ? "" : nc_last_error());
+            dflt_ms, st == NC_OK ? "" : ": ", st == NC_OK ? "" : nc_last_error());
     if (fd >= 0)
         close(fd);
     return NC_OK;
