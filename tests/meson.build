@@ -4,8 +4,11 @@ harness_dep = declare_dependency(link_with : harness, dependencies : nerfcl_dep)
 test_env = environment()
 test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 # the built-in GEMM block, not one tuned on first use (the timing would land
-# in a test's output, and tests/test_tune.sh checks tuning on its own)
+# in a test's output, and tests/test_tune.sh checks tuning on its own), nor
+# one from the machine's tuning file (a file that is never written)
+no_tune_file = meson.project_build_root() / 'tests-no-tune.json'
 test_env.set('NERFCL_AUTOTUNE', '0')
+test_env.set('NERFCL_TUNE_FILE', no_tune_file)
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
 # one test per op, from the op list that also builds nc_op_descs[]
@@ -35,6 +38,7 @@ basic_env = environment()
 basic_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 basic_env.set('POCL_DEVICES', 'basic')
 basic_env.set('NERFCL_AUTOTUNE', '0')
+basic_env.set('NERFCL_TUNE_FILE', no_tune_file)
 basic_env.set('NERFCL_TEST_DEVICE_IS', 'basic')
 test('pocl-basic-ops', test_ops, env : basic_env, suite : 'pocl-basic', timeout : 900)
 # the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
@@ -45,6 +49,7 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   tile_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
   tile_env.set('NERFCL_TUNE', tile[1])
   tile_env.set('NERFCL_AUTOTUNE', '0')
+  tile_env.set('NERFCL_TUNE_FILE', no_tune_file)
   foreach op : ['linear_fwd', 'linear_bwd']
     test('ops-' + op + '-' + tile[0], test_ops, args : [op], env : tile_env, suite : 'ops', timeout : 900)
   endforeach
@@ -54,6 +59,7 @@ endforeach
 # the CPU's default is hash_fwd8 (8 points a work-item) for 2 features
 hash1_env = environment()
 hash1_env.set('NERFCL_AUTOTUNE', '0')
+hash1_env.set('NERFCL_TUNE_FILE', no_tune_file)
 hash1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 hash1_env.set('NERFCL_HASH_FWD8', '0')
 test('ops-hash_fwd-per-point', test_ops, args : ['hash_fwd'], env : hash1_env, suite : 'ops', timeout : 900)
