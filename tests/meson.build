@@ -9,6 +9,12 @@ test_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
 no_tune_file = meson.project_build_root() / 'tests-no-tune.json'
 test_env.set('NERFCL_AUTOTUNE', '0')
 test_env.set('NERFCL_TUNE_FILE', no_tune_file)
+# the host-side tests (io suite, also run under ASan): no tuning and no tuning
+# file either, but PoCL's cache where it is (a fresh cache makes PoCL's LLVM
+# compile, whose allocations LeakSanitizer reports)
+host_env = environment()
+host_env.set('NERFCL_AUTOTUNE', '0')
+host_env.set('NERFCL_TUNE_FILE', no_tune_file)
 
 test_ops = executable('test_ops', 'test_ops.c', dependencies : harness_dep)
 # one test per op, from the op list that also builds nc_op_descs[]
@@ -75,7 +81,7 @@ test('determinism', executable('test_determinism', 'test_determinism.c', depende
 test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
      env : test_env, suite : 'mlp', timeout : 300)
 test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
-     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : test_env, suite : 'io', timeout : 300)
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : host_env, suite : 'io', timeout : 300)
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
 test('tune', find_program('test_tune.sh'), args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects',
      meson.current_build_dir()], env : test_env, suite : 'cli', timeout : 600)
@@ -96,8 +102,8 @@ test('viewer', find_program('python3'),
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
      env : test_env, suite : 'train', timeout : 3600, priority : 10)
-test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), env : test_env, suite : 'io')
-test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()], env : test_env,
+test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), env : host_env, suite : 'io')
+test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()], env : host_env,
      suite : 'io')
 
 # Fuzz targets (tests/fuzz): each parser's entry point runs on its seeds and
@@ -139,10 +145,10 @@ test('kill', find_program('test_kill.sh'),
 test_colmap = executable('test_colmap', 'test_colmap.c', dependencies : [harness_dep, dependency('libcjson'), dependency('sqlite3')])
 test('colmap', test_colmap,
      args : [meson.current_build_dir(), meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap'],
-     env : test_env, suite : 'io', timeout : 300)
+     env : host_env, suite : 'io', timeout : 300)
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
      env : test_env, suite : 'colmap', timeout : 1500, priority : 8)
 test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
-     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : test_env, suite : 'io', timeout : 300)
+     args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : host_env, suite : 'io', timeout : 300)
