@@ -342,51 +342,105 @@ __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, 
     dst[j] = accum ? dst[j] + acc : acc;
 }
 
-/* The whole small MLP forward in one kernel (every width <= 64): one
- * work-item per 16 rows, a row per vector lane, keeps every layer's outputs
- * in private float16 registers/stack and writes them to the layers' output
- * buffers (backward reads them there).  tab holds per layer NC_FUSED_TAB
- * ints: src0 src1 (-1 none, 0/1 the inputs, 2 + j layer j), k0 k1 (their
- * widths), out, act, w_off, b_off (floats into params; w is [out][k0 + k1])
- * and the layer's offset into the private row.  Each output is b + the
- * reduction over k in order (fma), then the activation; NC_FO outputs at a
- * time keep independent chains (NC_FO). */
-#define NC_FUSED_TAB 9
+/* The whole small MLP in one kernel each way (every width <= 64): one
+ * work-item per 16 rows, each row's activations in private memory
+ * (h[r][col], row-major), so the forward is for each layer a small GEMM
+ * whose register block is R rows x V 16-wide vectors of outputs (R * V = 16
+ * independent fma chains: 16 x 1, 8 x 2 or 4 x 4, from the output width),
+ * a row's input element broadcast and the weights read as vectors from a
+ * packed copy (mlp_fused_pack: w transposed, each layer's outputs padded to
+ * 16, 32 or 64 with zeros, its bias likewise); rows past n repeat the last
+ * row and are not stored.  tab holds per layer NC_FUSED_TAB ints: src0 src1
+ * (-1 none, 0/1 the inputs, 2 + j layer j), k0 k1 (their widths), out, act,
+ * w_off b_off (floats into params; w is [out][k0 + k1]), the layer's offset
+ * into the private row, and the packed copy's layout: wt_off (w^T
+ * [K][outp] then the bias [outp]), wp_off (w [out][Kp], rows padded with
+ * zeros), outp, Kp.  Each output is b + the reduction over k in order
+ * (fma), then the activation: the accumulators are named variables (PoCL's
+ * work-item loops keep private arrays in memory). */
+#define NC_FUSED_TAB 13
 #define NC_FUSED_ROW 384
 #define NC_FUSED_IN 64
-#ifndef NC_FO
-#define NC_FO 4 /* outputs per pass: independent fma chains */
-#endif
+#define NC_ROWP (NC_FUSED_ROW + 32) /* a private row; the last layer's padding lanes (up to 31) land past its end */
 
 typedef union {
-    float16 v;
-    float s[16];
-} nc_f16u;
+    vt v;
+    float s[NC_VW];
+} nc_fvu;
 
-inline void nc_store_col(__global float *y, int r0, int nr, int out, int o, float16 v)
-{
-    nc_f16u u;
-    u.v = v;
-    for (int l = 0; l < nr; l++)
-        y[(size_t)(r0 + l) * out + o] = u.s[l];
-}
+/* accumulator lists (row r, vector v) of 16 (NC_VW 16) or 8 (NC_VW 8)
+ * vectors: as many as the registers hold beside a few weight vectors */
+#define NC_L16x1(X) X(0, 0) X(1, 0) X(2, 0) X(3, 0) X(4, 0) X(5, 0) X(6, 0) X(7, 0) \
+    X(8, 0) X(9, 0) X(10, 0) X(11, 0) X(12, 0) X(13, 0) X(14, 0) X(15, 0)
+#define NC_L8x2(X) X(0, 0) X(0, 1) X(1, 0) X(1, 1) X(2, 0) X(2, 1) X(3, 0) X(3, 1) \
+    X(4, 0) X(4, 1) X(5, 0) X(5, 1) X(6, 0) X(6, 1) X(7, 0) X(7, 1)
+#define NC_L4x4(X) X(0, 0) X(0, 1) X(0, 2) X(0, 3) X(1, 0) X(1, 1) X(1, 2) X(1, 3) \
+    X(2, 0) X(2, 1) X(2, 2) X(2, 3) X(3, 0) X(3, 1) X(3, 2) X(3, 3)
+#define NC_L4x2(X) X(0, 0) X(0, 1) X(1, 0) X(1, 1) X(2, 0) X(2, 1) X(3, 0) X(3, 1)
+#define NC_L2x4(X) X(0, 0) X(0, 1) X(0, 2) X(0, 3) X(1, 0) X(1, 1) X(1, 2) X(1, 3)
+#define NC_V1(X) X(0)
+#define NC_V2(X) X(0) X(1)
+#define NC_V4(X) X(0) X(1) X(2) X(3)
 
-/* four columns o..o+3 of rows r0.. at once: a row's four floats are one
- * 16-byte access rather than four strided scalar ones (the column stores
- * cost the fused forward as much as its fmas); u[c] holds column o + c */
-inline void nc_store_cols4(__global float *y, int r0, int nr, int ld, int o, const nc_f16u *u)
+/* m (fewer than NC_VW: the lanes past it dropped; <= 0: none) floats of v at p */
+inline void nc_putv(__global float *p, int m, vt v)
 {
-    for (int l = 0; l < nr; l++)
-        vstore4((float4)(u[0].s[l], u[1].s[l], u[2].s[l], u[3].s[l]), 0, y + (size_t)(r0 + l) * ld + o);
-}
-
-/* rows past nr repeat the last row (as the scalar loads do) */
-inline void nc_load_cols4(__global const float *y, int r0, int nr, int ld, int o, nc_f16u *u)
-{
-    for (int l = 0; l < 16; l++) {
-        float4 v = vload4(0, y + (size_t)(r0 + min(l, nr - 1)) * ld + o);
-        u[0].s[l] = v.x, u[1].s[l] = v.y, u[2].s[l] = v.z, u[3].s[l] = v.w;
+    if (m >= NC_VW) {
+        VSTORE(v, 0, p);
+        return;
     }
+    nc_fvu u;
+    u.v = v;
+    for (int l = 0; l < m; l++)
+        p[l] = u.s[l];
+}
+
+/* m floats from p, zero past them */
+inline vt nc_getv(__global const float *p, int m)
+{
+    if (m >= NC_VW)
+        return VLOAD(0, p);
+    nc_fvu u;
+    for (int l = 0; l < NC_VW; l++)
+        u.s[l] = l < m ? p[l] : 0.0f;
+    return u.v;
+}
+
+/* p[0..m) += v's lanes (a source's gradient ends where it does) */
+inline void nc_addv(float *p, int m, vt v)
+{
+    if (m >= NC_VW) {
+        VSTORE(VLOAD(0, p) + v, 0, p);
+        return;
+    }
+    nc_fvu u;
+    u.v = v;
+    for (int l = 0; l < m; l++)
+        p[l] += u.s[l];
+}
+
+/* The packed weights (layout in the header above); one work-item per
+ * (layer, column q < NC_FUSED_KP) */
+#define NC_FUSED_KP 192
+__kernel void mlp_fused_pack(int n_layers, __global const int *tab, __global const float *params,
+                             __global float *pk)
+{
+    int gid = get_global_id(0), j = gid / NC_FUSED_KP, q = gid % NC_FUSED_KP;
+    if (j >= n_layers)
+        return;
+    __global const int *t = tab + NC_FUSED_TAB * j;
+    int K = t[2] + t[3], out = t[4], outp = t[11], Kp = t[12];
+    __global const float *w = params + t[6], *b = params + t[7];
+    __global float *wt = pk + t[9], *wp = pk + t[10];
+    if (q < K)
+        for (int o = 0; o < outp; o++)
+            wt[(size_t)q * outp + o] = o < out ? w[(size_t)o * K + q] : 0.0f;
+    if (q == 0)
+        for (int o = 0; o < outp; o++)
+            wt[(size_t)K * outp + o] = o < out ? b[o] : 0.0f;
+    if (q < Kp)
+        for (int o = 0; o < out; o++)
+            wp[(size_t)o * Kp + q] = q < K ? w[(size_t)o * K + q] : 0.0f;
 }
 
 /* the width of input s, from the layers that read it (0: unused) */
@@ -400,7 +454,40 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
     return k;
 }
 
-__kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *params,
+/* forward: accumulator (r, v) is row rb + r, outputs cb + NC_VW v ..
+ * cb + NC_VW v + NC_VW - 1 (cb: a group of CW columns) */
+#define NC_FW_INIT(r, v) vt a##r##_##v = VLOAD(0, bias + cb + NC_VW * v);
+#define NC_FW_W(v) vt w##v = VLOAD(0, wq + cb + NC_VW * v);
+#define NC_FW_FMA(r, v) a##r##_##v = fma((vt)(x[(rb + r) * ldx + q]), w##v, a##r##_##v);
+#define NC_FW_OUT(r, v)                                                        \
+    {                                                                          \
+        vt v_ = nc_actv(act, a##r##_##v);                                      \
+        VSTORE(v_, 0, h + (rb + r) * NC_ROWP + ho + cb + NC_VW * v);           \
+        if (rb + r < nr)                                                       \
+            nc_putv(y + (size_t)(r0 + rb + r) * out + cb + NC_VW * v, out - cb - NC_VW * v, v_); \
+    }
+#define NC_FW_BLOCK(R, CW, LIST, WLIST)                                        \
+    for (int cb = 0; cb < outp; cb += CW)                                      \
+        for (int rb = 0; rb < 16; rb += R) {                                   \
+            LIST(NC_FW_INIT)                                                   \
+            int koff = 0;                                                      \
+            for (int c = 0; c < 2; c++) {                                      \
+                int src = t[c], k = t[2 + c];                                  \
+                if (src < 0)                                                   \
+                    continue;                                                  \
+                const float *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + 8]; \
+                int ldx = src < 2 ? NC_FUSED_IN : NC_ROWP;                     \
+                for (int q = 0; q < k; q++) {                                  \
+                    __global const float *wq = wt + (size_t)(koff + q) * outp; \
+                    WLIST(NC_FW_W)                                             \
+                    LIST(NC_FW_FMA)                                            \
+                }                                                              \
+                koff += k;                                                     \
+            }                                                                  \
+            LIST(NC_FW_OUT)                                                    \
+        }
+
+__kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *pk,
                             __global const float *in0, __global const float *in1, __global float *y0,
                             __global float *y1, __global float *y2, __global float *y3, __global float *y4,
                             __global float *y5, __global float *y6, __global float *y7)
@@ -409,76 +496,56 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
     if (r0 >= n)
         return;
     int nr = min(16, n - r0);
-    float16 h[NC_FUSED_ROW], xin[2][NC_FUSED_IN];
-    /* the inputs' rows, transposed: xin[s][q] holds feature q of the 16 rows */
+    float h[16 * NC_ROWP], xin[2][16 * NC_FUSED_IN];
     for (int s = 0; s < 2; s++) {
         int k = nc_fused_in_width(tab, n_layers, s);
         __global const float *x = s == 0 ? in0 : in1;
-        int q = 0;
-        for (; q + 4 <= k; q += 4) {
-            nc_f16u u[4];
-            nc_load_cols4(x, r0, nr, k, q, u);
-            for (int c = 0; c < 4; c++)
-                xin[s][q + c] = u[c].v;
-        }
-        for (; q < k; q++) {
-            nc_f16u u;
-            for (int l = 0; l < 16; l++)
-                u.s[l] = x[(size_t)(r0 + min(l, nr - 1)) * k + q];
-            xin[s][q] = u.v;
+        for (int r = 0; r < 16; r++) {
+            __global const float *xr = x + (size_t)(r0 + min(r, nr - 1)) * k;
+            for (int q = 0; q < k; q++)
+                xin[s][r * NC_FUSED_IN + q] = xr[q];
         }
     }
     for (int j = 0; j < n_layers; j++) {
         __global const int *t = tab + NC_FUSED_TAB * j;
-        int out = t[4], act = t[5], K = t[2] + t[3], ho = t[8];
-        __global const float *w = params + t[6], *b = params + t[7];
+        int out = t[4], act = t[5], ho = t[8], outp = t[11], K = t[2] + t[3];
+        __global const float *wt = pk + t[9], *bias = wt + (size_t)K * outp;
         __global float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
                                          : j == 6 ? y6 : y7;
-        for (int o = 0; o < out; o += NC_FO) {
-            float16 a[NC_FO];
-            __global const float *wr[NC_FO];
-#pragma unroll
-            for (int u = 0; u < NC_FO; u++) {
-                int ou = min(o + u, out - 1); /* past the end: a copy, not stored */
-                a[u] = (float16)(b[ou]);
-                wr[u] = w + ou * K;
-            }
-            int koff = 0;
-            for (int c = 0; c < 2; c++) {
-                int src = t[c], k = t[2 + c];
-                if (src < 0)
-                    continue;
-                float16 *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + 8];
-                for (int q = 0; q < k; q++) {
-                    float16 xv = x[q];
-#pragma unroll
-                    for (int u = 0; u < NC_FO; u++)
-                        a[u] = fma(xv, (float16)(wr[u][koff + q]), a[u]);
-                }
-                koff += k;
-            }
-#if NC_FO == 4
-            if (o + 4 <= out) {
-                nc_f16u v[4];
-#pragma unroll
-                for (int u = 0; u < 4; u++) {
-                    v[u].v = nc_act16(act, a[u]);
-                    h[ho + o + u] = v[u].v;
-                }
-                nc_store_cols4(y, r0, nr, out, o, v);
-                continue;
-            }
+#if NC_VW == 16
+        if (outp == 16)
+            NC_FW_BLOCK(16, 16, NC_L16x1, NC_V1)
+        else if (outp == 32)
+            NC_FW_BLOCK(8, 32, NC_L8x2, NC_V2)
+        else
+            NC_FW_BLOCK(4, 64, NC_L4x4, NC_V4)
+#else
+        if (outp == 16)
+            NC_FW_BLOCK(4, 16, NC_L4x2, NC_V2)
+        else
+            NC_FW_BLOCK(2, 32, NC_L2x4, NC_V4)
 #endif
-#pragma unroll
-            for (int u = 0; u < NC_FO; u++)
-                if (o + u < out) {
-                    float16 v = nc_act16(act, a[u]);
-                    h[ho + o + u] = v;
-                    nc_store_col(y, r0, nr, out, o + u, v);
-                }
-        }
     }
 }
+
+/* backward to a source of width k: accumulator (r, v) is row rb + r, the
+ * source's columns cb + NC_VW v .. + NC_VW - 1: sum over o in order of
+ * dz[o] w[o][koff + ..] */
+#define NC_BW_INIT(r, v) vt a##r##_##v = (vt)(0.0f);
+#define NC_BW_W(v) vt w##v = VLOAD(0, wo + cb + NC_VW * v);
+#define NC_BW_FMA(r, v) a##r##_##v = fma((vt)(g[(rb + r) * NC_ROWP + ho + o]), w##v, a##r##_##v);
+#define NC_BW_OUT(r, v) nc_addv(gs + (rb + r) * lds + cb + NC_VW * v, k - cb - NC_VW * v, a##r##_##v);
+#define NC_BW_BLOCK(R, CW, LIST, WLIST)                                        \
+    for (int cb = 0; cb < k; cb += CW)                                         \
+        for (int rb = 0; rb < 16; rb += R) {                                   \
+            LIST(NC_BW_INIT)                                                   \
+            for (int o = 0; o < out; o++) {                                    \
+                __global const float *wo = wp + (size_t)o * Kp + koff;         \
+                WLIST(NC_BW_W)                                                 \
+                LIST(NC_BW_FMA)                                                \
+            }                                                                  \
+            LIST(NC_BW_OUT)                                                    \
+        }
 
 /* The small MLP's backward through the layers (dz and input gradients) in
  * one kernel, 16 rows per work-item like mlp_fused_fwd: for j from the last
@@ -488,7 +555,7 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
  * receives dz_j W_j (a layer's into its g, an input's into gx0/gx1 when
  * given, written once at the end). */
 __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const int *tab,
-                            __global const float *params, __global float *gx0, __global float *gx1,
+                            __global const float *pk, __global float *gx0, __global float *gx1,
                             __global const float *y0, __global const float *y1, __global const float *y2,
                             __global const float *y3, __global const float *y4, __global const float *y5,
                             __global const float *y6, __global const float *y7, __global float *d0,
@@ -499,71 +566,53 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
     if (r0 >= n)
         return;
     int nr = min(16, n - r0);
-    float16 g[NC_FUSED_ROW], gin[2][NC_FUSED_IN];
-    for (int q = 0; q < NC_FUSED_ROW; q++)
-        g[q] = (float16)(0.0f);
-    for (int q = 0; q < NC_FUSED_IN; q++)
-        gin[0][q] = gin[1][q] = (float16)(0.0f);
+    float g[16 * NC_ROWP], gin[2][16 * NC_FUSED_IN];
+    for (int q = 0; q < 16 * NC_ROWP; q++)
+        g[q] = 0.0f;
+    for (int q = 0; q < 16 * NC_FUSED_IN; q++)
+        gin[0][q] = gin[1][q] = 0.0f;
     for (int j = n_layers - 1; j >= 0; j--) {
         __global const int *t = tab + NC_FUSED_TAB * j;
-        int out = t[4], act = t[5], K = t[2] + t[3], ho = t[8];
-        __global const float *w = params + t[6];
+        int out = t[4], act = t[5], ho = t[8], Kp = t[12];
+        __global const float *wp = pk + t[10];
         __global const float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
                                                : j == 6 ? y6 : y7;
         __global float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
                                          : j == 6 ? d6 : d7;
         int is_out = (out_mask >> j) & 1;
-        int o = 0;
-        for (; o + 4 <= out; o += 4) { /* four columns at a time, as below */
-            nc_f16u yv[4], dv[4], gz[4];
-            nc_load_cols4(y, r0, nr, out, o, yv);
-            if (is_out)
-                nc_load_cols4(d, r0, nr, out, o, dv);
-            for (int c = 0; c < 4; c++) {
-                gz[c].v = (g[ho + o + c] + (is_out ? dv[c].v : (float16)(0.0f))) * nc_act_grad16(act, yv[c].v);
-                g[ho + o + c] = gz[c].v;
+        for (int r = 0; r < 16; r++) { /* dz, written over d (the padding lanes land in the next layer's g, done with) */
+            size_t at = (size_t)(r0 + min(r, nr - 1)) * out;
+            float *gr = g + r * NC_ROWP + ho;
+            for (int o = 0; o < out; o += NC_VW) {
+                vt yv = nc_getv(y + at + o, out - o);
+                vt dv = is_out ? nc_getv(d + at + o, out - o) : (vt)(0.0f);
+                vt gz = (VLOAD(0, gr + o) + dv) * nc_act_gradv(act, yv);
+                VSTORE(gz, 0, gr + o);
+                if (r < nr)
+                    nc_putv(d + at + o, out - o, gz);
             }
-            nc_store_cols4(d, r0, nr, out, o, gz);
-        }
-        for (; o < out; o++) { /* dz over the 16 rows, written over d */
-            nc_f16u yv, dv;
-            for (int l = 0; l < 16; l++) {
-                size_t at = (size_t)(r0 + min(l, nr - 1)) * out + o;
-                yv.s[l] = y[at];
-                dv.s[l] = is_out ? d[at] : 0.0f;
-            }
-            nc_f16u gz;
-            gz.v = (g[ho + o] + dv.v) * nc_act_grad16(act, yv.v);
-            g[ho + o] = gz.v;
-            for (int l = 0; l < nr; l++)
-                d[(size_t)(r0 + l) * out + o] = gz.s[l];
         }
         int koff = 0;
-        for (int c = 0; c < 2; c++) { /* to the sources: sum_o dz[o] w[o][koff + k] */
+        for (int c = 0; c < 2; c++) { /* to the sources */
             int src = t[c], k = t[2 + c];
             if (src < 0)
                 continue;
-            float16 *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + 8];
-            if (src < 2 && !(src == 0 ? gx0 : gx1)) {
-                koff += k;
-                continue;
-            }
-            for (int q = 0; q < k; q += NC_FO) {
-                float16 a[NC_FO];
-#pragma unroll
-                for (int u = 0; u < NC_FO; u++)
-                    a[u] = (float16)(0.0f);
-                for (int o = 0; o < out; o++) {
-                    float16 dz = g[ho + o];
-                    __global const float *wr = w + o * K + koff + q;
-#pragma unroll
-                    for (int u = 0; u < NC_FO; u++)
-                        a[u] = fma(dz, (float16)(wr[min(u, k - 1 - q)]), a[u]);
-                }
-#pragma unroll
-                for (int u = 0; u < NC_FO; u++)
-                    if (q + u < k)
-                        gs[q + u] += a[u];
+            float *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + 8];
+            int lds = src < 2 ? NC_FUSED_IN : NC_ROWP;
+            if (!(src < 2 && !(src == 0 ? gx0 : gx1))) {
+#if NC_VW == 16
+                if (k <= 16)
+                    NC_BW_BLOCK(16, 16, NC_L16x1, NC_V1)
+                else if (k <= 32)
+                    NC_BW_BLOCK(8, 32, NC_L8x2, NC_V2)
+                else
+                    NC_BW_BLOCK(4, 64, NC_L4x4, NC_V4)
+#else
+                if (k <= 16)
+                    NC_BW_BLOCK(4, 16, NC_L4x2, NC_V2)
+                else
+                    NC_BW_BLOCK(2, 32, NC_L2x4, NC_V4)
+#endif
             }
             koff += k;
         }
@@ -572,18 +621,9 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         __global float *gx = s == 0 ? gx0 : gx1;
         if (!gx)
             continue;
-        int k = nc_fused_in_width(tab, n_layers, s), q = 0;
-        for (; q + 4 <= k; q += 4) {
-            nc_f16u u[4];
-            for (int c = 0; c < 4; c++)
-                u[c].v = gin[s][q + c];
-            nc_store_cols4(gx, r0, nr, k, q, u);
-        }
-        for (; q < k; q++) {
-            nc_f16u u;
-            u.v = gin[s][q];
-            for (int l = 0; l < nr; l++)
-                gx[(size_t)(r0 + l) * k + q] = u.s[l];
-        }
+        int k = nc_fused_in_width(tab, n_layers, s);
+        for (int r = 0; r < nr; r++)
+            for (int q = 0; q < k; q++)
+                gx[(size_t)(r0 + r) * k + q] = gin[s][r * NC_FUSED_IN + q];
     }
 }

@@ -49,14 +49,15 @@ basic_env.set('NERFCL_TEST_DEVICE_IS', 'basic')
 test('pocl-basic-ops', test_ops, env : basic_env, suite : 'pocl-basic', timeout : 900)
 # the GEMM kernels under other register blocks (NERFCL_TUNE=TM,VW,WG0,WG1,VN):
 # odd row counts, 8-wide vectors, two vectors per block, other work-groups,
-# so every tile path and its tails meets the reference
+# so every tile path and its tails meets the reference (the fused MLP
+# blocks its outputs by the same vector width)
 foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8-vn2', '3,8,4,4,2']]
   tile_env = environment()
   tile_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
   tile_env.set('NERFCL_TUNE', tile[1])
   tile_env.set('NERFCL_AUTOTUNE', '0')
   tile_env.set('NERFCL_TUNE_FILE', no_tune_file)
-  foreach op : ['linear_fwd', 'linear_bwd']
+  foreach op : ['linear_fwd', 'linear_bwd', 'mlp_fused_fwd', 'mlp_fused_bwd']
     test('ops-' + op + '-' + tile[0], test_ops, args : [op], env : tile_env, suite : 'ops', timeout : 900)
   endforeach
 endforeach

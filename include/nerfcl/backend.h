@@ -364,12 +364,13 @@ typedef struct {
  * ([out][k0 + k1]) and bias at b_off in params (floats); every width <= 64
  * and all outputs together <= 384 floats.  out[j] receives layer j's output
  * [n][out].  table is the same layer list on the device (NC_FUSED_TAB ints
- * per layer: src0 src1 k0 k1 out act w_off b_off row_off), made by
+ * per layer: src0 src1 k0 k1 out act w_off b_off row_off, then the layout
+ * of a device's packed copy of the weights: wt_off wp_off outp Kp), made by
  * nc_mlp_fused_table. */
 #define NC_FUSED_MAX_LAYERS 8
 #define NC_FUSED_MAX_W 64
 #define NC_FUSED_ROW 384
-#define NC_FUSED_TAB 9
+#define NC_FUSED_TAB 13
 typedef struct {
     int src[2], k[2], out;
     nc_act act;
@@ -391,8 +392,11 @@ typedef struct {
     nc_buf *params, *table, *y[NC_FUSED_MAX_LAYERS], *d[NC_FUSED_MAX_LAYERS], *gx[2];
     int out_mask;
 } nc_mlp_fused_bwd_args;
-/* The device table of p's layers (NC_FUSED_TAB ints each) into tab. */
-void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab);
+/* The device table of p's layers (NC_FUSED_TAB ints each) into tab; returns
+ * the floats of the packed copy it lays out (per layer w^T [K][outp] and the
+ * bias [outp], outp the outputs rounded up to 16, 32 or 64, then w [out][Kp],
+ * Kp >= K + 31 a multiple of 16: every 16-wide read of a row stays in it). */
+size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab);
 
 /* ---- 8b. non-finite check ------------------------------------------------------
  * flag[0] = 1 if any of x[0..n) is NaN or infinite; otherwise flag is left

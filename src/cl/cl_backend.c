@@ -18,6 +18,7 @@ typedef struct {
     nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
     nc_buf *raysg;   /* the rays' backward: per-ray camera gradients [n_rays][16] */
+    nc_buf *fpk;     /* the fused MLP's packed weights (mlp_fused_pack), remade each call */
     size_t in_use;   /* bytes of live buffers (views excluded) */
     char tunables[1400]; /* nc_backend.tunables */
 } clb;
@@ -147,6 +148,8 @@ static void cb_destroy(nc_backend *be)
         cb_free(b->fx);
     if (b->raysg)
         cb_free(b->raysg);
+    if (b->fpk)
+        cb_free(b->fpk);
     nc_cl_ctx_destroy(b->cl);
     free(b);
     free(be);
@@ -720,17 +723,32 @@ static nc_status run_fused(nc_backend *be, cl_kernel k, const char *name, int n)
     return s;
 }
 
+/* the weights of p's layers packed for the fused kernels (w^T and w, padded;
+ * nc_mlp_fused_table's layout) into the grow-only fpk */
+static nc_status fused_pack(nc_backend *be, const nc_mlp_fused_params *p, nc_buf *table, nc_buf *params)
+{
+    int32_t tab[NC_FUSED_MAX_LAYERS * NC_FUSED_TAB];
+    size_t floats = nc_mlp_fused_table(p, tab);
+    NC_CHECK(scratch(be, &CLB(be)->fpk, floats * sizeof(float)));
+    KERNEL("linear", "mlp_fused_pack");
+    NC_CHECK(kargs(be, k, kname_, "ibbb", p->n_layers, table, params, CLB(be)->fpk));
+    RUN1((size_t)p->n_layers * 192); /* NC_FUSED_KP columns a layer (kernels/linear.cl) */
+    return NC_OK;
+}
+
 static nc_status cb_mlp_fused_fwd(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_args *a)
 {
     if (p->n <= 0)
         return NC_OK;
+    NC_CHECK(fused_pack(be, p, a->table, a->params));
     KERNEL("linear", "mlp_fused_fwd");
     nc_buf *y[NC_FUSED_MAX_LAYERS];
     for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++)
         y[j] = j < p->n_layers ? a->out[j] : a->out[0]; /* unused slots: any valid buffer */
-    NC_CHECK(kargs(be, k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, a->params,
-                   a->inputs[0] ? a->inputs[0] : a->params, a->inputs[1] ? a->inputs[1] : a->params, y[0], y[1],
-                   y[2], y[3], y[4], y[5], y[6], y[7]));
+    nc_buf *pk = CLB(be)->fpk;
+    NC_CHECK(kargs(be, k, kname_, "iibbbbbbbbbbbb", p->n, p->n_layers, a->table, pk,
+                   a->inputs[0] ? a->inputs[0] : pk, a->inputs[1] ? a->inputs[1] : pk, y[0], y[1], y[2], y[3],
+                   y[4], y[5], y[6], y[7]));
     NC_CHECK(run_fused(be, k, kname_, p->n));
     return NC_OK;
 }
@@ -739,15 +757,16 @@ static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
 {
     if (p->n <= 0)
         return NC_OK;
+    NC_CHECK(fused_pack(be, p, a->table, a->params));
     KERNEL("linear", "mlp_fused_bwd");
     nc_buf *y[NC_FUSED_MAX_LAYERS], *d[NC_FUSED_MAX_LAYERS];
     for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++) {
         y[j] = j < p->n_layers ? a->y[j] : a->y[0];
         d[j] = j < p->n_layers ? a->d[j] : a->d[0];
     }
-    NC_CHECK(kargs(be, k, kname_, "iiibbbbbbbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, a->table, a->params,
-                   a->gx[0], a->gx[1], y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], d[0], d[1], d[2], d[3], d[4],
-                   d[5], d[6], d[7]));
+    NC_CHECK(kargs(be, k, kname_, "iiibbbbbbbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, a->table,
+                   CLB(be)->fpk, a->gx[0], a->gx[1], y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], d[0], d[1],
+                   d[2], d[3], d[4], d[5], d[6], d[7]));
     NC_CHECK(run_fused(be, k, kname_, p->n));
     return NC_OK;
 }

@@ -70,9 +70,10 @@ void nc_backend_destroy(nc_backend *be)
         be->destroy(be);
 }
 
-void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
+size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
 {
     int row = 0;
+    size_t pk = 0;
     for (int j = 0; j < p->n_layers; j++) {
         const nc_fused_layer *l = &p->layers[j];
         int32_t *t = tab + NC_FUSED_TAB * j;
@@ -86,6 +87,14 @@ void nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
         t[7] = l->b_off;
         t[8] = row;
         row += l->out;
+        int K = l->k[0] + l->k[1], outp = l->out <= 16 ? 16 : l->out <= 32 ? 32 : 64, Kp = (K + 31 + 15) / 16 * 16;
+        t[9] = (int32_t)pk;
+        pk += (size_t)(K + 1) * (size_t)outp;
+        t[10] = (int32_t)pk;
+        pk += (size_t)l->out * (size_t)Kp;
+        t[11] = outp;
+        t[12] = Kp;
     }
+    return pk;
 }
 
