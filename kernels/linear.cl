@@ -420,12 +420,11 @@ inline void nc_addv(float *p, int m, vt v)
 }
 
 /* The packed weights (layout in the header above); one work-item per
- * (layer, column q < NC_FUSED_KP) */
-#define NC_FUSED_KP 192
-__kernel void mlp_fused_pack(int n_layers, __global const int *tab, __global const float *params,
+ * (layer, column q < cols), cols the widest layer's Kp */
+__kernel void mlp_fused_pack(int n_layers, int cols, __global const int *tab, __global const float *params,
                              __global float *pk)
 {
-    int gid = get_global_id(0), j = gid / NC_FUSED_KP, q = gid % NC_FUSED_KP;
+    int gid = get_global_id(0), j = gid / cols, q = gid % cols;
     if (j >= n_layers)
         return;
     __global const int *t = tab + NC_FUSED_TAB * j;
