@@ -18,7 +18,9 @@ check() { if eval "$2"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL
 
 # several devices in one process: one rank (a thread) per device
 # (the plain run is also same_bits' for "fast" below: the same settings)
-fast="--preset fast --downscale 4 --steps 40 --set chunk=256 --set eval_every=20"
+# (512 rays in passes of 128: 4 passes, uneven over 3 ranks; bit-equality
+# needs no more rays than that)
+fast="--preset fast --downscale 4 --steps 40 --set n_rays=512 --set chunk=128 --set eval_every=20"
 dev="$objects $fast"
 "$nerfcl" train $dev --out "$tmp/fast-plain" > "$tmp/fast-plain.log" 2>&1
 for list in 0:0,0:0 0:0,0:0,0:0; do
@@ -41,7 +43,7 @@ check "--device 0:0,0:9: a missing device is one line, exit 2" \
 # a NaN planted in step 6's gradient (nan_policy skip): every rank skips the
 # step, rank 0 warns once (its stderr intact after the ranks' image loads and
 # kernel builds overlapped), and the run still ends as the plain one
-nan="$objects --preset fast --downscale 4 --steps 20 --set chunk=256 --set eval_every=0 --set nan_policy=skip"
+nan="$objects --preset fast --downscale 4 --steps 20 --set n_rays=512 --set chunk=128 --set eval_every=0 --set nan_policy=skip"
 NERFCL_DEBUG_NAN_STEP=5 "$nerfcl" train $nan --out "$tmp/nan-plain" > "$tmp/nan-plain.log" 2>&1
 NERFCL_DEBUG_NAN_STEP=5 "$nerfcl" train $nan --out "$tmp/nan-2" --device 0:0,0:0 > "$tmp/nan-2.log" 2>&1
 check "NaN skip on 2 devices: one warning" "[ \$(grep -c 'step 6: a gradient is not finite; step skipped' $tmp/nan-2.log) -eq 1 ]"
@@ -89,20 +91,20 @@ check "fast: the 2 ranks' metrics as the plain run's (steps, losses)" \
     "[ \"\$(cut -d, -f1,3,4 $tmp/fast-plain/metrics.csv)\" = \"\$(cut -d, -f1,3,4 $tmp/fast-2/metrics.csv)\" ]"
 check "fast: some hash levels went sparse" "grep -q 'blocks sparse' $tmp/fast-2.log && ! grep -q ' 0% of the hash-grid blocks sparse' $tmp/fast-2.log"
 same_bits small "3" "$objects" --preset small --downscale 8 --steps 8 --set chunk=128
-same_bits garden "2" "$garden" --preset fast --downscale 2 --steps 20 --set chunk=256
+same_bits garden "2" "$garden" --preset fast --downscale 2 --steps 20 --set n_rays=512 --set chunk=128
 same_bits cams "2" "$objects" $fast --refine-cameras on --set cam_start=10
 
 # a rank killed mid-run: the job ends (non-zero) with one line naming the
 # rank; the checkpoint it had written loads, and resuming it with 3 ranks
 # ends as the uninterrupted plain run
-kill_args="$objects --preset fast --downscale 2 --iters 60 --set chunk=256 --set ckpt_every=10 --set eval_every=0"
+kill_args="$objects --preset fast --downscale 2 --iters 40 --set n_rays=512 --set chunk=128 --set ckpt_every=10 --set eval_every=0"
 "$nerfcl" train $kill_args --out "$tmp/kill-plain" > "$tmp/kill-plain.log" 2>&1
 $mpi -n 2 "$nerfcl" train $kill_args --out "$tmp/kill" > "$tmp/kill.log" 2>&1 &
 job=$!
 n=0
 while [ ! -f "$tmp/kill/ckpt.safetensors" ] && [ $n -lt 1200 ]; do sleep 0.1; n=$((n+1)); done
 victim=""
-for p in $(pgrep -f "train $objects --preset fast --downscale 2 --iters 60"); do
+for p in $(pgrep -f "train $objects --preset fast --downscale 2 --iters 40"); do
     if tr '\0' '\n' < /proc/$p/environ 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=1"; then victim=$p; fi
 done
 check "kill: rank 1 found running after the first checkpoint" "[ -n '$victim' ]"
@@ -111,7 +113,7 @@ wait $job
 code=$?
 check "kill: the job failed (exit $code)" "[ $code -ne 0 ]"
 check "kill: one line names the killed rank" "[ \$(grep -c 'rank 1 .*signal 9' $tmp/kill.log) -eq 1 ]"
-check "kill: it did not run to its end" "! grep -q 'at step 60' $tmp/kill.log"
+check "kill: it did not run to its end" "! grep -q 'at step 40' $tmp/kill.log"
 $mpi -n 3 "$nerfcl" train --resume "$tmp/kill" > "$tmp/kill-resume.log" 2>&1
 check "kill: resumed with 3 ranks" "grep -q 'resumed .* at step [1-9]' $tmp/kill-resume.log"
 check "kill: resumed run identical to the uninterrupted plain run" \
