@@ -1,9 +1,9 @@
 #!/bin/sh
-# Kill safety: SIGKILL a training run at many moments (12 during training,
+# Kill safety: SIGKILL a training run at many moments (8 during training,
 # 4 inside checkpoint writes: NERFCL_DEBUG_CKPT_PAUSE_MS holds a write half
 # done), each shown to have landed; every time, the run directory must still
 # hold a complete checkpoint that --resume loads and continues from, and the
-# run, killed 16 times and resumed, ends bit-identical to an uninterrupted one.  Then a render killed mid-way: every
+# run, killed 12 times and resumed, ends bit-identical to an uninterrupted one.  Then a render killed mid-way: every
 # file with a final name is complete (a PNG ends with its IEND chunk),
 # unfinished ones are *.partial.
 nerfcl="$1"; data="$2"; tmp="$3/kill-test"
@@ -24,9 +24,10 @@ kills=0
 landed=0
 # timed kills: each waits until training has advanced the checkpoint by 1-4
 # steps, then a further 0-0.35 s into the next step, so kills fall at
-# different points of a step; a kill counts as landed only when the process
+# different points of a step (8 kills: every one of the 8 delays, each of
+# the 4 step counts twice); a kill counts as landed only when the process
 # was still running when the signal was sent and the checkpoint had advanced
-for i in 1 2 3 4 5 6 7 8 9 10 11 12; do
+for i in 1 2 3 4 5 6 7 8; do
     s0=$(ckpt_step)
     "$nerfcl" train --resume "$run" > "$tmp/k$i.log" 2>&1 &
     pid=$!

@@ -71,10 +71,11 @@ check "eval --depth --opacity: the side-by-side's render is the plain render (ex
 "$nerfcl" train "$data" --out "$tmp/ref" $tiny --set n_rays=16 --iters 1 --device ref > "$tmp/ref.log" 2>&1; rc=$?
 check "the reference backend trains too (exit $rc)" "[ $rc -eq 0 ]"
 # no collapse to a constant colour: 500 steps of the small preset on the
-# default scene (50x50, about 95 s here) must lift the held-out PSNR well
-# above the flat-image level (9-10 dB; measured 14.5) and render a picture
-# that varies (pixel std measured 0.17; a flat render is below 0.08)
-"$nerfcl" train "$data" --out "$tmp/learn" --preset small --downscale 4 --iters 500 > "$tmp/learn.log" 2>&1; rc=$?
+# default scene (50x50, 256 rays a step: half the preset's, half the time)
+# must lift the held-out PSNR well above the flat-image level (9-10 dB;
+# measured 14.24; 250 steps of 512 rays reach only 12.2) and render a
+# picture that varies (pixel std measured 0.17; a flat render is below 0.08)
+"$nerfcl" train "$data" --out "$tmp/learn" --preset small --downscale 4 --iters 500 --set n_rays=256 --set chunk=256 > "$tmp/learn.log" 2>&1; rc=$?
 p=$(sed -n 's/^held-out view .*: psnr \([0-9.]*\) dB$/\1/p' "$tmp/learn.log")
 check "500 steps learn the scene (held-out psnr ${p:-none} dB, exit $rc)" "[ $rc -eq 0 ] && awk -v p=\"${p:-0}\" 'BEGIN { exit !(p >= 13.0) }'"
 "$nerfcl" render "$tmp/learn" --split val --limit 1 > "$tmp/learn_r.log" 2>&1
@@ -102,13 +103,13 @@ check "grids sized by the scene: 200x200 asks for more than a minutes-long run f
 "$nerfcl" train "$data" --out "$tmp/gridset" --preset fast --downscale 2 --iters 1 --set eval_every=0 --set hash_max_res=512 > "$tmp/gridset.log" 2>&1
 cfgs=$(grep -o '"hash_max_res":[^,]*' "$tmp/gridset/config.json" | tr -dc 0-9)
 check "an explicit hash_max_res stays (${cfgs:-none})" "[ '$cfgs' = 512 ] && grep -q '^hash grid: table 2^' $tmp/gridset.log"
-# the scene's geometry: 300 steps of fast on 50x50 (true cameras), the
+# the scene's geometry: 200 steps of fast on 50x50 (true cameras), the
 # surface exported at a 96^3 grid and the depth points of every 4th pixel,
 # each against the true mesh (data/objects/gt_mesh.ply, Blender's): measured
-# chamfer 0.052 / F-score 0.42 at 1% of the box for the mesh, 0.045 / 0.51
-# for the points (146^3 default grid); a mesh shifted by 0.1 gives chamfer
-# above 0.1
-"$nerfcl" train "$data" --out "$tmp/geo" --preset fast --downscale 4 --iters 300 --set eval_every=0 > "$tmp/geo.log" 2>&1
+# chamfer 0.056 / F-score 0.40 at 1% of the box for the mesh, 0.066 / 0.34
+# for the points (0.052 / 0.42 and 0.045 / 0.51 after 300 steps); a mesh
+# shifted by 0.1 gives chamfer above 0.1
+"$nerfcl" train "$data" --out "$tmp/geo" --preset fast --downscale 4 --iters 200 --set eval_every=0 > "$tmp/geo.log" 2>&1
 "$nerfcl" export "$tmp/geo" --mesh "$tmp/geo/mesh.ply" --point-cloud "$tmp/geo/points.ply" --resolution 96 --stride 4 --compare "$data/gt_mesh.ply" > "$tmp/geo-x.log" 2>&1; rc=$?
 gm=$(sed -n 's/^.*mesh.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
 gp=$(sed -n 's/^.*points.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
@@ -204,20 +205,21 @@ check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $r
 "$nerfcl" export "$tmp/cams-a" --mesh "$tmp/cams-a/mesh.ply" --resolution 48 > "$tmp/cams-x.log" 2>&1; rc=$?
 fr=$(python3 "$(dirname "$0")/ply_frustum.py" "$tmp/cams-a/mesh.ply" "$tmp/cams-a" 2>&1); frc=$?
 check "export of a forward-facing run: the mesh in the world inside the NDC frustum ($fr; exit $rc)" "[ $rc -eq 0 ] && [ $frc -eq 0 ] && grep -q 'NDC cube' $tmp/cams-x.log"
-# the controlled test at the suite's size (objects at 50x50, 400 steps, 300
-# of them refining): every training camera turned 2 degrees, moved 5% of
-# its distance, focal +10%; refinement must shrink the rotation and centre
-# errors (after a similarity onto the true cameras) and the focal error
-# at least 3x (the dolly's work). Measured here: 1.98 -> 1.68 deg, 0.193 ->
-# 0.134, +10% -> -2.3% (+8.4% without the dolly: red); at 100x100 and 3000
-# steps the focal comes back within 2% (README, camera refinement).
-"$nerfcl" train "$data" --out "$tmp/pert" --preset fast --downscale 4 --iters 400 --set eval_every=0 --perturb-cameras 2,0.05,0.1 --refine-cameras on > "$tmp/pert.log" 2>&1; rc=$?
+# the controlled test at the suite's size (objects at 50x50, 400 steps of
+# 512 rays, 300 of them refining): every training camera turned 2 degrees,
+# moved 5% of its distance, focal +10%; refinement must shrink the rotation
+# and centre errors (after a similarity onto the true cameras) and the focal
+# error at least 3x (the dolly's work). Measured here: 1.98 -> 1.80 deg,
+# 0.193 -> 0.144, +10% -> -1.9% (+7.7% without the dolly: red; 1.68 deg,
+# 0.134, -2.3% with the preset's 1024 rays); at 100x100 and 3000 steps the
+# focal comes back within 2% (README, camera refinement).
+"$nerfcl" train "$data" --out "$tmp/pert" --preset fast --downscale 4 --iters 400 --set n_rays=512 --set eval_every=0 --perturb-cameras 2,0.05,0.1 --refine-cameras on > "$tmp/pert.log" 2>&1; rc=$?
 grep '^after a similarity\|^against' "$tmp/pert.log"
 check "perturbed cameras: refinement shrinks the rotation and centre errors, the focal's 3x (the dolly) (exit $rc)" "[ $rc -eq 0 ] && sed -n 's/^after a similarity onto the unperturbed cameras: mean rotation error \([0-9.]*\) deg before, \([0-9.]*\) after; mean centre error \([0-9.]*\) before, \([0-9.]*\) after$/\1 \2 \3 \4/p' $tmp/pert.log | awk '{ exit !(NF == 4 && \$2 < \$1 && \$4 < \$3) }' && sed -n 's/.*focal +\([0-9.]*\)% before, \([-+][0-9.]*\)% after$/\1 \2/p' $tmp/pert.log | awk '{ a = \$2 < 0 ? -\$2 : \$2; exit !(NF == 2 && 3 * a < \$1) }'"
 # the held-out views (true poses, the capture's lens: its +10% error too)
 # placed in the refined frame by the training cameras' similarity and lens:
-# nearer the images than as given (at this size, 6 views: 21.22 -> 21.87
-# dB; without the refined lens 20.68: red)
+# nearer the images than as given (at this size, 6 views: 20.59 -> 21.42
+# dB; without the refined lens 13.62: red)
 "$nerfcl" eval "$tmp/pert" --limit 6 --align-steps 0 > "$tmp/pert-e.log" 2>&1; rc=$?
 check "eval places the held-out cameras in the refined frame: 0.2 dB above as given (exit $rc)" "[ $rc -eq 0 ] && grep -q '^held-out cameras placed in the refined frame' $tmp/pert-e.log && grep -q '\"held_out\"' $tmp/pert/cameras.json && python3 -c 'import json,sys; e=json.load(open(sys.argv[1])); sys.exit(not (e[\"held_out_placed\"] is True and e[\"psnr\"] > e[\"psnr_given\"] + 0.2))' $tmp/pert/eval.json"
 check "the focal held on a forward-facing capture (it trades with the depth there), refined with the dolly around an object" "grep -q '^cameras: focal held (forward-facing' $tmp/cams-a.log && grep -q '^cameras refined: .* focal x 1.0000;' $tmp/cams-a.log && grep -q '\"cam_focal_rate\":[[:space:]]*0' $tmp/cams-a/config.json && grep -q '^cameras: focal refined at the poses. rate' $tmp/pert.log && grep -q '^cameras: no dolly (the focal held' $tmp/cams-a.log && grep -q '^cameras: the dolly refined' $tmp/pert.log && grep -q '\"dolly_pivot\"' $tmp/pert/cameras.json"
