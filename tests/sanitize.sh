@@ -62,9 +62,13 @@ else
     tail -20 "$r.log"
     ko "sanitized train/render/eval"
 fi
-for t in $targets; do
+# each target in a subshell writing $b/fuzz-$t.result (ok, or its report);
+# two lanes on the two cores: the slowest target (image: OpenImageIO under
+# ASan, 3/4 of the fuzzing time) alone in one, the rest in turn in the other
+fuzz_one() {
+    t=$1
     c="$b/fuzz-corpus/$t"
-    rm -rf "$c"
+    rm -rf "$c" "$b/fuzz-$t.result"
     mkdir -p "$c"
     cp "$root/tests/fuzz/seeds/$t/"* "$c/"
     # the inputs of crashes found and fixed start the corpus too, so a
@@ -73,16 +77,35 @@ for t in $targets; do
     # limits: 1.5 GiB a malloc (the largest image read is 1 GiB as floats)
     if "$b/tests/fuzz_$t" -runs="$runs" $limit -max_len=4096 -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=1536 \
         -artifact_prefix="$b/fuzz-crash-$t-" "$c" > "$b/fuzz-$t.log" 2>&1; then
-        ok
-        echo "fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")"
+        echo "ok fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")" > "$b/fuzz-$t.result"
     else
-        # -a: a decoder's message can make the log look binary to grep
-        grep -a -E "ERROR|SUMMARY|runtime error|Test unit written" "$b/fuzz-$t.log" | head -5
-        tail -c 1500 "$b/fuzz-$t.log" | grep -a -v -E "^(Suppressions used:|  count|-----| +[0-9]+ +[0-9]+ )" | tail -8
-        # the input itself, so a CI log alone reproduces it (xxd -r -p)
-        for x in "$b/fuzz-crash-$t-"*; do
-            [ -f "$x" ] && echo "crash input $(basename "$x") ($(wc -c < "$x") bytes, hex):" && od -An -v -tx1 "$x" | tr -d ' \n' | head -c 4096 && echo
-        done
+        {
+            echo "failed"
+            # -a: a decoder's message can make the log look binary to grep
+            grep -a -E "ERROR|SUMMARY|runtime error|Test unit written" "$b/fuzz-$t.log" | head -5
+            tail -c 1500 "$b/fuzz-$t.log" | grep -a -v -E "^(Suppressions used:|  count|-----| +[0-9]+ +[0-9]+ )" | tail -8
+            # the input itself, so a CI log alone reproduces it (xxd -r -p)
+            for x in "$b/fuzz-crash-$t-"*; do
+                [ -f "$x" ] && echo "crash input $(basename "$x") ($(wc -c < "$x") bytes, hex):" && od -An -v -tx1 "$x" | tr -d ' \n' | head -c 4096 && echo
+            done
+        } > "$b/fuzz-$t.result"
+    fi
+}
+slow=""
+rest=""
+for t in $targets; do
+    if [ "$t" = image ]; then slow=image; else rest="$rest $t"; fi
+done
+[ -n "$slow" ] && { fuzz_one "$slow" & }
+for t in $rest; do fuzz_one "$t"; done
+wait
+for t in $targets; do
+    r="$b/fuzz-$t.result"
+    if [ -f "$r" ] && head -1 "$r" | grep -q '^ok '; then
+        ok
+        sed 's/^ok //' "$r"
+    else
+        [ -f "$r" ] && tail -n +2 "$r"
         ko "fuzz_$t (crash input: $b/fuzz-crash-$t-*)"
     fi
 done
