@@ -92,18 +92,20 @@ imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
 imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
 # the viewer in headless Chromium (skipped, saying so, where it is not installed)
-# the five longest tests (colmap-cli 8 min alone on 2 cores of a Zen 3,
-# train 5, mpi 4; beside another test in the suite up to twice that; then
-# kill and the viewer) start first, longest first, so the short ones fill
-# in around them rather than one long test running alone at the end
-# (priority)
+# the five longest tests start first, so the short ones fill in around
+# them rather than one long test running alone at the end (priority):
+# train and mpi together, then colmap-cli in mpi's place (alone on 2 cores
+# of a Zen 3: colmap-cli 8 min, train 5, mpi 4; in the suite, beside
+# another test, half as long again to twice that: colmap-cli 17 min, train
+# 14 and mpi 11 when colmap-cli and train started together), then kill and
+# the viewer
 test('viewer', find_program('python3'),
      args : [meson.current_source_dir() / 'viewer_test.py', nerfcl_exe, imgpsnr,
              meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'viewer', timeout : 900, priority : 6)
 test('train', find_program('test_train.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir(), imgcmp],
-     env : test_env, suite : 'train', timeout : 3600, priority : 9)
+     env : test_env, suite : 'train', timeout : 3600, priority : 10)
 test('metrics', executable('test_metrics', 'test_metrics.c', dependencies : harness_dep), env : host_env, suite : 'io')
 test('mesh', executable('test_mesh', 'test_mesh.c', dependencies : harness_dep), args : [meson.current_build_dir()], env : host_env,
      suite : 'io')
@@ -140,7 +142,7 @@ endforeach
 test('mpi', find_program('test_mpi.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.project_source_root() / 'data' / 'garden',
              meson.current_build_dir(), meson.project_source_root() / 'kernels'],
-     env : test_env, suite : 'mpi', timeout : 3000, priority : 8)
+     env : test_env, suite : 'mpi', timeout : 3000, priority : 9)
 test('kill', find_program('test_kill.sh'),
      args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],
      env : test_env, suite : 'reliability', timeout : 600, priority : 7)
@@ -151,6 +153,6 @@ test('colmap', test_colmap,
 test('colmap-cli', find_program('test_colmap.sh'),
      args : [nerfcl_exe, test_colmap, meson.project_source_root() / 'data', meson.current_source_dir() / 'data' / 'colmap',
              meson.current_build_dir(), imgdown],
-     env : test_env, suite : 'colmap', timeout : 1500, priority : 10)
+     env : test_env, suite : 'colmap', timeout : 1500, priority : 8)
 test('scene-kind', executable('test_scene_kind', 'test_scene_kind.c', dependencies : harness_dep),
      args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : host_env, suite : 'io', timeout : 300)
