@@ -84,8 +84,10 @@ test('mlp', executable('test_mlp', 'test_mlp.c', dependencies : harness_dep),
 test('io', executable('test_io', 'test_io.c', dependencies : harness_dep),
      args : [meson.current_build_dir(), meson.project_source_root() / 'data'], env : host_env, suite : 'io', timeout : 300)
 test('cli', find_program('test_cli.sh'), args : [nerfcl_exe], env : test_env, suite : 'cli')
+# (priority: it times GEMM blocks for 3-4 minutes in the suite; without one it
+# ran last, alone, as the suite's tail)
 test('tune', find_program('test_tune.sh'), args : [nerfcl_exe, meson.project_source_root() / 'data' / 'objects',
-     meson.current_build_dir()], env : test_env, suite : 'cli', timeout : 600)
+     meson.current_build_dir()], env : test_env, suite : 'cli', timeout : 600, priority : 5)
 test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_dep),
      env : test_env, suite : 'nerf', timeout : 900)
 imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
