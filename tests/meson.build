@@ -93,7 +93,6 @@ test('nerf-step', executable('test_nerf', 'test_nerf.c', dependencies : harness_
 imgcmp = executable('imgcmp', 'imgcmp.c', dependencies : nerfcl_dep)
 imgdown = executable('imgdown', 'imgdown.c', dependencies : nerfcl_dep)
 imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
-# the viewer in headless Chromium (skipped, saying so, where it is not installed)
 # the five longest tests start first, so the short ones fill in around
 # them rather than one long test running alone at the end (priority):
 # train and mpi together, then colmap-cli in mpi's place (alone on 2 cores
@@ -101,6 +100,7 @@ imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
 # another test, half as long again to twice that: colmap-cli 17 min, train
 # 14 and mpi 11 when colmap-cli and train started together), then kill and
 # the viewer
+# the viewer in headless Chromium (skipped, saying so, where it is not installed)
 test('viewer', find_program('python3'),
      args : [meson.current_source_dir() / 'viewer_test.py', nerfcl_exe, imgpsnr,
              meson.project_source_root() / 'data' / 'objects', meson.current_build_dir()],

@@ -97,14 +97,15 @@ same_bits cams "2" "$objects" $fast --refine-cameras on --set cam_start=10
 # a rank killed mid-run: the job ends (non-zero) with one line naming the
 # rank; the checkpoint it had written loads, and resuming it with 3 ranks
 # ends as the uninterrupted plain run
-kill_args="$objects --preset fast --downscale 2 --iters 40 --set n_rays=512 --set chunk=128 --set ckpt_every=10 --set eval_every=0"
+kill_iters=40 # also the pattern that finds the job and the step it must not reach
+kill_args="$objects --preset fast --downscale 2 --iters $kill_iters --set n_rays=512 --set chunk=128 --set ckpt_every=10 --set eval_every=0"
 "$nerfcl" train $kill_args --out "$tmp/kill-plain" > "$tmp/kill-plain.log" 2>&1
 $mpi -n 2 "$nerfcl" train $kill_args --out "$tmp/kill" > "$tmp/kill.log" 2>&1 &
 job=$!
 n=0
 while [ ! -f "$tmp/kill/ckpt.safetensors" ] && [ $n -lt 1200 ]; do sleep 0.1; n=$((n+1)); done
 victim=""
-for p in $(pgrep -f "train $objects --preset fast --downscale 2 --iters 40"); do
+for p in $(pgrep -f "train $objects --preset fast --downscale 2 --iters $kill_iters"); do
     if tr '\0' '\n' < /proc/$p/environ 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=1"; then victim=$p; fi
 done
 check "kill: rank 1 found running after the first checkpoint" "[ -n '$victim' ]"
@@ -113,7 +114,7 @@ wait $job
 code=$?
 check "kill: the job failed (exit $code)" "[ $code -ne 0 ]"
 check "kill: one line names the killed rank" "[ \$(grep -c 'rank 1 .*signal 9' $tmp/kill.log) -eq 1 ]"
-check "kill: it did not run to its end" "! grep -q 'at step 40' $tmp/kill.log"
+check "kill: it did not run to its end" "! grep -q 'at step $kill_iters' $tmp/kill.log"
 $mpi -n 3 "$nerfcl" train --resume "$tmp/kill" > "$tmp/kill-resume.log" 2>&1
 check "kill: resumed with 3 ranks" "grep -q 'resumed .* at step [1-9]' $tmp/kill-resume.log"
 check "kill: resumed run identical to the uninterrupted plain run" \
