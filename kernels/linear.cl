@@ -358,6 +358,20 @@ __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, 
  * zeros), outp, Kp.  Each output is b + the reduction over k in order
  * (fma), then the activation: the accumulators are named variables (PoCL's
  * work-item loops keep private arrays in memory). */
+/* the table's fields (include/nerfcl/backend.h names them alike) */
+#define NC_FT_SRC0 0
+#define NC_FT_SRC1 1
+#define NC_FT_K0 2
+#define NC_FT_K1 3
+#define NC_FT_OUT 4
+#define NC_FT_ACT 5
+#define NC_FT_W_OFF 6
+#define NC_FT_B_OFF 7
+#define NC_FT_ROW 8
+#define NC_FT_WT_OFF 9
+#define NC_FT_WP_OFF 10
+#define NC_FT_OUTP 11
+#define NC_FT_KP 12
 #define NC_FUSED_TAB 13
 #define NC_FUSED_ROW 384
 #define NC_FUSED_IN 64
@@ -428,9 +442,9 @@ __kernel void mlp_fused_pack(int n_layers, int cols, __global const int *tab, __
     if (j >= n_layers)
         return;
     __global const int *t = tab + NC_FUSED_TAB * j;
-    int K = t[2] + t[3], out = t[4], outp = t[11], Kp = t[12];
-    __global const float *w = params + t[6], *b = params + t[7];
-    __global float *wt = pk + t[9], *wp = pk + t[10];
+    int K = t[NC_FT_K0] + t[NC_FT_K1], out = t[NC_FT_OUT], outp = t[NC_FT_OUTP], Kp = t[NC_FT_KP];
+    __global const float *w = params + t[NC_FT_W_OFF], *b = params + t[NC_FT_B_OFF];
+    __global float *wt = pk + t[NC_FT_WT_OFF], *wp = pk + t[NC_FT_WP_OFF];
     if (q < K)
         for (int o = 0; o < outp; o++)
             wt[(size_t)q * outp + o] = o < out ? w[(size_t)o * K + q] : 0.0f;
@@ -448,8 +462,8 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
     int k = 0;
     for (int j = 0; j < n_layers; j++)
         for (int c = 0; c < 2; c++)
-            if (tab[NC_FUSED_TAB * j + c] == s)
-                k = tab[NC_FUSED_TAB * j + 2 + c];
+            if (tab[NC_FUSED_TAB * j + NC_FT_SRC0 + c] == s)
+                k = tab[NC_FUSED_TAB * j + NC_FT_K0 + c];
     return k;
 }
 
@@ -471,10 +485,10 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
             LIST(NC_FW_INIT)                                                   \
             int koff = 0;                                                      \
             for (int c = 0; c < 2; c++) {                                      \
-                int src = t[c], k = t[2 + c];                                  \
+                int src = t[NC_FT_SRC0 + c], k = t[NC_FT_K0 + c];              \
                 if (src < 0)                                                   \
                     continue;                                                  \
-                const float *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + 8]; \
+                const float *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW]; \
                 int ldx = src < 2 ? NC_FUSED_IN : NC_ROWP;                     \
                 for (int q = 0; q < k; q++) {                                  \
                     __global const float *wq = wt + (size_t)(koff + q) * outp; \
@@ -507,8 +521,8 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
     }
     for (int j = 0; j < n_layers; j++) {
         __global const int *t = tab + NC_FUSED_TAB * j;
-        int out = t[4], act = t[5], ho = t[8], outp = t[11], K = t[2] + t[3];
-        __global const float *wt = pk + t[9], *bias = wt + (size_t)K * outp;
+        int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], outp = t[NC_FT_OUTP], K = t[NC_FT_K0] + t[NC_FT_K1];
+        __global const float *wt = pk + t[NC_FT_WT_OFF], *bias = wt + (size_t)K * outp;
         __global float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
                                          : j == 6 ? y6 : y7;
 #if NC_VW == 16
@@ -572,8 +586,8 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         gin[0][q] = gin[1][q] = 0.0f;
     for (int j = n_layers - 1; j >= 0; j--) {
         __global const int *t = tab + NC_FUSED_TAB * j;
-        int out = t[4], act = t[5], ho = t[8], Kp = t[12];
-        __global const float *wp = pk + t[10];
+        int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], Kp = t[NC_FT_KP];
+        __global const float *wp = pk + t[NC_FT_WP_OFF];
         __global const float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
                                                : j == 6 ? y6 : y7;
         __global float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
@@ -593,10 +607,10 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         }
         int koff = 0;
         for (int c = 0; c < 2; c++) { /* to the sources */
-            int src = t[c], k = t[2 + c];
+            int src = t[NC_FT_SRC0 + c], k = t[NC_FT_K0 + c];
             if (src < 0)
                 continue;
-            float *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + 8];
+            float *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW];
             int lds = src < 2 ? NC_FUSED_IN : NC_ROWP;
             if (!(src < 2 && !(src == 0 ? gx0 : gx1))) {
 #if NC_VW == 16

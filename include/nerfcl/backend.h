@@ -370,7 +370,12 @@ typedef struct {
 #define NC_FUSED_MAX_LAYERS 8
 #define NC_FUSED_MAX_W 64
 #define NC_FUSED_ROW 384
-#define NC_FUSED_TAB 13
+/* a layer's fields in the table (kernels/linear.cl defines the same names) */
+enum {
+    NC_FT_SRC0, NC_FT_SRC1, NC_FT_K0, NC_FT_K1, NC_FT_OUT, NC_FT_ACT, NC_FT_W_OFF, NC_FT_B_OFF, NC_FT_ROW,
+    NC_FT_WT_OFF, NC_FT_WP_OFF, NC_FT_OUTP, NC_FT_KP
+};
+#define NC_FUSED_TAB 13 /* ints per layer: the fields above */
 typedef struct {
     int src[2], k[2], out;
     nc_act act;

@@ -731,7 +731,7 @@ static nc_status fused_pack(nc_backend *be, const nc_mlp_fused_params *p, nc_buf
     size_t floats = nc_mlp_fused_table(p, tab);
     int cols = 0; /* the widest padded row (Kp > K: every column of w^T and the bias row too) */
     for (int j = 0; j < p->n_layers; j++)
-        cols = tab[NC_FUSED_TAB * j + 12] > cols ? tab[NC_FUSED_TAB * j + 12] : cols;
+        cols = tab[NC_FUSED_TAB * j + NC_FT_KP] > cols ? tab[NC_FUSED_TAB * j + NC_FT_KP] : cols;
     NC_CHECK(scratch(be, &CLB(be)->fpk, floats * sizeof(float)));
     KERNEL("linear", "mlp_fused_pack");
     NC_CHECK(kargs(be, k, kname_, "iibbb", p->n_layers, cols, table, params, CLB(be)->fpk));

@@ -77,23 +77,23 @@ size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
     for (int j = 0; j < p->n_layers; j++) {
         const nc_fused_layer *l = &p->layers[j];
         int32_t *t = tab + NC_FUSED_TAB * j;
-        t[0] = l->src[0];
-        t[1] = l->src[1];
-        t[2] = l->k[0];
-        t[3] = l->k[1];
-        t[4] = l->out;
-        t[5] = (int32_t)l->act;
-        t[6] = l->w_off;
-        t[7] = l->b_off;
-        t[8] = row;
+        t[NC_FT_SRC0] = l->src[0];
+        t[NC_FT_SRC1] = l->src[1];
+        t[NC_FT_K0] = l->k[0];
+        t[NC_FT_K1] = l->k[1];
+        t[NC_FT_OUT] = l->out;
+        t[NC_FT_ACT] = (int32_t)l->act;
+        t[NC_FT_W_OFF] = l->w_off;
+        t[NC_FT_B_OFF] = l->b_off;
+        t[NC_FT_ROW] = row;
         row += l->out;
         int K = l->k[0] + l->k[1], outp = l->out <= 16 ? 16 : l->out <= 32 ? 32 : 64, Kp = (K + 31 + 15) / 16 * 16;
-        t[9] = (int32_t)pk;
+        t[NC_FT_WT_OFF] = (int32_t)pk;
         pk += (size_t)(K + 1) * (size_t)outp;
-        t[10] = (int32_t)pk;
+        t[NC_FT_WP_OFF] = (int32_t)pk;
         pk += (size_t)l->out * (size_t)Kp;
-        t[11] = outp;
-        t[12] = Kp;
+        t[NC_FT_OUTP] = outp;
+        t[NC_FT_KP] = Kp;
     }
     return pk;
 }
