@@ -11,7 +11,8 @@
 # The view-graph threshold is chosen from the matches (printed); a copy of
 # the forward photos at half resolution (128x96: fewer features) goes from
 # photos to a trained scene with no option given; every model is judged by
-# its verified matches, and the 360 garden registers without a wrong camera.
+# its verified matches, a recorded run whose mapper stopped at 10 photos is
+# mapped again to all 48, and the 360 garden registers without a wrong camera.
 #   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD IMGDOWN
 nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"; imgdown="$6"
 rm -rf "$tmp"; mkdir -p "$tmp"
@@ -52,6 +53,42 @@ head -1 "$tmp/align_half.log"
 check "the half-resolution scene trains (exit $rc)" "[ $rc -eq 0 ] && grep -q 'NDC' $tmp/run_half.log"
 
 check "the model is judged by its verified matches" "grep -q '^judged by the verified matches: .* within 4 px' $tmp/fwd.log"
+
+# COLMAP's matching is not deterministic (more than one thread): one CI run's
+# matches of the forward photos (fixtures: forward-mapper-stops.db.gz, its
+# keypoints and verified matches) make the real mapper keep a first model of
+# 10 photos and stop, at every threshold, though the view graph connects all
+# 48.  Replayed (a colmap whose extraction copies that database and whose
+# matching does nothing; the mapper and the rest are the real program), the
+# stage must map again discarding models that small and register the 48
+# within 3% / 1 degree.  With the second mapping failing, it keeps the first.
+cat > "$tmp/replay_colmap" <<EOF
+#!/bin/sh
+db=""; prev=""; mms=""
+for a in "\$@"; do
+    [ "\$prev" = --database_path ] && db="\$a"
+    [ "\$prev" = --Mapper.min_model_size ] && mms="\$a"
+    prev="\$a"
+done
+case "\$1" in
+feature_extractor) gzip -dc "$fix/forward-mapper-stops.db.gz" > "\$db" ;;
+*_matcher) ;;
+mapper) if [ -n "\$mms" ] && [ -n "\$REPLAY_SECOND_FAILS" ]; then echo "fake: no model" >&2; exit 1; fi
+        exec colmap "\$@" ;;
+*) exec colmap "\$@" ;;
+esac
+EOF
+chmod +x "$tmp/replay_colmap"
+"$nerfcl" colmap "$data/forward/images" --out "$tmp/replay" --focal 355.56 --colmap "$tmp/replay_colmap" > "$tmp/replay.log" 2>&1; rc=$?
+grep -v '^not registered' "$tmp/replay.log"
+check "replayed matches: the mapper stopped at 10 photos and the stage mapped again (exit $rc)" "[ $rc -eq 0 ] && grep -q '^registered 10 of 48 photos at --min-matches 100 (10 reliable) where the view graph connects 48: .*mapping again discarding models of 10 or fewer' $tmp/replay.log && grep -q 'second mapping registered 48 (48 reliable): keeping the second' $tmp/replay.log"
+"$tc" --align "$tmp/replay/sparse" "$data/forward/transforms.json" 48 > "$tmp/align_replay.log" 2>&1; rc=$?
+head -1 "$tmp/align_replay.log"
+check "replayed matches: 48 registered, poses within 3% / 1 degree (exit $rc)" "[ $rc -eq 0 ] && grep -q '^registered 48 of 48 photos at --min-matches 100,' $tmp/replay.log"
+REPLAY_SECOND_FAILS=1 "$nerfcl" colmap "$data/forward/images" --out "$tmp/replay1" --focal 355.56 --min-matches 100 --colmap "$tmp/replay_colmap" > "$tmp/replay1.log" 2> "$tmp/replay1.err"; rc=$?
+grep -v '^not registered' "$tmp/replay1.log"; cat "$tmp/replay1.err"
+r1="$tmp/replay1"; [ $rc -eq 0 ] || r1="$tmp/replay1.partial"
+check "the second mapping failing, the first is kept (exit $rc)" "grep -q 'keeping the first' $tmp/replay1.log && [ -d $r1/colmap/sparse/0 ] && [ ! -e $r1/colmap/sparse-first ] && { [ $rc -eq 0 ] || one_line \"\$(cat $tmp/replay1.err)\"; }"
 
 # the 360 garden as a user brings it (96 JPEG photos 256x192 all around a
 # table; true poses in data/garden/transforms.json), no option given.

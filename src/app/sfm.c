@@ -93,6 +93,61 @@ static int run_stage(const runner *r, int stage, int n_stages, const char *what,
     return ok ? 0 : -1;
 }
 
+/* one mapper run at a threshold into sparse (reset first), its largest
+ * model read and judged by the verified matches */
+typedef struct {
+    const runner *r;
+    const char *db, *photos, *path, *sparse, *thr;
+    int min_matches;
+    int min_model; /* models of fewer photos are discarded (0: COLMAP's 10) */
+    int fix_focal, relaxed;
+} map_job;
+typedef struct {
+    nc_colmap_model *m;
+    nc_colmap_judgement *jd;
+    char *model_dir;
+    size_t dir_len;
+    char *note;
+    size_t note_len;
+    int mapped, have, reliable;
+} map_result;
+
+static nc_status map_once(const map_job *j, map_result *o)
+{
+    char mm[32], ms[32], stage[160];
+    snprintf(mm, sizeof mm, "%d", j->min_matches);
+    snprintf(ms, sizeof ms, "%d", j->min_model);
+    snprintf(stage, sizeof stage, "mapping (incremental SfM, --min-matches %d%s%s%s)", j->min_matches,
+             j->min_model ? ", discarding models under " : "", j->min_model ? ms : "", j->min_model ? " photos" : "");
+    if (nc_remove_tree(j->sparse) != 0 || mkdir(j->sparse, 0755) != 0)
+        return nc_set_error(NC_ERR_IO, "%s: cannot reset: %s", j->sparse, strerror(errno));
+    char *b[32] = {j->r->exe, "mapper", "--database_path", (char *)j->db, "--image_path", (char *)j->photos,
+                   "--output_path", (char *)j->sparse, "--Mapper.num_threads", (char *)j->thr,
+                   "--Mapper.min_num_matches", mm};
+    int kb = 12;
+    if (j->fix_focal)
+        b[kb++] = "--Mapper.ba_refine_focal_length", b[kb++] = "0";
+    if (j->relaxed) /* a photo registers from 15 inliers (COLMAP: 30), the first pair from 50 (100) */
+        b[kb++] = "--Mapper.abs_pose_min_num_inliers", b[kb++] = "15", b[kb++] = "--Mapper.init_min_num_inliers",
+        b[kb++] = "50";
+    if (j->min_model)
+        b[kb++] = "--Mapper.min_model_size", b[kb++] = ms;
+    b[kb] = NULL;
+    o->mapped = run_stage(j->r, 3, 4, stage, b, 1) == 0;
+    /* the model with the most registered images (the mapper fails when
+     * it could not make any: that is "registered no photos") */
+    o->have = nc_colmap_find(j->path, o->model_dir, o->dir_len, o->note, o->note_len) == NC_OK;
+    nc_colmap_free(o->m);
+    nc_colmap_judgement_free(o->jd);
+    if (o->have && nc_colmap_read(o->model_dir, o->m) != NC_OK)
+        return NC_ERR_IO; /* the message is set */
+    /* judged by the verified matches: only the reliable photos count */
+    if (o->have && nc_colmap_judge(j->db, o->m, 4.0, o->jd) != NC_OK)
+        return NC_ERR_IO;
+    o->reliable = o->have ? o->m->n_images - o->jd->n_unreliable : 0;
+    return NC_OK;
+}
+
 nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
 {
     const char *photos = o->photos, *out = o->out, *model = o->model, *matcher = o->matcher, *vocab = o->vocab;
@@ -152,6 +207,7 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
     int chosen = min_matches > 0 ? 0 : 1; /* the view-graph threshold chosen from the matches */
     int mapped = 0, have = 0, reliable = 0, best_level = -1, best_reliable = -1, best_mm = 0;
     char thr[32], fl[4400], best_dir[4600] = "", best_db[4500] = "";
+    char second[160] = "", best_second[160] = ""; /* what mapping again gave, when the first was kept */
     snprintf(thr, sizeof thr, "%d", threads);
     /* level 0: COLMAP's SIFT defaults; level 1, when level 0 registers
      * too few photos reliably: more features (a third of the default peak
@@ -226,38 +282,65 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
         }
         for (;;) {
             nc_view_graph_stats_at(&vg, min_matches, 3, &vs);
-            char mm[32], stage[96];
-            snprintf(mm, sizeof mm, "%d", min_matches);
-            snprintf(stage, sizeof stage, "mapping (incremental SfM, --min-matches %d)", min_matches);
-            if (nc_remove_tree(sparse) != 0 || mkdir(sparse, 0755) != 0) {
-                st = nc_set_error(NC_ERR_IO, "%s: cannot reset: %s", sparse, strerror(errno));
-                goto done;
+            map_job job = {&r, db, photos, path, sparse, thr, min_matches, 0, fix_focal, level == 2};
+            map_result res = {&m, &jd, model_dir, sizeof model_dir, note, sizeof note, 0, 0, 0};
+            if (map_once(&job, &res) != NC_OK)
+                goto done; /* the message is set */
+            /* COLMAP keeps the first model of 10+ photos, and no photo of it
+             * starts another: on data/forward's matches of one run (COLMAP's
+             * matching is not deterministic) the mapper stopped at 10 of 48
+             * connected photos at every threshold, where told to discard
+             * models of 10 or fewer it went on to register all 48 (worst
+             * camera 1.6% of the extent off); likewise garden 17 -> 50 and
+             * 37 -> 51 of 96.  So while a model falls short and the view
+             * graph connects more photos than it holds, the mapper runs once
+             * more discarding models of that size, and the better is kept. */
+            second[0] = 0;
+            if (res.have && res.reliable < min_reg * n_photos && m.n_images < vs.largest_part) {
+                char first[4600];
+                snprintf(first, sizeof first, "%s-first", sparse);
+                nc_colmap_model m1 = m;
+                nc_colmap_judgement jd1 = jd;
+                map_result r1 = res;
+                char dir1[4600], note1[512];
+                snprintf(dir1, sizeof dir1, "%s", model_dir);
+                snprintf(note1, sizeof note1, "%s", note);
+                memset(&m, 0, sizeof m);
+                memset(&jd, 0, sizeof jd);
+                nc_say(ao, "registered %d of %d photos at --min-matches %d (%d reliable) where the view graph connects "
+                       "%d: COLMAP keeps the first model of 10 or more photos; mapping again discarding models of %d "
+                       "or fewer\n", m1.n_images, n_photos, min_matches, r1.reliable, vs.largest_part, m1.n_images);
+                if (rename(sparse, first) != 0) {
+                    nc_colmap_free(&m1);
+                    nc_colmap_judgement_free(&jd1);
+                    st = nc_set_error(NC_ERR_IO, "%s: cannot rename: %s", sparse, strerror(errno));
+                    goto done;
+                }
+                job.min_model = m1.n_images + 1;
+                nc_status rs = map_once(&job, &res);
+                int better = rs == NC_OK && res.have && res.reliable > r1.reliable;
+                if (rs == NC_OK)
+                    nc_say(ao, "the second mapping registered %d (%d reliable): keeping the %s\n",
+                           res.have ? m.n_images : 0, res.reliable, better ? "second" : "first");
+                if (better) {
+                    nc_colmap_free(&m1);
+                    nc_colmap_judgement_free(&jd1);
+                    rs = nc_remove_tree(first) == 0 ? NC_OK : nc_set_error(NC_ERR_IO, "%s: cannot remove", first);
+                } else {
+                    snprintf(second, sizeof second, "; mapping again discarding models of %d photos or fewer "
+                             "registered %d", m1.n_images, res.have ? m.n_images : 0);
+                    nc_colmap_free(&m);
+                    nc_colmap_judgement_free(&jd);
+                    m = m1, jd = jd1, res = r1;
+                    snprintf(model_dir, sizeof model_dir, "%s", dir1);
+                    snprintf(note, sizeof note, "%s", note1);
+                    if (rs == NC_OK && (nc_remove_tree(sparse) != 0 || rename(first, sparse) != 0))
+                        rs = nc_set_error(NC_ERR_IO, "%s: cannot restore the first mapping: %s", first, strerror(errno));
+                }
+                if (rs != NC_OK)
+                    goto done; /* the message is set */
             }
-            char *b[32] = {exe, "mapper", "--database_path", db, "--image_path", (char *)photos, "--output_path",
-                           sparse, "--Mapper.num_threads", thr, "--Mapper.min_num_matches", mm};
-            int kb = 12;
-            if (fix_focal)
-                b[kb++] = "--Mapper.ba_refine_focal_length", b[kb++] = "0";
-            if (level == 2) /* a photo registers from 15 inliers (COLMAP: 30), the first pair from 50 (100) */
-                b[kb++] = "--Mapper.abs_pose_min_num_inliers", b[kb++] = "15", b[kb++] = "--Mapper.init_min_num_inliers",
-                b[kb++] = "50";
-            b[kb] = NULL;
-            mapped = run_stage(&r, 3, 4, stage, b, 1) == 0;
-            /* the model with the most registered images (the mapper fails when
-             * it could not make any: that is "registered no photos") */
-            have = nc_colmap_find(path, model_dir, sizeof model_dir, note, sizeof note) == NC_OK;
-            nc_colmap_free(&m);
-            if (have && nc_colmap_read(model_dir, &m) != NC_OK) {
-                st = NC_ERR_IO; /* the message is set */
-                goto done;
-            }
-            /* judged by the verified matches: only the reliable photos count */
-            nc_colmap_judgement_free(&jd);
-            if (have && nc_colmap_judge(db, &m, 4.0, &jd) != NC_OK) {
-                st = NC_ERR_IO; /* the message is set */
-                goto done;
-            }
-            reliable = have ? m.n_images - jd.n_unreliable : 0;
+            mapped = res.mapped, have = res.have, reliable = res.reliable;
             int enough = have && reliable >= 2 && reliable >= min_reg * n_photos;
             int next = chosen ? nc_view_graph_next(min_matches) : 0;
             if (enough || !next)
@@ -270,6 +353,7 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
             best_level = level, best_reliable = reliable, best_mm = min_matches;
             snprintf(best_dir, sizeof best_dir, "%s", have ? model_dir : "");
             snprintf(best_db, sizeof best_db, "%s", db);
+            snprintf(best_second, sizeof best_second, "%s", second);
         }
         /* more features are tried while fewer than 95% of the photos are
          * registered reliably (the fewer, the better kept) */
@@ -353,9 +437,9 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
                 st = nc_set_error(NC_ERR_IO,
                         "only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
                         "the view graph kept %d of %d verified pairs, %d photo(s) with fewer than 3, the largest "
-                        "connected part %d photos; see %s; the work is in %s",
+                        "connected part %d photos%s; see %s; the work is in %s",
                         m.n_images, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
-                        vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, log, work);
+                        vs.pairs_kept, vg.n_pairs, vs.weak_photos, vs.largest_part, best_second, log, work);
             goto done;
         }
     }
