@@ -5,7 +5,6 @@
 #   tests/sanitize.sh BUILD_DIR [RUNS]     (.ci/run: build-san, 20000)
 #   FUZZ_SECONDS=S FUZZ_ONLY="colmap_bin npy" tests/sanitize.sh BUILD_DIR -1
 #       (bench/run fuzz: each target for S seconds instead of a run count)
-#   SANITIZE_BUILD_ONLY=1 tests/sanitize.sh BUILD_DIR   (build, no test)
 # Excluded from the sanitized run: the tests that drive the OpenCL device
 # (PoCL JIT-compiles kernels with its own LLVM inside the process; ASan
 # reports there are about PoCL, not nerfcl).  They run unsanitized in the
@@ -38,9 +37,6 @@ if ! ninja -C "$b" $want > "$b.build.log" 2>&1; then
     echo "sanitize: 0 passed, 1 failed"
     exit 1
 fi
-# SANITIZE_BUILD_ONLY=1: the build alone (.ci/run starts it beside the main
-# suite, niced, and then runs this script again for the tests)
-[ -n "${SANITIZE_BUILD_ONLY:-}" ] && exit 0
 # host-side tests (images, scenes, plots, metrics) and the fuzz regressions
 meson test -C "$b" --no-rebuild --suite io --suite fuzz --print-errorlogs > "$b.test.log" 2>&1
 log="$b/meson-logs/testlog.json"
