@@ -96,7 +96,7 @@ imgpsnr = executable('imgpsnr', 'imgpsnr.c', dependencies : nerfcl_dep)
 # the five longest tests start first, so the short ones fill in around
 # them rather than one long test running alone at the end (priority):
 # train and mpi together, then colmap-cli in mpi's place (alone on 2 cores
-# of a Zen 3: colmap-cli 8 min, train 5, mpi 4; in the suite, beside
+# of a Zen 3: colmap-cli 9 min, train 5, mpi 4; in the suite, beside
 # another test, half as long again to twice that: colmap-cli 17 min, train
 # 14 and mpi 11 when colmap-cli and train started together), then kill and
 # the viewer
