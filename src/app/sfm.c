@@ -429,10 +429,10 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
             if (jd.n_unreliable)
                 st = nc_set_error(NC_ERR_IO,
                         "only %d of %d photos registered reliably (--min-registered %g) at "
-                        "--min-matches %d%s: %d of the %d registered disagree with their own verified matches; see "
-                        "%s; the work is in %s",
+                        "--min-matches %d%s: %d of the %d registered disagree with their own verified matches%s; "
+                        "see %s; the work is in %s",
                         reliable, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
-                        jd.n_unreliable, m.n_images, log, work);
+                        jd.n_unreliable, m.n_images, best_second, log, work);
             else
                 st = nc_set_error(NC_ERR_IO,
                         "only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
