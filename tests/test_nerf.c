@@ -120,6 +120,45 @@ static float *read_all(nc_buf *b, size_t n)
  * contract 2: the unbounded model as nerfcl train makes it, the occupancy
  * grid over contracted space marched in 96 candidates at mip-NeRF 360's
  * spacing to far = inf */
+/* nc_nerf_render_pixels: a subset of the view's pixels, in another order
+ * (every 3rd across and down, last first, then the last pixel) and so in
+ * other chunks and ray slots, gives those pixels of the whole render's rgb,
+ * depth, opacity and landing point bit for bit; a pixel outside the view is
+ * refused */
+static void render_subset(nc_nerf *n, const float *cam, int w, int h, const char *tag)
+{
+    size_t np = (size_t)w * h, m = 0;
+    float *full[4], *part[4];
+    const size_t dim[4] = {3, 1, 1, 3};
+    uint32_t *pix = malloc(4 * np);
+    for (int k = 0; k < 4; k++) {
+        full[k] = malloc(4 * dim[k] * np);
+        part[k] = malloc(4 * dim[k] * np);
+    }
+    for (int y = h - 1; y >= 0; y--)
+        for (int x = w - 1; x >= 0; x--)
+            if (x % 3 == 0 && y % 3 == 0)
+                pix[m++] = (uint32_t)(y * w + x);
+    pix[m++] = (uint32_t)(np - 1);
+    CHECK(nc_nerf_render_points(n, cam, w, h, full[0], full[1], full[2], full[3]) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_nerf_render_pixels(n, cam, w, h, pix, m, part[0], part[1], part[2], part[3]) == NC_OK, "%s",
+          nc_last_error());
+    int same = 1;
+    for (size_t i = 0; i < m; i++)
+        for (int k = 0; k < 4; k++)
+            same &= memcmp(part[k] + dim[k] * i, full[k] + dim[k] * pix[i], 4 * dim[k]) == 0;
+    CHECK(same, "%s: %zu pixels rendered alone are the whole view's, bit for bit (rgb, depth, opacity, points)", tag, m);
+    pix[0] = (uint32_t)np;
+    CHECK(nc_nerf_render_pixels(n, cam, w, h, pix, 1, part[0], NULL, NULL, NULL) == NC_ERR_INVALID &&
+              strstr(nc_last_error(), "outside the"),
+          "%s: a pixel outside the view is refused (%s)", tag, nc_last_error());
+    for (int k = 0; k < 4; k++) {
+        free(full[k]);
+        free(part[k]);
+    }
+    free(pix);
+}
+
 static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int h, const float *img, int contract)
 {
     nc_nerf_config cfg;
@@ -296,6 +335,8 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         CHECK(nc_nerf_render(n[k], cams, w, h, rgb[k], NULL, NULL) == NC_OK, "%s", nc_last_error());
     }
     CHECK(th_compare_f32("fast render", rgb[0], rgb[1], (size_t)w * h * 3, 1e-3, 1e-3, 1e-7), "%s: rendered view vs reference", tag);
+    for (int k = 0; k < 2; k++)
+        render_subset(n[k], cams, w, h, k ? "fast, reference" : "fast, OpenCL");
     for (int k = 0; k < 2; k++) {
         free(rgb[k]);
         free(gg[k]);
@@ -707,6 +748,8 @@ int main(void)
     }
     CHECK(th_compare_f32("render rgb", rgb[0], rgb[1], W * H * 3, 1e-4, 1e-3, 1e-8), "rendered view: OpenCL vs reference");
     CHECK(th_compare_f32("render depth", dep[0], dep[1], W * H, 1e-3, 1e-3, 1e-8), "rendered depth: OpenCL vs reference");
+    for (int k = 0; k < 2; k++)
+        render_subset(n[k], cams, W, H, k ? "two nets, reference" : "two nets, OpenCL");
     test_fast(bes, cams, NCAM, W, H, img, 0);
     test_fast(bes, cams, NCAM, W, H, img, 1);
     test_fast(bes, cams, NCAM, W, H, img, 2);

@@ -104,13 +104,14 @@ check "grids sized by the scene: 200x200 asks for more than a minutes-long run f
 cfgs=$(grep -o '"hash_max_res":[^,]*' "$tmp/gridset/config.json" | tr -dc 0-9)
 check "an explicit hash_max_res stays (${cfgs:-none})" "[ '$cfgs' = 512 ] && grep -q '^hash grid: table 2^' $tmp/gridset.log"
 # the scene's geometry: 200 steps of fast on 50x50 (true cameras), the
-# surface exported at a 96^3 grid and the depth points of every 4th pixel,
+# surface exported at a 96^3 grid and the depth points of every 2nd pixel
+# across and down (those alone rendered),
 # each against the true mesh (data/objects/gt_mesh.ply, Blender's): measured
 # chamfer 0.056 / F-score 0.40 at 1% of the box for the mesh, 0.066 / 0.34
 # for the points (0.052 / 0.42 and 0.045 / 0.51 after 300 steps); a mesh
 # shifted by 0.1 gives chamfer above 0.1
 "$nerfcl" train "$data" --out "$tmp/geo" --preset fast --downscale 4 --iters 200 --set eval_every=0 > "$tmp/geo.log" 2>&1
-"$nerfcl" export "$tmp/geo" --mesh "$tmp/geo/mesh.ply" --point-cloud "$tmp/geo/points.ply" --resolution 96 --stride 4 --compare "$data/gt_mesh.ply" > "$tmp/geo-x.log" 2>&1; rc=$?
+"$nerfcl" export "$tmp/geo" --mesh "$tmp/geo/mesh.ply" --point-cloud "$tmp/geo/points.ply" --resolution 96 --stride 2 --compare "$data/gt_mesh.ply" > "$tmp/geo-x.log" 2>&1; rc=$?
 gm=$(sed -n 's/^.*mesh.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
 gp=$(sed -n 's/^.*points.ply against .*: chamfer \([0-9.]*\) .* F-score \([0-9.]*\) at .*/\1 \2/p' "$tmp/geo-x.log")
 check "export: the mesh near the true surface (chamfer, F-score: ${gm:-none}; exit $rc)" "[ $rc -eq 0 ] && echo '$gm' | awk '{ exit !(NF == 2 && \$1 < 0.08 && \$2 > 0.3) }' && grep -q 'surface at density .* (the median density where' $tmp/geo-x.log"

@@ -222,6 +222,11 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
  * rays) when not NULL */
 nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth, float *acc,
                                 float *xyz);
+/* ... of the view's pixels pix [count] (ids y * w + x) alone: rgb [count][3],
+ * depth/acc [count], xyz [count][3], each where given; the same numbers as
+ * those pixels of the whole view's render */
+nc_status nc_nerf_render_pixels(nc_nerf *n, const float *cam, int w, int h, const uint32_t *pix, size_t count,
+                                float *rgb, float *depth, float *acc, float *xyz);
 /* The scene at count points xyz [count][3] (the model's space: world, or
  * NDC for NDC rays; a contracted model maps them itself), seen along dirs
  * [count][3] (NULL: the direction (0, 0, 1)): density sigma [count] and

@@ -96,26 +96,37 @@ static int cmp_float(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
+/* The ids (y w + x) of every stride-th pixel in x and in y of a w x h view,
+ * [*count]; NULL when out of memory. */
+static uint32_t *grid_pixels(int w, int h, int stride, size_t *count)
+{
+    size_t nx = (size_t)(w + stride - 1) / stride, ny = (size_t)(h + stride - 1) / stride, i = 0;
+    uint32_t *pix = malloc(4 * (nx * ny > 0 ? nx * ny : 1));
+    for (int y = 0; pix && y < h; y += stride)
+        for (int x = 0; x < w; x += stride)
+            pix[i++] = (uint32_t)y * (uint32_t)w + (uint32_t)x;
+    *count = pix ? i : 0;
+    return pix;
+}
+
 /* The density the model gives its surfaces: the median of the density at
  * the points where the expected depth of training pixels lands (opacity
  * >= 0.5; up to 16 views spread over the set, about 4096 pixels each). */
 static nc_status surface_density(nc_nerf *n, const float *cams, int n_views, int w, int h, float *thr, long *used)
 {
     int views = n_views < 16 ? n_views : 16, stride = (int)ceil(sqrt((double)w * h / 4096.0));
-    size_t np = (size_t)w * h;
+    size_t np = 0;
+    uint32_t *pix = grid_pixels(w, h, stride, &np);
     float *rgb = malloc(12 * np), *acc = malloc(4 * np), *xyz = malloc(12 * np);
     float *pts = malloc(12 * np * (size_t)views), *sig = malloc(4 * np * (size_t)views);
-    nc_status s = rgb && acc && xyz && pts && sig ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
+    nc_status s = pix && rgb && acc && xyz && pts && sig ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
     long m = 0;
     for (int k = 0; s == NC_OK && k < views; k++) {
         int v = (int)((long)k * n_views / views);
-        s = nc_nerf_render_points(n, cams + (size_t)v * NC_CAM_FLOATS, w, h, rgb, NULL, acc, xyz);
-        for (int y = 0; s == NC_OK && y < h; y += stride)
-            for (int x = 0; x < w; x += stride) {
-                size_t p = (size_t)y * w + x;
-                if (acc[p] >= 0.5f && isfinite(xyz[3 * p]) && isfinite(xyz[3 * p + 1]) && isfinite(xyz[3 * p + 2]))
-                    memcpy(pts + 3 * m++, xyz + 3 * p, 12);
-            }
+        s = nc_nerf_render_pixels(n, cams + (size_t)v * NC_CAM_FLOATS, w, h, pix, np, rgb, NULL, acc, xyz);
+        for (size_t p = 0; s == NC_OK && p < np; p++)
+            if (acc[p] >= 0.5f && isfinite(xyz[3 * p]) && isfinite(xyz[3 * p + 1]) && isfinite(xyz[3 * p + 2]))
+                memcpy(pts + 3 * m++, xyz + 3 * p, 12);
     }
     if (s == NC_OK && m < 16)
         s = nc_set_error(NC_ERR_INVALID, "export: only %ld training pixels are opaque (>= 0.5): no surface to find "
@@ -130,6 +141,7 @@ static nc_status surface_density(nc_nerf *n, const float *cams, int n_views, int
             s = nc_set_error(NC_ERR_INVALID, "export: the density where the views' depth lands is %g; give "
                              "--threshold", (double)*thr);
     }
+    free(pix);
     free(rgb);
     free(acc);
     free(xyz);
@@ -309,16 +321,15 @@ nc_status nc_export_points(nc_nerf *n, const float *cams, int n_views, int w, in
 {
     memset(out, 0, sizeof *out);
     const nc_nerf_config *c = &n->cfg;
-    size_t np = (size_t)w * h, cap = 0;
+    size_t np = 0, cap = 0;
+    uint32_t *pix = grid_pixels(w, h, stride < 1 ? 1 : stride, &np);
     float *rgb = malloc(12 * np), *acc = malloc(4 * np), *xyz = malloc(12 * np);
-    nc_status s = rgb && acc && xyz ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
-    if (stride < 1)
-        stride = 1;
+    nc_status s = pix && rgb && acc && xyz ? NC_OK : nc_set_error(NC_ERR_NOMEM, "export: out of memory");
     for (int v = 0; s == NC_OK && v < n_views; v++) {
         const float *cm = cams + (size_t)v * NC_CAM_FLOATS;
-        if ((s = nc_nerf_render_points(n, cm, w, h, rgb, NULL, acc, xyz)) != NC_OK)
+        if ((s = nc_nerf_render_pixels(n, cm, w, h, pix, np, rgb, NULL, acc, xyz)) != NC_OK)
             break;
-        for (size_t p = 0; s == NC_OK && p < np; p += (size_t)stride) {
+        for (size_t p = 0; s == NC_OK && p < np; p++) {
             if (!(acc[p] >= min_acc) || !isfinite(xyz[3 * p]) || !isfinite(xyz[3 * p + 1]) ||
                 !isfinite(xyz[3 * p + 2]))
                 continue;
@@ -344,6 +355,7 @@ nc_status nc_export_points(nc_nerf *n, const float *cams, int n_views, int w, in
             out->n_verts++;
         }
     }
+    free(pix);
     free(rgb);
     free(acc);
     free(xyz);

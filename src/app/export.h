@@ -20,8 +20,9 @@ typedef struct {
 nc_status nc_export_mesh(nc_nerf *n, const float *cams, int n_views, int w, int h, const nc_export_opts *o,
                          nc_mesh *out, char *why, size_t why_len);
 
-/* Every `stride`-th pixel of each view whose opacity reaches min_acc: the
- * point where its depth lands (world), its rendered colour. */
+/* Every `stride`-th pixel in x and in y of each view (those pixels alone
+ * rendered) whose opacity reaches min_acc: the point where its depth lands
+ * (world), its rendered colour. */
 nc_status nc_export_points(nc_nerf *n, const float *cams, int n_views, int w, int h, int stride, float min_acc,
                            nc_mesh *out);
 #endif

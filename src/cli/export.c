@@ -19,8 +19,8 @@ static void usage_export(FILE *f)
                "  of a pixel seen from the nearest camera) at density D (default: the median density where the\n"
                "  training views' rendered depth lands), vertex colours as a ray arriving along the normal sees\n"
                "  them; binary PLY.\n"
-               "--point-cloud: where every S-th pixel's rendered depth lands in each training view whose opacity\n"
-               "  reaches A (default 0.5), with its rendered colour.\n"
+               "--point-cloud: where the rendered depth lands in each training view, at every S-th pixel across and\n"
+               "  down (those alone rendered), whose opacity reaches A (default 0.5), with its rendered colour.\n"
                "--compare: the exported surface against a true one: Chamfer distance and F-score within T\n"
                "  (default 1%% of the scene box).\n");
 }

@@ -948,24 +948,32 @@ nc_status nc_nerf_render(nc_nerf *n, const float *cam, int w, int h, float *rgb,
     return nc_nerf_render_points(n, cam, w, h, rgb, depth, acc, NULL);
 }
 
-nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth, float *acc,
-                                float *xyz)
+/* the view's pixels pix [count] (NULL: all w x h in raster order), chunk by
+ * chunk: the LIST mode of the rays op reads each chunk's ids from pix_in */
+static nc_status render_pixels(nc_nerf *n, const float *cam, int w, int h, const uint32_t *pix, size_t count,
+                               float *rgb, float *depth, float *acc, float *xyz)
 {
     nc_backend *be = n->be;
     const nc_nerf_config *c = &n->cfg;
     NC_CHECK(be->buf_write(n->render_cam, 0, 4 * NC_CAM_FLOATS, cam));
-    size_t total = (size_t)w * h, ch = (size_t)c->chunk;
+    size_t total = pix ? count : (size_t)w * h, ch = (size_t)c->chunk;
     float *h_o = NULL, *h_d = NULL, *h_t = NULL, *h_a = NULL; /* xyz: one chunk's rays, read back */
     if (xyz) {
         h_o = malloc(12 * ch), h_d = malloc(12 * ch), h_t = malloc(4 * ch), h_a = malloc(4 * ch);
     }
+    nc_buf *pix_in = NULL;
     nc_status s = !xyz || (h_o && h_d && h_t && h_a) ? NC_OK : nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+    if (s == NC_OK && pix)
+        s = be->buf_alloc(be, 4 * ch, &pix_in);
     for (size_t first = 0; s == NC_OK && first < total; first += ch) {
         int rays = (int)(total - first < ch ? total - first : ch);
-        nc_rays_params rp = {rays, 1, w, h, NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
+        nc_rays_params rp = {rays, 1, w, h, pix ? NC_PIX_LIST : NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
                              c->far, c->pixel_offset, 0.0f, c->ndc_near, 0};
-        nc_rays_args ra = {n->render_cam, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
-        s = be->rays(be, &rp, &ra);
+        nc_rays_args ra = {n->render_cam, pix_in, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
+        if (pix)
+            s = be->buf_write(pix_in, 0, 4 * (size_t)rays, pix + first);
+        if (s == NC_OK)
+            s = be->rays(be, &rp, &ra);
         if (s == NC_OK)
             s = coarse_pass(n, rays, 0, 1, NULL);
         nc_buf *o_rgb = n->net[0].rgb, *o_depth = n->net[0].depth, *o_acc = n->net[0].acc;
@@ -997,11 +1005,28 @@ nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, floa
             }
         }
     }
+    if (pix_in)
+        be->buf_free(pix_in);
     free(h_o);
     free(h_d);
     free(h_t);
     free(h_a);
     return s;
+}
+
+nc_status nc_nerf_render_points(nc_nerf *n, const float *cam, int w, int h, float *rgb, float *depth, float *acc,
+                                float *xyz)
+{
+    return render_pixels(n, cam, w, h, NULL, 0, rgb, depth, acc, xyz);
+}
+
+nc_status nc_nerf_render_pixels(nc_nerf *n, const float *cam, int w, int h, const uint32_t *pix, size_t count,
+                                float *rgb, float *depth, float *acc, float *xyz)
+{
+    for (size_t i = 0; i < count; i++)
+        if (pix[i] >= (uint32_t)w * (uint32_t)h)
+            return nc_set_error(NC_ERR_INVALID, "nerf: pixel %u outside the %dx%d view", pix[i], w, h);
+    return count ? render_pixels(n, cam, w, h, pix, count, rgb, depth, acc, xyz) : NC_OK;
 }
 
 nc_status nc_nerf_query(nc_nerf *n, const float *xyz, const float *dirs, long count, float *sigma, float *rgb)
