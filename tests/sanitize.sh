@@ -64,21 +64,33 @@ else
 fi
 # each target in a subshell writing $b/fuzz-$t.result (ok, or its report);
 # two lanes on the two cores: the slowest target (image: OpenImageIO under
-# ASan, 3/4 of the fuzzing time) alone in one, the rest in turn in the other
+# ASan, the slowest) alone in one, the rest in turn in the other
 fuzz_one() {
     t=$1
     c="$b/fuzz-corpus/$t"
-    rm -rf "$c" "$b/fuzz-$t.result"
+    rm -rf "$c" "$b/fuzz-$t.result" "$b/fuzz-$t-leaks.log"
     mkdir -p "$c"
     cp "$root/tests/fuzz/seeds/$t/"* "$c/"
     # the inputs of crashes found and fixed start the corpus too, so a
     # regression is found under the fuzzer's limits in its first runs
     find "$root/tests/fuzz/regress/$t" -type f -exec cp {} "$c/" \;
-    # limits: 1.5 GiB a malloc (the largest image read is 1 GiB as floats)
-    if "$b/tests/fuzz_$t" -runs="$runs" $limit -max_len=4096 -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=1536 \
-        -artifact_prefix="$b/fuzz-crash-$t-" "$c" > "$b/fuzz-$t.log" 2>&1; then
-        echo "ok fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log")" > "$b/fuzz-$t.result"
+    # limits: 1.5 GiB a malloc (the largest image read is 1 GiB as floats).
+    # Two passes: the fuzzing with ASan's fast unwinder and no leak check,
+    # then every input of the corpus it grew once more with the full
+    # unwinder and the leak check.  The full unwinder on every malloc is what
+    # the leak suppressions need (a stack through Debian's libraries, built
+    # without frame pointers, ends at their first frame: OpenImageIO's
+    # suppressed leak then showed as one in libstdc++), and it cost the
+    # image target 35x (2000 runs: 21 s against 0.6 s), three quarters of
+    # this script's time; a leak's path is coverage, so the corpus keeps an
+    # input that takes it.
+    lim="-max_len=4096 -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=1536 -artifact_prefix=$b/fuzz-crash-$t-"
+    if ASAN_OPTIONS="fast_unwind_on_malloc=1:detect_leaks=0" "$b/tests/fuzz_$t" -runs="$runs" $limit -detect_leaks=0 $lim \
+        "$c" > "$b/fuzz-$t.log" 2>&1 &&
+        "$b/tests/fuzz_$t" -runs=0 $lim "$c" > "$b/fuzz-$t-leaks.log" 2>&1; then
+        echo "ok fuzz_$t: $(grep -o 'Done [0-9]* runs in [0-9]* second(s)' "$b/fuzz-$t.log"), the $(ls "$c" | wc -l) inputs of its corpus checked for leaks" > "$b/fuzz-$t.result"
     else
+        cat "$b/fuzz-$t-leaks.log" >> "$b/fuzz-$t.log" 2>/dev/null
         {
             echo "failed"
             # -a: a decoder's message can make the log look binary to grep
