@@ -335,8 +335,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         CHECK(nc_nerf_render(n[k], cams, w, h, rgb[k], NULL, NULL) == NC_OK, "%s", nc_last_error());
     }
     CHECK(th_compare_f32("fast render", rgb[0], rgb[1], (size_t)w * h * 3, 1e-3, 1e-3, 1e-7), "%s: rendered view vs reference", tag);
-    for (int k = 0; k < 2; k++)
-        render_subset(n[k], cams, w, h, k ? "fast, reference" : "fast, OpenCL");
+    render_subset(n[0], cams, w, h, "fast, OpenCL"); /* the host's path; the reference's LIST rays: ops-rays */
     for (int k = 0; k < 2; k++) {
         free(rgb[k]);
         free(gg[k]);
@@ -748,8 +747,7 @@ int main(void)
     }
     CHECK(th_compare_f32("render rgb", rgb[0], rgb[1], W * H * 3, 1e-4, 1e-3, 1e-8), "rendered view: OpenCL vs reference");
     CHECK(th_compare_f32("render depth", dep[0], dep[1], W * H, 1e-3, 1e-3, 1e-8), "rendered depth: OpenCL vs reference");
-    for (int k = 0; k < 2; k++)
-        render_subset(n[k], cams, W, H, k ? "two nets, reference" : "two nets, OpenCL");
+    render_subset(n[0], cams, W, H, "two nets, OpenCL");
     test_fast(bes, cams, NCAM, W, H, img, 0);
     test_fast(bes, cams, NCAM, W, H, img, 1);
     test_fast(bes, cams, NCAM, W, H, img, 2);
