@@ -64,7 +64,7 @@ else
 fi
 # each target in a subshell writing $b/fuzz-$t.result (ok, or its report);
 # two lanes on the two cores: the slowest target (image: OpenImageIO under
-# ASan, the slowest) alone in one, the rest in turn in the other
+# ASan) alone in one, the rest in turn in the other
 fuzz_one() {
     t=$1
     c="$b/fuzz-corpus/$t"
@@ -80,10 +80,10 @@ fuzz_one() {
     # unwinder and the leak check.  The full unwinder on every malloc is what
     # the leak suppressions need (a stack through Debian's libraries, built
     # without frame pointers, ends at their first frame: OpenImageIO's
-    # suppressed leak then showed as one in libstdc++), and it cost the
-    # image target 35x (2000 runs: 21 s against 0.6 s), three quarters of
-    # this script's time; a leak's path is coverage, so the corpus keeps an
-    # input that takes it.
+    # suppressed leak then showed as one in libstdc++), and it made the
+    # image target about 3x slower (20000 runs: 220 s in CI, 190 s idle,
+    # against 69-91 s with the fast one), most of this script's time; a
+    # leak's path is coverage, so the corpus keeps an input that takes it.
     lim="-max_len=4096 -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=1536 -artifact_prefix=$b/fuzz-crash-$t-"
     if ASAN_OPTIONS="fast_unwind_on_malloc=1:detect_leaks=0" "$b/tests/fuzz_$t" -runs="$runs" $limit -detect_leaks=0 $lim \
         "$c" > "$b/fuzz-$t.log" 2>&1 &&
