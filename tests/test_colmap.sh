@@ -12,7 +12,8 @@
 # the forward photos at half resolution (128x96: fewer features) goes from
 # photos to a trained scene with no option given; every model is judged by
 # its verified matches, a recorded run whose mapper stopped at 10 photos is
-# mapped again to all 48, and the 360 garden registers without a wrong camera.
+# mapped again to all 48, and the 360 garden (its matches replayed from one
+# run) registers without a wrong camera.
 #   test_colmap.sh NERFCL TEST_COLMAP DATA FIXTURES BUILD IMGDOWN
 nerfcl="$1"; tc="$2"; data="$3"; fix="$4"; tmp="$5/colmap-test"; imgdown="$6"
 rm -rf "$tmp"; mkdir -p "$tmp"
@@ -71,7 +72,9 @@ for a in "\$@"; do
     prev="\$a"
 done
 case "\$1" in
-feature_extractor) gzip -dc "$fix/forward-mapper-stops.db.gz" > "\$db" ;;
+feature_extractor) f="\${REPLAY_DB:-$fix/forward-mapper-stops.db.gz}"
+    case " \$* " in *" --SiftExtraction.peak_threshold "*) f="\${REPLAY_DB_MORE:-\$f}" ;; esac
+    gzip -dc "\$f" > "\$db" ;;
 *_matcher) ;;
 mapper) if [ -n "\$mms" ] && [ -n "\$REPLAY_SECOND_FAILS" ]; then echo "fake: no model" >&2; exit 1; fi
         exec colmap "\$@" ;;
@@ -91,19 +94,28 @@ r1="$tmp/replay1"; [ $rc -eq 0 ] || r1="$tmp/replay1.partial"
 check "the second mapping failing, the first is kept (exit $rc)" "grep -q 'keeping the first' $tmp/replay1.log && [ -d $r1/colmap/sparse/0 ] && [ ! -e $r1/colmap/sparse-first ] && { [ $rc -eq 0 ] || one_line \"\$(cat $tmp/replay1.err)\"; }"
 
 # the 360 garden as a user brings it (96 JPEG photos 256x192 all around a
-# table; true poses in data/garden/transforms.json), no option given.
-# COLMAP registers part of the circle and the part varies from run to run
-# (45-50 photos with its SIFT defaults here, 24-75 with more features,
-# 71-93 with relaxed registration, with wrong cameras among them: one run
-# put a photo 18.6% of the extent and 36 degrees off); the judge leaves out
-# the photos their own matches contradict.  What must hold: a scene (or one
-# line naming the cause), 90% of its cameras within 6% of the extent and 12
-# degrees of the truth after a similarity, none beyond 15% / 25 (two runs:
-# worst 10.2% / 15.7 and 11.5% / 18.6 deg, 68 of 69 and of 68 within 6.2% /
-# 11.6: cameras along a chain drift together, each agreeing with its
-# neighbours, as COLMAP's focal settles 10% long; what the judge must catch,
-# single misplaced photos, is tested on a synthetic capture in test_colmap).
-"$nerfcl" colmap "$data/garden/photos" --out "$tmp/garden" > "$tmp/garden.log" 2> "$tmp/garden.err"; rc=$?
+# table; true poses in data/garden/transforms.json), no option given, its
+# features and verified matches replayed from one run of COLMAP 3.8 on them
+# (fixtures: garden-matches.db.gz with COLMAP's SIFT defaults, 209 features a
+# photo, and garden-matches-more.db.gz with the more features the stage asks
+# for: keypoints and verified matches only; the mapper, the judge and the
+# undistorter are the real programs).  COLMAP's matching of these photos takes
+# 3 of the stage's 5 minutes and differs from run to run; live, the stage
+# registered 45-50 photos with SIFT's defaults, 24-75 with more features,
+# 71-93 with relaxed registration, with wrong cameras among them (one run put
+# a photo 18.6% of the extent and 36 degrees off); the live path itself is
+# what the forward photos above test.  On the recorded matches: defaults 50
+# photos reliable, more features 51 registered (41 reliable, mapping again
+# discarding models of 51 or fewer registers none), relaxed 70 registered, of
+# which the judge leaves out 2 whose own matches contradict where the model
+# put them.  What must hold: a scene (or one line naming the cause), 90% of
+# its cameras within 6% of the extent and 12 degrees of the truth after a
+# similarity, none beyond 15% / 25 (live runs: worst 10.2% / 15.7 and 11.5% /
+# 18.6 deg, 68 of 69 and of 68 within 6.2% / 11.6: cameras along a chain
+# drift together, each agreeing with its neighbours, as COLMAP's focal
+# settles 10% long; what the judge must catch, single misplaced photos, is
+# tested on a synthetic capture in test_colmap).
+REPLAY_DB="$fix/garden-matches.db.gz" REPLAY_DB_MORE="$fix/garden-matches-more.db.gz" "$nerfcl" colmap "$data/garden/photos" --out "$tmp/garden" --colmap "$tmp/replay_colmap" > "$tmp/garden.log" 2> "$tmp/garden.err"; rc=$?
 grep -v '^not registered' "$tmp/garden.log"; cat "$tmp/garden.err"
 check "garden, no option: a scene (exit $rc), or one line naming the cause" "[ $rc -eq 0 ] || { one_line \"\$(cat $tmp/garden.err)\" && grep -q 'registered' $tmp/garden.err; }"
 check "garden: every try judged, the best kept" "grep -q '^judged by the verified matches' $tmp/garden.log && grep -q '^taking the try with' $tmp/garden.log"
