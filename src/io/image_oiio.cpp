@@ -76,8 +76,28 @@ static nc_status read_image(const char *path, nc_image *out)
         in->close();
         return nc_set_error(NC_ERR_NOMEM, "%s: cannot allocate %zu floats", path, n);
     }
-    if (!in->read_image(0, 0, 0, spec.nchannels, TypeDesc::FLOAT, data)) {
-        std::string e = one_line(in->geterror());
+    /* scanline files are read in their own format, a scanline range at
+     * once, and converted here: read_image / read_scanlines convert through
+     * a 64 MB buffer OpenImageIO 2.4 allocates per image (67123200 bytes
+     * for a 200x200 PNG, in the file's format too), which costs nothing
+     * while its pages stay untouched but 6 s of page faults a 100-image
+     * scene under MALLOC_PERTURB_ (meson's tests set it).  The conversion
+     * is OpenImageIO's own (convert_pixel_values), so the same floats;
+     * tiled files and files with per-channel formats take the float read. */
+    bool ok;
+    std::string e;
+    if (spec.tile_width == 0 && spec.channelformats.empty()) {
+        void *raw = std::malloc(n * spec.format.size());
+        ok = raw && in->read_native_scanlines(0, 0, spec.y, spec.y + spec.height, spec.z, 0, spec.nchannels, raw);
+        e = !raw ? "cannot allocate the file's pixels" : one_line(in->geterror());
+        if (ok && !convert_pixel_values(spec.format, raw, TypeDesc::FLOAT, data, (int)n))
+            ok = false, e = std::string("cannot convert ") + spec.format.c_str() + " to float";
+        std::free(raw);
+    } else {
+        ok = in->read_image(0, 0, 0, spec.nchannels, TypeDesc::FLOAT, data);
+        e = one_line(in->geterror());
+    }
+    if (!ok) {
         in->close();
         std::free(data);
         return nc_set_error(NC_ERR_PARSE, "%s: cannot decode image (%s)", path, e.c_str());
