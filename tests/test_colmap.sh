@@ -107,8 +107,11 @@ check "the second mapping failing, the first is kept (exit $rc)" "grep -q 'keepi
 # what the forward photos above test.  On the recorded matches: defaults 50
 # photos reliable, more features 51 registered (41 reliable, mapping again
 # discarding models of 51 or fewer registers none), relaxed 70 registered, of
-# which the judge leaves out 2 whose own matches contradict where the model
-# put them.  What must hold: a scene (or one line naming the cause), 90% of
+# which the judge leaves out 2 (false alarms: both within 0.9% / 1.6 degrees
+# of the truth, with 37% and 44% of their transfers agreeing where the
+# model's photos have 70%) and keeps the one camera far off (IMG_0005, 11.9% /
+# 20 degrees: 81% of its matches agree, 4 of its 8 transfers; the rest are
+# within 2.6% / 6 degrees).  What must hold: a scene (or one line naming the cause), 90% of
 # its cameras within 6% of the extent and 12 degrees of the truth after a
 # similarity, none beyond 15% / 25 (live runs: worst 10.2% / 15.7 and 11.5% /
 # 18.6 deg, 68 of 69 and of 68 within 6.2% / 11.6: cameras along a chain
