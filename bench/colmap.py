@@ -22,6 +22,8 @@ import sys
 import tempfile
 import time
 
+from host import cpu_name
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 NERFCL = os.path.join(ROOT, "build", "nerfcl")
@@ -30,16 +32,6 @@ CAPTURES = {
     "forward": ("data/forward/images", "data/forward/transforms.json"),
     "garden": ("data/garden/photos", "data/garden/transforms.json"),
 }
-
-
-def cpu_name():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def colmap_version():

@@ -28,20 +28,12 @@ import subprocess
 import sys
 import tempfile
 
+from host import cpu_name
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 NERFCL = os.path.join(ROOT, "build", "nerfcl")
 MPI = ["mpirun", "--allow-run-as-root", "--oversubscribe"]
-
-
-def cpu_name():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def run(cmd, threads, out):
