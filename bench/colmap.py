@@ -62,7 +62,8 @@ def one_run(name, photos, truth, work):
     m = re.search(r"^scene .*: (\d+) registered photos", log, re.M)
     r["registered"] = int(m.group(1)) if m else 0
     if p.returncode == 0:
-        n = len([f for f in os.listdir(os.path.join(ROOT, photos)) if not f.startswith(".")])
+        m = re.search(r"^nerfcl colmap: (\d+) photos in ", log, re.M)  # the stage's own count
+        n = int(m.group(1)) if m else 0
         a = subprocess.run([ALIGN, "--align", os.path.join(out, "sparse"), os.path.join(ROOT, truth), str(n),
                             "0", "100", "180"], capture_output=True, text=True)
         m = re.search(r"registered (\d+) of (\d+) .*worst centre ([0-9.]+)% of the extent, worst rotation ([0-9.]+) deg",
