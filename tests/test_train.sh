@@ -223,6 +223,16 @@ check "perturbed cameras: refinement shrinks the rotation and centre errors, the
 # dB; without the refined lens 13.62: red)
 "$nerfcl" eval "$tmp/pert" --limit 6 --align-steps 0 > "$tmp/pert-e.log" 2>&1; rc=$?
 check "eval places the held-out cameras in the refined frame: 0.2 dB above as given (exit $rc)" "[ $rc -eq 0 ] && grep -q '^held-out cameras placed in the refined frame' $tmp/pert-e.log && grep -q '\"held_out\"' $tmp/pert/cameras.json && python3 -c 'import json,sys; e=json.load(open(sys.argv[1])); sys.exit(not (e[\"held_out_placed\"] is True and e[\"psnr\"] > e[\"psnr_given\"] + 0.2))' $tmp/pert/eval.json"
+# aligning the held-out cameras (the scene frozen) converges: more steps
+# never score lower (measured here, 6 views: 23.20 dB at 30 steps, 23.19 at
+# 100; with the rate held constant, as it was, 22.92 and 22.70: red), and
+# aligned beats placed
+for st in 30 100; do
+    "$nerfcl" eval "$tmp/pert" --limit 6 --align-steps $st > "$tmp/pert-a$st.log" 2>&1; echo "exit $?" >> "$tmp/pert-a$st.log"
+    cp "$tmp/pert/eval.json" "$tmp/pert-a$st.json"
+done
+al=$(python3 -c 'import json,sys; a,b=(json.load(open(f)) for f in sys.argv[1:]); print("%.2f %.2f %.2f" % (a["psnr"], a["psnr_aligned"], b["psnr_aligned"]))' "$tmp/pert-a30.json" "$tmp/pert-a100.json" 2>&1)
+check "eval's alignment converges: placed, 30 and 100 steps $al dB" "grep -q '^exit 0' $tmp/pert-a30.log && grep -q '^exit 0' $tmp/pert-a100.log && echo '$al' | awk '{ exit !(NF == 3 && \$2 > \$1 + 0.5 && \$3 >= \$2 - 0.05) }'"
 check "the focal held on a forward-facing capture (it trades with the depth there), refined with the dolly around an object" "grep -q '^cameras: focal held (forward-facing' $tmp/cams-a.log && grep -q '^cameras refined: .* focal x 1.0000;' $tmp/cams-a.log && grep -q '\"cam_focal_rate\":[[:space:]]*0' $tmp/cams-a/config.json && grep -q '^cameras: focal refined at the poses. rate' $tmp/pert.log && grep -q '^cameras: no dolly (the focal held' $tmp/cams-a.log && grep -q '^cameras: the dolly refined' $tmp/pert.log && grep -q '\"dolly_pivot\"' $tmp/pert/cameras.json"
 check "the cameras' rate from the capture: decayed with a penalty on opaque photos, faster and coarse to fine around an object" "grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (opaque photos' $tmp/cams-a.log && grep -q '\"cam_lr_half\":[[:space:]]*300' $tmp/cams-a/config.json && grep -q '\"cam_l2\":[[:space:]]*0.001' $tmp/cams-a/config.json && grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (an object' $tmp/pert.log && grep -q '\"cam_l2\":[[:space:]]*0,' $tmp/pert/config.json && grep -q '\"cam_c2f\":[[:space:]]*800' $tmp/pert/config.json"
 bad "bad --refine-cameras" "on, off or auto" "$nerfcl" train "$fwd" --out "$tmp/x" --refine-cameras maybe

@@ -274,10 +274,16 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * correction is fitted with the scene frozen (a second model from the same
  * checkpoint whose only trained set is the cameras', cam_start 0, no
  * occupancy updates), from sc's cameras (placed: nc_cameras_place; else
- * with the training's focal scale), for `steps` steps at
- * ten times the training's last learning rate x its camera rate, not decayed
- * (BARF's evaluation).
+ * with the training's focal scale), for `steps` steps of NC_ALIGN_RAYS rays
+ * per view (each view the same budget, however many are evaluated), the rate
+ * from ten times the training's last learning rate x its camera rate down to
+ * one time it, exponentially (BARF's evaluation fits the test poses with the
+ * scene frozen; a rate held constant leaves Adam's iterate wandering at its
+ * noise floor: on the controlled test's seed 3 it scored 30.62 dB at 100
+ * steps and 30.24 at 1000, decayed 32.73 and 33.62, and it took a run on
+ * exact cameras from 34.95 to 32.92 dB, decayed 34.96).
  * Writes the aligned cameras into cams. */
+#define NC_ALIGN_RAYS 64
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
                              int steps, int placed, float *cams)
 {
@@ -291,6 +297,10 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     c.cam_gauge = 0; /* each held-out camera on its own */
     c.cam_dolly = 0.0f;
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
+    int chunk = c.chunk > 0 && c.chunk < c.n_rays ? c.chunk : c.n_rays;
+    long rays = (long)NC_ALIGN_RAYS * nv, most = (long)chunk * NC_NERF_MAX_PASSES;
+    c.n_rays = (int)(rays < most ? rays : most);
+    c.chunk = chunk < c.n_rays ? chunk : c.n_rays;
     nc_nerf *a = NULL;
     long step;
     nc_ckpt ck;
@@ -310,10 +320,10 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
         a->sets[k].first_step = 0xffffffffu; /* the scene frozen */
     if (s == NC_OK)
         s = nc_nerf_set_data(a, cams, nv, sc->w, sc->h, sc->channels, sc->images);
-    float lr = 10.0f * rc->lr1 * nc_nerf_cam_lr(&rc->nerf);
+    double lr = 10.0 * rc->lr1 * nc_nerf_cam_lr(&rc->nerf);
     for (int t = 1; s == NC_OK && t <= steps; t++) { /* from 1: step 0 would probe the occupancy */
-        double mc, mf;
-        s = nc_nerf_train_step(a, (uint32_t)t, lr, &mc, &mf);
+        double mc, mf, f = steps > 1 ? (t - 1.0) / (steps - 1.0) : 0.0;
+        s = nc_nerf_train_step(a, (uint32_t)t, (float)(lr * pow(0.1, f)), &mc, &mf);
     }
     if (s == NC_OK)
         s = nc_nerf_cameras(a, cams, NULL);

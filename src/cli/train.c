@@ -360,7 +360,8 @@ static void usage_render(FILE *f)
                "                          [--align-steps N] [--camera FILE.json]\n"
                "--camera: one view from {\"c2w\": [3x4 row-major], \"fx\", \"fy\", \"w\", \"h\"} (the viewer's camera).\n"
                "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
-               "scene frozen (N steps, 100; 0: off) and reports the PSNR with and without that alignment;\n"
+               "scene frozen (N steps of 64 rays a view, 300, the rate decayed tenfold; 0: off) and reports\n"
+               "the PSNR with and without that alignment;\n"
                "--align-steps N > 0 does the same for a run that did not (a like-for-like comparison).\n");
 }
 
