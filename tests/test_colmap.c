@@ -488,6 +488,7 @@ static int judge_fixture(const char *dbp, nc_colmap_model *m, nc_colmap_camera *
             kp[c][p][0] = (float)px;
             kp[c][p][1] = (float)py;
             vis[c][p] = x[2] > 0 && px >= 0 && px < 256 && py >= 0 && py < 192;
+            im->n_obs += vis[c][p]; /* the points its pose rests on */
         }
     }
     m->n_cameras = 1;
@@ -578,6 +579,21 @@ static void model_judge(const char *scratch)
     CHECK(s == NC_OK && j.n_unreliable == 2 && j.im[9].unreliable, "a photo shifted by 0.4 is unreliable (%d)",
           j.n_unreliable);
     nc_colmap_judgement_free(&j);
+    /* a right pose on fewer points than COLMAP asks of a photo it registers
+     * (30) is unverified: out, and only it (removing the rule: red) */
+    int keep_obs = ims[2].n_obs;
+    ims[2].n_obs = NC_COLMAP_MIN_POSE_POINTS - 1;
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK && j.n_unreliable == 3 && j.n_few_points == 1 && j.im[2].unreliable == 2 && j.im[2].points == 29,
+          "a photo on 29 points is unreliable, for that (%d unreliable, %d for too few points)", j.n_unreliable,
+          j.n_few_points);
+    nc_colmap_judgement_free(&j);
+    ims[2].n_obs = NC_COLMAP_MIN_POSE_POINTS;
+    s = nc_colmap_judge(dbp, &m, 4.0, &j);
+    CHECK(s == NC_OK && j.n_unreliable == 2 && j.n_few_points == 0 && !j.im[2].unreliable,
+          "a photo on 30 points is not (%d unreliable)", j.n_unreliable);
+    nc_colmap_judgement_free(&j);
+    ims[2].n_obs = keep_obs;
     /* a photo whose neighbours are all unreliable has nothing to agree with */
     for (int c = 0; c < JC; c++)
         if (c != 1) {

@@ -107,26 +107,26 @@ check "the second mapping failing, the first is kept (exit $rc)" "grep -q 'keepi
 # what the forward photos above test.  On the recorded matches: defaults 50
 # photos reliable, more features 51 registered (41 reliable, mapping again
 # discarding models of 51 or fewer registers none), relaxed 70 registered, of
-# which the judge leaves out 2 (false alarms: both within 0.9% / 1.6 degrees
-# of the truth, with 37% and 44% of their transfers agreeing where the
-# model's photos have 70%) and keeps the one camera far off (IMG_0005, 11.9% /
-# 20 degrees: 81% of its matches agree, 4 of its 8 transfers; the rest are
-# within 2.6% / 6 degrees).  What must hold: a scene (or one line naming the cause), 90% of
-# its cameras within 6% of the extent and 12 degrees of the truth after a
-# similarity, none beyond 15% / 25 (live runs: worst 10.2% / 15.7 and 11.5% /
-# 18.6 deg, 68 of 69 and of 68 within 6.2% / 11.6: cameras along a chain
-# drift together, each agreeing with its neighbours, as COLMAP's focal
-# settles 10% long; what the judge must catch, single misplaced photos, is
-# tested on a synthetic capture in test_colmap).
+# which the judge leaves out 4: the two whose poses rest on fewer than the
+# 30 points COLMAP asks of a photo it registers (IMG_0005 on 24, 11.9% / 20
+# degrees off the truth; IMG_0006 on 25, 0.9% / 4.9 degrees), and two false
+# alarms (within 0.9% / 1.6 degrees, with 37% and 44% of their transfers
+# agreeing where the model's photos have 70%).  The 66 kept are within 2.4% /
+# 5.9 degrees.  What must hold: a scene (or one line naming the cause), every
+# camera of it within 6% of the extent and 12 degrees of the truth after a
+# similarity (without the points rule IMG_0005 stays: red).  Live runs put a chain of cameras off
+# together (worst 10.2% / 15.7 and 11.5% / 18.6 deg, 68 of 69 and of 68
+# within 6.2% / 11.6), each agreeing with its neighbours, as COLMAP's focal
+# settles 10% long; single misplaced photos are also tested on a synthetic
+# capture in test_colmap.
 REPLAY_DB="$fix/garden-matches.db.gz" REPLAY_DB_MORE="$fix/garden-matches-more.db.gz" "$nerfcl" colmap "$data/garden/photos" --out "$tmp/garden" --colmap "$tmp/replay_colmap" > "$tmp/garden.log" 2> "$tmp/garden.err"; rc=$?
 grep -v '^not registered' "$tmp/garden.log"; cat "$tmp/garden.err"
 check "garden, no option: a scene (exit $rc), or one line naming the cause" "[ $rc -eq 0 ] || { one_line \"\$(cat $tmp/garden.err)\" && grep -q 'registered' $tmp/garden.err; }"
 check "garden: every try judged, the best kept" "grep -q '^judged by the verified matches' $tmp/garden.log && grep -q '^taking the try with' $tmp/garden.log"
 if [ $rc -eq 0 ]; then
-    "$tc" --align "$tmp/garden/sparse" "$data/garden/transforms.json" 96 0.5 15 25 1.0 > "$tmp/align_garden.log" 2>&1; rc=$?
-    "$tc" --align "$tmp/garden/sparse" "$data/garden/transforms.json" 96 0.5 6 12 0.9 >> "$tmp/align_garden.log" 2>&1; rc2=$?
+    "$tc" --align "$tmp/garden/sparse" "$data/garden/transforms.json" 96 0.5 6 12 1.0 > "$tmp/align_garden.log" 2>&1; rc=$?
     grep -v '^  IMG' "$tmp/align_garden.log"
-    check "garden: 90% of the scene's cameras within 6% / 12 deg of the truth, none beyond 15% / 25" "[ $rc -eq 0 ] && [ $rc2 -eq 0 ]"
+    check "garden: every camera of the scene within 6% / 12 deg of the truth" "[ $rc -eq 0 ]"
 fi
 
 # failures: one line on stderr, exit != 0, no scene presented

@@ -69,11 +69,18 @@ typedef struct {
     int neighbours;      /* registered images it has verified matches with */
     long matches, agree; /* those matches, and those within max_err of the model */
     long transfers, transfer_agree; /* its keypoints triangulated from two other photos, and those landing within max_err */
-    int unreliable;
+    int points;          /* the model's 3-d points it sees (in front of it) */
+    int unreliable;      /* 1: its matches or transfers mostly disagree; 2: too few points (NC_COLMAP_MIN_POSE_POINTS) */
 } nc_colmap_image_judgement;
 
+/* A photo whose pose rests on fewer of the model's points than COLMAP itself
+ * asks of a photo it registers (Mapper.abs_pose_min_num_inliers, 30) is
+ * unreliable: the relaxed try lowers that minimum to 15 to let the model
+ * grow, and what it let in that way stays unverified. */
+#define NC_COLMAP_MIN_POSE_POINTS 30
+
 typedef struct {
-    int n_images, n_unreliable;
+    int n_images, n_unreliable, n_few_points; /* n_few_points of the n_unreliable: too few points */
     int pairs, contradicting; /* pairs of reliable images, and those of them whose matches mostly disagree */
     long matches, agree;      /* over those pairs */
     double max_err;

@@ -420,19 +420,21 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
                "reprojection error %.3f px\n",
                m.n_images, n_photos, min_matches, m.n_points, m.mean_track, m.mean_error);
         nc_say(ao, "judged by the verified matches: %.1f%% of %ld (%d pairs of reliable photos) lie within %.0f px of "
-               "the model's epipolar geometry; %d photo(s) unreliable (most of their matches or transfers disagree with "
-               "where the model put them)\n",
+               "the model's epipolar geometry; %d photo(s) unreliable (%d whose matches or transfers mostly disagree "
+               "with where the model put them, %d whose pose rests on fewer than %d of the model's points, COLMAP's "
+               "own minimum to register a photo)\n",
                100.0 * (double)jd.agree / (double)(jd.matches ? jd.matches : 1), jd.matches, jd.pairs, jd.max_err,
-               jd.n_unreliable);
+               jd.n_unreliable, jd.n_unreliable - jd.n_few_points, jd.n_few_points, NC_COLMAP_MIN_POSE_POINTS);
         reliable = m.n_images - jd.n_unreliable;
         if (reliable < 2 || reliable < min_reg * n_photos) {
             if (jd.n_unreliable)
                 st = nc_set_error(NC_ERR_IO,
                         "only %d of %d photos registered reliably (--min-registered %g) at "
-                        "--min-matches %d%s: %d of the %d registered disagree with their own verified matches%s; "
-                        "see %s; the work is in %s",
+                        "--min-matches %d%s: of the %d registered, %d disagree with their own verified matches "
+                        "and %d rest on fewer than %d points%s; see %s; the work is in %s",
                         reliable, n_photos, min_reg, min_matches, chosen ? " (the loosest tried)" : " (given)",
-                        jd.n_unreliable, m.n_images, best_second, log, work);
+                        m.n_images, jd.n_unreliable - jd.n_few_points, jd.n_few_points, NC_COLMAP_MIN_POSE_POINTS,
+                        best_second, log, work);
             else
                 st = nc_set_error(NC_ERR_IO,
                         "only %d of %d photos registered (--min-registered %g) at --min-matches %d%s: "
@@ -459,8 +461,12 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
         for (int i = 0, k = 0; i < m.n_images; i++)
             if (jd.im[i].unreliable) {
                 fprintf(f, "%s\n", m.images[i].name);
-                nc_say(ao, "%s %s (%ld of %ld matches, %ld of %ld transfers agree)", k++ ? "," : "", m.images[i].name,
-                       jd.im[i].agree, jd.im[i].matches, jd.im[i].transfer_agree, jd.im[i].transfers);
+                if (jd.im[i].unreliable == 2)
+                    nc_say(ao, "%s %s (%d points)", k++ ? "," : "", m.images[i].name, jd.im[i].points);
+                else
+                    nc_say(ao, "%s %s (%ld of %ld matches, %ld of %ld transfers agree)", k++ ? "," : "",
+                           m.images[i].name, jd.im[i].agree, jd.im[i].matches, jd.im[i].transfer_agree,
+                           jd.im[i].transfers);
             }
         nc_say(ao, "\n");
         fclose(f);

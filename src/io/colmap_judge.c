@@ -344,6 +344,13 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
             tr[nt++] = (transfer){ed[lo].img, ed[lo].other, ed[hi].other, agree};
         }
     }
+    /* a pose on too few points is not trusted from the start: its pairs
+     * and transfers do not vouch for others */
+    for (int i = 0; i < m->n_images; i++) {
+        j->im[i].points = m->images[i].n_obs + m->images[i].n_weak;
+        if (j->im[i].points < NC_COLMAP_MIN_POSE_POINTS)
+            j->im[i].unreliable = 2;
+    }
     /* an image is judged by its pairs with the images not judged
      * unreliable, until no more are: one whose only neighbours were
      * unreliable is unverified and goes too */
@@ -351,7 +358,7 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
         changed = 0;
         for (int i = 0; i < m->n_images; i++) /* the unreliable keep the figures they were found with */
             if (!j->im[i].unreliable)
-                j->im[i] = (nc_colmap_image_judgement){0};
+                j->im[i] = (nc_colmap_image_judgement){.points = j->im[i].points};
         j->pairs = j->contradicting = 0;
         j->matches = j->agree = 0;
         for (int k = 0; k < np; k++) {
@@ -394,7 +401,7 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
             j->im[worst].unreliable = changed = 1;
     }
     for (int i = 0; i < m->n_images; i++)
-        j->n_unreliable += j->im[i].unreliable;
+        j->n_unreliable += j->im[i].unreliable != 0, j->n_few_points += j->im[i].unreliable == 2;
 out:
     free(pr);
     free(ed);
