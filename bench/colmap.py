@@ -61,6 +61,10 @@ def one_run(name, photos, truth, work):
          "error": p.stderr.strip().splitlines()[-1] if p.returncode and p.stderr.strip() else None}
     m = re.search(r"^scene .*: (\d+) registered photos", log, re.M)
     r["registered"] = int(m.group(1)) if m else 0
+    m = re.search(r"^left out as unreliable: (.*)$", log, re.M)  # the taken try's, once
+    out_list = m.group(1).split("), ") if m else []
+    r["left_out"] = len(out_list)
+    r["left_out_few_points"] = sum(1 for e in out_list if re.search(r"\(\d+ points\)?$", e))
     if p.returncode == 0:
         m = re.search(r"^nerfcl colmap: (\d+) photos in ", log, re.M)  # the stage's own count
         n = int(m.group(1)) if m else 0
@@ -107,21 +111,24 @@ def main():
             for i in range(a.runs):
                 r = one_run(name, photos, truth, work)
                 runs.append(r)
-                print("  %s run %d: exit %d, %.0f s (%s), %s, %s registered%s" % (
+                print("  %s run %d: exit %d, %.0f s (%s), %s, %s registered (%d left out as unreliable, %d of them "
+                      "on too few points)%s" % (
                     name, i + 1, r["exit"], r["wall_s"],
                     ", ".join("%s %d" % kv for kv in r["stages_s"].items()), r["try"] or "no try taken",
-                    r["registered"], "" if "worst_centre_pct" not in r else
+                    r["registered"], r["left_out"], r["left_out_few_points"], "" if "worst_centre_pct" not in r else
                     ", worst centre %.2f%% / rotation %.2f deg" % (r["worst_centre_pct"], r["worst_rot_deg"])))
                 if r["error"]:
                     print("    " + r["error"])
-    print("\n| capture | runs | wall s (min / median / max) | matching s | registered | worst centre % | worst rotation deg |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("\n| capture | runs | wall s (min / median / max) | matching s | registered | left out (on too few points) "
+          "| worst centre % | worst rotation deg |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for name, _, _ in caps:
         rs = [r for r in runs if r["capture"] == name]
-        print("| %s | %d | %s | %s | %s | %s | %s |" % (
+        print("| %s | %d | %s | %s | %s | %s (%s) | %s | %s |" % (
             name, len(rs), spread([r["wall_s"] for r in rs]),
             spread([r["stages_s"].get("feature matching") for r in rs]),
-            spread([r["registered"] for r in rs]), spread([r.get("worst_centre_pct") for r in rs]),
+            spread([r["registered"] for r in rs]), spread([r["left_out"] for r in rs]),
+            spread([r["left_out_few_points"] for r in rs]), spread([r.get("worst_centre_pct") for r in rs]),
             spread([r.get("worst_rot_deg") for r in rs])))
     if a.json:
         tmp = a.json + ".tmp"
