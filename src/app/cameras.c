@@ -275,7 +275,8 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * checkpoint whose only trained set is the cameras', cam_start 0, no
  * occupancy updates), from sc's cameras (placed: nc_cameras_place; else
  * with the training's focal scale), for `steps` steps of NC_ALIGN_RAYS rays
- * per view (each view the same budget, however many are evaluated), the rate
+ * a view (the batch grows with the views, drawn from all their pixels: each
+ * view the same budget on average, however many are evaluated), the rate
  * from ten times the training's last learning rate x its camera rate down to
  * one time it, exponentially (BARF's evaluation fits the test poses with the
  * scene frozen; a rate held constant leaves Adam's iterate wandering at its
