@@ -584,7 +584,7 @@ static void model_judge(const char *scratch)
     int keep_obs = ims[2].n_obs;
     ims[2].n_obs = NC_COLMAP_MIN_POSE_POINTS - 1;
     s = nc_colmap_judge(dbp, &m, 4.0, &j);
-    CHECK(s == NC_OK && j.n_unreliable == 3 && j.n_few_points == 1 && j.im[2].unreliable == 2 && j.im[2].points == 29,
+    CHECK(s == NC_OK && j.n_unreliable == 3 && j.n_few_points == 1 && j.im[2].unreliable == NC_JUDGED_FEW_POINTS && j.im[2].points == 29,
           "a photo on 29 points is unreliable, for that (%d unreliable, %d for too few points)", j.n_unreliable,
           j.n_few_points);
     nc_colmap_judgement_free(&j);

@@ -70,8 +70,13 @@ typedef struct {
     long matches, agree; /* those matches, and those within max_err of the model */
     long transfers, transfer_agree; /* its keypoints triangulated from two other photos, and those landing within max_err */
     int points;          /* the model's 3-d points it sees (in front of it) */
-    int unreliable;      /* 1: its matches or transfers mostly disagree; 2: too few points (NC_COLMAP_MIN_POSE_POINTS) */
+    int unreliable;      /* 0, or why: nc_colmap_verdict */
 } nc_colmap_image_judgement;
+
+typedef enum {
+    NC_JUDGED_DISAGREES = 1, /* its matches or transfers mostly disagree with the model */
+    NC_JUDGED_FEW_POINTS = 2 /* its pose rests on fewer than NC_COLMAP_MIN_POSE_POINTS points */
+} nc_colmap_verdict;
 
 /* A photo whose pose rests on fewer of the model's points than COLMAP itself
  * asks of a photo it registers (Mapper.abs_pose_min_num_inliers, 30) is

@@ -284,7 +284,6 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * steps and 30.24 at 1000, decayed 32.73 and 33.62, and it took a run on
  * exact cameras from 34.95 to 32.92 dB, decayed 34.96).
  * Writes the aligned cameras into cams. */
-#define NC_ALIGN_RAYS 64
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
                              int steps, int placed, float *cams)
 {
@@ -300,8 +299,7 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
     c.occ_every = 0x7fffffff; /* the checkpoint's occupancy, not refreshed */
     int chunk = c.chunk > 0 && c.chunk < c.n_rays ? c.chunk : c.n_rays;
     long rays = (long)NC_ALIGN_RAYS * nv, most = (long)chunk * NC_NERF_MAX_PASSES;
-    c.n_rays = (int)(rays < most ? rays : most);
-    c.chunk = chunk < c.n_rays ? chunk : c.n_rays;
+    c.n_rays = (int)(rays < most ? rays : most); /* nc_nerf_create caps chunk at it */
     nc_nerf *a = NULL;
     long step;
     nc_ckpt ck;

@@ -23,7 +23,7 @@ void nc_render_defaults(nc_render_opts *o)
     memset(o, 0, sizeof *o);
     o->split = "test";
     o->frames = 60;
-    o->align_steps = -1; /* 300 for a run that refined its cameras, else off */
+    o->align_steps = -1; /* NC_ALIGN_STEPS for a run that refined its cameras, else off */
 }
 
 /* ground truth of view i as RGB composited on bg */
@@ -190,7 +190,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     /* aligned: by default a run that refined its cameras (its held-out ones
      * were never trained); asked for, any run's (like against like: the
      * capture's held-out poses carry its errors with or without refinement) */
-    int steps = o->align_steps >= 0 ? o->align_steps : rc->nerf.refine_cams ? 300 : 0;
+    int steps = o->align_steps >= 0 ? o->align_steps : rc->nerf.refine_cams ? NC_ALIGN_STEPS : 0;
     int align = o->eval && !path && strcmp(split, "train") && steps > 0;
     if (align) {
         j.acams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);

@@ -21,7 +21,7 @@ typedef struct {
     int frames;         /* of a generated path */
     int depth, opacity; /* also write these */
     int downscale;      /* 0: the training's */
-    int align_steps;    /* eval: steps per held-out camera's alignment (0: off; -1: 300 for a run that
+    int align_steps;    /* eval: steps per held-out camera's alignment (0: off; -1: NC_ALIGN_STEPS for a run that
                            refined its cameras, else off) */
 } nc_render_opts;
 

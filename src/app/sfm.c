@@ -461,7 +461,7 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
         for (int i = 0, k = 0; i < m.n_images; i++)
             if (jd.im[i].unreliable) {
                 fprintf(f, "%s\n", m.images[i].name);
-                if (jd.im[i].unreliable == 2)
+                if (jd.im[i].unreliable == NC_JUDGED_FEW_POINTS)
                     nc_say(ao, "%s %s (%d points)", k++ ? "," : "", m.images[i].name, jd.im[i].points);
                 else
                     nc_say(ao, "%s %s (%ld of %ld matches, %ld of %ld transfers agree)", k++ ? "," : "",

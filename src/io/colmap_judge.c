@@ -349,7 +349,7 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
     for (int i = 0; i < m->n_images; i++) {
         j->im[i].points = m->images[i].n_obs + m->images[i].n_weak;
         if (j->im[i].points < NC_COLMAP_MIN_POSE_POINTS)
-            j->im[i].unreliable = 2;
+            j->im[i].unreliable = NC_JUDGED_FEW_POINTS;
     }
     /* an image is judged by its pairs with the images not judged
      * unreliable, until no more are: one whose only neighbours were
@@ -398,10 +398,10 @@ nc_status nc_colmap_judge(const char *path, const nc_colmap_model *m, double max
                 worst = i, worst_frac = f;
         }
         if (worst >= 0)
-            j->im[worst].unreliable = changed = 1;
+            j->im[worst].unreliable = NC_JUDGED_DISAGREES, changed = 1;
     }
     for (int i = 0; i < m->n_images; i++)
-        j->n_unreliable += j->im[i].unreliable != 0, j->n_few_points += j->im[i].unreliable == 2;
+        j->n_unreliable += j->im[i].unreliable != 0, j->n_few_points += j->im[i].unreliable == NC_JUDGED_FEW_POINTS;
 out:
     free(pr);
     free(ed);
