@@ -89,9 +89,11 @@ def per_sample(cfg, table_floats, samples_per_step):
 LIVE_ONLY = ("hash_bwd_scatter", "mlp_fused_bwd", "linear_dw_partial", "gather_rows")
 
 
-def train(binary, out, steps, downscale, profile=True):
+def train(binary, out, steps, downscale, profile=True, sets=()):
     cmd = [binary, "train", os.path.join(ROOT, "data", "objects"), "--out", out, "--preset", "fast", "--downscale",
            str(downscale), "--steps", str(steps), "--set", "eval_every=0", "--set", "log_every=10"]
+    for kv in sets:
+        cmd += ["--set", kv]
     env = dict(os.environ, NERFCL_PROFILE="1") if profile else dict(os.environ)
     p = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if p.returncode != 0:
@@ -128,9 +130,13 @@ def baseline_build(commit):
                        capture_output=True)
     b = os.path.join(tree, "build")
     if not os.path.isfile(os.path.join(b, "build.ninja")):
-        subprocess.run(["meson", "setup", b, tree, "--buildtype=release", "-Dmpi=disabled"], check=True,
-                       capture_output=True)
-    subprocess.run(["ninja", "-C", b], check=True, capture_output=True)
+        setup = ["meson", "setup", b, tree, "--buildtype=release"]
+        if subprocess.run(setup + ["-Dmpi=disabled"], capture_output=True).returncode != 0:
+            shutil.rmtree(b, ignore_errors=True)  # a tree older than the mpi option
+            subprocess.run(setup, check=True, capture_output=True)
+    # nerfcl alone: an older tree's benches need not build on this CPU (its
+    # fma_peak's AVX-512 asm does not assemble without AVX-512)
+    subprocess.run(["ninja", "-C", b, "nerfcl"], check=True, capture_output=True)
     return rev, os.path.join(b, "nerfcl")
 
 
@@ -144,6 +150,9 @@ def main():
                     "run: speed ratios and held-out PSNR at the same steps")
     ap.add_argument("--rerun", action="store_true", help="train the current build twice (timed, then profiled): "
                     "checkpoints bit-identical?")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=V",
+                    help="a setting for this build's runs only (not the baseline's), e.g. the baseline's grids: "
+                    "--set hash_max_res=512 --set occ_res=64")
     ap.add_argument("--json", help="write the figures here")
     a = ap.parse_args()
     if a.warm is None:
@@ -163,8 +172,8 @@ def main():
         # timed as the baseline, without profiling (its events cost time); the profiled run below must give
         # the same checkpoint bytes
         timed = os.path.join(tmp, "timed")
-        _, tt, _, _ = train(nbin, timed, a.steps, a.downscale, profile=False)
-    p, t, spr, live = train(nbin, run, a.steps, a.downscale)
+        _, tt, _, _ = train(nbin, timed, a.steps, a.downscale, profile=False, sets=a.set)
+    p, t, spr, live = train(nbin, run, a.steps, a.downscale, sets=a.set)
     prof_t = t
     if timed:
         t = tt
@@ -182,7 +191,7 @@ def main():
     work = per_sample(cfg, table_floats, samples_step)
     samples_all = samples_step * a.steps
     whole = t[max(t)] / max(t)
-    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale, "samples_per_ray": spr,
+    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale, "sets": a.set, "samples_per_ray": spr,
            "steady_from": w0, "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
            "steady_samples_per_s": samples_step / ss_time, "whole_rays_per_s": n_rays / whole,
            "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live, "kernels": {}}

@@ -39,8 +39,11 @@ typedef struct {
 } nc_view_graph_stats;
 void nc_view_graph_stats_at(const nc_colmap_view_graph *g, int min_matches, int need, nc_view_graph_stats *s);
 
+/* the thresholds tried, strict first (the usage text prints this list) */
+#define NC_COLMAP_MIN_MATCHES_LADDER 100, 70, 50, 35, 25, 15
+
 /* The view-graph threshold from the data: the largest of the candidates
- * (strict first: 100, 70, 50, 35, 25, 15) at which at least 95% of the
+ * (NC_COLMAP_MIN_MATCHES_LADDER) at which at least 95% of the
  * photos keep `need` (3) or more pairs and the kept pairs connect at least
  * 95% of the photos; 15 (COLMAP's own default) when none does.  Strict
  * thresholds drop the wrong pairs that repeated texture makes (bricks,

@@ -7,6 +7,11 @@
 
 #include <stddef.h>
 
+/* a macro's value as a string literal, commas kept (a default spelled once,
+ * in its header, and in the usage text and the command line built from it) */
+#define NC_STR_(...) #__VA_ARGS__
+#define NC_STR(...) NC_STR_(__VA_ARGS__)
+
 typedef struct {
     /* text as it is to be shown: a line ends in '\n' (a long stage's start may not) */
     void (*say)(void *user, const char *text);

@@ -26,7 +26,7 @@ void nc_sfm_defaults(nc_sfm_opts *o)
     memset(o, 0, sizeof *o);
     o->model = "SIMPLE_RADIAL";
     o->matcher = "auto";
-    o->min_reg = 0.5;
+    o->min_reg = NC_SFM_MIN_REG;
     o->threads = -1;
     o->single = 1;
 }
@@ -127,9 +127,9 @@ static nc_status map_once(const map_job *j, map_result *o)
     int kb = 12;
     if (j->fix_focal)
         b[kb++] = "--Mapper.ba_refine_focal_length", b[kb++] = "0";
-    if (j->relaxed) /* a photo registers from 15 inliers (COLMAP: 30), the first pair from 50 (100) */
-        b[kb++] = "--Mapper.abs_pose_min_num_inliers", b[kb++] = "15", b[kb++] = "--Mapper.init_min_num_inliers",
-        b[kb++] = "50";
+    if (j->relaxed) /* a photo registers from fewer inliers, the first pair too (sfm.h) */
+        b[kb++] = "--Mapper.abs_pose_min_num_inliers", b[kb++] = NC_STR(NC_SFM_RELAXED_INLIERS),
+        b[kb++] = "--Mapper.init_min_num_inliers", b[kb++] = NC_STR(NC_SFM_RELAXED_INIT);
     if (j->min_model)
         b[kb++] = "--Mapper.min_model_size", b[kb++] = ms;
     b[kb] = NULL;
@@ -142,7 +142,7 @@ static nc_status map_once(const map_job *j, map_result *o)
     if (o->have && nc_colmap_read(o->model_dir, o->m) != NC_OK)
         return NC_ERR_IO; /* the message is set */
     /* judged by the verified matches: only the reliable photos count */
-    if (o->have && nc_colmap_judge(j->db, o->m, 4.0, o->jd) != NC_OK)
+    if (o->have && nc_colmap_judge(j->db, o->m, NC_SFM_JUDGE_PX, o->jd) != NC_OK)
         return NC_ERR_IO;
     o->reliable = o->have ? o->m->n_images - o->jd->n_unreliable : 0;
     return NC_OK;
@@ -200,7 +200,7 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
     snprintf(log, sizeof log, "%s/colmap.log", work);
     snprintf(undist, sizeof undist, "%s/undistorted", work);
     if (!strcmp(matcher, "auto"))
-        matcher = n_photos <= 300 ? "exhaustive" : "sequential";
+        matcher = n_photos <= NC_SFM_EXHAUSTIVE_MAX ? "exhaustive" : "sequential";
     nc_say(ao, "nerfcl colmap: %d photos in %s, camera model %s (%s), %s matching; log %s\n", n_photos, photos, model,
            single ? "one shared camera" : "one per photo", matcher, log);
     runner r = {exe, log, ao};
@@ -229,8 +229,8 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
             a[k++] = "--ImageReader.single_camera", a[k++] = single ? "1" : "0";
             a[k++] = "--SiftExtraction.use_gpu", a[k++] = "0", a[k++] = "--SiftExtraction.num_threads", a[k++] = thr;
             if (level)
-                a[k++] = "--SiftExtraction.peak_threshold", a[k++] = "0.002", a[k++] = "--SiftExtraction.max_num_features",
-                a[k++] = "8192";
+                a[k++] = "--SiftExtraction.peak_threshold", a[k++] = NC_STR(NC_SFM_MORE_PEAK),
+                a[k++] = "--SiftExtraction.max_num_features", a[k++] = NC_STR(NC_SFM_MORE_MAX);
             if (focal > 0) { /* COLMAP's prior for photos without EXIF: focal = factor x max(w, h) */
                 nc_image img;
                 snprintf(fl, sizeof fl, "%s/%s", photos, names[0]);
@@ -355,19 +355,21 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
             snprintf(best_db, sizeof best_db, "%s", db);
             snprintf(best_second, sizeof best_second, "%s", second);
         }
-        /* more features are tried while fewer than 95% of the photos are
-         * registered reliably (the fewer, the better kept) */
-        if (reliable >= 2 && reliable >= 0.95 * n_photos)
+        /* more features are tried while fewer than NC_SFM_KEEP_FRAC of the
+         * photos are registered reliably (the fewer, the better kept) */
+        if (reliable >= 2 && reliable >= NC_SFM_KEEP_FRAC * n_photos)
             break;
         if (level == 0) {
             double kp = nc_colmap_db_mean_keypoints(db);
-            nc_say(ao, "%d of %d photos registered reliably (below 95%%); the photos have %.0f SIFT features each on "
-                   "average: extracting more (peak threshold 0.002 instead of 0.0067, up to 8192 a photo) and "
-                   "mapping again\n", reliable, n_photos, kp);
+            nc_say(ao, "%d of %d photos registered reliably (below %.0f%%); the photos have %.0f SIFT features each on "
+                   "average: extracting more (peak threshold %g instead of 0.0067, up to %d a photo) and "
+                   "mapping again\n", reliable, n_photos, 100.0 * NC_SFM_KEEP_FRAC, kp, NC_SFM_MORE_PEAK,
+                   NC_SFM_MORE_MAX);
         } else if (level == 1)
             nc_say(ao, "%d of %d photos registered reliably with more features (best so far %d); mapping again with "
-                   "relaxed registration (15 inliers a photo instead of 30, 50 for the first pair instead of 100), "
-                   "the judge removing what it misplaces\n", reliable, n_photos, best_reliable);
+                   "relaxed registration (%d inliers a photo instead of 30, %d for the first pair instead of 100), "
+                   "the judge removing what it misplaces\n", reliable, n_photos, best_reliable, NC_SFM_RELAXED_INLIERS,
+                   NC_SFM_RELAXED_INIT);
     }
     static const char *level_name[3] = {"COLMAP's features", "more features", "more features and relaxed registration"};
     nc_say(ao, "taking the try with %s: %d photos registered reliably\n", level_name[best_level < 0 ? 0 : best_level],
@@ -381,7 +383,7 @@ nc_status nc_sfm_run(const nc_sfm_opts *o, const nc_app_out *ao)
         nc_colmap_free(&m);
         nc_colmap_judgement_free(&jd);
         nc_colmap_view_graph_free(&vg);
-        if (nc_colmap_read(model_dir, &m) != NC_OK || nc_colmap_judge(db, &m, 4.0, &jd) != NC_OK ||
+        if (nc_colmap_read(model_dir, &m) != NC_OK || nc_colmap_judge(db, &m, NC_SFM_JUDGE_PX, &jd) != NC_OK ||
             nc_colmap_db_read(db, &vg) != NC_OK) {
             st = NC_ERR_IO; /* the message is set */
             goto done;

@@ -6,6 +6,7 @@
 
 #include "cli.h"
 #include "../app/sfm.h"
+#include "nerfcl/colmap_db.h"
 
 int nc_cmd_colmap(int argc, char **argv);
 
@@ -18,25 +19,27 @@ static void usage(FILE *f)
             "                     [--colmap PROGRAM]\n"
             "Runs COLMAP (CPU SIFT, headless) on the photos: feature extraction (one shared camera\n"
             "unless --separate-cameras; model SIMPLE_RADIAL unless --camera-model), matching (auto:\n"
-            "exhaustive up to 300 photos, else sequential), the mapper, and the undistorter to\n"
+            "exhaustive up to " NC_STR(NC_SFM_EXHAUSTIVE_MAX) " photos, else sequential), the mapper, and the undistorter to\n"
             "PINHOLE images, into SCENE_DIR (images/, sparse/, colmap.log, colmap/): train it with\n"
             "'nerfcl train SCENE_DIR --out RUN'.  --focal PX: the camera's focal length in pixels as\n"
             "a prior (refined unless --fix-focal); without it COLMAP starts from EXIF or 1.2 x the\n"
             "larger side, from which a forward-facing capture can settle on a wrong focal.  --min-matches N:\n"
             "photo pairs with fewer verified matches are left out of the mapper's view graph; by default\n"
-            "it is chosen from the matches (printed): the strictest of 100, 70, 50, 35, 25, 15 that keeps\n"
+            "it is chosen from the matches (printed): the strictest of " NC_STR(NC_COLMAP_MIN_MATCHES_LADDER) " that keeps\n"
             "95%% of the photos with 3+ pairs and connected (strict drops the wrong pairs repeated texture\n"
             "such as bricks makes; loose keeps small or soft-textured photos), relaxed step by step while\n"
             "fewer than F of the photos register; a given N is used as it is.  Matching is guided (matches\n"
             "searched again along each pair's verified geometry).  Every model is judged by the verified\n"
-            "matches it did not fit: a photo most of whose matches lie more than 4 px from the model's\n"
-            "epipolar lines, or whose keypoints triangulated from two other photos land more than 4 px off,\n"
+            "matches it did not fit: a photo most of whose matches lie more than " NC_STR(NC_SFM_JUDGE_PX) " px from the model's\n"
+            "epipolar lines, or whose keypoints triangulated from two other photos land more than " NC_STR(NC_SFM_JUDGE_PX) " px off,\n"
             "is unreliable and left out of the scene (listed in colmap*/unreliable.txt), and so is one whose\n"
-            "pose rests on fewer than 30 of the model's points (COLMAP's own minimum).  While fewer than\n"
-            "95%% of the photos register reliably, more features are extracted (SIFT peak threshold 0.002,\n"
-            "8192 a photo) and then registration relaxed (15 inliers a photo, 50 for the first pair); the\n"
+            "pose rests on fewer than " NC_STR(NC_COLMAP_MIN_POSE_POINTS) " of the model's points (COLMAP's own minimum).  While fewer than\n"
+            "%.0f%% of the photos register reliably, more features are extracted (SIFT peak threshold " NC_STR(NC_SFM_MORE_PEAK) ",\n"
+            NC_STR(NC_SFM_MORE_MAX) " a photo) and then registration relaxed (" NC_STR(NC_SFM_RELAXED_INLIERS) " inliers a photo, "
+            NC_STR(NC_SFM_RELAXED_INIT) " for the first pair); the\n"
             "try with the most reliable photos is kept.  Fails, keeping the work in SCENE_DIR.partial/, when\n"
-            "a stage fails or fewer than F (0.5) of the photos register reliably.\n");
+            "a stage fails or fewer than F (" NC_STR(NC_SFM_MIN_REG) ") of the photos register reliably.\n",
+            100.0 * NC_SFM_KEEP_FRAC);
 }
 
 int nc_cmd_colmap(int argc, char **argv)

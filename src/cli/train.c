@@ -14,6 +14,7 @@
 #include "../cl/cl_ctx.h"
 #include "nerfcl/scene.h"
 #include "../app/render.h"
+#include "../app/cameras.h"
 #include "../app/run_config.h"
 #include "../app/trainer.h"
 
@@ -360,7 +361,7 @@ static void usage_render(FILE *f)
                "                          [--align-steps N] [--camera FILE.json]\n"
                "--camera: one view from {\"c2w\": [3x4 row-major], \"fx\", \"fy\", \"w\", \"h\"} (the viewer's camera).\n"
                "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
-               "scene frozen (N steps of 64 rays a view, 300, the rate decayed tenfold; 0: off) and reports\n"
+               "scene frozen (N steps of " NC_STR(NC_ALIGN_RAYS) " rays a view, " NC_STR(NC_ALIGN_STEPS) ", the rate decayed tenfold; 0: off) and reports\n"
                "the PSNR with and without that alignment;\n"
                "--align-steps N > 0 does the same for a run that did not (a like-for-like comparison).\n");
 }

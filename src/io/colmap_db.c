@@ -141,7 +141,7 @@ void nc_view_graph_stats_at(const nc_colmap_view_graph *g, int min_matches, int 
     free(size);
 }
 
-static const int candidates[] = {100, 70, 50, 35, 25, 15};
+static const int candidates[] = {NC_COLMAP_MIN_MATCHES_LADDER};
 #define N_CAND (int)(sizeof candidates / sizeof *candidates)
 
 int nc_view_graph_next(int t)
