@@ -39,6 +39,9 @@ typedef struct {
 } nc_view_graph_stats;
 void nc_view_graph_stats_at(const nc_colmap_view_graph *g, int min_matches, int need, nc_view_graph_stats *s);
 
+/* COLMAP's pair id: image_id1 * NC_COLMAP_PAIR_BASE + image_id2, image_id1 < image_id2 */
+#define NC_COLMAP_PAIR_BASE 2147483647LL
+
 /* the thresholds tried, strict first (the usage text prints this list) */
 #define NC_COLMAP_MIN_MATCHES_LADDER 100, 70, 50, 35, 25, 15
 

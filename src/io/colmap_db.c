@@ -7,9 +7,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* COLMAP's pair id: image_id1 * 2147483647 + image_id2, image_id1 < image_id2 */
-#define NC_COLMAP_PAIR_BASE 2147483647LL
-
 static nc_status db_fail(sqlite3 *db, const char *path, const char *what)
 {
     nc_status s = nc_set_error(NC_ERR_IO, "%s: %s: %s", path, what, db ? sqlite3_errmsg(db) : "cannot open");

@@ -17,8 +17,6 @@
 
 #include "../ref/ref_ops.h"
 
-#define NC_COLMAP_PAIR_BASE 2147483647LL /* colmap_db.c */
-
 typedef struct {
     long long id; /* database image_id */
     int mi;       /* model image index, -1: not registered */
