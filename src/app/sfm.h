@@ -23,8 +23,8 @@ typedef struct {
 
 /* the stage's fixed settings, used by the stage and printed by its usage
  * text and messages (COLMAP's own value in brackets) */
-#define NC_SFM_EXHAUSTIVE_MAX 300  /* --matcher auto: exhaustive up to this many photos */
-#define NC_SFM_MIN_REG 0.5         /* --min-registered's default */
+#define NC_SFM_EXHAUSTIVE_MAX 300   /* --matcher auto: exhaustive up to this many photos */
+#define NC_SFM_MIN_REG 0.5          /* --min-registered's default */
 #define NC_SFM_KEEP_FRAC 0.95       /* a try with this fraction registered reliably is kept */
 #define NC_SFM_MORE_PEAK 0.002      /* more features: SIFT's peak threshold (0.0067) */
 #define NC_SFM_MORE_MAX 8192        /* and features a photo */
