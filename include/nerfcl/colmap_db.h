@@ -42,13 +42,18 @@ void nc_view_graph_stats_at(const nc_colmap_view_graph *g, int min_matches, int 
 /* COLMAP's pair id: image_id1 * NC_COLMAP_PAIR_BASE + image_id2, image_id1 < image_id2 */
 #define NC_COLMAP_PAIR_BASE 2147483647LL
 
-/* the thresholds tried, strict first (the usage text prints this list) */
+/* the thresholds tried, strict first (the usage text prints this list),
+ * and what a threshold must keep: this fraction of the photos with this many
+ * pairs or more, and connected */
 #define NC_COLMAP_MIN_MATCHES_LADDER 100, 70, 50, 35, 25, 15
+#define NC_COLMAP_LADDER_KEEP 0.95
+#define NC_COLMAP_LADDER_WEAK 0.05 /* 1 - NC_COLMAP_LADDER_KEEP, as a literal: the same comparisons */
+#define NC_COLMAP_LADDER_PAIRS 3
 
 /* The view-graph threshold from the data: the largest of the candidates
- * (NC_COLMAP_MIN_MATCHES_LADDER) at which at least 95% of the
- * photos keep `need` (3) or more pairs and the kept pairs connect at least
- * 95% of the photos; 15 (COLMAP's own default) when none does.  Strict
+ * (NC_COLMAP_MIN_MATCHES_LADDER) at which at least NC_COLMAP_LADDER_KEEP of
+ * the photos keep NC_COLMAP_LADDER_PAIRS or more pairs and the kept pairs
+ * connect at least that fraction of the photos; 15 (COLMAP's own default) when none does.  Strict
  * thresholds drop the wrong pairs that repeated texture makes (bricks,
  * checkers); loose ones keep small or soft-textured photos connected.
  * Writes one line saying why to `why`.  The candidates below the choice

@@ -26,7 +26,7 @@ static void usage(FILE *f)
             "larger side, from which a forward-facing capture can settle on a wrong focal.  --min-matches N:\n"
             "photo pairs with fewer verified matches are left out of the mapper's view graph; by default\n"
             "it is chosen from the matches (printed): the strictest of " NC_STR(NC_COLMAP_MIN_MATCHES_LADDER) " that keeps\n"
-            "95%% of the photos with 3+ pairs and connected (strict drops the wrong pairs repeated texture\n"
+            "%.0f%% of the photos with " NC_STR(NC_COLMAP_LADDER_PAIRS) "+ pairs and connected (strict drops the wrong pairs repeated texture\n"
             "such as bricks makes; loose keeps small or soft-textured photos), relaxed step by step while\n"
             "fewer than F of the photos register; a given N is used as it is.  Matching is guided (matches\n"
             "searched again along each pair's verified geometry).  Every model is judged by the verified\n"
@@ -39,7 +39,7 @@ static void usage(FILE *f)
             NC_STR(NC_SFM_RELAXED_INIT) " for the first pair); the\n"
             "try with the most reliable photos is kept.  Fails, keeping the work in SCENE_DIR.partial/, when\n"
             "a stage fails or fewer than F (" NC_STR(NC_SFM_MIN_REG) ") of the photos register reliably.\n",
-            100.0 * NC_SFM_KEEP_FRAC);
+            100.0 * NC_COLMAP_LADDER_KEEP, 100.0 * NC_SFM_KEEP_FRAC);
 }
 
 int nc_cmd_colmap(int argc, char **argv)

@@ -151,24 +151,27 @@ int nc_view_graph_next(int t)
 
 int nc_view_graph_choose(const nc_colmap_view_graph *g, char *why, size_t why_len)
 {
-    const int need = 3;
+    const int need = NC_COLMAP_LADDER_PAIRS;
+    const double keep = NC_COLMAP_LADDER_KEEP;
     int n = g->n_images;
     nc_view_graph_stats s;
     for (int i = 0; i < N_CAND; i++) {
         nc_view_graph_stats_at(g, candidates[i], need, &s);
-        int ok = n > 0 && s.weak_photos <= 0.05 * n && s.largest_part >= 0.95 * n;
+        int ok = n > 0 && s.weak_photos <= NC_COLMAP_LADDER_WEAK * n && s.largest_part >= keep * n;
         if (ok || i == N_CAND - 1) {
+            char rule[96];
+            snprintf(rule, sizeof rule, "%.0f%% of the photos with %d+ pairs and connected", 100.0 * keep, need);
             snprintf(why, why_len,
                      "view graph: %d verified pairs of %d photos; --min-matches %d keeps %d pairs, %d photo(s) with "
-                     "fewer than %d, the largest connected part %d of %d%s",
+                     "fewer than %d, the largest connected part %d of %d (%s%s%s)",
                      g->n_pairs, n, candidates[i], s.pairs_kept, s.weak_photos, need, s.largest_part, n,
-                     ok ? (i ? " (the strictest threshold that keeps 95% of the photos with 3+ pairs and connected)"
-                             : " (the strictest candidate: fewest wrong pairs from repeated texture)")
-                        : " (no candidate keeps 95% of the photos with 3+ pairs and connected: COLMAP's own default)");
+                     !ok ? "no candidate keeps " : i ? "the strictest threshold that keeps " : "",
+                     ok && !i ? "the strictest candidate: fewest wrong pairs from repeated texture" : rule,
+                     ok ? "" : ": COLMAP's own default");
             return candidates[i];
         }
     }
-    return 15;
+    return candidates[N_CAND - 1]; /* not reached: the last candidate returns */
 }
 
 double nc_colmap_db_mean_keypoints(const char *path)
