@@ -42,7 +42,7 @@ inline float2 nc_undistort(float ud, float vd, __global const float *k)
 /* One work-item per ray. */
 __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
                        uint step, uint2 key, float near, float far, float pixel_offset, float crop,
-                       float ndc_near, __global const float *cams, __global const uint *pix_in,
+                       float ndc_near, int win_x, int win_y, int win_w, int win_h, __global const float *cams, __global const uint *pix_in,
                        __global float *origins, __global float *dirs, __global float *near_out,
                        __global float *far_out, __global uint *pix_out, __global float *viewdir)
 {
@@ -57,12 +57,21 @@ __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, u
         id = first + (uint)r;
     else {
         uint4 o = nc_philox((uint4)((uint)r, 0u, NC_RNG_PIXEL, step), key);
-        uint cw = (uint)img_w, ch = (uint)img_h;
-        if (crop > 0.0f && crop < 1.0f) {
-            cw = max((uint)((float)img_w * crop), 1u);
-            ch = max((uint)((float)img_h * crop), 1u);
+        uint cw = (uint)img_w, ch = (uint)img_h, x0, y0;
+        if (win_w > 0) {
+            cw = (uint)win_w;
+            ch = (uint)win_h;
+            x0 = (uint)win_x;
+            y0 = (uint)win_y;
+        } else {
+            if (crop > 0.0f && crop < 1.0f) {
+                cw = max((uint)((float)img_w * crop), 1u);
+                ch = max((uint)((float)img_h * crop), 1u);
+            }
+            x0 = ((uint)img_w - cw) / 2;
+            y0 = ((uint)img_h - ch) / 2;
         }
-        uint x = ((uint)img_w - cw) / 2 + o.y % cw, y = ((uint)img_h - ch) / 2 + o.z % ch;
+        uint x = x0 + o.y % cw, y = y0 + o.z % ch;
         id = (o.x % (uint)n_cams) * per_cam + y * (uint)img_w + x;
     }
     uint cam = id / per_cam, rem = id % per_cam;

@@ -939,7 +939,7 @@ int main(int argc, char **argv)
                     if (!bes[b])
                         continue;
                     int R = s.w * s.h;
-                    nc_rays_params rp = {R, 1, s.w, s.h, NC_PIX_RANGE, 0, 0, 1, 1.0f, 2.0f, 0.5f, 0, 0, 0};
+                    nc_rays_params rp = {R, 1, s.w, s.h, NC_PIX_RANGE, 0, 0, 1, 1.0f, 2.0f, 0.5f, 0, 0, 0, {0, 0, 0, 0}};
                     nc_buf *cams = th_upload(bes[b], s.cams, sizeof(float) * NC_CAM_FLOATS), *bo, *bd, *bn, *bf, *bp;
                     bes[b]->buf_alloc(bes[b], 12 * (size_t)R, &bo);
                     bes[b]->buf_alloc(bes[b], 12 * (size_t)R, &bd);

@@ -482,7 +482,7 @@ static void golden_misc(int k)
     /* rays: identity camera-to-world, the pixel at the principal point looks down -Z */
     float cam[NC_CAM_FLOATS] = {100, 100, 2.5f, 1.5f, 1, 0, 0, 0.5f, 0, 1, 0, -1, 0, 0, 1, 3};
     uint32_t pix[2] = {1 * 5 + 2, 0}; /* (x=2, y=1): centre (2.5, 1.5); (0, 0) */
-    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f, 0.0f, 0};
+    nc_rays_params rp = {2, 1, 5, 3, NC_PIX_LIST, 0, 0, 0, 2.0f, 6.0f, 0.5f, 0.0f, 0.0f, 0, {0, 0, 0, 0}};
     nc_buf *bc = th_upload(be, cam, sizeof cam), *bpx = th_upload(be, pix, 8);
     nc_buf *bo = th_upload(be, NULL, 24), *bd = th_upload(be, NULL, 24), *bn = th_upload(be, NULL, 8);
     nc_buf *bf = th_upload(be, NULL, 8), *bpo = th_upload(be, NULL, 8);
@@ -517,6 +517,27 @@ static void golden_misc(int k)
           "%s: NDC rays: o (%g %g %g) d (%g %g %g) near %g, world viewdir (%g %g %g)", be_label[k], o[0], o[1], o[2],
           d[0], d[1], d[2], nr[0], wv[0], wv[1], wv[2]);
     nc_buf_release(bv);
+    /* random pixels from a window (eval's cross-fitted alignment draws from
+     * one half of the image): every ray's pixel inside it, its corners hit */
+    enum { WR = 256 };
+    nc_rays_params wp = {WR, 1, 5, 3, NC_PIX_RANDOM, 0, 3, 9, 2.0f, 6.0f, 0.5f, 0.5f, 0.0f, 0, {3, 1, 2, 2}};
+    nc_buf *wo = th_upload(be, NULL, WR * 12), *wd = th_upload(be, NULL, WR * 12), *wn = th_upload(be, NULL, WR * 4);
+    nc_buf *wf = th_upload(be, NULL, WR * 4), *wpx = th_upload(be, NULL, WR * 4);
+    nc_rays_args wa = {bc, NULL, wo, wd, wn, wf, wpx, NULL};
+    be->rays(be, &wp, &wa);
+    uint32_t wpix[WR];
+    th_download(wpx, wpix, sizeof wpix);
+    int inside = 1, hit[4] = {0, 0, 0, 0};
+    for (int r = 0; r < WR; r++) {
+        uint32_t x = wpix[r] % 5, y = wpix[r] / 5;
+        inside = inside && wpix[r] < 15 && x >= 3 && x < 5 && y >= 1 && y < 3;
+        hit[(x == 4) + 2 * (y == 2)] = 1;
+    }
+    CHECK(inside && hit[0] && hit[1] && hit[2] && hit[3], "%s: random pixels from the window x 3..4, y 1..2",
+          be_label[k]);
+    nc_buf *wall[] = {wo, wd, wn, wf, wpx};
+    for (int i = 0; i < 5; i++)
+        nc_buf_release(wall[i]);
     nc_buf *all[] = {bc, bpx, bo, bd, bn, bf, bpo};
     for (int i = 0; i < 7; i++)
         nc_buf_release(all[i]);

@@ -198,7 +198,7 @@ resume_exact cams "$fwd" 30 13 $rf
 check "forward: cameras refined (--refine-cameras on), cameras.json written, refine_cams in config.json" "grep -q '^cameras: refined while training (--refine-cameras on' $tmp/cams-a.log && grep -q '^cameras refined: rotation mean .* focal x ' $tmp/cams-a.log && grep -q '\"rotation_correction_deg\"' $tmp/cams-a/cameras.json && grep -q '\"refine_cams\":[[:space:]]*1' $tmp/cams-a/config.json"
 check "by default the cameras stay as given: objects (a renderer's poses), garden (structure from motion's)" "grep -q \"^cameras: as given (a renderer's exact poses\" $tmp/a.log && grep -q '^cameras: as given (posed by structure from motion' $tmp/garden-a.log && ! [ -f $tmp/garden-a/cameras.json ]"
 "$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
-check "eval aligns the held-out cameras and reports both PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json"
+check "eval aligns the held-out cameras and reports placed, aligned and cross-fitted PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q '^cross-fitted (each half' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json && grep -q 'psnr_cross' $tmp/cams-a/eval.json"
 # the mesh of a forward-facing run: extracted in the NDC cube and mapped
 # back to the world, so every vertex lies in front of the near plane and
 # inside the first camera's frustum, by a projection written apart from
@@ -233,6 +233,13 @@ for st in 30 100; do
 done
 al=$(python3 -c 'import json,sys; a,b=(json.load(open(f)) for f in sys.argv[1:]); print("%.2f %.2f %.2f" % (a["psnr"], a["psnr_aligned"], b["psnr_aligned"]))' "$tmp/pert-a30.json" "$tmp/pert-a100.json" 2>&1)
 check "eval's alignment converges: placed, 30 and 100 steps $al dB" "grep -q '^exit 0' $tmp/pert-a30.log && grep -q '^exit 0' $tmp/pert-a100.log && echo '$al' | awk '{ exit !(NF == 3 && \$2 > \$1 + 0.5 && \$3 >= \$2 - 0.05) }'"
+# cross-fitted: each half of a held-out image scored from its camera
+# aligned on the other half (no pixel scores the fit it took part in; the
+# window's pixels are test_numerics'): above placed too (measured here at
+# 100 steps: placed 21.42, aligned 23.19, cross-fitted 23.01 dB; the halves
+# scored from the placed cameras: 21.42, red)
+xf=$(python3 -c 'import json,sys; b=json.load(open(sys.argv[1])); print("%.2f %.2f %.2f" % (b["psnr"], b["psnr_aligned"], b["psnr_cross"]))' "$tmp/pert-a100.json" 2>&1)
+check "eval cross-fits the held-out cameras: placed, aligned, cross-fitted $xf dB" "grep -q '^cross-fitted (each half of an image scored from its camera aligned on the other half, 100 steps each): psnr' $tmp/pert-a100.log && echo '$xf' | awk '{ exit !(NF == 3 && \$3 > \$1 + 0.5) }'"
 check "the focal held on a forward-facing capture (it trades with the depth there), refined with the dolly around an object" "grep -q '^cameras: focal held (forward-facing' $tmp/cams-a.log && grep -q '^cameras refined: .* focal x 1.0000;' $tmp/cams-a.log && grep -q '\"cam_focal_rate\":[[:space:]]*0' $tmp/cams-a/config.json && grep -q '^cameras: focal refined at the poses. rate' $tmp/pert.log && grep -q '^cameras: no dolly (the focal held' $tmp/cams-a.log && grep -q '^cameras: the dolly refined' $tmp/pert.log && grep -q '\"dolly_pivot\"' $tmp/pert/cameras.json"
 check "the cameras' rate from the capture: decayed with a penalty on opaque photos, faster and coarse to fine around an object" "grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (opaque photos' $tmp/cams-a.log && grep -q '\"cam_lr_half\":[[:space:]]*300' $tmp/cams-a/config.json && grep -q '\"cam_l2\":[[:space:]]*0.001' $tmp/cams-a/config.json && grep -q '^cameras: rate, penalty, decay and coarse to fine from the capture (an object' $tmp/pert.log && grep -q '\"cam_l2\":[[:space:]]*0,' $tmp/pert/config.json && grep -q '\"cam_c2f\":[[:space:]]*800' $tmp/pert/config.json"
 bad "bad --refine-cameras" "on, off or auto" "$nerfcl" train "$fwd" --out "$tmp/x" --refine-cameras maybe

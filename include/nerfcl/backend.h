@@ -151,6 +151,8 @@ typedef struct {
     float crop;                    /* RANDOM mode: centred crop fraction (0: whole image) */
     float ndc_near;                /* > 0: NDC rays with this near plane (forward-facing scenes) */
     int accum;                     /* rays_bwd: add to g_cams (a batch's passes) */
+    int win[4];                    /* RANDOM mode: x0 y0 w h, the pixels drawn from (w 0: the whole image, or
+                                    * crop's); eval's cross-fitted alignment fits on one half, scores the other */
 } nc_rays_params;
 typedef struct {
     nc_buf *cams, *pix_in, *origins, *dirs, *near, *far, *pix_out;

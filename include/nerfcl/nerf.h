@@ -160,6 +160,7 @@ typedef struct nc_nerf {
     float cam_pivot[3];      /* the dolly's pivot: the point nearest the base cameras' optical axes */
     float *h_corr;           /* cam_gauge: the corrections read back [n_cams][NC_CORR_FLOATS] */
     int n_cams, img_w, img_h, channels;
+    int pix_win[4];          /* the training rays' pixels: x0 y0 w h of every view (w 0: all; nc_nerf_set_window) */
     /* per batch */
     nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg, *xyz, *viewdir;
 #define NC_NERF_MAX_PASSES 64
@@ -207,6 +208,10 @@ void nc_nerf_destroy(nc_nerf *n);
  * [n_cams][h][w][channels] in [0,1] (3 or 4 channels). */
 nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int h, int channels,
                            const float *images);
+/* Draw the training rays from the window x0 .. x0+w-1, y0 .. y0+h-1 of
+ * every view (eval's cross-fitted alignment: fit on one half, score the
+ * other); w = 0: the whole image (the default).  After nc_nerf_set_data. */
+nc_status nc_nerf_set_window(nc_nerf *n, int x0, int y0, int w, int h);
 /* One iteration: a batch of random rays over all views (Philox, step), both
  * nets, the loss of each, Adam with learning rate lr (Adam step = step + 1).
  * mse_c/mse_f receive the losses (the one blocking read).  With nan_skip a

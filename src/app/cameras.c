@@ -275,8 +275,9 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * checkpoint whose only trained set is the cameras', cam_start 0, no
  * occupancy updates), from sc's cameras (placed: nc_cameras_place; else
  * with the training's focal scale), for `steps` steps of NC_ALIGN_RAYS rays
- * a view (the batch grows with the views, drawn from all their pixels: each
- * view the same budget on average, however many are evaluated), the rate
+ * a view (the batch grows with the views, drawn from all their pixels, or
+ * those of the window win: each view the same budget on average, however
+ * many are evaluated, whatever the window; no centre crop), the rate
  * from ten times the training's last learning rate x its camera rate down to
  * one time it, exponentially (BARF's evaluation fits the test poses with the
  * scene frozen; a rate held constant leaves Adam's iterate wandering at its
@@ -285,9 +286,10 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
  * exact cameras from 34.95 to 32.92 dB, decayed 34.96).
  * Writes the aligned cameras into cams. */
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
-                             int steps, int placed, float *cams)
+                             int steps, int placed, const int *win, float *cams)
 {
     nc_nerf_config c = rc->nerf;
+    c.precrop_iters = 0; /* the paper's first steps on the image centre: not for a camera's fit */
     c.refine_cams = 1;
     c.cam_start = 0;
     c.cam_lr_scale = 1.0f;
@@ -319,6 +321,8 @@ nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *
         a->sets[k].first_step = 0xffffffffu; /* the scene frozen */
     if (s == NC_OK)
         s = nc_nerf_set_data(a, cams, nv, sc->w, sc->h, sc->channels, sc->images);
+    if (s == NC_OK && win)
+        s = nc_nerf_set_window(a, win[0], win[1], win[2], win[3]);
     double lr = 10.0 * rc->lr1 * nc_nerf_cam_lr(&rc->nerf);
     for (int t = 1; s == NC_OK && t <= steps; t++) { /* from 1: step 0 would probe the occupancy */
         double mc, mf, f = steps > 1 ? (t - 1.0) / (steps - 1.0) : 0.0;

@@ -25,10 +25,10 @@ nc_status nc_cameras_report(const char *run, nc_nerf *n, const nc_scene *sc, con
 int nc_cameras_place(const char *run, nc_scene *sc, float *given, int nv, const nc_app_out *o);
 /* the first nv cameras of sc, each one's correction fitted with the scene of
  * checkpoint kpath frozen, for `steps` steps of NC_ALIGN_RAYS rays a view,
- * into cams; eval's default for a run that refined its cameras is
- * NC_ALIGN_STEPS */
+ * into cams, fitted on the pixels of the window win (x0 y0 w h; NULL: all);
+ * eval's default for a run that refined its cameras is NC_ALIGN_STEPS */
 #define NC_ALIGN_STEPS 300
 #define NC_ALIGN_RAYS 64
 nc_status nc_cameras_align(nc_backend *be, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
-                           int steps, int placed, float *cams);
+                           int steps, int placed, const int *win, float *cams);
 #endif

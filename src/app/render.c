@@ -117,12 +117,16 @@ static void make_video(const char *odir, const char *split, const nc_app_out *ou
 typedef struct { /* what one render needs, freed in one place */
     nc_run r;
     float *img, *gt, *side, *dep, *acc, *aux, *acams, *given;
+    float *xcams, *hrgb;   /* cross-fitted: [2][nv] cameras (fitted on the left half, the right), a half's colours */
+    uint32_t *half[2];     /* the left half's pixel ids (x < w/2), the right's */
+    size_t n_half[2];
     cJSON *root;
 } render_job;
 
 static nc_status job_free(render_job *j, nc_status s)
 {
     free(j->img), free(j->gt), free(j->side), free(j->dep), free(j->acc), free(j->aux), free(j->acams), free(j->given);
+    free(j->xcams), free(j->hrgb), free(j->half[0]), free(j->half[1]);
     cJSON_Delete(j->root);
     nc_run_close(&j->r);
     return s;
@@ -141,6 +145,52 @@ static nc_status score_view(render_job *j, const nc_scene *sc, const float *cam,
     *psum += *p;
     *ssum += *ss;
     return NC_OK;
+}
+
+/* Cross-fitted: each half of view i (left x < w/2, right) rendered from
+ * the camera fitted on the other half, into j->aux; PSNR and SSIM of the
+ * whole, added to the sums (no pixel scored by a camera fitted on it) */
+static nc_status score_cross(render_job *j, const nc_scene *sc, int i, int nv, double *p, double *ss, double *psum,
+                             double *ssum)
+{
+    for (int h = 0; h < 2; h++) {
+        const float *cam = j->xcams + ((size_t)(1 - h) * nv + i) * NC_CAM_FLOATS;
+        nc_status s = nc_nerf_render_pixels(j->r.n, cam, sc->w, sc->h, j->half[h], j->n_half[h], j->hrgb, NULL,
+                                            NULL, NULL);
+        if (s != NC_OK)
+            return s;
+        for (size_t q = 0; q < j->n_half[h]; q++)
+            memcpy(j->aux + 3 * (size_t)j->half[h][q], j->hrgb + 3 * q, 12);
+    }
+    *p = nc_psnr(j->aux, j->gt, sc->w, sc->h, 3);
+    *ss = nc_ssim(j->aux, j->gt, sc->w, sc->h, 3);
+    *psum += *p;
+    *ssum += *ss;
+    return NC_OK;
+}
+
+/* eval's cross-fitted alignment: each held-out camera fitted twice, on the
+ * left half of its image and on the right, for j->xcams */
+static nc_status cross_fit(render_job *j, const nc_run_config *rc, const char *kpath, nc_scene *sc, int nv,
+                           int steps, int placed)
+{
+    int l = sc->w / 2, win[2][4] = {{0, 0, l, sc->h}, {l, 0, sc->w - l, sc->h}};
+    size_t np = (size_t)sc->w * sc->h;
+    j->xcams = malloc(2 * sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
+    j->hrgb = malloc(12 * np);
+    for (int h = 0; h < 2; h++)
+        j->half[h] = malloc(4 * np);
+    if (!j->xcams || !j->hrgb || !j->half[0] || !j->half[1])
+        return nc_set_error(NC_ERR_NOMEM, "out of host memory");
+    for (int y = 0; y < sc->h; y++)
+        for (int x = 0; x < sc->w; x++) {
+            int h = x >= l;
+            j->half[h][j->n_half[h]++] = (uint32_t)(y * sc->w + x);
+        }
+    nc_status s = NC_OK;
+    for (int h = 0; s == NC_OK && h < 2; h++) /* each from sc's cameras */
+        s = nc_cameras_align(j->r.be, rc, kpath, sc, nv, steps, placed, win[h], j->xcams + (size_t)h * nv * NC_CAM_FLOATS);
+    return s;
 }
 
 nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
@@ -175,7 +225,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     if (!j.img || !j.gt || !j.side || !j.dep || !j.acc || !j.aux)
         return job_free(&j, nc_set_error(NC_ERR_NOMEM, "render: out of host memory for %dx%d frames", sc->w, sc->h));
     int nv = o->limit > 0 && o->limit < sc->n_views ? o->limit : sc->n_views;
-    double sum = 0, ssum = 0, trender = 0, asum = 0, assum = 0, gsum = 0, gssum = 0;
+    double sum = 0, ssum = 0, trender = 0, asum = 0, assum = 0, gsum = 0, gssum = 0, xsum = 0, xssum = 0;
     /* a run that refined its cameras: the held-out views, given in the
      * capture's frame, moved into the refined one (eval keeps the given
      * cameras' PSNR too), and in eval each aligned */
@@ -194,8 +244,10 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     int align = o->eval && !path && strcmp(split, "train") && steps > 0;
     if (align) {
         j.acams = malloc(sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
-        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, steps, placed, j.acams)
+        s = j.acams ? nc_cameras_align(j.r.be, rc, kpath, sc, nv, steps, placed, NULL, j.acams)
                     : nc_set_error(NC_ERR_NOMEM, "out of host memory");
+        if (s == NC_OK)
+            s = cross_fit(&j, rc, kpath, sc, nv, steps, placed);
         if (s != NC_OK)
             return job_free(&j, s);
     }
@@ -213,7 +265,7 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         else
             nc_scene_gt_rgb(sc, i, rc->nerf.bg, j.gt);
         double p = nc_psnr(j.img, j.gt, sc->w, sc->h, 3), ss = o->eval ? nc_ssim(j.img, j.gt, sc->w, sc->h, 3) : 0;
-        double pa = 0, sa = 0, pg = 0, sg = 0;
+        double pa = 0, sa = 0, pg = 0, sg = 0, px = 0, sx = 0;
         sum += p;
         ssum += ss;
         /* the same view from its camera as given, and from its aligned one
@@ -221,6 +273,8 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         if (placed && o->eval && (s = score_view(&j, sc, j.given + (size_t)i * NC_CAM_FLOATS, &pg, &sg, &gsum, &gssum)))
             return job_free(&j, s);
         if (align && (s = score_view(&j, sc, j.acams + (size_t)i * NC_CAM_FLOATS, &pa, &sa, &asum, &assum)))
+            return job_free(&j, s);
+        if (align && (s = score_cross(&j, sc, i, nv, &px, &sx, &xsum, &xssum)))
             return job_free(&j, s);
         const char *base = strrchr(sc->names[i], '/');
         base = base ? base + 1 : sc->names[i];
@@ -255,10 +309,11 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         if (path)
             nc_say(out, "%s\n", file);
         else if (o->eval && align && placed)
-            nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (camera as given: %.2f dB, %.4f; aligned camera: %.2f dB, %.4f)\n",
-                   file, p, ss, pg, sg, pa, sa);
+            nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (camera as given: %.2f dB, %.4f; aligned camera: %.2f dB, %.4f; "
+                   "cross-fitted: %.2f dB, %.4f)\n", file, p, ss, pg, sg, pa, sa, px, sx);
         else if (o->eval && align)
-            nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (aligned camera: %.2f dB, %.4f)\n", file, p, ss, pa, sa);
+            nc_say(out, "%s  psnr %.2f dB  ssim %.4f  (aligned camera: %.2f dB, %.4f; cross-fitted: %.2f dB, %.4f)\n",
+                   file, p, ss, pa, sa, px, sx);
         else if (o->eval)
             nc_say(out, "%s  psnr %.2f dB  ssim %.4f\n", file, p, ss);
         else
@@ -275,6 +330,8 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
         if (align) {
             cJSON_AddNumberToObject(v, "psnr_aligned", pa);
             cJSON_AddNumberToObject(v, "ssim_aligned", sa);
+            cJSON_AddNumberToObject(v, "psnr_cross", px);
+            cJSON_AddNumberToObject(v, "ssim_cross", sx);
         }
         cJSON_AddItemToArray(views, v);
     }
@@ -292,6 +349,8 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
     if (align) {
         cJSON_AddNumberToObject(j.root, "psnr_aligned", asum / nv);
         cJSON_AddNumberToObject(j.root, "ssim_aligned", assum / nv);
+        cJSON_AddNumberToObject(j.root, "psnr_cross", xsum / nv);
+        cJSON_AddNumberToObject(j.root, "ssim_cross", xssum / nv);
         cJSON_AddNumberToObject(j.root, "align_steps", steps);
     }
     cJSON_AddNumberToObject(j.root, "seconds_per_frame", trender / nv);
@@ -319,9 +378,12 @@ nc_status nc_render_run(const nc_render_opts *o, const nc_app_out *out)
             nc_say(out, "the first line has the held-out cameras placed in the refined frame (the training cameras' "
                    "similarity and lens; no held-out image used); as given: psnr %.2f dB, ssim %.4f\n", gsum / nv,
                    gssum / nv);
-        if (align)
+        if (align) {
             nc_say(out, "with the held-out cameras aligned (%d steps each, the scene frozen): psnr %.2f dB, ssim %.4f; "
                    "without: %.2f dB (the first line)\n", steps, asum / nv, assum / nv, sum / nv);
+            nc_say(out, "cross-fitted (each half of an image scored from its camera aligned on the other half, %d steps "
+                   "each): psnr %.2f dB, ssim %.4f\n", steps, xsum / nv, xssum / nv);
+        }
     } else
         nc_say(out, "%d views of %s at step %ld: mean psnr %.2f dB, %.2f s per %dx%d frame, %.0f rays/s\n", nv, split,
                j.r.step, sum / nv, trender / nv, sc->w, sc->h, rays_s);

@@ -539,9 +539,10 @@ static nc_status cb_linear_bwd(nc_backend *be, const nc_linear_params *p,
 static nc_status cb_rays(nc_backend *be, const nc_rays_params *p, const nc_rays_args *a)
 {
     KERNEL("rays", "rays_gen");
-    NC_CHECK(kargs(be, k, kname_, "iiiiiuukfffffbbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
+    NC_CHECK(kargs(be, k, kname_, "iiiiiuukfffffiiiibbbbbbbb", p->n_rays, p->n_cams, p->img_w, p->img_h,
                    (int)p->mode, p->first, p->step, p->seed, (double)p->near, (double)p->far,
-                   (double)p->pixel_offset, (double)p->crop, (double)p->ndc_near, a->cams, a->pix_in, a->origins,
+                   (double)p->pixel_offset, (double)p->crop, (double)p->ndc_near, p->win[0], p->win[1], p->win[2],
+                   p->win[3], a->cams, a->pix_in, a->origins,
                    a->dirs, a->near, a->far, a->pix_out, a->viewdir));
     RUN1(p->n_rays);
     return NC_OK;

@@ -362,7 +362,8 @@ static void usage_render(FILE *f)
                "--camera: one view from {\"c2w\": [3x4 row-major], \"fx\", \"fy\", \"w\", \"h\"} (the viewer's camera).\n"
                "eval of a run that refined its cameras also fits each held-out camera's correction with the\n"
                "scene frozen (N steps of " NC_STR(NC_ALIGN_RAYS) " rays a view, " NC_STR(NC_ALIGN_STEPS) ", the rate decayed tenfold; 0: off) and reports\n"
-               "the PSNR with and without that alignment;\n"
+               "the PSNR with and without that alignment, and cross-fitted: each half of an image (left, right)\n"
+               "scored from its camera aligned on the other half, so that no pixel scores a fit it took part in;\n"
                "--align-steps N > 0 does the same for a run that did not (a like-for-like comparison).\n");
 }
 

@@ -416,6 +416,20 @@ static nc_cam_correct_params cam_params(const nc_nerf *n)
     return p;
 }
 
+nc_status nc_nerf_set_window(nc_nerf *n, int x0, int y0, int w, int h)
+{
+    if (w == 0) {
+        memset(n->pix_win, 0, sizeof n->pix_win);
+        return NC_OK;
+    }
+    if (x0 < 0 || y0 < 0 || w < 1 || h < 1 || x0 + w > n->img_w || y0 + h > n->img_h)
+        return nc_set_error(NC_ERR_INVALID, "nerf: the window %dx%d at (%d, %d) is not inside the %dx%d views", w, h,
+                            x0, y0, n->img_w, n->img_h);
+    int v[4] = {x0, y0, w, h};
+    memcpy(n->pix_win, v, sizeof v);
+    return NC_OK;
+}
+
 nc_status nc_nerf_set_data(nc_nerf *n, const float *cams, int n_cams, int w, int h, int channels,
                            const float *images)
 {
@@ -843,7 +857,8 @@ nc_status nc_nerf_train_step(nc_nerf *n, uint32_t step, float lr, double *mse_c,
         uint32_t rs = step * (uint32_t)n->n_passes + (uint32_t)pass;
         float crop = step < (uint32_t)c->precrop_iters ? c->precrop_frac : 0.0f;
         nc_rays_params rp = {R, n->n_cams, n->img_w, n->img_h, NC_PIX_RANDOM, 0, rs, c->seed,
-                             c->near, c->far, c->pixel_offset, crop, c->ndc_near, 0};
+                             c->near, c->far, c->pixel_offset, crop, c->ndc_near, 0,
+                             {n->pix_win[0], n->pix_win[1], n->pix_win[2], n->pix_win[3]}};
         nc_rays_args ra = {n->cams, NULL, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         NC_CHECK(be->rays(be, &rp, &ra));
         nc_gather_params gp = {R, n->channels, c->random_bg && n->channels == 4,
@@ -968,7 +983,7 @@ static nc_status render_pixels(nc_nerf *n, const float *cam, int w, int h, const
     for (size_t first = 0; s == NC_OK && first < total; first += ch) {
         int rays = (int)(total - first < ch ? total - first : ch);
         nc_rays_params rp = {rays, 1, w, h, pix ? NC_PIX_LIST : NC_PIX_RANGE, (uint32_t)first, 0, c->seed, c->near,
-                             c->far, c->pixel_offset, 0.0f, c->ndc_near, 0};
+                             c->far, c->pixel_offset, 0.0f, c->ndc_near, 0, {0, 0, 0, 0}};
         nc_rays_args ra = {n->render_cam, pix_in, n->origins, n->dirs, n->near, n->far, n->pix, n->ray_viewdir};
         if (pix)
             s = be->buf_write(pix_in, 0, 4 * (size_t)rays, pix + first);

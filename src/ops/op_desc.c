@@ -305,7 +305,11 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     nc_rays_params *p = &c->p.rays;
     int ndc = s->d[5] < 0; /* -N: NDC rays with near plane N */
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], (nc_pix_mode)s->d[1], 3, 7, seed,
-                          2.0f, 6.0f, 0.5f, ndc ? 0.0f : (float)s->d[5] / 100.0f, ndc ? (float)-s->d[5] : 0.0f, 0};
+                          2.0f, 6.0f, 0.5f, ndc ? 0.0f : (float)s->d[5] / 100.0f, ndc ? (float)-s->d[5] : 0.0f, 0, {0, 0, 0, 0}};
+    if (s->d[6] & 4) { /* a window off the centre (the right half's middle third of rows): it overrides the crop */
+        p->win[0] = p->img_w / 2, p->win[1] = p->img_h / 3;
+        p->win[2] = p->img_w - p->img_w / 2, p->win[3] = p->img_h / 3 > 0 ? p->img_h / 3 : 1;
+    }
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     if (p->mode == NC_PIX_RANGE && (uint32_t)p->n_rays + p->first > total)
         p->first = 0;
@@ -316,15 +320,15 @@ static nc_status rays_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
         random_camera(cams + (size_t)i * NC_CAM_FLOATS, p->img_w, p->img_h, seed, (uint32_t)i);
         if (ndc)
             forward_camera(cams + (size_t)i * NC_CAM_FLOATS, seed, (uint32_t)i);
-        /* lens distortion (d[6]): 1 OPENCV-like (barrel, tangential), 2 the full
-         * rational model, 3 SIMPLE_RADIAL pincushion */
+        /* lens distortion (d[6] & 3): 1 OPENCV-like (barrel, tangential), 2 the
+         * full rational model, 3 SIMPLE_RADIAL pincushion */
         static const float dist[4][8] = {{0}, {-0.12f, 0.03f, 1e-3f, -6e-4f, 0, 0, 0, 0},
                                          {-0.25f, 0.06f, 8e-4f, 5e-4f, 0.01f, -0.12f, 0.03f, 0.002f},
                                          {0.08f, 0, 0, 0, 0, 0, 0, 0}};
-        if (s->d[6] > 0 && s->d[6] < 4) {
+        if (s->d[6] & 3) {
             float *k = cams + (size_t)i * NC_CAM_FLOATS;
             k[16] = 1.0f;
-            memcpy(k + 17, dist[s->d[6]], sizeof dist[0]);
+            memcpy(k + 17, dist[s->d[6] & 3], sizeof dist[0]);
         }
     }
     uint32_t *pix = add(c, "pix_in", NC_U32, NC_IN, (size_t)p->n_rays);
@@ -353,11 +357,12 @@ static double rays_flops(const nc_shape *s) { return 30.0 * s->d[0]; }
 static double rays_bytes(const nc_shape *s) { return 4.0 * 10 * s->d[0]; }
 static const nc_op_desc op_rays = {
     "rays", "n_rays, mode(0 list,1 range,2 random), n_cams, w, h, crop percent (random) or -N: NDC near N, "
-    "distortion (0 none, 1 opencv, 2 full_opencv, 3 radial)", 13,
+    "distortion (0 none, 1 opencv, 2 full_opencv, 3 radial; +4: random pixels from a window)", 15,
     {{{1, 0, 1, 37, 29}}, {{7, 1, 2, 37, 29}}, {{93, 2, 3, 37, 29}}, {{93, 0, 5, 37, 29}},
      {{65536, 2, 100, 200, 200}}, {{65536, 1, 1, 256, 256}}, {{4096, 2, 7, 37, 29, 50}},
      {{93, 2, 4, 40, 30, -1}}, {{4096, 2, 8, 256, 192, -1}}, {{93, 1, 2, 37, 29, 0, 1}},
-     {{65536, 1, 1, 256, 256, 0, 2}}, {{4096, 2, 7, 200, 150, 0, 3}}, {{4096, 2, 8, 256, 192, -1, 1}}},
+     {{65536, 1, 1, 256, 256, 0, 2}}, {{4096, 2, 7, 200, 150, 0, 3}}, {{4096, 2, 8, 256, 192, -1, 1}},
+     {{4096, 2, 3, 37, 29, 0, 4}}, {{4096, 2, 5, 64, 48, 50, 5}}},
     {{65536, 2, 100, 200, 200}}, rays_setup, rays_run, rays_flops, rays_bytes};
 
 /* ---- the rays' backward --------------------------------------------------------
@@ -370,7 +375,7 @@ static nc_status rays_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     nc_rays_params *p = &c->p.rays;
     int ndc = s->d[5] < 0;
     *p = (nc_rays_params){s->d[0], s->d[2], s->d[3], s->d[4], NC_PIX_LIST, 0, 7, seed,
-                          2.0f, 6.0f, 0.5f, 0.0f, ndc ? (float)-s->d[5] : 0.0f, (s->d[1] & 4) != 0};
+                          2.0f, 6.0f, 0.5f, 0.0f, ndc ? (float)-s->d[5] : 0.0f, (s->d[1] & 4) != 0, {0, 0, 0, 0}};
     uint32_t total = (uint32_t)(p->n_cams * p->img_w * p->img_h);
     float *cams = add(c, "cams", NC_F32, NC_IN, (size_t)p->n_cams * NC_CAM_FLOATS);
     for (int i = 0; i < p->n_cams; i++) {

@@ -537,14 +537,22 @@ void ref_rays(const nc_rays_params *p, const double *cams, const uint32_t *pix_i
         else {
             nc_philox_out o = nc_philox4x32_10((uint32_t)r, 0, NC_RNG_PIXEL, p->step, (uint32_t)p->seed,
                                                (uint32_t)(p->seed >> 32));
-            uint32_t cw = (uint32_t)p->img_w, ch = (uint32_t)p->img_h;
-            if (p->crop > 0.0f && p->crop < 1.0f) {
+            /* a window given: its pixels; else a centred crop, or all */
+            uint32_t cw = (uint32_t)p->img_w, ch = (uint32_t)p->img_h, x0 = 0, y0 = 0;
+            if (p->win[2] > 0) {
+                x0 = (uint32_t)p->win[0];
+                y0 = (uint32_t)p->win[1];
+                cw = (uint32_t)p->win[2];
+                ch = (uint32_t)p->win[3];
+            } else if (p->crop > 0.0f && p->crop < 1.0f) {
                 cw = (uint32_t)(p->img_w * p->crop);
                 ch = (uint32_t)(p->img_h * p->crop);
                 cw = cw ? cw : 1;
                 ch = ch ? ch : 1;
+                x0 = ((uint32_t)p->img_w - cw) / 2;
+                y0 = ((uint32_t)p->img_h - ch) / 2;
             }
-            uint32_t x = ((uint32_t)p->img_w - cw) / 2 + o.v[1] % cw, y = ((uint32_t)p->img_h - ch) / 2 + o.v[2] % ch;
+            uint32_t x = x0 + o.v[1] % cw, y = y0 + o.v[2] % ch;
             id = (o.v[0] % (uint32_t)p->n_cams) * per_cam + y * (uint32_t)p->img_w + x;
         }
         uint32_t cam = id / per_cam, rem = id % per_cam;
