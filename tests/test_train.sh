@@ -179,16 +179,17 @@ garden="$(dirname "$data")/garden"
 ub="--preset fast --downscale 2 --set n_rays=256 --set eval_every=0"
 resume_exact garden "$garden" 40 17 $ub
 check "garden: unbounded, marched in contracted space, far inf and the kind in config.json" "grep -q '^scene kind: unbounded (opaque images' $tmp/garden-a.log && grep -q 'occupancy grid [0-9]*^3 over contracted space' $tmp/garden-a.log && grep -q '\"far\":[[:space:]]*\"inf\"' $tmp/garden-a/config.json && grep -q '\"scene_kind\":[[:space:]]*\"unbounded\"' $tmp/garden-a/config.json"
-"$nerfcl" eval "$tmp/garden-a" --limit 2 > "$tmp/ub-e.log" 2>&1; rc=$?
-check "garden: eval of the unbounded run (exit $rc)" "[ $rc -eq 0 ] && grep -q '2 views of test at step 40: psnr' $tmp/ub-e.log"
+"$nerfcl" eval "$tmp/garden-a" --limit 2 --align-steps 10 > "$tmp/ub-e.log" 2>&1; rc=$?
+check "garden: eval of the unbounded run, its refined cameras placed and aligned (exit $rc)" "[ $rc -eq 0 ] && grep -q '2 views of test at step 40: psnr' $tmp/ub-e.log && grep -q '^held-out cameras placed in the refined frame' $tmp/ub-e.log && grep -q '^cross-fitted (each half' $tmp/ub-e.log"
 "$nerfcl" render "$tmp/garden-a" --cameras orbit --frames 2 --depth > "$tmp/ub-o.log" 2>&1; rc=$?
 check "garden: orbit frames with depth maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/garden-a/render_orbit/orbit_0001.png ] && [ -s $tmp/garden-a/render_orbit/orbit_0001_depth.png ]"
 "$nerfcl" train "$garden" --out "$tmp/ub-f" $ub --iters 1 --scene-kind forward > "$tmp/ub-f.log" 2>&1; rc=$?
+"$nerfcl" train "$garden" --out "$tmp/ub-off" $ub --iters 1 --refine-cameras off > "$tmp/ub-off.log" 2>&1
 check "garden: --scene-kind forward is obeyed (exit $rc)" "[ $rc -eq 0 ] && grep -q '^scene kind: forward (forced' $tmp/ub-f.log && grep -q 'rays: NDC' $tmp/ub-f.log"
 bad "unknown scene kind" "object, forward, unbounded or auto" "$nerfcl" train "$garden" --out "$tmp/x" --scene-kind 360
-# camera refinement, asked for (--refine-cameras on; off by default: it
-# cost held-out PSNR on both captures posed by structure from motion that
-# were measured): the corrections and their Adam moments resume bit for bit
+# camera refinement, asked for (--refine-cameras on; by default on for
+# poses from structure from motion, off for a renderer's, as data/forward's
+# transforms.json): the corrections and their Adam moments resume bit for bit
 # across the delayed start (step 10), the run writes cameras.json and
 # prints the corrections' size, eval aligns the held-out cameras and
 # reports the PSNR with and without
@@ -196,7 +197,7 @@ fwd="$(dirname "$data")/forward"
 rf="--preset fast --downscale 4 --set n_rays=256 --set eval_every=0 --set cam_start=10 --refine-cameras on"
 resume_exact cams "$fwd" 30 13 $rf
 check "forward: cameras refined (--refine-cameras on), cameras.json written, refine_cams in config.json" "grep -q '^cameras: refined while training (--refine-cameras on' $tmp/cams-a.log && grep -q '^cameras refined: rotation mean .* focal x ' $tmp/cams-a.log && grep -q '\"rotation_correction_deg\"' $tmp/cams-a/cameras.json && grep -q '\"refine_cams\":[[:space:]]*1' $tmp/cams-a/config.json"
-check "by default the cameras stay as given: objects (a renderer's poses), garden (structure from motion's)" "grep -q \"^cameras: as given (a renderer's exact poses\" $tmp/a.log && grep -q '^cameras: as given (posed by structure from motion' $tmp/garden-a.log && ! [ -f $tmp/garden-a/cameras.json ]"
+check "by default the cameras stay as given on objects (a renderer's poses) and are refined on the garden (structure from motion's)" "grep -q \"^cameras: as given (a renderer's exact poses\" $tmp/a.log && grep -q '^cameras: refined while training (posed by structure from motion' $tmp/garden-a.log && [ -f $tmp/garden-a/cameras.json ] && grep -q '^cameras: as given (--refine-cameras off)' $tmp/ub-off.log"
 "$nerfcl" eval "$tmp/cams-a" --limit 2 --align-steps 5 > "$tmp/cams-e.log" 2>&1; rc=$?
 check "eval aligns the held-out cameras and reports placed, aligned and cross-fitted PSNRs (exit $rc)" "[ $rc -eq 0 ] && grep -q 'with the held-out cameras aligned (5 steps each, the scene frozen): psnr' $tmp/cams-e.log && grep -q '^cross-fitted (each half' $tmp/cams-e.log && grep -q 'psnr_aligned' $tmp/cams-a/eval.json && grep -q 'psnr_cross' $tmp/cams-a/eval.json"
 # the mesh of a forward-facing run: extracted in the NDC cube and mapped

@@ -245,14 +245,18 @@ static void choose_model(nc_trainer *t)
         nc_say(t->out, "%s (from the scene; --set hash_max_res / hash_log2_size / occ_res to choose)\n", grids);
     if (tr->kind == NC_KIND_UNBOUNDED)
         unbounded_model(&rc->nerf, t->out);
-    /* camera refinement only when asked: on both captures posed by
-     * structure from motion that were measured, it lowered the held-out
-     * PSNR, with the held-out cameras placed in the refined frame too
-     * (COLMAP's forward poses 25.82 -> 25.26 dB at 1500 steps; the garden's
-     * 28.69 -> 27.37 at 850): their poses were already better than what
-     * refining them while the scene forms gives */
+    /* camera refinement (auto): on for poses from structure from motion,
+     * off for a renderer's exact ones.  Scored cross-fitted (each half of a
+     * held-out image from its camera aligned on the other half: no held-out
+     * pixel scores a fit it took part in), refining COLMAP's garden poses
+     * made the better scene on every seed measured and its forward poses
+     * one as good (README, camera refinement); placed without the held-out
+     * images the figure is lower, since a held-out camera never gets the
+     * corrections its neighbours got */
     if (o->refine >= 0)
         rc->nerf.refine_cams = o->refine;
+    else if (tr->posed_by_sfm)
+        rc->nerf.refine_cams = 1;
     if (rc->nerf.refine_cams && rc->nerf.cam_focal_rate < 0) {
         /* a forward-facing capture (cameras translating about one view
          * direction) cannot tell a longer focal from a deeper scene: with
@@ -300,7 +304,10 @@ static void choose_model(nc_trainer *t)
             snprintf(focal, sizeof focal, "one focal scale at %g x their rate", (double)nc_nerf_focal_rate(&rc->nerf));
         nc_say(t->out, "cameras: refined while training (%s; per view a rotation and a translation, %s; "
                "from step %d at %g x the learning rate%s, L2 %g)\n",
-               o->refine == 1 ? "--refine-cameras on" : "refine_cams in the config", focal, rc->nerf.cam_start,
+               o->refine == 1 ? "--refine-cameras on"
+               : o->refine < 0 && tr->posed_by_sfm ? "posed by structure from motion; --refine-cameras off to keep them"
+                                                  : "refine_cams in the config",
+               focal, rc->nerf.cam_start,
                (double)rc->nerf.cam_lr_scale, half, (double)rc->nerf.cam_l2);
         if (rc->nerf.cam_c2f > 0 && rc->nerf.pos_enc == NC_POS_HASH)
             nc_say(t->out, "cameras: hash levels coarse to fine while refining: %g of %d on at step 0, all by step %d\n",
@@ -308,9 +315,7 @@ static void choose_model(nc_trainer *t)
     } else if (o->refine == 0)
         nc_say(t->out, "cameras: as given (--refine-cameras off)\n");
     else
-        nc_say(t->out, "cameras: as given (%s; --refine-cameras on refines them: on the captures posed by structure "
-               "from motion measured so far it cost held-out PSNR)\n",
-               tr->posed_by_sfm ? "posed by structure from motion" : "a renderer's exact poses");
+        nc_say(t->out, "cameras: as given (a renderer's exact poses; --refine-cameras on refines them)\n");
     if (rc->nerf.ndc_near > 0)
         nc_say(t->out, "rays: NDC with the near plane at %g (forward-facing cameras)\n", (double)rc->nerf.ndc_near);
     else if (rc->nerf.lindisp == 1)
