@@ -42,7 +42,8 @@ inline float2 nc_undistort(float ud, float vd, __global const float *k)
 /* One work-item per ray. */
 __kernel void rays_gen(int n_rays, int n_cams, int img_w, int img_h, int mode, uint first,
                        uint step, uint2 key, float near, float far, float pixel_offset, float crop,
-                       float ndc_near, int win_x, int win_y, int win_w, int win_h, __global const float *cams, __global const uint *pix_in,
+                       float ndc_near, int win_x, int win_y, int win_w, int win_h,
+                       __global const float *cams, __global const uint *pix_in,
                        __global float *origins, __global float *dirs, __global float *near_out,
                        __global float *far_out, __global uint *pix_out, __global float *viewdir)
 {

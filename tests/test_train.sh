@@ -184,8 +184,8 @@ check "garden: eval of the unbounded run, its refined cameras placed and aligned
 "$nerfcl" render "$tmp/garden-a" --cameras orbit --frames 2 --depth > "$tmp/ub-o.log" 2>&1; rc=$?
 check "garden: orbit frames with depth maps (exit $rc)" "[ $rc -eq 0 ] && [ -s $tmp/garden-a/render_orbit/orbit_0001.png ] && [ -s $tmp/garden-a/render_orbit/orbit_0001_depth.png ]"
 "$nerfcl" train "$garden" --out "$tmp/ub-f" $ub --iters 1 --scene-kind forward > "$tmp/ub-f.log" 2>&1; rc=$?
-"$nerfcl" train "$garden" --out "$tmp/ub-off" $ub --iters 1 --refine-cameras off > "$tmp/ub-off.log" 2>&1
 check "garden: --scene-kind forward is obeyed (exit $rc)" "[ $rc -eq 0 ] && grep -q '^scene kind: forward (forced' $tmp/ub-f.log && grep -q 'rays: NDC' $tmp/ub-f.log"
+"$nerfcl" train "$garden" --out "$tmp/ub-off" $ub --iters 1 --refine-cameras off > "$tmp/ub-off.log" 2>&1
 bad "unknown scene kind" "object, forward, unbounded or auto" "$nerfcl" train "$garden" --out "$tmp/x" --scene-kind 360
 # camera refinement, asked for (--refine-cameras on; by default on for
 # poses from structure from motion, off for a renderer's, as data/forward's

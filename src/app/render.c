@@ -132,19 +132,24 @@ static nc_status job_free(render_job *j, nc_status s)
     return s;
 }
 
+/* the PSNR and SSIM of j->aux against j->gt, added to the sums */
+static void score_aux(render_job *j, const nc_scene *sc, double *p, double *ss, double *psum, double *ssum)
+{
+    *p = nc_psnr(j->aux, j->gt, sc->w, sc->h, 3);
+    *ss = nc_ssim(j->aux, j->gt, sc->w, sc->h, 3);
+    *psum += *p;
+    *ssum += *ss;
+}
+
 /* one more render of view gt from camera cam into j->aux: its PSNR and
  * SSIM, added to the sums */
 static nc_status score_view(render_job *j, const nc_scene *sc, const float *cam, double *p, double *ss, double *psum,
                             double *ssum)
 {
     nc_status s = nc_nerf_render(j->r.n, cam, sc->w, sc->h, j->aux, NULL, NULL);
-    if (s != NC_OK)
-        return s;
-    *p = nc_psnr(j->aux, j->gt, sc->w, sc->h, 3);
-    *ss = nc_ssim(j->aux, j->gt, sc->w, sc->h, 3);
-    *psum += *p;
-    *ssum += *ss;
-    return NC_OK;
+    if (s == NC_OK)
+        score_aux(j, sc, p, ss, psum, ssum);
+    return s;
 }
 
 /* Cross-fitted: each half of view i (left x < w/2, right) rendered from
@@ -162,10 +167,7 @@ static nc_status score_cross(render_job *j, const nc_scene *sc, int i, int nv, d
         for (size_t q = 0; q < j->n_half[h]; q++)
             memcpy(j->aux + 3 * (size_t)j->half[h][q], j->hrgb + 3 * q, 12);
     }
-    *p = nc_psnr(j->aux, j->gt, sc->w, sc->h, 3);
-    *ss = nc_ssim(j->aux, j->gt, sc->w, sc->h, 3);
-    *psum += *p;
-    *ssum += *ss;
+    score_aux(j, sc, p, ss, psum, ssum);
     return NC_OK;
 }
 
@@ -175,11 +177,10 @@ static nc_status cross_fit(render_job *j, const nc_run_config *rc, const char *k
                            int steps, int placed)
 {
     int l = sc->w / 2, win[2][4] = {{0, 0, l, sc->h}, {l, 0, sc->w - l, sc->h}};
-    size_t np = (size_t)sc->w * sc->h;
     j->xcams = malloc(2 * sizeof(float) * NC_CAM_FLOATS * (size_t)nv);
-    j->hrgb = malloc(12 * np);
+    j->hrgb = malloc(12 * (size_t)(sc->w - l) * sc->h); /* the larger half's colours */
     for (int h = 0; h < 2; h++)
-        j->half[h] = malloc(4 * np);
+        j->half[h] = malloc(4 * (size_t)win[h][2] * sc->h);
     if (!j->xcams || !j->hrgb || !j->half[0] || !j->half[1])
         return nc_set_error(NC_ERR_NOMEM, "out of host memory");
     for (int y = 0; y < sc->h; y++)
