@@ -103,6 +103,15 @@ check "grids sized by the scene: 200x200 asks for more than a minutes-long run f
 "$nerfcl" train "$data" --out "$tmp/gridset" --preset fast --downscale 2 --iters 1 --set eval_every=0 --set hash_max_res=512 > "$tmp/gridset.log" 2>&1
 cfgs=$(grep -o '"hash_max_res":[^,]*' "$tmp/gridset/config.json" | tr -dc 0-9)
 check "an explicit hash_max_res stays (${cfgs:-none})" "[ '$cfgs' = 512 ] && grep -q '^hash grid: table 2^' $tmp/gridset.log"
+# metrics.csv's samples a ray (7th column) over each row's 10 steps, on a
+# run whose occupancy grid prunes within its 100 steps (refreshed every
+# step, halved a probe: measured 110.8 in the first row, 30.4 in the last):
+# the 10 rows' mean (each the same number of rays) is the run's average
+# that the log prints, and the first row's is above twice the last's
+"$nerfcl" train "$data" --out "$tmp/spr" --preset fast --downscale 8 --iters 100 --set eval_every=0 --set occ_every=1 --set occ_decay=0.5 > "$tmp/spr.log" 2>&1; rc=$?
+sa=$(sed -n 's/^marching: \([0-9.]*\) samples per ray on average.*/\1/p' "$tmp/spr.log")
+sm=$(awk -F, 'NR == 2 { f = $7 } NR > 1 && $7 != "" { s += $7; l = $7; n++ } END { if (n) printf "%.2f %d %s %s", s / n, n, f, l }' "$tmp/spr/metrics.csv")
+check "metrics.csv: samples a ray per row (mean, rows, first, last: ${sm:-none}; the log's ${sa:-none}; exit $rc)" "[ $rc -eq 0 ] && echo '$sm $sa' | awk '{ exit !(NF == 5 && \$2 == 10 && \$1 - \$5 < 0.05 && \$5 - \$1 < 0.05 && \$3 > 2 * \$4) }'"
 # the scene's geometry: 200 steps of fast on 50x50 (true cameras), the
 # surface exported at a 96^3 grid and the depth points of every 2nd pixel
 # across and down (those alone rendered),

@@ -39,6 +39,7 @@ struct nc_trainer {
     FILE *mcsv;
     float *render, *gt;
     double t0, budget, val_psnr, view_s;
+    double iv_samples, iv_rays; /* the training steps' marched samples and rays since the last metrics row */
     long step0, step, stop, skipped, skipped_run, view_frames;
     int snap_at;
     nc_viewer *viewer;
@@ -383,7 +384,7 @@ static nc_status open_local(nc_trainer *t, const nc_train_opts *o, const nc_app_
     if (!(t->mcsv = fopen(mpath, o->resume ? "a" : "w")))
         return nc_set_error(NC_ERR_IO, "%s: cannot write: %s", mpath, strerror(errno));
     if (!o->resume)
-        fprintf(t->mcsv, "step,time_s,loss,train_psnr,val_psnr,lr\n");
+        fprintf(t->mcsv, "step,time_s,loss,train_psnr,val_psnr,lr,samples_per_ray\n");
     if (t->have_val) {
         t->render = malloc(sizeof(float) * t->val.w * t->val.h * 3);
         t->gt = malloc(sizeof(float) * t->val.w * t->val.h * 3);
@@ -562,9 +563,11 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
         snapshot(t, t->o.snap_min[t->snap_at++]);
     long step = t->step;
     float lr = rc->lr0 * powf(rc->lr1 / rc->lr0, (float)step / (float)rc->iters);
-    double mc, mf;
+    double mc, mf, s0 = t->n->stat_samples, r0 = t->n->stat_rays;
     if (nc_nerf_train_step(t->n, (uint32_t)step, lr, &mc, &mf) != NC_OK)
         return nc_set_error(NC_ERR_CL, "step %ld: %s", step + 1, nc_last_error());
+    t->iv_samples += t->n->stat_samples - s0;
+    t->iv_rays += t->n->stat_rays - r0;
     if (t->n->last_skipped) { /* nan_policy skip: nothing changed; a run of them is a stop */
         t->skipped++;
         t->skipped_run++;
@@ -592,8 +595,12 @@ nc_status nc_trainer_step(nc_trainer *t, int *more)
         char vb[32] = "";
         if (evald)
             snprintf(vb, sizeof vb, "%.4f", t->val_psnr);
-        fprintf(t->mcsv, "%ld,%.3f,%.6g,%.4f,%s,%.6g\n", done, nc_now() - t->t0, mf, nc_psnr_from_mse(mf), vb,
-                (double)lr);
+        char sb[32] = ""; /* samples a ray marched over the steps since the last row (none without marching) */
+        if (t->iv_rays > 0)
+            snprintf(sb, sizeof sb, "%.2f", t->iv_samples / t->iv_rays);
+        t->iv_samples = t->iv_rays = 0;
+        fprintf(t->mcsv, "%ld,%.3f,%.6g,%.4f,%s,%.6g,%s\n", done, nc_now() - t->t0, mf, nc_psnr_from_mse(mf), vb,
+                (double)lr, sb);
     }
     if (rc->ckpt_every > 0 && done % rc->ckpt_every == 0) {
         int32_t cs = t->writer ? (int32_t)nc_run_save_ckpt(t->run, t->n, rc, done) : NC_OK;
