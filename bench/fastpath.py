@@ -14,14 +14,18 @@ machine can do, all measured in this one run:
     count (samples per ray x rays);
   - steady state: rays/s and samples/s between step --warm (three quarters
     of the steps by default) and the end (the occupancy grid prunes during the first
-    steps), and the whole run's rays/s (what a user waits for); the held-out
-    PSNR at the end (20 test views);
+    steps; samples/s from the samples a ray marched in that window, logged in
+    RUN/metrics.csv), and the whole run's rays/s (what a user waits for); the
+    held-out PSNR at the end (20 test views);
   - --baseline COMMIT: the same training with a release build of COMMIT
     (a worktree, build-base-COMMIT/) in the same bench run, so the speed
     ratios and the PSNR difference at a fixed step count come from one run;
     with it (or --rerun) this build trains twice, timed without profiling
     (as the baseline) and then profiled for the kernel table: checkpoints
-    compared byte for byte.
+    compared byte for byte;
+  - --repeat N: the timed runs N times, alternating baseline and this build
+    (this machine's speed drifts by 10-20% between runs): rays/s and the
+    ratios as min / median / max over the N pairs, the median the headline.
 """
 import argparse
 import json
@@ -100,16 +104,32 @@ def train(binary, out, steps, downscale, profile=True, sets=()):
         sys.exit("bench fastpath: %s failed:\n%s" % (binary, p.stderr[-2000:]))
     rows = [l.split(",") for l in open(os.path.join(out, "metrics.csv")).read().split("\n")[1:] if l]
     t = {int(r[0]): float(r[1]) for r in rows}
+    # samples a ray over each row's steps (metrics.csv's 7th column; a baseline older than it has none)
+    spr_at = {int(r[0]): float(r[6]) for r in rows if len(r) > 6 and r[6]}
     spr = float(re.search(r"marching: ([\d.]+) samples per ray", p.stdout).group(1))
     m = re.search(r"backward: over ([\d.]+)% of the samples", p.stdout)
     live = float(m.group(1)) / 100 if m else 1.0
-    return p, t, spr, live
+    return p, {"t": t, "spr_at": spr_at, "spr": spr}, live
 
 
 def window(t, first, last):
     """seconds a step between the logged steps nearest first and last"""
     s = [k for k in sorted(t) if first <= k <= last]
     return s[0], s[-1], (t[s[-1]] - t[s[0]]) / (s[-1] - s[0])
+
+
+def window_spr(spr_at, first, last):
+    """samples a ray over the steps after `first` up to `last` (None: not logged)"""
+    v = [spr_at[k] for k in sorted(spr_at) if first < k <= last]
+    return sum(v) / len(v) if v else None
+
+
+def spread(v):
+    """min / median / max"""
+    v = sorted(v)
+    n = len(v)
+    med = v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+    return {"min": v[0], "median": med, "max": v[-1]}
 
 
 def held_out(binary, run):
@@ -153,83 +173,124 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="KEY=V",
                     help="a setting for this build's runs only (not the baseline's), e.g. the baseline's grids: "
                     "--set hash_max_res=512 --set occ_res=64")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="time the baseline and this build N times each, alternating (the machine's speed drifts "
+                    "between runs): rays/s and ratios as min / median / max over the N pairs")
     ap.add_argument("--json", help="write the figures here")
     a = ap.parse_args()
     if a.warm is None:
         a.warm = a.steps * 3 // 4
+    if a.repeat < 1:
+        sys.exit("bench fastpath: --repeat must be at least 1")
     m = machine(1.0)
     tmp = tempfile.mkdtemp(prefix="nerfcl-fastpath-")
-    base = None
+    nbin = os.path.join(BUILD, "nerfcl")
+    bbin = rev = None
     if a.baseline:
         rev, bbin = baseline_build(a.baseline)
-        brun = os.path.join(tmp, "base")
-        _, bt, bspr, _ = train(bbin, brun, a.steps, a.downscale, profile=False)
-        base = {"commit": rev, "t": bt, "spr": bspr, "psnr": held_out(bbin, brun)}
+    # timed runs, without profiling (its events cost time), alternating baseline / this build; the profiled
+    # run below must give the same checkpoint bytes as each timed run of this build
+    base_runs, timed_runs, base_psnr = [], [], None
+    for i in range(a.repeat if (a.baseline or a.rerun) else 0):
+        if bbin:
+            brun = os.path.join(tmp, "base%d" % i)
+            base_runs.append(train(bbin, brun, a.steps, a.downscale, profile=False)[1])
+            if i == 0:
+                base_psnr = held_out(bbin, brun)
+            shutil.rmtree(brun, ignore_errors=True)
+        timed = os.path.join(tmp, "timed%d" % i)
+        timed_runs.append(train(nbin, timed, a.steps, a.downscale, profile=False, sets=a.set)[1])
+        ck = open(os.path.join(timed, "ckpt.safetensors"), "rb").read()
+        timed_runs[-1]["ckpt"] = ck
+        shutil.rmtree(timed, ignore_errors=True)
     run = os.path.join(tmp, "run")
-    nbin = os.path.join(BUILD, "nerfcl")
-    timed = None
-    if base or a.rerun:
-        # timed as the baseline, without profiling (its events cost time); the profiled run below must give
-        # the same checkpoint bytes
-        timed = os.path.join(tmp, "timed")
-        _, tt, _, _ = train(nbin, timed, a.steps, a.downscale, profile=False, sets=a.set)
-    p, t, spr, live = train(nbin, run, a.steps, a.downscale, sets=a.set)
-    prof_t = t
-    if timed:
-        t = tt
+    p, prof, live = train(nbin, run, a.steps, a.downscale, sets=a.set)
     cfg = json.load(open(os.path.join(run, "config.json")))
-    w0, w1, ss_time = window(t, a.warm, a.steps)
-    psnr = held_out(nbin, run)
     n_rays = cfg["n_rays"]
+    spr = prof["spr"]
+
+    def speeds(r):
+        """steady and whole-run figures of one run's log"""
+        w0, w1, ss = window(r["t"], a.warm, a.steps)
+        wspr = window_spr(r["spr_at"], w0, w1)
+        return {"w0": w0, "w1": w1, "ss": ss, "steady": n_rays / ss, "whole": n_rays / (r["t"][max(r["t"])] / max(r["t"])),
+                "spr": wspr}
+
+    mine = [speeds(r) for r in (timed_runs or [prof])]
+    theirs = [speeds(r) for r in base_runs]
+    med = lambda k, rs: spread([x[k] for x in rs])["median"]
+    w0, w1 = mine[0]["w0"], mine[0]["w1"]
+    ss_time = n_rays / med("steady", mine)
+    whole = n_rays / med("whole", mine)
+    steady_spr = mine[0]["spr"]  # the same in every run of this build (bit-identical training)
+    psnr = held_out(nbin, run)
     samples_step = spr * n_rays
-    prof = {}
+    prof_dev = {}
     for name, calls, ms in re.findall(r"profile: (\S+)\s+(\d+) calls\s+([\d.]+) ms", p.stderr):
-        prof[name] = {"calls": int(calls), "s": float(ms) / 1000}
-    total_dev = sum(v["s"] for v in prof.values())
+        prof_dev[name] = {"calls": int(calls), "s": float(ms) / 1000}
+    total_dev = sum(v["s"] for v in prof_dev.values())
     T = 1 << cfg["hash_log2_size"]
     table_floats = cfg["hash_levels"] * T * cfg["hash_feats"]
     work = per_sample(cfg, table_floats, samples_step)
     samples_all = samples_step * a.steps
-    whole = t[max(t)] / max(t)
-    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale, "sets": a.set, "samples_per_ray": spr,
-           "steady_from": w0, "steady_ms_per_step": 1000 * ss_time, "steady_rays_per_s": n_rays / ss_time,
-           "steady_samples_per_s": samples_step / ss_time, "whole_rays_per_s": n_rays / whole,
+    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale,
+           "sets": a.set, "repeat": len(mine), "samples_per_ray": spr, "steady_from": w0,
+           "steady_samples_per_ray": steady_spr, "steady_ms_per_step": 1000 * ss_time,
+           "steady_rays_per_s": n_rays / ss_time, "whole_rays_per_s": n_rays / whole,
+           "steady_rays_per_s_spread": spread([x["steady"] for x in mine]),
+           "whole_rays_per_s_spread": spread([x["whole"] for x in mine]),
            "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live, "kernels": {}}
+    if steady_spr is not None:
+        res["steady_samples_per_s"] = steady_spr * n_rays / ss_time
     print("bench fastpath: %s; fast on data/objects at 1/%d (%dx%d grids: finest %s, 2^%d slots, occupancy %s^3), %d steps"
           % (res["cpu"], a.downscale, 200 // a.downscale, 200 // a.downscale, cfg["hash_max_res"],
              cfg["hash_log2_size"], cfg["occ_res"], a.steps))
     print("tunables: %s" % res["tunables"])
     print("machine: FMA peak %.0f GFLOP/s, stream %.1f GB/s, random gathers %.3f G/s from 8 MB (%.3f from 256 MB)"
           % (m["fma_gflops"], m["stream_gbs"], m["gather8mb_greads"], m["gather256mb_greads"]))
-    print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s, %.0f samples/s (%.1f samples a ray over the "
-          "run); whole run %.0f rays/s; held-out %.2f dB / %.4f (20 test views)"
-          % (w0, w1, 1000 * ss_time, n_rays / ss_time, samples_step / ss_time, spr, n_rays / whole, psnr[0],
-             psnr[1]))
+    rng = lambda k: ("" if len(mine) < 2 else " (%.0f-%.0f over %d runs)" % (
+        res[k + "_spread"]["min"], res[k + "_spread"]["max"], len(mine)))
+    print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s%s, %s samples a ray there%s; whole run %.0f "
+          "rays/s%s (%.1f samples a ray); held-out %.2f dB / %.4f (20 test views)"
+          % (w0, w1, 1000 * ss_time, n_rays / ss_time, rng("steady_rays_per_s"),
+             "%.1f" % steady_spr if steady_spr is not None else "?",
+             ", %.0f samples/s" % res["steady_samples_per_s"] if steady_spr is not None else "",
+             n_rays / whole, rng("whole_rays_per_s"), spr, psnr[0], psnr[1]))
     print("backward over %.1f%% of the samples (the rest past their ray's termination, dropped first): the rows "
           "of %s below count those" % (100 * live, ", ".join(LIVE_ONLY)))
-    if base:
-        bw0, bw1, bss = window(base["t"], a.warm, a.steps)
-        bwhole = base["t"][max(base["t"])] / max(base["t"])
-        res["baseline"] = {"commit": base["commit"], "steady_rays_per_s": n_rays / bss,
-                           "whole_rays_per_s": n_rays / bwhole, "samples_per_ray": base["spr"],
-                           "psnr": base["psnr"][0], "ssim": base["psnr"][1]}
-        res["ratio_steady"], res["ratio_whole"] = bss / ss_time, bwhole / whole
-        print("baseline %s, same run: steady %.0f rays/s, whole run %.0f rays/s (%.1f samples a ray), held-out "
-              "%.2f dB / %.4f; this build %.2fx steady, %.2fx whole run, %+.2f dB"
-              % (base["commit"], n_rays / bss, n_rays / bwhole, base["spr"], base["psnr"][0], base["psnr"][1],
-                 res["ratio_steady"], res["ratio_whole"], psnr[0] - base["psnr"][0]))
-    if timed:
-        same = open(os.path.join(run, "ckpt.safetensors"), "rb").read() == open(
-            os.path.join(timed, "ckpt.safetensors"), "rb").read()
+    if theirs:
+        bspr = base_runs[0]["spr"]
+        rs = spread([b["ss"] / x["ss"] for b, x in zip(theirs, mine)])
+        rw = spread([x["whole"] / b["whole"] for b, x in zip(theirs, mine)])
+        res["baseline"] = {"commit": rev, "steady_rays_per_s": med("steady", theirs),
+                           "whole_rays_per_s": med("whole", theirs), "samples_per_ray": bspr,
+                           "steady_samples_per_ray": theirs[0]["spr"],
+                           "steady_rays_per_s_spread": spread([x["steady"] for x in theirs]),
+                           "whole_rays_per_s_spread": spread([x["whole"] for x in theirs]),
+                           "psnr": base_psnr[0], "ssim": base_psnr[1]}
+        res["ratio_steady"], res["ratio_whole"] = rs["median"], rw["median"]
+        res["ratio_steady_spread"], res["ratio_whole_spread"] = rs, rw
+        pair = lambda r: "%.2fx" % r["median"] + ("" if len(mine) < 2 else " (%.2f-%.2f)" % (r["min"], r["max"]))
+        print("baseline %s, same run%s: steady %.0f rays/s (%s samples a ray there), whole run %.0f rays/s (%.1f "
+              "samples a ray), held-out %.2f dB / %.4f; this build %s steady, %s whole run, %+.2f dB"
+              % (rev, "" if len(mine) < 2 else ", medians of %d alternating runs each" % len(mine),
+                 med("steady", theirs), "%.1f" % theirs[0]["spr"] if theirs[0]["spr"] is not None else "?",
+                 med("whole", theirs), bspr, base_psnr[0], base_psnr[1], pair(rs), pair(rw),
+                 psnr[0] - base_psnr[0]))
+    if timed_runs:
+        prof_ck = open(os.path.join(run, "ckpt.safetensors"), "rb").read()
+        same = all(r["ckpt"] == prof_ck for r in timed_runs)
         res["rerun_identical"] = same
-        pw0, pw1, pss = window(prof_t, a.warm, a.steps)
+        pss = speeds(prof)["ss"]
         res["profiled_steady_ms_per_step"] = 1000 * pss
-        print("rerun (the profiled run below against the timed one): checkpoint %s; profiling costs %.0f%% a step"
-              % ("bit-identical" if same else "DIFFERS", 100 * (pss / ss_time - 1)))
+        print("rerun (the profiled run below against the %s): checkpoint%s %s; profiling costs %.0f%% a step"
+              % ("timed one" if len(timed_runs) == 1 else "%d timed ones" % len(timed_runs),
+                 "" if len(timed_runs) == 1 else "s", "bit-identical" if same else "DIFFER",
+                 100 * (pss / ss_time - 1)))
     print("| kernel | time | share | flops / sample | bytes / sample | GFLOP/s (of peak) | GB/s (of stream) | gathers or read-modify-writes / s (of the 8 MB gather rate) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    for name in sorted(prof, key=lambda k: -prof[k]["s"]):
-        s = prof[name]["s"]
+    for name in sorted(prof_dev, key=lambda k: -prof_dev[k]["s"]):
+        s = prof_dev[name]["s"]
         row = {"s": s, "share": s / total_dev}
         w = work.get(name)
         cells = ["", "", "", "", ""]
