@@ -28,10 +28,12 @@ machine can do, all measured in this one run:
     ratios as min / median / max over the N pairs, the median the headline.
 """
 import argparse
+import hashlib
 import json
 import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -126,10 +128,13 @@ def window_spr(spr_at, first, last):
 
 def spread(v):
     """min / median / max"""
-    v = sorted(v)
-    n = len(v)
-    med = v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
-    return {"min": v[0], "median": med, "max": v[-1]}
+    return {"min": min(v), "median": statistics.median(v), "max": max(v)}
+
+
+def ckpt_digest(run):
+    """the SHA-256 of RUN's checkpoint (runs compared byte for byte without keeping their bytes)"""
+    with open(os.path.join(run, "ckpt.safetensors"), "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
 
 
 def held_out(binary, run):
@@ -200,8 +205,7 @@ def main():
             shutil.rmtree(brun, ignore_errors=True)
         timed = os.path.join(tmp, "timed%d" % i)
         timed_runs.append(train(nbin, timed, a.steps, a.downscale, profile=False, sets=a.set)[1])
-        ck = open(os.path.join(timed, "ckpt.safetensors"), "rb").read()
-        timed_runs[-1]["ckpt"] = ck
+        timed_runs[-1]["ckpt"] = ckpt_digest(timed)
         shutil.rmtree(timed, ignore_errors=True)
     run = os.path.join(tmp, "run")
     p, prof, live = train(nbin, run, a.steps, a.downscale, sets=a.set)
@@ -278,7 +282,7 @@ def main():
                  med("whole", theirs), bspr, base_psnr[0], base_psnr[1], pair(rs), pair(rw),
                  psnr[0] - base_psnr[0]))
     if timed_runs:
-        prof_ck = open(os.path.join(run, "ckpt.safetensors"), "rb").read()
+        prof_ck = ckpt_digest(run)
         same = all(r["ckpt"] == prof_ck for r in timed_runs)
         res["rerun_identical"] = same
         pss = speeds(prof)["ss"]
