@@ -3,7 +3,8 @@
  * of consecutive points), scattering into a 64-bit fixed-point accumulator made of two 32-bit words per
  * table float (core OpenCL 1.1 integer atomics only, no float atomics):
  * integer addition is associative, so the sum does not depend on the order
- * the adds land in.  A finish pass converts to float. */
+ * the adds land in.  A finish pass converts to float and leaves the
+ * accumulator zero for the next call. */
 
 #define NC_FX_SCALE 1099511627776.0f /* 2^40 */
 #define NC_FX_LIMIT 4194304.0f       /* 2^22: |v| * 2^40 stays below 2^62 */
@@ -251,10 +252,19 @@ inline long nc_fx_round(float v)
     return convert_long(fabs(s) < 8388608.0f ? (s + c) - c : s);
 }
 
+/* The vector form without a float-to-64-bit conversion (AVX2 has none: it
+ * was 8 scalar conversions a call): the rounded r is an integer-valued
+ * float below 2^62, split exactly as th 2^31 + lo with th = trunc(r 2^-31)
+ * and lo = r - th 2^31 (both below 2^31, lo a multiple of r's ulp, so
+ * exact), each converted to 32 bits and widened: the same integer as
+ * convert_long8(r). */
 inline long8 nc_fx_round8(float8 v)
 {
     float8 s = v * NC_FX_SCALE, c = copysign((float8)(8388608.0f), s);
-    return convert_long8(select(s, (s + c) - c, isless(fabs(s), (float8)(8388608.0f))));
+    float8 r = select(s, (s + c) - c, isless(fabs(s), (float8)(8388608.0f)));
+    float8 th = trunc(r * (1.0f / 2147483648.0f));
+    float8 lo = r - th * 2147483648.0f;
+    return as_long8(as_ulong8(convert_long8(convert_int8(th))) << 31) + convert_long8(convert_int8(lo));
 }
 
 /* v * 2^40 as an integer, or the NaN flag raised for a contribution that is
@@ -360,14 +370,18 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
         nc_fx_flush(acc, sum, l, res, log2_size, feats, cur, owned);
 }
 
-__kernel void hash_bwd_finish(int count, int accum, __global const uint *acc, int flag_at,
-                              __global float *dtable)
+/* the accumulator to floats (accum: added to dtable), and each word read
+ * set back to 0, so the next call finds it zero without a pass of its own
+ * (the NaN flag is cleared by hash_flag_clear: every work-item reads it) */
+__kernel void hash_bwd_finish(int count, int accum, __global uint *acc, int flag_at, __global float *dtable)
 {
     __global const uint *bad = acc + flag_at;
     int e = get_global_id(0);
     if (e >= count)
         return;
     long q = (long)(((ulong)acc[2 * e + 1] << 32) | (ulong)acc[2 * e]);
+    acc[2 * e] = 0u;
+    acc[2 * e + 1] = 0u;
     float v = convert_float_rte(q) * (1.0f / NC_FX_SCALE);
     if (bad[0])
         v = NAN;
@@ -379,6 +393,16 @@ __kernel void hash_zero(int count, __global uint *a)
     int e = get_global_id(0);
     if (e < count)
         a[e] = 0u;
+}
+
+/* one work-item: the NaN flag words i and j (j < 0: none) to 0 */
+__kernel void hash_flag_clear(int i, int j, __global uint *a)
+{
+    if (get_global_id(0) != 0)
+        return;
+    a[i] = 0u;
+    if (j >= 0)
+        a[j] = 0u;
 }
 
 /* The input gradient (backend.h, 1b): one work-item per point, every level:

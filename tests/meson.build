@@ -73,6 +73,16 @@ test('ops-hash_fwd-per-point', test_ops, args : ['hash_fwd'], env : hash1_env, s
 test('oclgrind-hash_fwd-per-point', oclgrind_sh, args : [test_ops, 'hash_fwd'], env : hash1_env, suite : 'oclgrind',
      timeout : 900)
 
+# Adam's other form (a parameter a work-item, the GPUs'): CPUs take adam_step16
+adam1_env = environment()
+adam1_env.set('NERFCL_AUTOTUNE', '0')
+adam1_env.set('NERFCL_TUNE_FILE', no_tune_file)
+adam1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+adam1_env.set('NERFCL_ADAM16', '0')
+test('ops-adam-per-param', test_ops, args : ['adam'], env : adam1_env, suite : 'ops', timeout : 900)
+test('oclgrind-adam-per-param', oclgrind_sh, args : [test_ops, 'adam'], env : adam1_env, suite : 'oclgrind',
+     timeout : 900)
+
 test('grad', executable('test_grad', 'test_grad.c', dependencies : harness_dep),
      env : test_env, suite : 'grad', timeout : 600)
 test('numerics', executable('test_numerics', 'test_numerics.c', dependencies : harness_dep),

@@ -100,6 +100,44 @@ static void hash_runs_identical(void)
                           "7 and 128");
 }
 
+/* The hash backward's accumulator persists between calls (hash_bwd_finish
+ * sets each word back to 0, the next call clears the last NaN flag): every
+ * test shape after a call whose NaN flag lies among its slots (a smaller
+ * table's, raised) must give the bits a fresh backend gives. */
+static void hash_bwd_after_nan_identical(void)
+{
+    const nc_op_desc *op = NULL;
+    for (int i = 0; nc_op_descs[i]; i++)
+        if (!strcmp(nc_op_descs[i]->name, "hash_bwd"))
+            op = nc_op_descs[i];
+    nc_backend *used = th_open_cl(NULL, 0);
+    for (int s = 0; s < op->n_test_shapes; s++) {
+        nc_op_case nan_c = {0}, c = {0};
+        nan_c.op = c.op = op;
+        nan_c.shape = (nc_shape){{93, 2, 8, 8, 3, 0, 4}};
+        c.shape = op->test_shapes[s];
+        op->setup(&nan_c, &nan_c.shape, 5);
+        op->setup(&c, &c.shape, 5);
+        void *o_nan[NC_CASE_MAX_T] = {0}, *o_used[NC_CASE_MAX_T] = {0}, *o_fresh[NC_CASE_MAX_T] = {0};
+        nc_backend *fresh = th_open_cl(NULL, 0);
+        int ok = th_run_case(used, &nan_c, TH_FILL_CL_A, o_nan) == 0 && th_run_case(used, &c, TH_FILL_CL_A, o_used) == 0 &&
+                 th_run_case(fresh, &c, TH_FILL_CL_A, o_fresh) == 0;
+        for (int t = 0; t < c.n_t && ok; t++)
+            if (c.t[t].role != NC_IN)
+                ok &= memcmp(o_used[t], o_fresh[t], c.t[t].count * 4) == 0;
+        char name[256];
+        nc_op_shape_str(&c, name, sizeof name);
+        CHECK(ok, "%s after a raised NaN flag: the bits of a fresh backend", name);
+        th_free_outputs(&nan_c, o_nan);
+        th_free_outputs(&c, o_used);
+        th_free_outputs(&c, o_fresh);
+        nc_op_case_free(&nan_c);
+        nc_op_case_free(&c);
+        nc_backend_destroy(fresh);
+    }
+    nc_backend_destroy(used);
+}
+
 /* The hash forward for 2 features has two forms (kernels/hash.cl): a
  * work-item per point and level (GPUs), 8 points a work-item in vector lanes
  * (CPUs): the same operations per point, so the same bits, on every shape. */
@@ -112,6 +150,20 @@ static void hash_fwd_forms_identical(void)
     }
     unsetenv("NERFCL_HASH_FWD8");
     same_bits_on_backends("hash_fwd", be, 2, 6, "hash_fwd and hash_fwd8");
+}
+
+/* Adam likewise: a parameter a work-item (GPUs), 16 a work-item in vector
+ * lanes (CPUs), each lane the same operations: the same bits, with and
+ * without the skip flag and with a tail past the last 16. */
+static void adam_forms_identical(void)
+{
+    nc_backend *be[2];
+    for (int k = 0; k < 2; k++) {
+        setenv("NERFCL_ADAM16", k ? "1" : "0", 1);
+        be[k] = th_open_cl(NULL, 0);
+    }
+    unsetenv("NERFCL_ADAM16");
+    same_bits_on_backends("adam", be, 2, 0, "adam_step and adam_step16");
 }
 
 /* The GEMM's register block and work-group size (the tunables tuned on
@@ -147,6 +199,8 @@ int main(void)
     kernel_rng_matches_host(cl);
     hash_runs_identical();
     hash_fwd_forms_identical();
+    hash_bwd_after_nan_identical();
+    adam_forms_identical();
     for (int i = 0; nc_op_descs[i]; i++) {
         const nc_op_desc *op = nc_op_descs[i];
         /* a mid-sized shape with tails: the third test shape */

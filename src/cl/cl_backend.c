@@ -17,6 +17,8 @@ typedef struct {
     nc_buf *part;    /* per-chunk partial weight gradients */
     nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
+    int fx_zero;     /* fx is all zero but for the NaN flag word fx_flag (hash_bwd_finish clears the rest) */
+    int fx_flag;     /* the word of the last call's NaN flag, -1 none */
     nc_buf *raysg;   /* the rays' backward: per-ray camera gradients [n_rays][16] */
     nc_buf *fpk;     /* the fused MLP's packed weights (mlp_fused_pack), remade each call */
     size_t in_use;   /* bytes of live buffers (views excluded) */
@@ -378,14 +380,22 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     if (nt > (size_t)INT32_MAX / 2 - 1)
         return nc_set_error(NC_ERR_INVALID, "hash encoding: table of %zu floats is too large", nt);
     /* 2 words per table float, then the NaN flag (word 2 nt) */
-    NC_CHECK(scratch(be, &CLB(be)->fx, (2 * nt + 1) * sizeof(cl_uint)));
-    nc_buf *fx = CLB(be)->fx;
+    clb *b = CLB(be);
+    nc_buf *old = b->fx;
+    NC_CHECK(scratch(be, &b->fx, (2 * nt + 1) * sizeof(cl_uint)));
+    nc_buf *fx = b->fx;
     int flag_at = (int)(2 * nt);
-    {
+    if (fx != old || !b->fx_zero) { /* new, or a call failed between its scatter and its finish: a pass */
         KERNEL("hash", "hash_zero");
-        NC_CHECK(kargs(be, k, kname_, "ib", flag_at + 1, fx));
-        RUN1((size_t)flag_at + 1);
+        int words = (int)(fx->bytes / sizeof(cl_uint));
+        NC_CHECK(kargs(be, k, kname_, "ib", words, fx));
+        RUN1((size_t)words);
+    } else { /* zero since the last finish, but for its flag (which may lie among this call's slots) */
+        KERNEL("hash", "hash_flag_clear");
+        NC_CHECK(kargs(be, k, kname_, "iib", flag_at, b->fx_flag != flag_at ? b->fx_flag : -1, fx));
+        RUN1(1);
     }
+    b->fx_zero = 0;
     {
         int r[16];
         hash_res(p, r);
@@ -401,6 +411,8 @@ static nc_status cb_hash_bwd(nc_backend *be, const nc_hash_params *p, const nc_h
     KERNEL("hash", "hash_bwd_finish");
     NC_CHECK(kargs(be, k, kname_, "iibib", (int)nt, p->accum, fx, flag_at, a->dtable));
     RUN1(nt);
+    b->fx_zero = 1;
+    b->fx_flag = flag_at;
     return NC_OK;
 }
 
@@ -700,13 +712,16 @@ static nc_status cb_mse(nc_backend *be, const nc_mse_params *p, const nc_mse_arg
 
 static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_args *a)
 {
-    KERNEL("optim", "adam_step");
+    int vec = CLB(be)->cl->tun.adam16; /* 16 parameters a work-item (kernels/optim.cl) */
+    cl_kernel k;
+    const char *kname_ = vec ? "adam_step16" : "adam_step";
+    NC_CHECK(nc_cl_kernel(CLB(be)->cl, "optim", kname_, &k));
     double c1 = 1.0 / (1.0 - pow((double)p->beta1, p->step));
     double c2 = 1.0 / (1.0 - pow((double)p->beta2, p->step));
     NC_CHECK(kargs(be, k, kname_, "iffffffbbbbib", p->n, (double)p->lr, (double)p->beta1, (double)p->beta2,
                    (double)p->eps, c1, c2, a->param, a->grad, a->m, a->v, a->skip != NULL,
                    a->skip ? a->skip : a->param));
-    RUN1(p->n);
+    RUN1(vec ? cdiv((size_t)p->n, 16) : (size_t)p->n);
     return NC_OK;
 }
 

@@ -190,6 +190,7 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.wg_fused = 0; /* 24 KB of private rows per work-item: GEMMs suit a GPU */
         c->tun.hash_run = 16; /* many work-items, atomics */
         c->tun.hash_fwd8 = 0; /* a work-item per point and level: the lanes are work-items */
+        c->tun.adam16 = 0;
     } else {
         /* PoCL: work-items of a group become the vectorized loop.  The
          * register block follows the device's native float vector: 16
@@ -211,6 +212,8 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.hash_run = 0;  /* a level per work-item, no atomics: hash_bwd_scatter 17.6 s against 30.0 s
                                  (runs of 16) over 300 fast steps at 100x100, PoCL 3.1, 2 cores */
         c->tun.hash_fwd8 = 1; /* PoCL runs a work-item as scalar code: 8 points in its vector lanes */
+        c->tun.adam16 = 1;    /* likewise (bench_ops adam, 2.2 M parameters, AMD EPYC Zen 3, PoCL 3.1: median
+                                 2.2 ms against 10-12 ms for a parameter a work-item) */
     }
 }
 
@@ -500,6 +503,8 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
         c->tun.hash_run = env.hash_run < 0 ? 0 : env.hash_run;
     if (env.hash_fwd8 >= 0)
         c->tun.hash_fwd8 = env.hash_fwd8;
+    if (env.adam16 >= 0)
+        c->tun.adam16 = env.adam16;
     if (c->tun.hash_run < 0 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
     const char *e = env.tune;
@@ -578,7 +583,7 @@ uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
      * same chain of fmas over k in order whatever the block (kernels/linear.cl),
      * so they do not change a bit (test_determinism checks) and ranks tuned
      * apart still agree; the weight gradient's chunk does (its partial sums) */
-    long v[] = {(long)t->wg1d, (long)t->wg_fused, t->kchunk, t->hash_run, t->hash_fwd8};
+    long v[] = {(long)t->wg1d, (long)t->wg_fused, t->kchunk, t->hash_run, t->hash_fwd8, t->adam16};
     h = nc_fnv1a(h, v, sizeof v);
     for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
         char *txt = load_source(s->name);

@@ -26,6 +26,8 @@ typedef struct {
                        while they share a cell; 1: one work-item per sample) */
     int hash_fwd8;  /* 1: the hash forward for 2 features as hash_fwd8 (8 points a work-item, in
                        vector lanes), 0: hash_fwd (a work-item per point and level); same bits */
+    int adam16;     /* 1: Adam as adam_step16 (16 parameters a work-item, in vector lanes), 0: adam_step
+                       (one a work-item); same bits */
 } nc_cl_tunables;
 
 typedef struct {
