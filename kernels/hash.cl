@@ -296,6 +296,22 @@ inline void nc_fx_flush(volatile __global uint *acc, const long8 *sum, int l, in
     }
 }
 
+/* nc_fx_flush for 2 features and a work-item that owns the level (al: its
+ * 64-bit words): corner j's two sums (lane j of s0, s1) added to its slot's
+ * pair at once */
+inline void nc_fx_flush2(__global ulong *al, long8 s0, long8 s1, int res, int log2_size, const uint *cur)
+{
+    uint idx[8];
+    long a0[8], a1[8];
+    vstore8(nc_hash_idx8(res, log2_size, cur), 0, idx);
+    vstore8(s0, 0, a0);
+    vstore8(s1, 0, a1);
+    for (int j = 0; j < 8; j++) {
+        __global ulong *p = al + 2 * (size_t)idx[j];
+        vstore2(vload2(0, p) + (ulong2)((ulong)a0[j], (ulong)a1[j]), 0, p);
+    }
+}
+
 /* One work-item per (level, run of `run` consecutive samples).  Samples are
  * packed ray by ray, so consecutive ones often fall in the same cell of a
  * coarse level: their fixed-point contributions are summed privately while
@@ -326,6 +342,42 @@ __kernel void hash_bwd_scatter(int n, int levels, int feats, int log2_size, int1
     int have = 0, res = res_a[l]; /* the level's resolution, for every sample */
     uint cb[24];
     float fb[24];
+#ifdef __ENDIAN_LITTLE__ /* a slot's pair of words is one 64-bit word */
+    if (owned && feats == 2) { /* the fast presets': the same sums, in registers, each corner's pair one add */
+        long8 s0 = (long8)(0), s1 = (long8)(0);
+        __global ulong *al = (__global ulong *)acc + ((size_t)l << log2_size) * 2;
+        for (int i = i0; i < i1; i++) {
+            int k = (i - i0) & 7;
+            if (k == 0)
+                nc_hash_cell8(x, i, i1, (float3)(bx, by, bz), bsize, res, cb, fb);
+            uint c[3] = {cb[k], cb[8 + k], cb[16 + k]};
+            if (have && (c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2])) {
+                nc_fx_flush2(al, s0, s1, res, log2_size, cur);
+                have = 0;
+            }
+            if (!have) {
+                s0 = s1 = (long8)(0);
+                cur[0] = c[0], cur[1] = c[1], cur[2] = c[2];
+                have = 1;
+            }
+            float f[3] = {fb[k], fb[8 + k], fb[16 + k]};
+            float8 w = nc_corner_w8(f);
+            float2 gl = lw * vload2(0, dout + (size_t)i * levels * 2 + l * 2);
+            float8 v0 = w * gl.x, v1 = w * gl.y;
+            int8 big0 = !isless(fabs(v0), (float8)(NC_FX_LIMIT)), big1 = !isless(fabs(v1), (float8)(NC_FX_LIMIT));
+            if (any(big0 | big1)) { /* not finite or too large: flag, add 0 */
+                atomic_or(bad, 1u);
+                v0 = select(v0, (float8)(0.0f), big0);
+                v1 = select(v1, (float8)(0.0f), big1);
+            }
+            s0 += nc_fx_round8(v0);
+            s1 += nc_fx_round8(v1);
+        }
+        if (have)
+            nc_fx_flush2(al, s0, s1, res, log2_size, cur);
+        return;
+    }
+#endif
     for (int i = i0; i < i1; i++) {
         int k = (i - i0) & 7;
         if (k == 0)
