@@ -43,6 +43,18 @@ __kernel void mse_final(int n_partial, int n, float scale, __global const float 
     loss[0] = scale * (sum / (float)n);
 }
 
+/* parameter i's step (the same operations in both forms below) */
+inline void nc_adam1(int i, float lr, float b1, float b2, float eps, float c1, float c2, __global float *p,
+                     __global const float *g, __global float *m, __global float *v)
+{
+    float gi = g[i];
+    float mi = b1 * m[i] + (1.0f - b1) * gi;
+    float vi = b2 * v[i] + (1.0f - b2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= lr * (mi * c1) / (sqrt(vi * c2) + eps);
+}
+
 /* one parameter a work-item: the form for devices that spread work-items
  * over SIMD lanes themselves (GPUs) */
 __kernel void adam_step(int n, float lr, float b1, float b2, float eps, float c1, float c2,
@@ -52,17 +64,12 @@ __kernel void adam_step(int n, float lr, float b1, float b2, float eps, float c1
     int i = get_global_id(0);
     if (i >= n || (use_skip && skip[0] != 0))
         return;
-    float gi = g[i];
-    float mi = b1 * m[i] + (1.0f - b1) * gi;
-    float vi = b2 * v[i] + (1.0f - b2) * gi * gi;
-    m[i] = mi;
-    v[i] = vi;
-    p[i] -= lr * (mi * c1) / (sqrt(vi * c2) + eps);
+    nc_adam1(i, lr, b1, b2, eps, c1, c2, p, g, m, v);
 }
 
 /* adam_step on 16 consecutive parameters a work-item, as 16-wide vectors
  * (the CPU's form: PoCL kept adam_step's work-items scalar, a third of the
- * memory's rate); each lane the same operations in the same order, so the
+ * memory's rate); each lane nc_adam1's operations in the same order, so the
  * same bits; the last work-item's tail past n one at a time */
 __kernel void adam_step16(int n, float lr, float b1, float b2, float eps, float c1, float c2,
                           __global float *p, __global const float *g, __global float *m,
@@ -80,14 +87,8 @@ __kernel void adam_step16(int n, float lr, float b1, float b2, float eps, float 
         vstore16(vload16(0, p + i0) - lr * (mi * c1) / (sqrt(vi * c2) + eps), 0, p + i0);
         return;
     }
-    for (int i = i0; i < n; i++) {
-        float gi = g[i];
-        float mi = b1 * m[i] + (1.0f - b1) * gi;
-        float vi = b2 * v[i] + (1.0f - b2) * gi * gi;
-        m[i] = mi;
-        v[i] = vi;
-        p[i] -= lr * (mi * c1) / (sqrt(vi * c2) + eps);
-    }
+    for (int i = i0; i < n; i++)
+        nc_adam1(i, lr, b1, b2, eps, c1, c2, p, g, m, v);
 }
 
 /* flag[0] = 1 when any x[i] is NaN or infinite (integer atomic: core 1.1) */

@@ -62,26 +62,19 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   endforeach
 endforeach
 
-# the hash forward's other form (a work-item per point and level, the GPUs'):
-# the CPU's default is hash_fwd8 (8 points a work-item) for 2 features
-hash1_env = environment()
-hash1_env.set('NERFCL_AUTOTUNE', '0')
-hash1_env.set('NERFCL_TUNE_FILE', no_tune_file)
-hash1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
-hash1_env.set('NERFCL_HASH_FWD8', '0')
-test('ops-hash_fwd-per-point', test_ops, args : ['hash_fwd'], env : hash1_env, suite : 'ops', timeout : 900)
-test('oclgrind-hash_fwd-per-point', oclgrind_sh, args : [test_ops, 'hash_fwd'], env : hash1_env, suite : 'oclgrind',
-     timeout : 900)
-
-# Adam's other form (a parameter a work-item, the GPUs'): CPUs take adam_step16
-adam1_env = environment()
-adam1_env.set('NERFCL_AUTOTUNE', '0')
-adam1_env.set('NERFCL_TUNE_FILE', no_tune_file)
-adam1_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
-adam1_env.set('NERFCL_ADAM16', '0')
-test('ops-adam-per-param', test_ops, args : ['adam'], env : adam1_env, suite : 'ops', timeout : 900)
-test('oclgrind-adam-per-param', oclgrind_sh, args : [test_ops, 'adam'], env : adam1_env, suite : 'oclgrind',
-     timeout : 900)
+# the GPUs' forms of two ops that CPUs run in vector lanes: the hash forward
+# (a work-item per point and level; CPUs take hash_fwd8 for 2 features) and
+# Adam (a parameter a work-item; CPUs take adam_step16)
+foreach form : [['hash_fwd', 'per-point', 'NERFCL_HASH_FWD8'], ['adam', 'per-param', 'NERFCL_ADAM16']]
+  form_env = environment()
+  form_env.set('NERFCL_AUTOTUNE', '0')
+  form_env.set('NERFCL_TUNE_FILE', no_tune_file)
+  form_env.set('POCL_CACHE_DIR', meson.project_build_root() / 'pocl-cache')
+  form_env.set(form[2], '0')
+  test('ops-' + form[0] + '-' + form[1], test_ops, args : [form[0]], env : form_env, suite : 'ops', timeout : 900)
+  test('oclgrind-' + form[0] + '-' + form[1], oclgrind_sh, args : [test_ops, form[0]], env : form_env,
+       suite : 'oclgrind', timeout : 900)
+endforeach
 
 test('grad', executable('test_grad', 'test_grad.c', dependencies : harness_dep),
      env : test_env, suite : 'grad', timeout : 600)

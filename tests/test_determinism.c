@@ -138,32 +138,22 @@ static void hash_bwd_after_nan_identical(void)
     nc_backend_destroy(used);
 }
 
-/* The hash forward for 2 features has two forms (kernels/hash.cl): a
- * work-item per point and level (GPUs), 8 points a work-item in vector lanes
- * (CPUs): the same operations per point, so the same bits, on every shape. */
-static void hash_fwd_forms_identical(void)
+/* An op's two forms, picked by the 0/1 environment switch env: the same
+ * bits on every test shape of op_name.  The hash forward for 2 features
+ * (kernels/hash.cl): a work-item per point and level (GPUs), 8 points a
+ * work-item in vector lanes (CPUs), the same operations per point.  Adam
+ * (kernels/optim.cl): a parameter a work-item (GPUs), 16 in vector lanes
+ * (CPUs), each lane the same operations, with and without the skip flag and
+ * with a tail past the last 16. */
+static void forms_identical(const char *op_name, const char *env, uint64_t seed, const char *what)
 {
     nc_backend *be[2];
     for (int k = 0; k < 2; k++) {
-        setenv("NERFCL_HASH_FWD8", k ? "1" : "0", 1);
+        setenv(env, k ? "1" : "0", 1);
         be[k] = th_open_cl(NULL, 0);
     }
-    unsetenv("NERFCL_HASH_FWD8");
-    same_bits_on_backends("hash_fwd", be, 2, 6, "hash_fwd and hash_fwd8");
-}
-
-/* Adam likewise: a parameter a work-item (GPUs), 16 a work-item in vector
- * lanes (CPUs), each lane the same operations: the same bits, with and
- * without the skip flag and with a tail past the last 16. */
-static void adam_forms_identical(void)
-{
-    nc_backend *be[2];
-    for (int k = 0; k < 2; k++) {
-        setenv("NERFCL_ADAM16", k ? "1" : "0", 1);
-        be[k] = th_open_cl(NULL, 0);
-    }
-    unsetenv("NERFCL_ADAM16");
-    same_bits_on_backends("adam", be, 2, 0, "adam_step and adam_step16");
+    unsetenv(env);
+    same_bits_on_backends(op_name, be, 2, seed, what);
 }
 
 /* The GEMM's register block and work-group size (the tunables tuned on
@@ -198,9 +188,9 @@ int main(void)
     nc_backend *wg8 = th_open_cl(NULL, 8), *wg32 = th_open_cl(NULL, 32);
     kernel_rng_matches_host(cl);
     hash_runs_identical();
-    hash_fwd_forms_identical();
+    forms_identical("hash_fwd", "NERFCL_HASH_FWD8", 6, "hash_fwd and hash_fwd8");
     hash_bwd_after_nan_identical();
-    adam_forms_identical();
+    forms_identical("adam", "NERFCL_ADAM16", 0, "adam_step and adam_step16");
     for (int i = 0; nc_op_descs[i]; i++) {
         const nc_op_desc *op = nc_op_descs[i];
         /* a mid-sized shape with tails: the third test shape */
