@@ -342,6 +342,54 @@ __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, 
     dst[j] = accum ? dst[j] + acc : acc;
 }
 
+/* The same sums, 32 consecutive i a work-item (CPUs: PoCL runs a work-item
+ * as scalar code, and linear_reduce's one float a chunk at a stride of count
+ * ran at a fifth of the streaming rate): four 8-float vectors, each lane
+ * the same adds in the same order as linear_reduce's. */
+__kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks, int accum,
+                              __global const float *part, __global float *dst)
+{
+    int i0 = get_global_id(0) * 32;
+    if (i0 >= count)
+        return;
+    if (i0 + 32 > count) { /* the tail */
+        for (int i = i0; i < count; i++) {
+            float acc = 0.0f;
+            for (int c = 0; c < n_chunks; c++)
+                acc += part[(size_t)c * count + i];
+            size_t j = (size_t)(i / cols) * ld + off + i % cols;
+            dst[j] = accum ? dst[j] + acc : acc;
+        }
+        return;
+    }
+    float8 a0 = (float8)(0.0f), a1 = (float8)(0.0f), a2 = (float8)(0.0f), a3 = (float8)(0.0f);
+    for (int c = 0; c < n_chunks; c++) {
+        __global const float *p = part + (size_t)c * count + i0;
+        a0 += vload8(0, p);
+        a1 += vload8(1, p);
+        a2 += vload8(2, p);
+        a3 += vload8(3, p);
+    }
+    union {
+        float8 v[4];
+        float s[32];
+    } u;
+    u.v[0] = a0;
+    u.v[1] = a1;
+    u.v[2] = a2;
+    u.v[3] = a3;
+    if (i0 % cols + 32 <= cols) { /* one row of dst: contiguous */
+        __global float *d = dst + (size_t)(i0 / cols) * ld + off + i0 % cols;
+        for (int l = 0; l < 32; l++)
+            d[l] = accum ? d[l] + u.s[l] : u.s[l];
+    } else
+        for (int l = 0; l < 32; l++) {
+            int i = i0 + l;
+            size_t j = (size_t)(i / cols) * ld + off + i % cols;
+            dst[j] = accum ? dst[j] + u.s[l] : u.s[l];
+        }
+}
+
 /* The whole small MLP in one kernel each way (every width <= 64): one
  * work-item per 16 rows, each row's activations in private memory
  * (h[r][col], row-major), so the forward is for each layer a small GEMM

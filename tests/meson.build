@@ -62,10 +62,13 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   endforeach
 endforeach
 
-# the GPUs' forms of two ops that CPUs run in vector lanes: the hash forward
-# (a work-item per point and level; CPUs take hash_fwd8 for 2 features) and
-# Adam (a parameter a work-item; CPUs take adam_step16)
-foreach form : [['hash_fwd', 'per-point', 'NERFCL_HASH_FWD8'], ['adam', 'per-param', 'NERFCL_ADAM16']]
+# the GPUs' forms of three ops that CPUs run in vector lanes: the hash
+# forward (a work-item per point and level; CPUs take hash_fwd8 for 2
+# features), Adam (a parameter a work-item; CPUs take adam_step16) and the
+# weight gradients' chunk sums (an output a work-item; CPUs take
+# linear_reduce32)
+foreach form : [['hash_fwd', 'per-point', 'NERFCL_HASH_FWD8'], ['adam', 'per-param', 'NERFCL_ADAM16'],
+                ['linear_bwd', 'reduce-per-output', 'NERFCL_REDUCE32']]
   form_env = environment()
   form_env.set('NERFCL_AUTOTUNE', '0')
   form_env.set('NERFCL_TUNE_FILE', no_tune_file)

@@ -144,7 +144,9 @@ static void hash_bwd_after_nan_identical(void)
  * work-item in vector lanes (CPUs), the same operations per point.  Adam
  * (kernels/optim.cl): a parameter a work-item (GPUs), 16 in vector lanes
  * (CPUs), each lane the same operations, with and without the skip flag and
- * with a tail past the last 16. */
+ * with a tail past the last 16.  The weight gradients' chunk sums
+ * (kernels/linear.cl): an output a work-item (GPUs), 32 in vector lanes
+ * (CPUs), each over the chunks in order. */
 static void forms_identical(const char *op_name, const char *env, uint64_t seed, const char *what)
 {
     nc_backend *be[2];
@@ -191,6 +193,7 @@ int main(void)
     forms_identical("hash_fwd", "NERFCL_HASH_FWD8", 6, "hash_fwd and hash_fwd8");
     hash_bwd_after_nan_identical();
     forms_identical("adam", "NERFCL_ADAM16", 0, "adam_step and adam_step16");
+    forms_identical("linear_bwd", "NERFCL_REDUCE32", 4, "linear_reduce and linear_reduce32");
     for (int i = 0; nc_op_descs[i]; i++) {
         const nc_op_desc *op = nc_op_descs[i];
         /* a mid-sized shape with tails: the third test shape */

@@ -25,6 +25,8 @@ typedef struct {
     int hash_run;           /* NERFCL_HASH_RUN: the hash backward's run length (0: unset) */
     int hash_fwd8;          /* NERFCL_HASH_FWD8: 1 / 0 the hash forward as hash_fwd8 / hash_fwd (-1: unset; tests) */
     int adam16;             /* NERFCL_ADAM16: 1 / 0 Adam as adam_step16 / adam_step (-1: unset; tests) */
+    int reduce32;           /* NERFCL_REDUCE32: 1 / 0 the weight gradients' chunk sums as linear_reduce32 /
+                               linear_reduce (-1: unset; tests) */
     int no_fused;           /* NERFCL_NO_FUSED=1: the fused MLP forward off (tests) */
     int debug_ckpt_pause_ms; /* NERFCL_DEBUG_CKPT_PAUSE_MS: a pause mid-write of a checkpoint (tests: kills) */
     long debug_nan_step;    /* NERFCL_DEBUG_NAN_STEP: a NaN planted in that step's gradient (tests; -1: none) */

@@ -18,7 +18,7 @@ typedef struct {
     nc_buf *partb;   /* per-chunk partial bias gradients (made by linear_dw_partial) */
     nc_buf *fx;      /* the hash backward's fixed-point accumulator + its NaN flag */
     int fx_zero;     /* fx is all zero but for the NaN flag word fx_flag (hash_bwd_finish clears the rest) */
-    int fx_flag;     /* the word of the last call's NaN flag, -1 none */
+    int fx_flag;     /* the word of the last finished call's NaN flag (read only when fx_zero is set) */
     nc_buf *raysg;   /* the rays' backward: per-ray camera gradients [n_rays][16] */
     nc_buf *fpk;     /* the fused MLP's packed weights (mlp_fused_pack), remade each call */
     size_t in_use;   /* bytes of live buffers (views excluded) */
@@ -501,10 +501,29 @@ static nc_status gemm_dx(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
 static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int off, int n_chunks,
                              int accum, nc_buf *part, nc_buf *dst)
 {
-    KERNEL("linear", "linear_reduce");
+    int r32 = CLB(be)->cl->tun.reduce32; /* CPUs: 32 outputs a work-item, in vector lanes (kernels/linear.cl) */
+    KERNEL("linear", r32 ? "linear_reduce32" : "linear_reduce");
     NC_CHECK(kargs(be, k, kname_, "iiiiiibb", count, cols, ld, off, n_chunks, accum, part, dst));
-    RUN1(count);
+    RUN1(r32 ? cdiv((size_t)count, 32) : (size_t)count);
     return NC_OK;
+}
+
+/* The batch rows of a weight gradient's partial sum: the tunable kchunk,
+ * halved (down to 64) while a chunk's rows of dz and x (4 (ks + out) bytes
+ * a row) would fill more than NC_DW_CHUNK_BYTES, so that they stay in a
+ * core's L2 while every block of the gradient reads them.  A rule of the
+ * layer's shape alone: every device with the same kchunk sums the same
+ * chunks.  (bench_throughput, AMD EPYC Zen 3, 512 KB L2 a core, the paper
+ * iteration: 6.90 / 7.11 s at 256 rows for its 256-wide layers against
+ * 8.14 / 8.03 s at 1024, two alternations; the fast preset's layers, 64 wide
+ * at most, keep 1024.) */
+#define NC_DW_CHUNK_BYTES (512 * 1024)
+static int dw_chunk(int kchunk, int ks, int out)
+{
+    int chunk = kchunk;
+    while (chunk >= 128 && (size_t)chunk * 4 * (size_t)(ks + out) > NC_DW_CHUNK_BYTES)
+        chunk /= 2;
+    return chunk;
 }
 
 /* dw (+)= dz^T x over the chunks; db != NULL: the bias gradient too, from
@@ -513,7 +532,7 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
                          nc_buf *dw, int ks, int koff, int accum, nc_buf *db)
 {
     nc_cl_tunables *t = &CLB(be)->cl->tun;
-    int chunk = CLB(be)->cl->tun.kchunk, n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
+    int chunk = dw_chunk(t->kchunk, ks, p->out), n_chunks = (int)cdiv((size_t)p->n, (size_t)chunk);
     NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * p->out * ks * sizeof(float)));
     if (db)
         NC_CHECK(scratch(be, &CLB(be)->partb, (size_t)n_chunks * p->out * sizeof(float)));

@@ -191,6 +191,7 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.hash_run = 16; /* many work-items, atomics */
         c->tun.hash_fwd8 = 0; /* a work-item per point and level: the lanes are work-items */
         c->tun.adam16 = 0;
+        c->tun.reduce32 = 0;
     } else {
         /* PoCL: work-items of a group become the vectorized loop.  The
          * register block follows the device's native float vector: 16
@@ -214,6 +215,8 @@ static void default_tunables(nc_cl_ctx *c)
         c->tun.hash_fwd8 = 1; /* PoCL runs a work-item as scalar code: 8 points in its vector lanes */
         c->tun.adam16 = 1;    /* likewise (bench_ops adam, 2.2 M parameters, AMD EPYC Zen 3, PoCL 3.1: median
                                  2.2 ms against 10-12 ms for a parameter a work-item) */
+        c->tun.reduce32 = 1;  /* likewise (bench_ops linear_bwd 65536 x 256 -> 256, 64 chunks: 0.44-0.56 ms
+                                 against 3.3-3.6 ms a sum, AMD EPYC Zen 3, PoCL 3.1) */
     }
 }
 
@@ -505,6 +508,8 @@ static nc_status ctx_create(const char *spec, const char *extra_build, nc_cl_ctx
         c->tun.hash_fwd8 = env.hash_fwd8;
     if (env.adam16 >= 0)
         c->tun.adam16 = env.adam16;
+    if (env.reduce32 >= 0)
+        c->tun.reduce32 = env.reduce32;
     if (c->tun.hash_run < 0 || c->tun.hash_run > 256)
         c->tun.hash_run = 16;
     const char *e = env.tune;
@@ -583,7 +588,7 @@ uint64_t nc_cl_ctx_build_id(nc_cl_ctx *c)
      * same chain of fmas over k in order whatever the block (kernels/linear.cl),
      * so they do not change a bit (test_determinism checks) and ranks tuned
      * apart still agree; the weight gradient's chunk does (its partial sums) */
-    long v[] = {(long)t->wg1d, (long)t->wg_fused, t->kchunk, t->hash_run, t->hash_fwd8, t->adam16};
+    long v[] = {(long)t->wg1d, (long)t->wg_fused, t->kchunk, t->hash_run, t->hash_fwd8, t->adam16, t->reduce32};
     h = nc_fnv1a(h, v, sizeof v);
     for (const nc_cl_source *s = nc_cl_sources; s->name; s++) {
         char *txt = load_source(s->name);

@@ -28,6 +28,8 @@ typedef struct {
                        vector lanes), 0: hash_fwd (a work-item per point and level); same bits */
     int adam16;     /* 1: Adam as adam_step16 (16 parameters a work-item, in vector lanes), 0: adam_step
                        (one a work-item); same bits */
+    int reduce32;   /* 1: the weight gradients' chunks added by linear_reduce32 (32 outputs a work-item,
+                       in vector lanes), 0: linear_reduce (one a work-item); same bits */
 } nc_cl_tunables;
 
 typedef struct {

@@ -29,6 +29,7 @@ nc_env nc_env_read(void)
     e.hash_run = (v = str("NERFCL_HASH_RUN")) ? atoi(v) : 0;
     e.hash_fwd8 = (v = str("NERFCL_HASH_FWD8")) ? (*v == '1' ? 1 : 0) : -1;
     e.adam16 = (v = str("NERFCL_ADAM16")) ? (*v == '1' ? 1 : 0) : -1;
+    e.reduce32 = (v = str("NERFCL_REDUCE32")) ? (*v == '1' ? 1 : 0) : -1;
     e.no_fused = (v = str("NERFCL_NO_FUSED")) && *v == '1';
     e.debug_ckpt_pause_ms = (v = str("NERFCL_DEBUG_CKPT_PAUSE_MS")) ? atoi(v) : 0;
     e.debug_nan_step = (v = str("NERFCL_DEBUG_NAN_STEP")) ? atol(v) : -1;
