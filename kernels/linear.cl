@@ -328,18 +328,27 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
     }
 }
 
+/* output i's sum, chunks in order, into dst[i / cols * ld + off + i % cols] (added with accum) */
+inline void nc_reduce_put(int i, float acc, int cols, int ld, int off, int accum, __global float *dst)
+{
+    size_t j = (size_t)(i / cols) * ld + off + i % cols;
+    dst[j] = accum ? dst[j] + acc : acc;
+}
+inline float nc_reduce_sum(int i, int count, int n_chunks, __global const float *part)
+{
+    float acc = 0.0f;
+    for (int c = 0; c < n_chunks; c++)
+        acc += part[(size_t)c * count + i];
+    return acc;
+}
+
 /* dst[i / cols * ld + off + i % cols] (+)= sum_c part[c][i], chunks in order. */
 __kernel void linear_reduce(int count, int cols, int ld, int off, int n_chunks, int accum,
                             __global const float *part, __global float *dst)
 {
     int i = get_global_id(0);
-    if (i >= count)
-        return;
-    float acc = 0.0f;
-    for (int c = 0; c < n_chunks; c++)
-        acc += part[(size_t)c * count + i];
-    size_t j = (size_t)(i / cols) * ld + off + i % cols;
-    dst[j] = accum ? dst[j] + acc : acc;
+    if (i < count)
+        nc_reduce_put(i, nc_reduce_sum(i, count, n_chunks, part), cols, ld, off, accum, dst);
 }
 
 /* The same sums, 32 consecutive i a work-item (CPUs: PoCL runs a work-item
@@ -353,13 +362,8 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
     if (i0 >= count)
         return;
     if (i0 + 32 > count) { /* the tail */
-        for (int i = i0; i < count; i++) {
-            float acc = 0.0f;
-            for (int c = 0; c < n_chunks; c++)
-                acc += part[(size_t)c * count + i];
-            size_t j = (size_t)(i / cols) * ld + off + i % cols;
-            dst[j] = accum ? dst[j] + acc : acc;
-        }
+        for (int i = i0; i < count; i++)
+            nc_reduce_put(i, nc_reduce_sum(i, count, n_chunks, part), cols, ld, off, accum, dst);
         return;
     }
     float8 a0 = (float8)(0.0f), a1 = (float8)(0.0f), a2 = (float8)(0.0f), a3 = (float8)(0.0f);
@@ -378,16 +382,8 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
     u.v[1] = a1;
     u.v[2] = a2;
     u.v[3] = a3;
-    if (i0 % cols + 32 <= cols) { /* one row of dst: contiguous */
-        __global float *d = dst + (size_t)(i0 / cols) * ld + off + i0 % cols;
-        for (int l = 0; l < 32; l++)
-            d[l] = accum ? d[l] + u.s[l] : u.s[l];
-    } else
-        for (int l = 0; l < 32; l++) {
-            int i = i0 + l;
-            size_t j = (size_t)(i / cols) * ld + off + i % cols;
-            dst[j] = accum ? dst[j] + u.s[l] : u.s[l];
-        }
+    for (int l = 0; l < 32; l++)
+        nc_reduce_put(i0 + l, u.s[l], cols, ld, off, accum, dst);
 }
 
 /* The whole small MLP in one kernel each way (every width <= 64): one

@@ -21,7 +21,8 @@ typedef struct {
     size_t wg_fused; /* of the fused small-MLP kernels (16 rows per work-item); 0: the
                         device takes the layer-by-layer GEMMs instead */
     size_t wg2d[2]; /* work-group size of the GEMM kernels */
-    int kchunk;     /* batch rows per weight-gradient partial sum */
+    int kchunk;     /* batch rows per weight-gradient partial sum, at most (wide layers take fewer:
+                       dw_chunk, cl_backend.c) */
     int hash_run;   /* consecutive samples per work-item of the hash backward (summed privately
                        while they share a cell; 1: one work-item per sample) */
     int hash_fwd8;  /* 1: the hash forward for 2 features as hash_fwd8 (8 points a work-item, in
