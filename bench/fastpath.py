@@ -70,6 +70,9 @@ def per_sample(cfg, table_floats, samples_per_step):
     vin = cfg["feat_dim"] + sh
     layers += [(vin, VW)] + [(VW, VW)] * (cfg["view_depth"] - 1) + [(VW, 3)]
     mac = sum(a * b for a, b in layers)
+    # the backward's input gradients: the hash features' always, the view encoding's only when cameras are
+    # refined (the first colour layer's sh x VW products are skipped otherwise)
+    mac_bwd = mac - (0 if cfg.get("refine_cams") else sh * VW)
     acts = sum(b for _, b in layers)             # every layer's output, kept for the backward
     per_step_table = table_floats / samples_per_step
     work = {
@@ -82,7 +85,7 @@ def per_sample(cfg, table_floats, samples_per_step):
         "hash_bwd_finish": {"flops": per_step_table, "bytes": 12 * per_step_table},
         "hash_zero": {"flops": 0, "bytes": 8 * per_step_table},
         "mlp_fused_fwd": {"flops": 2 * mac, "bytes": 4 * (L * F + sh + acts)},
-        "mlp_fused_bwd": {"flops": 2 * mac, "bytes": 4 * (2 * acts + L * F)},
+        "mlp_fused_bwd": {"flops": 2 * mac_bwd, "bytes": 4 * (2 * acts + L * F)},
         "linear_dw_partial": {"flops": 2 * mac, "bytes": 4 * (2 * acts + L * F + sh)},
         # the backward's compaction: every saved activation, the encodings, t and delta, read and written
         "gather_rows": {"flops": 0, "bytes": 8 * (acts + L * F + sh + 2)},

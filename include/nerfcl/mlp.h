@@ -68,6 +68,11 @@ typedef struct nc_mlp {
     nc_buf *dact[NC_MLP_MAX_LAYERS]; /* gradients of layer outputs (then dz) */
     nc_buf *dinput[NC_MLP_MAX_INPUTS];
     int want_input_grads;
+    /* which of dinput[] backward writes (bit s: input s), all of them after
+     * create when wanted; the caller may clear bits between calls for the
+     * inputs whose gradient it will not read (the view encoding's, when no
+     * camera is refined), so their dx is not computed */
+    unsigned input_grads;
     /* the one-kernel forward (backend.h, 4b) when every width is <= 64 and
      * the backend has it ($NERFCL_NO_FUSED=1: layer by layer) */
     int fused;
@@ -87,7 +92,7 @@ nc_buf *nc_mlp_output(nc_mlp *m, int k);
 /* The caller writes the gradient of output k here before backward. */
 nc_buf *nc_mlp_output_grad(nc_mlp *m, int k);
 /* Backward after forward on the same inputs: grads (+)= dL/dparams (accum),
- * and dinput[] when asked for at creation. */
+ * and dinput[s] for the bits s of m->input_grads. */
 nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum);
 /* After a forward: keep rows[0..n_rows) of every saved activation, in that
  * order (backend.h, 5b), for a backward over those rows.  The gradient

@@ -264,6 +264,7 @@ nc_status nc_mlp_create(nc_backend *be, const nc_mlp_desc *d, int max_batch, uin
     m->be = be;
     m->max_batch = max_batch;
     m->want_input_grads = want_input_grads;
+    m->input_grads = want_input_grads ? (1u << d->n_inputs) - 1u : 0u;
     /* a fixed 1 KiB alignment keeps the blob layout (and so checkpoints) the
      * same on every backend; a device that needs more gets its own layout */
     size_t al = (be->view_align > 1024 ? be->view_align : 1024) / sizeof(float), off = 0;
@@ -405,8 +406,9 @@ static nc_status backward_fused(nc_mlp *m, nc_buf *const *inputs, int n, int acc
     }
     for (int k = 0; k < d->n_outputs; k++)
         a.out_mask |= 1 << d->outputs[k];
-    for (int s = 0; s < d->n_inputs && m->want_input_grads; s++)
-        a.gx[s] = m->dinput[s];
+    for (int s = 0; s < d->n_inputs; s++)
+        if (m->want_input_grads && (m->input_grads >> s & 1u))
+            a.gx[s] = m->dinput[s];
     NC_CHECK(m->be->mlp_fused_bwd(m->be, &p, &a));
     for (int j = 0; j < d->n_layers; j++) {
         nc_linear_params lp = layer_params(m, j, n);
@@ -440,7 +442,7 @@ nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
                 continue;
             if (s >= d->n_inputs)
                 dx[k] = m->dact[s - d->n_inputs];
-            else if (m->want_input_grads)
+            else if (m->want_input_grads && (m->input_grads >> s & 1u))
                 dx[k] = m->dinput[s];
             if (dx[k]) {
                 acc[k] = written[s];
