@@ -435,6 +435,7 @@ typedef union {
 #define NC_L4x4(X) X(0, 0) X(0, 1) X(0, 2) X(0, 3) X(1, 0) X(1, 1) X(1, 2) X(1, 3) \
     X(2, 0) X(2, 1) X(2, 2) X(2, 3) X(3, 0) X(3, 1) X(3, 2) X(3, 3)
 #define NC_L4x2(X) X(0, 0) X(0, 1) X(1, 0) X(1, 1) X(2, 0) X(2, 1) X(3, 0) X(3, 1)
+#define NC_L8x1(X) X(0, 0) X(1, 0) X(2, 0) X(3, 0) X(4, 0) X(5, 0) X(6, 0) X(7, 0)
 #define NC_L2x4(X) X(0, 0) X(0, 1) X(0, 2) X(0, 3) X(1, 0) X(1, 1) X(1, 2) X(1, 3)
 #define NC_V1(X) X(0)
 #define NC_V2(X) X(0) X(1)
@@ -524,7 +525,7 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
             nc_putv(y + (size_t)(r0 + rb + r) * out + cb + NC_VW * v, out - cb - NC_VW * v, v_); \
     }
 #define NC_FW_BLOCK(R, CW, LIST, WLIST)                                        \
-    for (int cb = 0; cb < outp; cb += CW)                                      \
+    for (int cb = 0; cb < out; cb += CW)                                       \
         for (int rb = 0; rb < 16; rb += R) {                                   \
             LIST(NC_FW_INIT)                                                   \
             int koff = 0;                                                      \
@@ -577,7 +578,9 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
         else
             NC_FW_BLOCK(4, 64, NC_L4x4, NC_V4)
 #else
-        if (outp == 16)
+        if (out <= 8) /* one 8-wide vector: half the products of a 16-wide block (sigma, rgb) */
+            NC_FW_BLOCK(8, 8, NC_L8x1, NC_V1)
+        else if (outp == 16)
             NC_FW_BLOCK(4, 16, NC_L4x2, NC_V2)
         else
             NC_FW_BLOCK(2, 32, NC_L2x4, NC_V4)
