@@ -271,6 +271,38 @@ __kernel void linear_dx(int n, int ks, int nout, int accum, int eact,
 #undef GRAD
 }
 
+/* the bias sums' 8 vectors (v: outputs og + 8 v ..): whole, or only the
+ * vectors and lanes below rem */
+#define NC_V8(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#define NC_DB_INIT(v) float8 db##v = (float8)(0.0f);
+#define NC_DB_ADD(v) db##v += vload8(v, dr);
+#define NC_DB_ADDM(v)                                                          \
+    if (8 * v < rem)                                                           \
+        db##v += 8 * v + 8 <= rem ? vload8(v, dr) : nc_load8m(dr + 8 * v, rem - 8 * v);
+#define NC_DB_STORE(v)                                                         \
+    if (8 * v < rem)                                                           \
+        nc_store8m(dst + 8 * v, min(rem - 8 * v, 8), db##v);
+inline float8 nc_load8m(__global const float *p, int m)
+{
+    union {
+        float8 v;
+        float s[8];
+    } u;
+    for (int l = 0; l < 8; l++)
+        u.s[l] = l < m ? p[l] : 0.0f;
+    return u.v;
+}
+inline void nc_store8m(__global float *p, int m, float8 v)
+{
+    union {
+        float8 v;
+        float s[8];
+    } u;
+    u.v = v;
+    for (int l = 0; l < m; l++)
+        p[l] = u.s[l];
+}
+
 /* Weight gradients split over the batch: chunk c (dim 2) of chunk rows
  * writes its partial sum to p[c][o][k]; linear_reduce then adds the chunks in
  * order, so the result is deterministic and the chunk's rows of dz and x stay
@@ -307,25 +339,30 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
     NC_REP(STORE, _, _)
 #undef STORE
 #undef SAME
-    /* the bias gradient's partial sums, rows in order, while the chunk's dz
-     * is in cache (dbpart[ch][o]; linear_reduce adds the chunks in order) */
-    /* The NC_TM sums run side by side (named variables, each over the rows
-     * in order: the same sums as one output at a time, whose single chain
-     * of dependent adds cost these work-items several times their GEMM) */
-    if (dbpart && c0 == 0) {
-#define BINIT(m, _a, _b) float bs_##m = 0.0f; int bo_##m = min(o0 + m, nout - 1);
-        NC_REP(BINIT, _, _)
-#undef BINIT
-        for (int r = 0; r < rows; r++) {
-            __global const float *dr = dzc + (size_t)r * nout;
-#define BADD(m, _a, _b) bs_##m += dr[bo_##m];
-            NC_REP(BADD, _, _)
-#undef BADD
+    /* the bias gradient's partial sums (dbpart[ch][o]; linear_reduce adds
+     * the chunks in order), all of the chunk's outputs in one work-item:
+     * 8 outputs a vector and 8 vectors side by side, each lane over the
+     * rows in order (the same sums as one output at a time, whose single
+     * chain of dependent adds, repeated in every block of rows of o, cost
+     * as much as a block's GEMM) */
+    if (dbpart && c0 == 0 && o0 == 0)
+        for (int og = 0; og < nout; og += 64) {
+            int rem = nout - og;
+            NC_V8(NC_DB_INIT)
+            if (rem >= 64) {
+                for (int r = 0; r < rows; r++) {
+                    __global const float *dr = dzc + (size_t)r * nout + og;
+                    NC_V8(NC_DB_ADD)
+                }
+            } else {
+                for (int r = 0; r < rows; r++) {
+                    __global const float *dr = dzc + (size_t)r * nout + og;
+                    NC_V8(NC_DB_ADDM)
+                }
+            }
+            __global float *dst = dbpart + (size_t)ch * nout + og;
+            NC_V8(NC_DB_STORE)
         }
-#define BSTORE(m, _a, _b) if (o0 + m < nout) dbpart[(size_t)ch * nout + o0 + m] = bs_##m;
-        NC_REP(BSTORE, _, _)
-#undef BSTORE
-    }
 }
 
 /* output i's sum, chunks in order, into dst[i / cols * ld + off + i % cols] (added with accum) */
