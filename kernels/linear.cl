@@ -340,29 +340,29 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
 #undef STORE
 #undef SAME
     /* the bias gradient's partial sums (dbpart[ch][o]; linear_reduce adds
-     * the chunks in order), all of the chunk's outputs in one work-item:
-     * 8 outputs a vector and 8 vectors side by side, each lane over the
-     * rows in order (the same sums as one output at a time, whose single
-     * chain of dependent adds, repeated in every block of rows of o, cost
-     * as much as a block's GEMM) */
-    if (dbpart && c0 == 0 && o0 == 0)
-        for (int og = 0; og < nout; og += 64) {
-            int rem = nout - og;
-            NC_V8(NC_DB_INIT)
-            if (rem >= 64) {
-                for (int r = 0; r < rows; r++) {
-                    __global const float *dr = dzc + (size_t)r * nout + og;
-                    NC_V8(NC_DB_ADD)
-                }
-            } else {
-                for (int r = 0; r < rows; r++) {
-                    __global const float *dr = dzc + (size_t)r * nout + og;
-                    NC_V8(NC_DB_ADDM)
-                }
+     * the chunks in order), 64 outputs a work-item (the first column
+     * block's work-items of the first nout / 64 row blocks, so no work-item
+     * walks the chunk more than once): 8 outputs a vector and 8 vectors side
+     * by side, each lane over the rows in order (the same sums as one output
+     * at a time, whose single chain of dependent adds, repeated in every
+     * block of rows of o, cost as much as a block's GEMM) */
+    int og = get_global_id(1) * 64, rem = nout - og;
+    if (dbpart && c0 == 0 && rem > 0) {
+        NC_V8(NC_DB_INIT)
+        if (rem >= 64) {
+            for (int r = 0; r < rows; r++) {
+                __global const float *dr = dzc + (size_t)r * nout + og;
+                NC_V8(NC_DB_ADD)
             }
-            __global float *dst = dbpart + (size_t)ch * nout + og;
-            NC_V8(NC_DB_STORE)
+        } else {
+            for (int r = 0; r < rows; r++) {
+                __global const float *dr = dzc + (size_t)r * nout + og;
+                NC_V8(NC_DB_ADDM)
+            }
         }
+        __global float *dst = dbpart + (size_t)ch * nout + og;
+        NC_V8(NC_DB_STORE)
+    }
 }
 
 /* output i's sum, chunks in order, into dst[i / cols * ld + off + i % cols] (added with accum) */
