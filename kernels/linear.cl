@@ -59,6 +59,30 @@ inline void store_row(__global float *p, int c0, int ncols, vt v, int accum)
     }
 }
 
+/* m (fewer than NC_VW: the lanes past it dropped; <= 0: none) floats of v at p */
+inline void nc_putv(__global float *p, int m, vt v)
+{
+    if (m >= NC_VW) {
+        VSTORE(v, 0, p);
+        return;
+    }
+    vt_u u;
+    u.v = v;
+    for (int l = 0; l < m; l++)
+        p[l] = u.s[l];
+}
+
+/* m floats from p, zero past them */
+inline vt nc_getv(__global const float *p, int m)
+{
+    if (m >= NC_VW)
+        return VLOAD(0, p);
+    vt_u u;
+    for (int l = 0; l < NC_VW; l++)
+        u.s[l] = l < m ? p[l] : 0.0f;
+    return u.v;
+}
+
 /* nc_act and nc_act_grad on a whole vector (the same cases, NaN kept):
  * nc_act8/16, nc_act_grad8/16, and nc_actv / nc_act_gradv on vt */
 #define NC_DEF_ACT(T, S)                                                       \
@@ -271,37 +295,15 @@ __kernel void linear_dx(int n, int ks, int nout, int accum, int eact,
 #undef GRAD
 }
 
-/* the bias sums' 8 vectors (v: outputs og + 8 v ..): whole, or only the
- * vectors and lanes below rem */
+/* the bias sums' 8 vectors (v: outputs og + NC_VW v ..), whole or only
+ * those and the lanes below rem */
 #define NC_V8(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
-#define NC_DB_INIT(v) float8 db##v = (float8)(0.0f);
-#define NC_DB_ADD(v) db##v += vload8(v, dr);
+#define NC_DB_INIT(v) vt db##v = (vt)(0.0f);
+#define NC_DB_ADD(v) db##v += VLOAD(v, dr);
 #define NC_DB_ADDM(v)                                                          \
-    if (8 * v < rem)                                                           \
-        db##v += 8 * v + 8 <= rem ? vload8(v, dr) : nc_load8m(dr + 8 * v, rem - 8 * v);
-#define NC_DB_STORE(v)                                                         \
-    if (8 * v < rem)                                                           \
-        nc_store8m(dst + 8 * v, min(rem - 8 * v, 8), db##v);
-inline float8 nc_load8m(__global const float *p, int m)
-{
-    union {
-        float8 v;
-        float s[8];
-    } u;
-    for (int l = 0; l < 8; l++)
-        u.s[l] = l < m ? p[l] : 0.0f;
-    return u.v;
-}
-inline void nc_store8m(__global float *p, int m, float8 v)
-{
-    union {
-        float8 v;
-        float s[8];
-    } u;
-    u.v = v;
-    for (int l = 0; l < m; l++)
-        p[l] = u.s[l];
-}
+    if (NC_VW * v < rem)                                                       \
+        db##v += nc_getv(dr + NC_VW * v, rem - NC_VW * v);
+#define NC_DB_STORE(v) nc_putv(dst + NC_VW * v, rem - NC_VW * v, db##v);
 
 /* Weight gradients split over the batch: chunk c (dim 2) of chunk rows
  * writes its partial sum to p[c][o][k]; linear_reduce then adds the chunks in
@@ -340,16 +342,16 @@ __kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global con
 #undef STORE
 #undef SAME
     /* the bias gradient's partial sums (dbpart[ch][o]; linear_reduce adds
-     * the chunks in order), 64 outputs a work-item (the first column
-     * block's work-items of the first nout / 64 row blocks, so no work-item
-     * walks the chunk more than once): 8 outputs a vector and 8 vectors side
-     * by side, each lane over the rows in order (the same sums as one output
+     * the chunks in order), 8 vectors of outputs a work-item (64 outputs
+     * with 8-wide vectors; the first column block's work-items of the first
+     * row blocks, so no work-item walks the chunk more than once), side by
+     * side, each lane over the rows in order (the same sums as one output
      * at a time, whose single chain of dependent adds, repeated in every
      * block of rows of o, cost as much as a block's GEMM) */
-    int og = get_global_id(1) * 64, rem = nout - og;
+    int og = get_global_id(1) * 8 * NC_VW, rem = nout - og;
     if (dbpart && c0 == 0 && rem > 0) {
         NC_V8(NC_DB_INIT)
-        if (rem >= 64) {
+        if (rem >= 8 * NC_VW) {
             for (int r = 0; r < rows; r++) {
                 __global const float *dr = dzc + (size_t)r * nout + og;
                 NC_V8(NC_DB_ADD)
@@ -458,11 +460,6 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
 #define NC_FUSED_IN 64
 #define NC_ROWP (NC_FUSED_ROW + 32) /* a private row; the last layer's padding lanes (up to 31) land past its end */
 
-typedef union {
-    vt v;
-    float s[NC_VW];
-} nc_fvu;
-
 /* accumulator lists (row r, vector v) of 16 (NC_VW 16) or 8 (NC_VW 8)
  * vectors: as many as the registers hold beside a few weight vectors */
 #define NC_L16x1(X) X(0, 0) X(1, 0) X(2, 0) X(3, 0) X(4, 0) X(5, 0) X(6, 0) X(7, 0) \
@@ -478,30 +475,6 @@ typedef union {
 #define NC_V2(X) X(0) X(1)
 #define NC_V4(X) X(0) X(1) X(2) X(3)
 
-/* m (fewer than NC_VW: the lanes past it dropped; <= 0: none) floats of v at p */
-inline void nc_putv(__global float *p, int m, vt v)
-{
-    if (m >= NC_VW) {
-        VSTORE(v, 0, p);
-        return;
-    }
-    nc_fvu u;
-    u.v = v;
-    for (int l = 0; l < m; l++)
-        p[l] = u.s[l];
-}
-
-/* m floats from p, zero past them */
-inline vt nc_getv(__global const float *p, int m)
-{
-    if (m >= NC_VW)
-        return VLOAD(0, p);
-    nc_fvu u;
-    for (int l = 0; l < NC_VW; l++)
-        u.s[l] = l < m ? p[l] : 0.0f;
-    return u.v;
-}
-
 /* p[0..m) += v's lanes (a source's gradient ends where it does) */
 inline void nc_addv(float *p, int m, vt v)
 {
@@ -509,7 +482,7 @@ inline void nc_addv(float *p, int m, vt v)
         VSTORE(VLOAD(0, p) + v, 0, p);
         return;
     }
-    nc_fvu u;
+    vt_u u;
     u.v = v;
     for (int l = 0; l < m; l++)
         p[l] += u.s[l];

@@ -68,10 +68,11 @@ typedef struct nc_mlp {
     nc_buf *dact[NC_MLP_MAX_LAYERS]; /* gradients of layer outputs (then dz) */
     nc_buf *dinput[NC_MLP_MAX_INPUTS];
     int want_input_grads;
-    /* which of dinput[] backward writes (bit s: input s), all of them after
-     * create when wanted; the caller may clear bits between calls for the
-     * inputs whose gradient it will not read (the view encoding's, when no
-     * camera is refined), so their dx is not computed */
+    /* which of dinput[] backward writes (bit s: input s; a bit for a
+     * buffer not allocated at create is ignored), all of them after create
+     * when wanted; the caller may clear bits between calls for the inputs
+     * whose gradient it will not read (the view encoding's, when no camera
+     * is refined), so their dx is not computed */
     unsigned input_grads;
     /* the one-kernel forward (backend.h, 4b) when every width is <= 64 and
      * the backend has it ($NERFCL_NO_FUSED=1: layer by layer) */

@@ -407,8 +407,8 @@ static nc_status backward_fused(nc_mlp *m, nc_buf *const *inputs, int n, int acc
     for (int k = 0; k < d->n_outputs; k++)
         a.out_mask |= 1 << d->outputs[k];
     for (int s = 0; s < d->n_inputs; s++)
-        if (m->want_input_grads && (m->input_grads >> s & 1u))
-            a.gx[s] = m->dinput[s];
+        if (m->input_grads >> s & 1u)
+            a.gx[s] = m->dinput[s]; /* NULL unless wanted at create */
     NC_CHECK(m->be->mlp_fused_bwd(m->be, &p, &a));
     for (int j = 0; j < d->n_layers; j++) {
         nc_linear_params lp = layer_params(m, j, n);
@@ -442,7 +442,7 @@ nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
                 continue;
             if (s >= d->n_inputs)
                 dx[k] = m->dact[s - d->n_inputs];
-            else if (m->want_input_grads && (m->input_grads >> s & 1u))
+            else if (m->input_grads >> s & 1u)
                 dx[k] = m->dinput[s];
             if (dx[k]) {
                 acc[k] = written[s];

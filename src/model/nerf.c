@@ -659,8 +659,7 @@ static nc_status net_backward(nc_nerf *n, int k, int rays, int S, nc_buf *bg, in
     nc_buf *in[2] = {t->enc_pos, t->enc_dir};
     /* the position encoding's gradient for a trained encoding or the
      * cameras, the direction encoding's for the cameras only */
-    if (m->want_input_grads)
-        m->input_grads = (n->enc->backward || n->cam_active ? 1u : 0u) | (n->cam_active ? 2u : 0u);
+    m->input_grads = (n->enc->backward || n->cam_active ? 1u : 0u) | (n->cam_active ? 2u : 0u);
     NC_CHECK(nc_mlp_backward(m, in, S, accum));
     if (!n->enc->backward && !n->cam_active)
         return NC_OK;
