@@ -309,32 +309,46 @@ __kernel void linear_dx(int n, int ks, int nout, int accum, int eact,
  * writes its partial sum to p[c][o][k]; linear_reduce then adds the chunks in
  * order, so the result is deterministic and the chunk's rows of dz and x stay
  * in cache while every (o, k) block consumes them.
- * dim 0: blocks of NC_VN * NC_VW columns (k); dim 1: blocks of NC_TM rows (o). */
-__kernel void linear_dw_partial(int n, int ks, int nout, int chunk, __global const float *dz,
+ * dim 0: blocks of NC_VN * NC_VW columns (k); dim 1: blocks of NC_TM rows (o);
+ * a work-group holds blocks of one chunk (the host makes it all of them where
+ * the device allows).  The group walks its chunk in panels of `panel` rows,
+ * every block a panel before any the next (the barrier; each block's sums
+ * still run over the rows in order, so the panel changes no bit): on CPUs,
+ * whose work-items run one after another, a panel's rows stay in the L1
+ * while the chunk's blocks read them, instead of each block streaming the
+ * whole chunk from L2.  No work-item returns early (the barrier): blocks past
+ * the edges (from a padded launch) compute on clamped rows and masked columns
+ * and store nothing. */
+__kernel void linear_dw_partial(int n, int ks, int nout, int chunk, int panel, __global const float *dz,
                                 __global const float *x, __global float *part, __global float *dbpart)
 {
     int c0 = get_global_id(0) * NC_VW * NC_VN, o0 = get_global_id(1) * NC_TM, ch = get_global_id(2);
     int r0 = ch * chunk;
-    if (c0 >= ks || o0 >= nout || r0 >= n)
-        return;
-    int rows = min(chunk, n - r0);
+    int rows = max(0, min(chunk, n - r0));
     NC_REP(NC_ACC_INIT, (vt)(0.0f), (vt)(0.0f))
-    __global const float *dzc = dz + (size_t)r0 * nout, *xc = x + (size_t)r0 * ks;
-#define BX(r) (xc + (size_t)(r) * ks)
-    if (o0 + NC_TM <= nout) { /* a full block: dz's NC_TM values of row r at constant offsets */
-        __global const float *dzo = dzc + o0;
+    __global const float *dzc = dz + (size_t)r0 * nout;
+    for (int p0 = 0; p0 < rows; p0 += panel) {
+        int pr = min(panel, rows - p0);
+        __global const float *dzp = dzc + (size_t)p0 * nout, *xp = x + (size_t)(r0 + p0) * ks;
+#define BX(r) (xp + (size_t)(r) * ks)
+        if (o0 + NC_TM <= nout) { /* a full block: dz's NC_TM values of row r at constant offsets */
+            __global const float *dzo = dzp + o0;
 #define AZ(m, r) dzo[(size_t)(r) * nout + m]
-        GEMM_LOOP(rows, AZ, BX, ks)
+            GEMM_LOOP(pr, AZ, BX, ks)
 #undef AZ
-    } else { /* the last block: rows past nout repeat the last (not stored) */
+        } else { /* the last block (or past it): rows past nout repeat the last (not stored) */
 #define ROWS(m, _a, _b) int orow_##m = min(o0 + m, nout - 1);
-        NC_REP(ROWS, _, _)
+            NC_REP(ROWS, _, _)
 #undef ROWS
-#define AZ(m, r) dzc[(size_t)(r) * nout + orow_##m]
-        GEMM_LOOP(rows, AZ, BX, ks)
+#define AZ(m, r) dzp[(size_t)(r) * nout + orow_##m]
+            GEMM_LOOP(pr, AZ, BX, ks)
 #undef AZ
-    }
+        }
 #undef BX
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (c0 >= ks || o0 >= nout || rows == 0)
+        return;
     __global float *pc = part + (size_t)ch * nout * ks;
 #define SAME(v, c, m) (v)
 #define STORE(m, _a, _b) NC_STORE_IF(m, pc, ks, o0, nout, SAME, 0)

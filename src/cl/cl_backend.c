@@ -222,25 +222,13 @@ static nc_status kargs(nc_backend *be, cl_kernel k, const char *name, const char
 /* Work-group size: the tunable, capped by what the kernel allows (queried). */
 /* wg1d: a 1D kernel's work-group size when the tests do not override it
  * (0: the device's tunable) */
-static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
-                               const size_t *items, size_t wg1d)
+/* launch k over items (rounded up to whole work-groups of local), timed
+ * into the kernel's profile when profiling */
+static nc_status launch_local(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
+                              const size_t *items, const size_t *local)
 {
     clb *b = CLB(be);
-    size_t kmax = 0;
-    clGetKernelWorkGroupInfo(k, b->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
-    size_t local[3] = {1, 1, 1}, global[3];
-    if (dims == 1) {
-        local[0] = b->wg_override ? b->wg_override : wg1d ? wg1d : b->cl->tun.wg1d;
-    } else {
-        local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
-        local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
-    }
-    while (kmax && local[0] * local[1] > kmax) {
-        if (local[1] > 1)
-            local[1] /= 2;
-        else
-            local[0] /= 2;
-    }
+    size_t global[3];
     for (cl_uint d = 0; d < dims; d++) {
         if (items[d] == 0)
             return NC_OK;
@@ -263,6 +251,34 @@ static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl
             }
     }
     return NC_OK;
+}
+
+static size_t kernel_wg_max(nc_backend *be, cl_kernel k)
+{
+    size_t kmax = 0;
+    clGetKernelWorkGroupInfo(k, CLB(be)->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
+    return kmax;
+}
+
+static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
+                               const size_t *items, size_t wg1d)
+{
+    clb *b = CLB(be);
+    size_t kmax = kernel_wg_max(be, k);
+    size_t local[3] = {1, 1, 1};
+    if (dims == 1) {
+        local[0] = b->wg_override ? b->wg_override : wg1d ? wg1d : b->cl->tun.wg1d;
+    } else {
+        local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
+        local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
+    }
+    while (kmax && local[0] * local[1] > kmax) {
+        if (local[1] > 1)
+            local[1] /= 2;
+        else
+            local[0] /= 2;
+    }
+    return launch_local(be, k, name, dims, items, local);
 }
 
 static nc_status run_kernel(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
@@ -518,6 +534,15 @@ static nc_status reduce_into(nc_backend *be, int count, int cols, int ld, int of
  * 8.14 / 8.03 s at 1024, two alternations; the fast preset's layers, 64 wide
  * at most, keep 1024.) */
 #define NC_DW_CHUNK_BYTES (512 * 1024)
+/* The rows of a chunk that all its blocks read before any reads the next
+ * (linear_dw_partial's panels; no bit depends on it): a block's walk over a
+ * panel touches a cache line of x and one of dz a row, 16 KB for 128 rows,
+ * half of a 32 KB L1d.  (bench_ops linear_bwd 17000,64,0,64,1,4, AMD EPYC
+ * Zen 3, perf's split of the weight gradient's time against dx's: 0.93-0.98
+ * against 1.35-1.36 without panels, three alternations; 64 and 256 rows
+ * about the same as 128, the whole chunk of 1024 as without; the paper's
+ * 256-wide layers, 256-row chunks, the same with and without.) */
+#define NC_DW_PANEL_ROWS 128
 static int dw_chunk(int kchunk, int ks, int out)
 {
     int chunk = kchunk;
@@ -538,10 +563,16 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
         NC_CHECK(scratch(be, &CLB(be)->partb, (size_t)n_chunks * p->out * sizeof(float)));
     {
         KERNEL("linear", "linear_dw_partial");
-        NC_CHECK(kargs(be, k, kname_, "iiiibbbb", p->n, ks, p->out, chunk, dz, x, CLB(be)->part,
-                       db ? CLB(be)->partb : NULL));
+        NC_CHECK(kargs(be, k, kname_, "iiiiibbbb", p->n, ks, p->out, chunk, NC_DW_PANEL_ROWS, dz, x,
+                       CLB(be)->part, db ? CLB(be)->partb : NULL));
+        /* a work-group: the chunk's blocks, or as many rows of them as the device takes */
         size_t it[3] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
-        NC_CHECK(run_kernel(be, k, kname_, 3, it));
+        size_t kmax = kernel_wg_max(be, k), local[3] = {it[0], it[1], 1};
+        if (kmax && local[0] > kmax)
+            local[0] = kmax;
+        if (kmax && local[0] * local[1] > kmax)
+            local[1] = kmax / local[0];
+        NC_CHECK(launch_local(be, k, kname_, 3, it, local));
     }
     NC_CHECK(reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, CLB(be)->part, dw));
     return db ? reduce_into(be, p->out, p->out, p->out, 0, n_chunks, accum, CLB(be)->partb, db) : NC_OK;
