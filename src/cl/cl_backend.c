@@ -219,9 +219,6 @@ static nc_status kargs(nc_backend *be, cl_kernel k, const char *name, const char
     return NC_OK;
 }
 
-/* Work-group size: the tunable, capped by what the kernel allows (queried). */
-/* wg1d: a 1D kernel's work-group size when the tests do not override it
- * (0: the device's tunable) */
 /* launch k over items (rounded up to whole work-groups of local), timed
  * into the kernel's profile when profiling */
 static nc_status launch_local(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
@@ -253,18 +250,26 @@ static nc_status launch_local(nc_backend *be, cl_kernel k, const char *name, cl_
     return NC_OK;
 }
 
-static size_t kernel_wg_max(nc_backend *be, cl_kernel k)
+/* local[0..1] halved (the second first) until k allows that many work-items (queried) */
+static void cap_local(nc_backend *be, cl_kernel k, size_t *local)
 {
     size_t kmax = 0;
     clGetKernelWorkGroupInfo(k, CLB(be)->cl->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof kmax, &kmax, NULL);
-    return kmax;
+    while (kmax && local[0] * local[1] > kmax) {
+        if (local[1] > 1)
+            local[1] /= 2;
+        else
+            local[0] /= 2;
+    }
 }
 
+/* Work-group size: the tunable, capped by what the kernel allows.
+ * wg1d: a 1D kernel's work-group size when the tests do not override it
+ * (0: the device's tunable) */
 static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl_uint dims,
                                const size_t *items, size_t wg1d)
 {
     clb *b = CLB(be);
-    size_t kmax = kernel_wg_max(be, k);
     size_t local[3] = {1, 1, 1};
     if (dims == 1) {
         local[0] = b->wg_override ? b->wg_override : wg1d ? wg1d : b->cl->tun.wg1d;
@@ -272,12 +277,7 @@ static nc_status run_kernel_wg(nc_backend *be, cl_kernel k, const char *name, cl
         local[0] = b->wg_override ? b->wg_override : b->cl->tun.wg2d[0];
         local[1] = b->wg_override ? 1 : b->cl->tun.wg2d[1];
     }
-    while (kmax && local[0] * local[1] > kmax) {
-        if (local[1] > 1)
-            local[1] /= 2;
-        else
-            local[0] /= 2;
-    }
+    cap_local(be, k, local);
     return launch_local(be, k, name, dims, items, local);
 }
 
@@ -567,11 +567,8 @@ static nc_status gemm_dw(nc_backend *be, const nc_linear_params *p, nc_buf *dz, 
                        CLB(be)->part, db ? CLB(be)->partb : NULL));
         /* a work-group: the chunk's blocks, or as many rows of them as the device takes */
         size_t it[3] = {cdiv((size_t)ks, (size_t)(t->VW * t->VN)), cdiv((size_t)p->out, (size_t)t->TM), (size_t)n_chunks};
-        size_t kmax = kernel_wg_max(be, k), local[3] = {it[0], it[1], 1};
-        if (kmax && local[0] > kmax)
-            local[0] = kmax;
-        if (kmax && local[0] * local[1] > kmax)
-            local[1] = kmax / local[0];
+        size_t local[3] = {it[0], it[1], 1};
+        cap_local(be, k, local);
         NC_CHECK(launch_local(be, k, kname_, 3, it, local));
     }
     NC_CHECK(reduce_into(be, p->out * ks, ks, p->k1 + p->k2, koff, n_chunks, accum, CLB(be)->part, dw));
