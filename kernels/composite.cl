@@ -10,21 +10,36 @@ inline float nc_tau(float sigma, float delta)
     return sigma * delta;
 }
 
-__kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t_eps,
+/* state != NULL: the rays' segments continue a composite kept in state, 8
+ * floats a ray: sum of tau, colour (3), acc, depth, alive (1: the next sample
+ * is live), live samples so far; resume = 0 starts every ray afresh.  The
+ * outputs (ray_live: the live samples so far) are the composite up to the
+ * segment's end, as if the segments of the rounds were one ray; a ray dead
+ * on entry adds nothing. */
+__kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t_eps, int resume,
                             __global const int *start, __global const int *count,
                             __global const float *sigma, __global const float *rgb,
                             __global const float *delta, __global const float *t,
                             __global const float *bg, __global float *out_rgb,
                             __global float *out_acc, __global float *out_depth,
-                            __global float *weights, __global int *live)
+                            __global float *weights, __global int *live, __global float *state)
 {
     int r = get_global_id(0);
     if (r >= n_rays)
         return;
     float3 c = (float3)(0.0f);
     float acc = 0.0f, depth = 0.0f, S = 0.0f;
-    int alive = 1;
-    int s0 = start[r], s1 = s0 + count[r], end = s1;
+    int alive = 1, before = 0;
+    __global float *st = state ? state + (size_t)r * 8 : NULL;
+    if (st && resume) {
+        S = st[0];
+        c = (float3)(st[1], st[2], st[3]);
+        acc = st[4];
+        depth = st[5];
+        alive = st[6] != 0.0f;
+        before = (int)st[7];
+    }
+    int s0 = start[r], s1 = s0 + count[r], end = alive ? s1 : s0;
     for (int s = s0; s < s1; s++) {
         float T = exp(-S);
         if (alive && t_eps > 0.0f && T < t_eps) {
@@ -44,7 +59,17 @@ __kernel void composite_fwd(int n_rays, float bg0, float bg1, float bg2, float t
     out_acc[r] = acc;
     out_depth[r] = depth;
     if (live)
-        live[r] = end - s0;
+        live[r] = before + end - s0;
+    if (st) {
+        st[0] = S;
+        st[1] = c.x;
+        st[2] = c.y;
+        st[3] = c.z;
+        st[4] = acc;
+        st[5] = depth;
+        st[6] = alive && !(t_eps > 0.0f && exp(-S) < t_eps) ? 1.0f : 0.0f;
+        st[7] = (float)(before + end - s0);
+    }
 }
 
 __kernel void composite_bwd(int n_rays, float bg0, float bg1, float bg2, float t_eps,

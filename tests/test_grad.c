@@ -599,7 +599,7 @@ static double comp_loss(void *v)
 
 static void test_composite(float t_eps, double sigma_hi)
 {
-    comp_ctx c = {{4, {0.3f, 0.6f, 0.9f}, t_eps}, {0, 1, 9, 29}, {1, 8, 20, 11}, 0, 0, 0, 0, 0, 0, 0, 0, 40};
+    comp_ctx c = {{4, {0.3f, 0.6f, 0.9f}, t_eps, 0}, {0, 1, 9, 29}, {1, 8, 20, 11}, 0, 0, 0, 0, 0, 0, 0, 0, 40};
     size_t S = 40;
     c.sigma = malloc(S * 8); c.rgb = malloc(3 * S * 8); c.delta = malloc(S * 8); c.t = malloc(S * 8);
     c.bg = malloc(12 * 8); c.grgb = malloc(12 * 8); c.gacc = malloc(4 * 8); c.gdep = malloc(4 * 8);

@@ -31,7 +31,7 @@ static void composite_host(nc_backend *be, int n_rays, const int32_t *start, con
                            int S, const float *sigma, const float *rgb, const float *delta, const float *t,
                            float t_eps, comp_out *out /* n_rays entries */)
 {
-    nc_composite_params p = {n_rays, {0.25f, 0.5f, 0.75f}, t_eps};
+    nc_composite_params p = {n_rays, {0.25f, 0.5f, 0.75f}, t_eps, 0};
     nc_buf *st = th_upload(be, start, 4 * n_rays), *ct = th_upload(be, count, 4 * n_rays);
     nc_buf *sg = th_upload(be, sigma, 4 * S), *c = th_upload(be, rgb, 12 * S);
     nc_buf *dl = th_upload(be, delta, 4 * S), *tt = th_upload(be, t, 4 * S);
@@ -42,7 +42,7 @@ static void composite_host(nc_backend *be, int n_rays, const int32_t *start, con
         g[i] = 1.0f;
     nc_buf *gr = th_upload(be, g, 12 * n_rays), *ds = th_upload(be, NULL, 4 * S), *dc = th_upload(be, NULL, 12 * S);
     free(g);
-    nc_composite_fwd_args fa = {st, ct, sg, c, dl, tt, NULL, orgb, oacc, odep, w, NULL};
+    nc_composite_fwd_args fa = {st, ct, sg, c, dl, tt, NULL, orgb, oacc, odep, w, NULL, NULL};
     nc_composite_bwd_args ba = {st, ct, sg, c, dl, tt, NULL, gr, NULL, NULL, ds, dc};
     if (be->composite_fwd(be, &p, &fa) != NC_OK || be->composite_bwd(be, &p, &ba) != NC_OK) {
         fprintf(stderr, "FATAL: %s\n", nc_last_error());

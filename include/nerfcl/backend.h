@@ -266,11 +266,20 @@ typedef struct {
     int n_rays;
     float bg[3];
     float t_eps;
+    int resume; /* forward with state: 1 continues the rays' composite in state, 0 starts afresh */
 } nc_composite_params;
+/* state (float [n_rays][8], may be NULL): a composite in rounds, each ray's
+ * samples split into segments that follow one another (the trainer's
+ * forward evaluates a segment only while its ray lives).  It holds the sum
+ * of tau, the colour (3), acc, depth, alive (1 while T >= t_eps after the
+ * samples so far) and the live samples so far; each round reads it (resume)
+ * and writes it, and the outputs are the composite so far (ray_live
+ * counting every round's live samples), as if the segments were one ray. */
 typedef struct {
     nc_buf *ray_start, *ray_count, *sigma, *rgb, *delta, *t, *bg;
     nc_buf *out_rgb, *out_acc, *out_depth, *weights;
     nc_buf *ray_live;
+    nc_buf *state;
 } nc_composite_fwd_args;
 /* Gradients of the outputs in, of sigma and the sample colours out.  The
  * backward never divides by (1 - alpha): dL/dtau_k = T_{k+1} v_k - sum_{i>k} w_i v_i. */

@@ -683,10 +683,10 @@ static nc_status cb_composite_fwd(nc_backend *be, const nc_composite_params *p,
                                   const nc_composite_fwd_args *a)
 {
     KERNEL("composite", "composite_fwd");
-    NC_CHECK(kargs(be, k, kname_, "iffffbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
-                   (double)p->bg[2], (double)p->t_eps, a->ray_start, a->ray_count, a->sigma,
+    NC_CHECK(kargs(be, k, kname_, "iffffibbbbbbbbbbbbb", p->n_rays, (double)p->bg[0], (double)p->bg[1],
+                   (double)p->bg[2], (double)p->t_eps, p->resume, a->ray_start, a->ray_count, a->sigma,
                    a->rgb, a->delta, a->t, a->bg, a->out_rgb, a->out_acc, a->out_depth,
-                   a->weights, a->ray_live));
+                   a->weights, a->ray_live, a->state));
     RUN1(p->n_rays);
     return NC_OK;
 }

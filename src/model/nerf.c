@@ -652,7 +652,7 @@ static nc_status net_backward(nc_nerf *n, int k, int rays, int S, nc_buf *bg, in
         }
         return NC_OK;
     }
-    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps, 0};
     nc_composite_bwd_args ca = {start, count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), t->delta, t->t, bg,
                                 t->g_rgb, NULL, NULL, nc_mlp_output_grad(m, 0), nc_mlp_output_grad(m, 1)};
     NC_CHECK(be->composite_bwd(be, &cp, &ca));

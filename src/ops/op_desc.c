@@ -20,6 +20,10 @@ void nc_fill_uniform(float *x, size_t n, uint64_t seed, uint32_t stream, float l
 
 static void *add(nc_op_case *c, const char *name, nc_dtype type, nc_role role, size_t count)
 {
+    if (c->n_t >= NC_CASE_MAX_T) { /* a descriptor's bug, not an input's */
+        fprintf(stderr, "op case: tensor %s past the %d a case holds\n", name, NC_CASE_MAX_T);
+        abort();
+    }
     nc_tensor *t = &c->t[c->n_t++];
     t->name = name;
     t->type = type;
@@ -650,7 +654,7 @@ static size_t composite_inputs(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
     nc_composite_params *p = &c->p.composite;
     int n = s->d[0], max = s->d[1];
-    *p = (nc_composite_params){n, {1.0f, 0.5f, 0.25f}, s->d[3] ? 1e-4f : 0.0f};
+    *p = (nc_composite_params){n, {1.0f, 0.5f, 0.25f}, s->d[3] ? 1e-4f : 0.0f, 0};
     size_t S = packed_layout(c, n, max, s->d[2], seed);
     float *sg = add(c, "sigma", NC_F32, NC_IN, S);
     nc_fill_uniform(sg, S, seed, 1, -5.0f, 30.0f);
@@ -680,13 +684,36 @@ static nc_status comp_fwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
     add(c, "weights", NC_F32, NC_OUT, S);
     tol(c, 1e-5, 1e-4, 1e-10);
     add(c, "ray_live", NC_I32, NC_OUT, n);
+    if (s->d[5] > 0) { /* in two rounds: each ray's first d5 samples, then the rest (rays dead or not) */
+        const int32_t *st = c->t[0].host, *ct = c->t[1].host;
+        int32_t *c1 = add(c, "count1", NC_I32, NC_IN, n);
+        int32_t *s2 = add(c, "start2", NC_I32, NC_IN, n), *c2 = add(c, "count2", NC_I32, NC_IN, n);
+        for (size_t r = 0; r < n; r++) {
+            int k = ct[r] < s->d[5] ? ct[r] : s->d[5];
+            c1[r] = k;
+            s2[r] = st[r] + k;
+            c2[r] = ct[r] - k;
+        }
+        add(c, "state", NC_F32, NC_OUT, 8 * n);
+        tol(c, 1e-4, 1e-4, 1e-10);
+    }
     return NC_OK;
 }
 static nc_status comp_fwd_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 {
     nc_composite_fwd_args a = {b[0], b[1], b[2], b[3], b[4], b[5], c->shape.d[4] ? b[6] : NULL,
-                               b[7], b[8], b[9], b[10], b[11]};
-    return be->composite_fwd(be, &c->p.composite, &a);
+                               b[7], b[8], b[9], b[10], b[11], NULL};
+    if (c->shape.d[5] <= 0)
+        return be->composite_fwd(be, &c->p.composite, &a);
+    nc_composite_params p = c->p.composite;
+    a.state = b[15];
+    for (int round = 0; round < 2; round++) { /* round 0: ray_start, count1; round 1: start2, count2 */
+        a.ray_start = round ? b[13] : b[0];
+        a.ray_count = b[12 + 2 * round];
+        p.resume = round;
+        NC_CHECK(be->composite_fwd(be, &p, &a));
+    }
+    return NC_OK;
 }
 static nc_status comp_bwd_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
 {
@@ -715,8 +742,11 @@ static double comp_bytes(const nc_shape *s) { return 24.0 * s->d[0] * s->d[1]; }
     {{{1, 1, 0, 0, 0, 0}}, {{7, 64, 1, 0, 1, 0}}, {{93, 7, 0, 1, 0, 1}}, {{93, 64, 1, 1, 1, 0}}, \
      {{93, 192, 0, 1, 0, 0}}, {{5, 1024, 0, 0, 1, 0}}, {{65536, 256, 0, 0, 0, 0}}}
 static const nc_op_desc op_composite_fwd = {
-    "composite_fwd", "n_rays, max samples, variable counts, early stop, bg buffer, -", 7,
-    COMP_SHAPES, {{65536, 192, 0, 0, 0, 0}}, comp_fwd_setup, comp_fwd_run, comp_flops, comp_bytes};
+    "composite_fwd", "n_rays, max samples, variable counts, early stop, bg buffer, in two rounds split after "
+    "this many samples (0: one)", 10,
+    {{{1, 1, 0, 0, 0, 0}}, {{7, 64, 1, 0, 1, 0}}, {{93, 7, 0, 1, 0, 0}}, {{93, 64, 1, 1, 1, 0}},
+     {{93, 192, 0, 1, 0, 0}}, {{5, 1024, 0, 0, 1, 0}}, {{65536, 256, 0, 0, 0, 0}}, {{93, 64, 1, 1, 1, 9}},
+     {{1000, 192, 1, 1, 0, 24}}, {{7, 64, 1, 0, 0, 1}}}, {{65536, 192, 0, 0, 0, 0}}, comp_fwd_setup, comp_fwd_run, comp_flops, comp_bytes};
 static const nc_op_desc op_composite_bwd = {
     "composite_bwd", "n_rays, max samples, variable counts, early stop, bg buffer, no acc/depth grads", 7,
     COMP_SHAPES, {{65536, 192, 0, 0, 0, 0}}, comp_bwd_setup, comp_bwd_run, comp_flops, comp_bytes};

@@ -855,6 +855,60 @@ void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const
     free(dead);
 }
 
+/* The composite continued over one segment of each ray (backend.h, state):
+ * the ray so far is state[8 r ..] = {sum of tau, colour (3), acc, depth,
+ * alive, live samples}; each of the segment's samples from the definitions
+ * (T_i = exp(-sum of the taus before it), dead from the first T_i < t_eps on). */
+void ref_composite_fwd_state(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                             const double *sigma, const double *rgb, const double *delta, const double *t,
+                             const double *bg, double *out_rgb, double *out_acc, double *out_depth,
+                             double *weights, int32_t *live, double *state)
+{
+    for (int r = 0; r < p->n_rays; r++) {
+        double *st = state + (size_t)r * 8;
+        double sum = 0.0, col[3] = {0.0, 0.0, 0.0}, acc = 0.0, depth = 0.0, n_live = 0.0;
+        int alive = 1;
+        if (p->resume) {
+            sum = st[0];
+            for (int ch = 0; ch < 3; ch++)
+                col[ch] = st[1 + ch];
+            acc = st[4];
+            depth = st[5];
+            alive = st[6] != 0.0;
+            n_live = st[7];
+        }
+        for (int i = 0; i < count[r]; i++) {
+            size_t s = (size_t)start[r] + (size_t)i;
+            double T = exp(-sum), tau = tau_of(sigma[s], delta[s]);
+            if (p->t_eps > 0 && T < p->t_eps)
+                alive = 0;
+            double w = alive ? T * -expm1(-tau) : 0.0;
+            weights[s] = w;
+            n_live += alive;
+            acc += w;
+            depth += w * t[s];
+            for (int ch = 0; ch < 3; ch++)
+                col[ch] += w * rgb[3 * s + ch];
+            sum += tau;
+        }
+        double tmp[3];
+        const double *b = bg_of(p, bg, r, tmp);
+        for (int ch = 0; ch < 3; ch++)
+            out_rgb[(size_t)r * 3 + ch] = col[ch] + (1.0 - acc) * b[ch];
+        out_acc[r] = acc;
+        out_depth[r] = depth;
+        if (live)
+            live[r] = (int32_t)n_live;
+        st[0] = sum;
+        for (int ch = 0; ch < 3; ch++)
+            st[1 + ch] = col[ch];
+        st[4] = acc;
+        st[5] = depth;
+        st[6] = alive && !(p->t_eps > 0 && exp(-sum) < p->t_eps);
+        st[7] = n_live;
+    }
+}
+
 void ref_gather_rows(const nc_gather_rows_params *p, const int32_t *rows, const double *src, double *dst)
 {
     for (int i = 0; i < p->n_rows; i++)

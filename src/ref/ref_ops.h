@@ -53,6 +53,10 @@ void ref_composite_fwd(const nc_composite_params *p, const int32_t *start, const
                        const double *sigma, const double *rgb, const double *delta,
                        const double *t, const double *bg, double *out_rgb, double *out_acc,
                        double *out_depth, double *weights, int32_t *live);
+void ref_composite_fwd_state(const nc_composite_params *p, const int32_t *start, const int32_t *count,
+                             const double *sigma, const double *rgb, const double *delta, const double *t,
+                             const double *bg, double *out_rgb, double *out_acc, double *out_depth,
+                             double *weights, int32_t *live, double *state);
 /* backend.h, 5b */
 void ref_gather_rows(const nc_gather_rows_params *p, const int32_t *rows, const double *src, double *dst);
 void ref_composite_bwd(const nc_composite_params *p, const int32_t *start, const int32_t *count,
