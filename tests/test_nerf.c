@@ -236,8 +236,9 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
         gg[k] = read_all(n[k]->net[0].grid.grad, nt);
         gt[k] = read_all(n[k]->net[0].grid.table, nt);
         gm[k] = read_all(n[k]->coarse->grads, np);
-        if (contract) { /* the last sample points the grid saw: contracted, all within radius 2, the far ones near it */
-            int S = n[k]->coarse_S;
+        if (contract) { /* the last sample points the grid saw (the backward's: the samples before
+                         * termination): contracted, all within radius 2, the far ones near it */
+            int S = (int)n[k]->stat_live;
             float *xyz = read_all(n[k]->xyz, 3 * (size_t)S);
             double rmax = 0, rmin = 1e30;
             for (int q = 0; q < S; q++) {
@@ -246,7 +247,7 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
                 rmax = r > rmax ? r : rmax;
                 rmin = r < rmin ? r : rmin;
             }
-            CHECK(rmax <= 2.0 + 1e-6 && rmax > 1.99 && rmin < 1.9, "%s: sample points contracted into radius 2 "
+            CHECK(rmax <= 2.0 + 1e-6 && rmax > 1.8 && rmin < 1.9, "%s: sample points contracted into radius 2 "
                   "(%s: radii %.4f .. %.6f)", tag, bes[k]->name, rmin, rmax);
             free(xyz);
         }
@@ -327,6 +328,36 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
             free(ggk);
             free(gmk);
             nc_nerf_destroy(nk);
+        }
+        /* the forward in rounds (the default) against one round over every
+         * sample (fwd_all): fewer samples evaluated, the same bits (loss,
+         * gradients, a rendered view) */
+        nc_nerf_config one = cfg;
+        one.fwd_all = 1;
+        nc_nerf *no = NULL;
+        double lo = 0;
+        CHECK(n[0]->stat_evaluated >= live[0] && n[0]->stat_evaluated < n[0]->stat_marched,
+              "%s: the forward in rounds evaluated %.0f of %.0f samples (%.0f before termination)", tag,
+              n[0]->stat_evaluated, n[0]->stat_marched, live[0]);
+        CHECK(nc_nerf_create(bes[0], &one, &no) == NC_OK, "%s", nc_last_error());
+        if (no) {
+            CHECK(nc_nerf_set_data(no, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+            CHECK(nc_nerf_train_step(no, 0, 1e-2f, NULL, &lo) == NC_OK, "%s", nc_last_error());
+            float *ggo = read_all(no->net[0].grid.grad, nt), *gmo = read_all(no->coarse->grads, np);
+            CHECK(lo == loss[0] && no->stat_evaluated == 0, "%s: fwd_all: the same loss (%.9g, %.9g), one round", tag,
+                  lo, loss[0]);
+            CHECK(memcmp(ggo, gg[0], 4 * nt) == 0 && memcmp(gmo, gm[0], 4 * np) == 0,
+                  "%s: fwd_all: the same gradients to the bit", tag);
+            float *ra = malloc(sizeof(float) * w * h * 3), *rb = malloc(sizeof(float) * w * h * 3);
+            CHECK(nc_nerf_render(no, cams, w, h, ra, NULL, NULL) == NC_OK, "%s", nc_last_error());
+            CHECK(nc_nerf_render(n[0], cams, w, h, rb, NULL, NULL) == NC_OK, "%s", nc_last_error());
+            CHECK(memcmp(ra, rb, sizeof(float) * w * h * 3) == 0, "%s: fwd_all: the same rendered view to the bit",
+                  tag);
+            free(ra);
+            free(rb);
+            free(ggo);
+            free(gmo);
+            nc_nerf_destroy(no);
         }
     }
     float *rgb[2];

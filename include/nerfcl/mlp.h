@@ -89,6 +89,9 @@ void nc_mlp_destroy(nc_mlp *m);
 /* Forward on n rows of inputs[i] ([n][input_dims[i]]); outputs in
  * nc_mlp_output(m, k). */
 nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n);
+/* the same into rows [row0, row0 + n) of the saved outputs (row0 * 4 * a
+ * layer's width a multiple of the backend's view_align) */
+nc_status nc_mlp_forward_at(nc_mlp *m, nc_buf *const *inputs, int n, long row0);
 nc_buf *nc_mlp_output(nc_mlp *m, int k);
 /* The caller writes the gradient of output k here before backward. */
 nc_buf *nc_mlp_output_grad(nc_mlp *m, int k);

@@ -30,6 +30,8 @@ typedef struct {
     int keep_dead;           /* 1: the backward also runs over the samples past termination
                                 (0: they are dropped first, backend.h 5b; the same gradients
                                 up to the weight gradients' summation order) */
+    int fwd_all;             /* 1: the last net's forward evaluates every sample in one round (0: in
+                                rounds, each ray's next samples only while it lives; the same bits) */
     float last_delta;        /* 1e10 in the paper */
     float pixel_offset;      /* 0.5 = pixel centres */
     float beta1, beta2, adam_eps;
@@ -164,6 +166,7 @@ typedef struct nc_nerf {
     /* per batch */
     nc_buf *origins, *dirs, *near, *far, *pix, *target, *bg, *xyz, *viewdir;
 #define NC_NERF_MAX_PASSES 64
+#define NC_NERF_MAX_ROUNDS 4 /* the forward's rounds (fwd_all = 0), the last taking the rest */
     /* each net's Adam moments, hash grid and per-batch buffers (0: coarse, 1: fine) */
     struct nc_nerf_net {
         nc_buf *m, *v;
@@ -176,6 +179,20 @@ typedef struct nc_nerf {
          * their packed starts, and spares for t, delta, enc_pos, enc_dir
          * (the backward's compaction swaps them in) */
         nc_buf *live, *cstart, *rows, *spare[4]; /* rows: the live samples' old indices */
+        /* the forward in rounds (fwd_all = 0; its last net): round p evaluates
+         * samples [round_k[p], round_k[p + 1]) of the rays still alive, into
+         * rows from round_base[p] (aligned for views) of t, delta, the encodings
+         * and the MLP's activations; seg: a ray's absolute starts, its starts
+         * within the round's rows and its counts, state the composite so far */
+        nc_buf *seg_start, *seg_rel, *seg_count, *state;
+        int rounds; /* of the last forward (0: one round over the packed layout) */
+        int round_k[NC_NERF_MAX_ROUNDS + 1];
+        long round_base[NC_NERF_MAX_ROUNDS];
+        int32_t *h_seg;      /* [round][ray]: the ray's first row in that round (count: h_segn) */
+        int32_t *h_segn, *h_count, *h_rel, *h_cnt;
+        float *h_state;
+        long cap;            /* rows of the per-sample buffers */
+        double last_live;    /* mean live samples a ray (with samples) in the last forward in rounds */
         nc_buf *loss, *loss_slot[NC_NERF_MAX_PASSES]; /* one loss slot per pass */
     } net[2];
     int n_passes;
@@ -194,6 +211,8 @@ typedef struct nc_nerf {
     double stat_samples, stat_visited, stat_rays; /* marching totals since the last reset */
     double stat_live, stat_backward;  /* this process's samples before termination, of those
                                          the forward composited (t_eps > 0) */
+    double stat_evaluated, stat_marched; /* the forward in rounds: the samples it evaluated, of
+                                            those its net was given */
     int32_t *h_live, *h_cstart, *h_ostart, *h_rows;
     struct nc_dist *dist;          /* data-parallel: this rank renders its passes and the
                                       gradients are reduced in pass order (NULL: one process) */

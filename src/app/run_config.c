@@ -112,6 +112,7 @@ char *nc_run_config_to_json(const nc_run_config *rc)
     cJSON_AddNumberToObject(o, "deterministic", c->deterministic);
     cJSON_AddNumberToObject(o, "t_eps", c->t_eps);
     cJSON_AddNumberToObject(o, "keep_dead", c->keep_dead);
+    cJSON_AddNumberToObject(o, "fwd_all", c->fwd_all);
     cJSON_AddNumberToObject(o, "seed", (double)c->seed);
     cJSON_AddNumberToObject(o, "precrop_iters", c->precrop_iters);
     cJSON_AddNumberToObject(o, "precrop_frac", c->precrop_frac);
@@ -250,6 +251,7 @@ nc_status nc_run_config_from_json(const char *json, const char *what, nc_run_con
         INT("deterministic", c->deterministic = (int)v)
         NUM("t_eps", c->t_eps = (float)v)
         INT("keep_dead", c->keep_dead = (int)v)
+        INT("fwd_all", c->fwd_all = (int)v)
         NUM("seed", c->seed = (uint64_t)v)
         INT("precrop_iters", c->precrop_iters = (int)v)
         NUM("precrop_frac", c->precrop_frac = (float)v)

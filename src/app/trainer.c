@@ -659,6 +659,9 @@ nc_status nc_trainer_finish(nc_trainer *t, nc_status why)
         nc_say(out, "marching: %.1f samples per ray on average, %.1f%% of the steps skipped as empty\n",
                n->stat_samples / n->stat_rays,
                100.0 * (1.0 - n->stat_samples / (n->stat_visited > 0 ? n->stat_visited : 1)));
+    if (n->stat_marched > 0) /* the forward in rounds */
+        nc_say(out, "forward: in rounds, over %.1f%% of the samples (each ray's next samples only while it lives)\n",
+               100.0 * n->stat_evaluated / n->stat_marched);
     if (n->stat_backward > 0) /* this process's passes */
         nc_say(out, "backward: over %.1f%% of the samples (the rest lie past their ray's termination)\n",
                100.0 * n->stat_live / n->stat_backward);

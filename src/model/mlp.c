@@ -376,6 +376,34 @@ nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n)
     return NC_OK;
 }
 
+nc_status nc_mlp_forward_at(nc_mlp *m, nc_buf *const *inputs, int n, long row0)
+{
+    if (row0 == 0)
+        return nc_mlp_forward(m, inputs, n);
+    if (row0 < 0 || row0 + n > m->max_batch)
+        return nc_set_error(NC_ERR_INVALID, "mlp forward: rows [%ld, %ld) outside the %d it was sized for", row0,
+                            row0 + n, m->max_batch);
+    const nc_mlp_desc *d = &m->desc;
+    nc_buf *whole[NC_MLP_MAX_LAYERS];
+    nc_status s = NC_OK;
+    int j = 0;
+    for (; j < d->n_layers && s == NC_OK; j++) {
+        whole[j] = m->act[j];
+        size_t w = 4 * (size_t)d->layers[j].out;
+        s = m->be->buf_view(whole[j], w * (size_t)row0, w * (size_t)n, &m->act[j]);
+        if (s != NC_OK)
+            m->act[j] = whole[j];
+    }
+    if (s == NC_OK)
+        s = nc_mlp_forward(m, inputs, n);
+    while (j-- > 0) {
+        if (m->act[j] != whole[j])
+            nc_buf_release(m->act[j]);
+        m->act[j] = whole[j];
+    }
+    return s;
+}
+
 nc_status nc_mlp_keep_rows(nc_mlp *m, nc_buf *rows, int n_rows)
 {
     for (int j = 0; j < m->desc.n_layers; j++) {

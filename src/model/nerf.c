@@ -2,6 +2,7 @@
 #include "../core/vec3.h"
 #include "nerfcl/nerf.h"
 
+#include <limits.h>
 #include <math.h>
 
 #include "nerfcl/rng.h"
@@ -99,14 +100,26 @@ static void net_release(struct nc_nerf_net *t)
         nc_buf_release(t->loss_slot[i]);
     nc_buf *all[] = {t->m, t->v, t->t, t->delta, t->start, t->count, t->enc_pos, t->enc_dir,
                      t->rgb, t->acc, t->depth, t->w, t->g_rgb, t->loss, t->live, t->cstart, t->rows,
-                     t->spare[0], t->spare[1], t->spare[2], t->spare[3]};
+                     t->spare[0], t->spare[1], t->spare[2], t->spare[3], t->seg_start, t->seg_rel,
+                     t->seg_count, t->state};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         nc_buf_release(all[i]);
+    free(t->h_seg);
+    free(t->h_segn);
+    free(t->h_count);
+    free(t->h_rel);
+    free(t->h_cnt);
+    free(t->h_state);
 }
 
+/* a round's first row: a multiple of this, so that every per-sample buffer's
+ * view from it starts on the device's view alignment */
+static size_t round_align(const nc_backend *be) { return be->view_align / 4 > 1 ? be->view_align / 4 : 1; }
+
 /* a net's Adam moments (zeroed, params floats each) and its buffers for R
- * rays of up to S samples, with one loss slot per pass */
-static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, size_t R, size_t S)
+ * rays of up to S samples, with one loss slot per pass; rounds: its forward
+ * runs in rounds (S holds their alignment's slack) */
+static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, size_t R, size_t S, int rounds)
 {
     nc_backend *be = n->be;
     const nc_nerf_net_config *net = &n->cfg.net;
@@ -140,6 +153,21 @@ static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, siz
         free(n->h_rows);
         n->h_rows = malloc(4 * S);
         if (!n->h_live || !n->h_cstart || !n->h_ostart || !n->h_rows)
+            return nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
+    }
+    t->cap = (long)S;
+    if (rounds) { /* the forward in rounds (net_forward_rounds) */
+        nc_buf **seg[3] = {&t->seg_start, &t->seg_rel, &t->seg_count};
+        for (int i = 0; i < 3; i++)
+            NC_CHECK(be->buf_alloc(be, 4 * R, seg[i]));
+        NC_CHECK(be->buf_alloc(be, 32 * R, &t->state));
+        t->h_seg = malloc(4 * R * NC_NERF_MAX_ROUNDS);
+        t->h_segn = malloc(4 * R * NC_NERF_MAX_ROUNDS);
+        t->h_count = malloc(4 * R);
+        t->h_rel = malloc(4 * R);
+        t->h_cnt = malloc(4 * R);
+        t->h_state = malloc(32 * R);
+        if (!t->h_seg || !t->h_segn || !t->h_count || !t->h_rel || !t->h_cnt || !t->h_state)
             return nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
     }
     return NC_OK;
@@ -233,20 +261,24 @@ nc_status nc_nerf_create(nc_backend *be, const nc_nerf_config *c, nc_nerf **out)
     nc_status s;
     size_t R = (size_t)chunk, Sc = R * c->n_coarse, Sf = R * (c->n_coarse + c->n_fine);
     size_t Smax = c->n_fine ? Sf : Sc;
+    /* the last net's forward in rounds: each round's rows start aligned for
+     * views, so its per-sample buffers hold that much slack */
+    int rounds = c->t_eps > 0 && !c->keep_dead && !c->fwd_all;
+    size_t slack = rounds ? NC_NERF_MAX_ROUNDS * round_align(be) : 0;
 #define TRY(x) do { if ((s = (x)) != NC_OK) goto fail; } while (0)
 #define BUF(field, bytes) TRY(be->buf_alloc(be, (bytes), &n->field))
     TRY(nc_mlp_desc_nerf(&net, &d));
-    TRY(nc_mlp_create(be, &d, (int)Sc, c->seed, hashed || c->refine_cams, &n->coarse));
+    TRY(nc_mlp_create(be, &d, (int)(Sc + (c->n_fine ? 0 : slack)), c->seed, hashed || c->refine_cams, &n->coarse));
     if (c->n_fine)
-        TRY(nc_mlp_create(be, &d, (int)Sf, c->seed + 1, hashed || c->refine_cams, &n->fine));
+        TRY(nc_mlp_create(be, &d, (int)(Sf + slack), c->seed + 1, hashed || c->refine_cams, &n->fine));
     if (hashed) {
         TRY(grid_create(be, &n->hash, c->seed + 2, c->hash_init, &n->net[0].grid));
         if (c->n_fine)
             TRY(grid_create(be, &n->hash, c->seed + 3, c->hash_init, &n->net[1].grid));
     }
-    TRY(net_alloc(n, &n->net[0], n->coarse->n_params, R, Sc));
+    TRY(net_alloc(n, &n->net[0], n->coarse->n_params, R, Sc + (c->n_fine ? 0 : slack), rounds && !c->n_fine));
     if (c->n_fine)
-        TRY(net_alloc(n, &n->net[1], n->fine->n_params, R, Sf));
+        TRY(net_alloc(n, &n->net[1], n->fine->n_params, R, Sf + slack, rounds));
     BUF(origins, 12 * R);
     BUF(dirs, 12 * R);
     BUF(near, 4 * R);
@@ -563,14 +595,19 @@ static const struct nc_pos_encoding
 /* Net k's forward over its packed samples (t, layout) of the current rays;
  * composites into its rgb/acc/depth/w (and live: the samples before each
  * ray's termination) with background bg (per ray buffer or cfg). */
+static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *bg);
+
 static nc_status net_forward(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
 {
     nc_backend *be = n->be;
     struct nc_nerf_net *t = &n->net[k];
     nc_mlp *m = k ? n->fine : n->coarse;
-    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps};
+    t->rounds = 0;
+    if (S > 0 && t->state)
+        return net_forward_rounds(n, k, rays, S, bg);
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps, 0};
     nc_composite_fwd_args ca = {t->start, t->count, nc_mlp_output(m, 0), nc_mlp_output(m, 1), t->delta, t->t, bg,
-                                t->rgb, t->acc, t->depth, t->w, t->live};
+                                t->rgb, t->acc, t->depth, t->w, t->live, NULL};
     if (S == 0) /* every ray marched through empty space: background only */
         return be->composite_fwd(be, &cp, &ca);
     nc_points_params pp = {rays};
@@ -594,6 +631,127 @@ static void swap_buf(nc_buf **a, nc_buf **b)
     *b = x;
 }
 
+/* The rounds' boundaries: the first from the last forward's live samples a
+ * ray (half this batch's marched samples a ray before there is one), each
+ * next one and a half times the one before; the last round takes the rest.
+ * No bit depends on them (a sample's values do not depend on its round). */
+static void round_schedule(struct nc_nerf_net *t, double marched)
+{
+    double k1 = t->last_live > 0 ? t->last_live : 0.5 * marched;
+    t->round_k[0] = 0;
+    for (int p = 1; p < NC_NERF_MAX_ROUNDS; p++) {
+        int k = (int)ceil(p == 1 ? k1 : 1.5 * t->round_k[p - 1]);
+        t->round_k[p] = k > t->round_k[p - 1] ? k : t->round_k[p - 1] + 1;
+    }
+    t->round_k[NC_NERF_MAX_ROUNDS] = INT_MAX;
+}
+
+/* The last net's forward in rounds (fwd_all = 0): the samples past a ray's
+ * termination get no weight (backend.h, 5), so round p evaluates samples
+ * [round_k[p], round_k[p + 1]) of the rays still alive after the round
+ * before (the composite's state says which), and stops when none is.  Each
+ * round's rows (t and delta gathered from the packed layout, the points, the
+ * encodings, the MLP's activations) start at round_base[p] of the net's
+ * buffers; the composite reads them through the segments' absolute starts,
+ * and compact_live maps the live samples from them.  The result is the one
+ * round's bit for bit: every sample's values depend on it alone, and the
+ * composite continues each ray in order. */
+static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
+{
+    nc_backend *be = n->be;
+    struct nc_nerf_net *t = &n->net[k];
+    nc_mlp *m = k ? n->fine : n->coarse;
+    const long align = (long)round_align(be);
+    NC_CHECK(be->buf_read(t->start, 0, 4 * (size_t)rays, n->h_ostart));
+    NC_CHECK(be->buf_read(t->count, 0, 4 * (size_t)rays, t->h_count));
+    int with = 0;
+    for (int r = 0; r < rays; r++)
+        with += t->h_count[r] > 0;
+    round_schedule(t, with ? (double)S / with : 0.0);
+    nc_composite_params cp = {rays, {n->cfg.bg[0], n->cfg.bg[1], n->cfg.bg[2]}, n->cfg.t_eps, 0};
+    long base = 0, evaluated = 0;
+    int p = 0;
+    nc_status st = NC_OK;
+    for (; p < NC_NERF_MAX_ROUNDS; p++) {
+        int k0 = t->round_k[p], k1 = t->round_k[p + 1];
+        int32_t *seg = t->h_seg + (size_t)p * rays, *segn = t->h_segn + (size_t)p * rays;
+        long N = 0;
+        for (int r = 0; r < rays; r++) {
+            int more = t->h_count[r] > k0 && (p == 0 || t->h_state[8 * r + 6] != 0.0f);
+            int c = more ? (t->h_count[r] < k1 ? t->h_count[r] : k1) - k0 : 0;
+            seg[r] = (int32_t)(base + N);
+            segn[r] = c;
+            t->h_rel[r] = (int32_t)N;
+            for (int i = 0; i < c; i++)
+                n->h_rows[N + i] = n->h_ostart[r] + k0 + i;
+            N += c;
+        }
+        if (N == 0)
+            break;
+        if (base + N > t->cap)
+            return nc_set_error(NC_ERR_INVALID, "nerf: the forward's round %d needs rows to %ld of %ld", p,
+                                base + N, t->cap);
+        evaluated += N;
+        NC_CHECK(be->buf_write(t->seg_start, 0, 4 * (size_t)rays, seg));
+        NC_CHECK(be->buf_write(t->seg_rel, 0, 4 * (size_t)rays, t->h_rel));
+        NC_CHECK(be->buf_write(t->seg_count, 0, 4 * (size_t)rays, segn));
+        NC_CHECK(be->buf_write(t->rows, 0, 4 * (size_t)N, n->h_rows));
+        /* this round's rows of t, delta (gathered into the spares) and the encodings */
+        nc_buf *src[4] = {t->t, t->delta, NULL, NULL}, *dst[4] = {t->spare[0], t->spare[1], t->enc_pos, t->enc_dir};
+        int width[4] = {1, 1, n->cfg.net.pos_dim, n->cfg.net.view_dep ? n->cfg.net.dir_dim : 0};
+        nc_buf *v[4] = {NULL, NULL, NULL, NULL};
+        for (int i = 0; i < 4 && st == NC_OK; i++)
+            if (width[i])
+                st = be->buf_view(dst[i], 4 * (size_t)base * width[i], 4 * (size_t)N * width[i], &v[i]);
+        for (int i = 0; i < 2 && st == NC_OK; i++) {
+            nc_gather_rows_params gp = {(int)N, 1};
+            nc_gather_rows_args ga = {t->rows, src[i], v[i]};
+            st = be->gather_rows(be, &gp, &ga);
+        }
+        nc_points_params pp = {rays};
+        nc_points_args pa = {n->origins, n->dirs, t->seg_rel, t->seg_count, v[0], n->xyz, n->viewdir, n->ray_viewdir};
+        if (st == NC_OK)
+            st = be->points(be, &pp, &pa);
+        if (st == NC_OK && n->enc->map)
+            st = n->enc->map(n, (int)N);
+        if (st == NC_OK)
+            st = n->enc->forward(n, k, (int)N, v[2]);
+        nc_encode_params e2 = enc_dir(n, (int)N);
+        if (st == NC_OK && n->cfg.net.view_dep)
+            st = be->encode_fwd(be, &e2, n->viewdir, v[3]);
+        nc_buf *in[2] = {v[2], v[3]};
+        if (st == NC_OK)
+            st = nc_mlp_forward_at(m, in, (int)N, base);
+        for (int i = 0; i < 4; i++)
+            nc_buf_release(v[i]);
+        NC_CHECK(st);
+        cp.resume = p > 0;
+        nc_composite_fwd_args ca = {t->seg_start, t->seg_count, nc_mlp_output(m, 0), nc_mlp_output(m, 1),
+                                    t->spare[1], t->spare[0], bg, t->rgb, t->acc, t->depth, t->w, t->live, t->state};
+        NC_CHECK(be->composite_fwd(be, &cp, &ca));
+        t->round_base[p] = base;
+        base += (N + align - 1) / align * align;
+        if (p + 1 < NC_NERF_MAX_ROUNDS)
+            NC_CHECK(be->buf_read(t->state, 0, 32 * (size_t)rays, t->h_state));
+    }
+    t->rounds = p; /* >= 1: some ray has samples (S > 0) */
+    swap_buf(&t->t, &t->spare[0]);
+    swap_buf(&t->delta, &t->spare[1]);
+    double live = 0.0;
+    for (int r = 0; r < rays; r++)
+        live += t->h_state[8 * r + 7];
+    if (p == NC_NERF_MAX_ROUNDS) { /* the last round's state was not read */
+        NC_CHECK(be->buf_read(t->live, 0, 4 * (size_t)rays, n->h_live));
+        live = 0.0;
+        for (int r = 0; r < rays; r++)
+            live += n->h_live[r];
+    }
+    t->last_live = with ? live / with : 0.0;
+    n->stat_evaluated += (double)evaluated;
+    n->stat_marched += (double)S;
+    return NC_OK;
+}
+
 /* Net k's samples past their ray's termination carry no gradient (backend.h,
  * 5): drop them before the backward.  The forward's live counts give the
  * new layout (host scan; small blocking reads of the counts and starts);
@@ -610,12 +768,19 @@ static nc_status compact_live(nc_nerf *n, int k, int rays, int *S, int *compacte
     long L = nc_pack_starts(n->h_live, rays, n->h_cstart);
     n->stat_live += (double)L;
     n->stat_backward += (double)*S;
-    if (L == *S)
+    if (L == *S && !t->rounds)
         return NC_OK;
-    NC_CHECK(be->buf_read(t->start, 0, 4 * (size_t)rays, n->h_ostart));
-    for (int r = 0; r < rays; r++)
-        for (int i = 0; i < n->h_live[r]; i++)
-            n->h_rows[n->h_cstart[r] + i] = n->h_ostart[r] + i;
+    if (t->rounds) /* the live samples' rows among the forward's rounds */
+        for (int r = 0; r < rays; r++)
+            for (int p = 0, i = 0; p < t->rounds && i < n->h_live[r]; p++)
+                for (int j = 0; j < t->h_segn[(size_t)p * rays + r] && i < n->h_live[r]; j++, i++)
+                    n->h_rows[n->h_cstart[r] + i] = t->h_seg[(size_t)p * rays + r] + j;
+    else {
+        NC_CHECK(be->buf_read(t->start, 0, 4 * (size_t)rays, n->h_ostart));
+        for (int r = 0; r < rays; r++)
+            for (int i = 0; i < n->h_live[r]; i++)
+                n->h_rows[n->h_cstart[r] + i] = n->h_ostart[r] + i;
+    }
     NC_CHECK(be->buf_write(t->cstart, 0, 4 * (size_t)rays, n->h_cstart));
     NC_CHECK(be->buf_write(t->rows, 0, 4 * (size_t)L, n->h_rows));
     nc_buf **what[4] = {&t->t, &t->delta, &t->enc_pos, &t->enc_dir};
