@@ -96,6 +96,8 @@ def per_sample(cfg, table_floats, samples_per_step):
 
 # kernels that run over the samples before each ray's termination only (the rest are dropped first)
 LIVE_ONLY = ("hash_bwd_scatter", "mlp_fused_bwd", "linear_dw_partial", "gather_rows")
+# kernels that run over the samples the forward evaluates: in rounds, each ray's next samples only while it lives
+FORWARD = ("hash_fwd", "hash_fwd8", "mlp_fused_fwd")
 
 
 def train(binary, out, steps, downscale, profile=True, sets=()):
@@ -114,7 +116,9 @@ def train(binary, out, steps, downscale, profile=True, sets=()):
     spr = float(re.search(r"marching: ([\d.]+) samples per ray", p.stdout).group(1))
     m = re.search(r"backward: over ([\d.]+)% of the samples", p.stdout)
     live = float(m.group(1)) / 100 if m else 1.0
-    return p, {"t": t, "spr_at": spr_at, "spr": spr}, live
+    m = re.search(r"forward: in rounds, over ([\d.]+)% of the samples", p.stdout)
+    evaluated = float(m.group(1)) / 100 if m else 1.0
+    return p, {"t": t, "spr_at": spr_at, "spr": spr, "evaluated": evaluated}, live
 
 
 def window(t, first, last):
@@ -246,7 +250,8 @@ def main():
            "steady_rays_per_s": n_rays / ss_time, "whole_rays_per_s": n_rays / whole,
            "steady_rays_per_s_spread": spread([x["steady"] for x in mine]),
            "whole_rays_per_s_spread": spread([x["whole"] for x in mine]),
-           "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live, "kernels": {}}
+           "psnr": psnr[0], "ssim": psnr[1], "device_s": total_dev, "backward_fraction": live,
+           "forward_fraction": prof["evaluated"], "kernels": {}}
     if steady_spr is not None:
         res["steady_samples_per_s"] = steady_spr * n_rays / ss_time
     print("bench fastpath: %s; fast on data/objects at 1/%d (%dx%d grids: finest %s, 2^%d slots, occupancy %s^3), %d steps"
@@ -263,6 +268,8 @@ def main():
              "%.1f" % steady_spr if steady_spr is not None else "?",
              ", %.0f samples/s" % res["steady_samples_per_s"] if steady_spr is not None else "",
              n_rays / whole, rng("whole_rays_per_s"), spr, psnr[0], psnr[1]))
+    print("forward over %.1f%% of the samples (in rounds: each ray's next samples only while it lives): the rows "
+          "of %s below count those" % (100 * prof["evaluated"], ", ".join(FORWARD)))
     print("backward over %.1f%% of the samples (the rest past their ray's termination, dropped first): the rows "
           "of %s below count those" % (100 * live, ", ".join(LIVE_ONLY)))
     if theirs:
@@ -302,7 +309,7 @@ def main():
         w = work.get(name)
         cells = ["", "", "", "", ""]
         if w and s > 0:
-            ns = samples_all * (live if name in LIVE_ONLY else 1.0)
+            ns = samples_all * (live if name in LIVE_ONLY else prof["evaluated"] if name in FORWARD else 1.0)
             gf = w["flops"] * ns / s / 1e9
             gb = w["bytes"] * ns / s / 1e9
             row.update(flops_per_sample=w["flops"], bytes_per_sample=w["bytes"], gflops=gf, gbs=gb)

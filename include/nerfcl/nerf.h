@@ -181,15 +181,15 @@ typedef struct nc_nerf {
         nc_buf *live, *cstart, *rows, *spare[4]; /* rows: the live samples' old indices */
         /* the forward in rounds (fwd_all = 0; its last net): round p evaluates
          * samples [round_k[p], round_k[p + 1]) of the rays still alive, into
-         * rows from round_base[p] (aligned for views) of t, delta, the encodings
-         * and the MLP's activations; seg: a ray's absolute starts, its starts
-         * within the round's rows and its counts, state the composite so far */
+         * rows after the round before's (aligned for views) of t, delta, the
+         * encodings and the MLP's activations; seg: the rays' absolute starts,
+         * their starts within the round's rows and their counts; state: the
+         * composite so far */
         nc_buf *seg_start, *seg_rel, *seg_count, *state;
         int rounds; /* of the last forward (0: one round over the packed layout) */
         int round_k[NC_NERF_MAX_ROUNDS + 1];
-        long round_base[NC_NERF_MAX_ROUNDS];
         int32_t *h_seg;      /* [round][ray]: the ray's first row in that round (count: h_segn) */
-        int32_t *h_segn, *h_count, *h_rel, *h_cnt;
+        int32_t *h_segn, *h_count, *h_rel;
         float *h_state;
         long cap;            /* rows of the per-sample buffers */
         double last_live;    /* mean live samples a ray (with samples) in the last forward in rounds */

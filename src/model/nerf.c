@@ -108,7 +108,6 @@ static void net_release(struct nc_nerf_net *t)
     free(t->h_segn);
     free(t->h_count);
     free(t->h_rel);
-    free(t->h_cnt);
     free(t->h_state);
 }
 
@@ -165,9 +164,8 @@ static nc_status net_alloc(nc_nerf *n, struct nc_nerf_net *t, size_t params, siz
         t->h_segn = malloc(4 * R * NC_NERF_MAX_ROUNDS);
         t->h_count = malloc(4 * R);
         t->h_rel = malloc(4 * R);
-        t->h_cnt = malloc(4 * R);
         t->h_state = malloc(32 * R);
-        if (!t->h_seg || !t->h_segn || !t->h_count || !t->h_rel || !t->h_cnt || !t->h_state)
+        if (!t->h_seg || !t->h_segn || !t->h_count || !t->h_rel || !t->h_state)
             return nc_set_error(NC_ERR_NOMEM, "nerf: out of host memory");
     }
     return NC_OK;
@@ -651,9 +649,10 @@ static void round_schedule(struct nc_nerf_net *t, double marched)
  * [round_k[p], round_k[p + 1]) of the rays still alive after the round
  * before (the composite's state says which), and stops when none is.  Each
  * round's rows (t and delta gathered from the packed layout, the points, the
- * encodings, the MLP's activations) start at round_base[p] of the net's
- * buffers; the composite reads them through the segments' absolute starts,
- * and compact_live maps the live samples from them.  The result is the one
+ * encodings, the MLP's activations) start after the round before's, on the
+ * views' alignment, in the net's buffers; the composite reads them through
+ * the segments' absolute starts, and compact_live maps the live samples from
+ * them.  The result is the one
  * round's bit for bit: every sample's values depend on it alone, and the
  * composite continues each ray in order. */
 static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
@@ -729,7 +728,6 @@ static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *
         nc_composite_fwd_args ca = {t->seg_start, t->seg_count, nc_mlp_output(m, 0), nc_mlp_output(m, 1),
                                     t->spare[1], t->spare[0], bg, t->rgb, t->acc, t->depth, t->w, t->live, t->state};
         NC_CHECK(be->composite_fwd(be, &cp, &ca));
-        t->round_base[p] = base;
         base += (N + align - 1) / align * align;
         if (p + 1 < NC_NERF_MAX_ROUNDS)
             NC_CHECK(be->buf_read(t->state, 0, 32 * (size_t)rays, t->h_state));
@@ -737,15 +735,10 @@ static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *
     t->rounds = p; /* >= 1: some ray has samples (S > 0) */
     swap_buf(&t->t, &t->spare[0]);
     swap_buf(&t->delta, &t->spare[1]);
+    NC_CHECK(be->buf_read(t->live, 0, 4 * (size_t)rays, n->h_live));
     double live = 0.0;
     for (int r = 0; r < rays; r++)
-        live += t->h_state[8 * r + 7];
-    if (p == NC_NERF_MAX_ROUNDS) { /* the last round's state was not read */
-        NC_CHECK(be->buf_read(t->live, 0, 4 * (size_t)rays, n->h_live));
-        live = 0.0;
-        for (int r = 0; r < rays; r++)
-            live += n->h_live[r];
-    }
+        live += n->h_live[r];
     t->last_live = with ? live / with : 0.0;
     n->stat_evaluated += (double)evaluated;
     n->stat_marched += (double)S;
