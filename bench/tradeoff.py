@@ -44,6 +44,17 @@ def evaluate(rundir, views):
     return e['step'], e['psnr'], e['ssim']
 
 
+def run_end(rundir):
+    """the training's wall time at its last logged step (metrics.csv), in minutes, and whether that step ended its
+    schedule (config.json's iters) rather than its budget"""
+    with open(os.path.join(rundir, 'metrics.csv'), newline='') as f:
+        rows = list(csv.DictReader(f))
+    iters = json.load(open(os.path.join(rundir, 'config.json'))).get('iters', 0)
+    if not rows:
+        return 0.0, False
+    return float(rows[-1]['time_s']) / 60, int(rows[-1]['step']) >= iters > 0
+
+
 def render_time(rundir):
     """seconds per 200x200 frame (full resolution of data/objects)"""
     log = run([nerfcl, 'render', rundir, '--downscale', '1', '--limit', '2', '--out', os.path.join(rundir, 'r200')])
@@ -99,13 +110,17 @@ def main():
         spr, skip = march_stats(log)
         its = rate(log)
         r200 = render_time(rd)
+        ended, finished = run_end(rd)
         for b in budgets:
-            d = rd if b == budgets[-1] else os.path.join(rd, 'snap_%gmin' % b)
+            early = finished and ended < b  # the schedule ended first: its last step is what this budget gets
+            d = rd if b == budgets[-1] or early else os.path.join(rd, 'snap_%gmin' % b)
             step, psnr, ssim = evaluate(d, a.views)
             rows.append(dict(preset=preset, minutes=b, steps=step, test_psnr=round(psnr, 3), test_ssim=round(ssim, 4),
-                             it_per_s=its, render_s_200=r200, samples_per_ray=spr, skipped_pct=skip))
+                             it_per_s=its, render_s_200=r200, samples_per_ray=spr, skipped_pct=skip,
+                             schedule_ended_min=round(ended, 2) if finished else ''))
             print('%-8s %5.1f min  step %6d  psnr %6.2f dB  ssim %.4f  (%.2f it/s, render %.2f s/200x200, '
-                  '%.1f samples/ray, %.1f%% skipped)' % (preset, b, step, psnr, ssim, its, r200, spr, skip), flush=True)
+                  '%.1f samples/ray, %.1f%% skipped)%s' % (preset, b, step, psnr, ssim, its, r200, spr, skip,
+                  '  (its schedule ended at %.2f min)' % ended if early else ''), flush=True)
     if rows:  # the table (and its plot below) only from a run that made it
         with open(os.path.join(a.out, 'tradeoff.csv'), 'w', newline='') as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
