@@ -111,6 +111,23 @@ static float *read_all(nc_buf *b, size_t n)
     return h;
 }
 
+/* A variant of the fast model (config c) on the same data: one step, its
+ * loss, its grid's (nt) and MLP's (np) gradients; NULL if not created */
+static nc_nerf *step_variant(nc_backend *be, const nc_nerf_config *c, const float *cams, int ncam, int w, int h,
+                             const float *img, size_t nt, size_t np, double *loss, float **gg, float **gm)
+{
+    nc_nerf *v = NULL;
+    *loss = 0;
+    CHECK(nc_nerf_create(be, c, &v) == NC_OK, "%s", nc_last_error());
+    if (!v)
+        return NULL;
+    CHECK(nc_nerf_set_data(v, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
+    CHECK(nc_nerf_train_step(v, 0, 1e-2f, NULL, loss) == NC_OK, "%s", nc_last_error());
+    *gg = read_all(v->net[0].grid.grad, nt);
+    *gm = read_all(v->coarse->grads, np);
+    return v;
+}
+
 /* The fast model's path (hash grid, SH directions, the tiny MLP with a
  * 2-layer colour branch, trunc-exp density, one net, early termination,
  * Adam eps 1e-15): one step on both backends, then a render */
@@ -313,13 +330,10 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
               live[1], smp[0]);
         nc_nerf_config all = cfg;
         all.keep_dead = 1;
-        nc_nerf *nk = NULL;
-        double lk = 0;
-        CHECK(nc_nerf_create(bes[0], &all, &nk) == NC_OK, "%s", nc_last_error());
+        double lk;
+        float *ggk, *gmk;
+        nc_nerf *nk = step_variant(bes[0], &all, cams, ncam, w, h, img, nt, np, &lk, &ggk, &gmk);
         if (nk) {
-            CHECK(nc_nerf_set_data(nk, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
-            CHECK(nc_nerf_train_step(nk, 0, 1e-2f, NULL, &lk) == NC_OK, "%s", nc_last_error());
-            float *ggk = read_all(nk->net[0].grid.grad, nt), *gmk = read_all(nk->coarse->grads, np);
             CHECK(lk == loss[0] && nk->stat_live == 0, "%s: keep_dead: the same loss (%.9g, %.9g), nothing dropped", tag,
                   lk, loss[0]);
             CHECK(memcmp(ggk, gg[0], 4 * nt) == 0, "%s: the grid gradient without the dead samples is the same bits", tag);
@@ -334,16 +348,13 @@ static void test_fast(nc_backend **bes, const float *cams, int ncam, int w, int 
          * gradients, a rendered view) */
         nc_nerf_config one = cfg;
         one.fwd_all = 1;
-        nc_nerf *no = NULL;
-        double lo = 0;
         CHECK(n[0]->stat_evaluated >= live[0] && n[0]->stat_evaluated < n[0]->stat_marched,
               "%s: the forward in rounds evaluated %.0f of %.0f samples (%.0f before termination)", tag,
               n[0]->stat_evaluated, n[0]->stat_marched, live[0]);
-        CHECK(nc_nerf_create(bes[0], &one, &no) == NC_OK, "%s", nc_last_error());
+        double lo;
+        float *ggo, *gmo;
+        nc_nerf *no = step_variant(bes[0], &one, cams, ncam, w, h, img, nt, np, &lo, &ggo, &gmo);
         if (no) {
-            CHECK(nc_nerf_set_data(no, cams, ncam, w, h, 4, img) == NC_OK, "%s", nc_last_error());
-            CHECK(nc_nerf_train_step(no, 0, 1e-2f, NULL, &lo) == NC_OK, "%s", nc_last_error());
-            float *ggo = read_all(no->net[0].grid.grad, nt), *gmo = read_all(no->coarse->grads, np);
             CHECK(lo == loss[0] && no->stat_evaluated == 0, "%s: fwd_all: the same loss (%.9g, %.9g), one round", tag,
                   lo, loss[0]);
             CHECK(memcmp(ggo, gg[0], 4 * nt) == 0 && memcmp(gmo, gm[0], 4 * np) == 0,

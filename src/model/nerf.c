@@ -595,6 +595,25 @@ static const struct nc_pos_encoding
  * ray's termination) with background bg (per ray buffer or cfg). */
 static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *bg);
 
+/* Net k over N samples of the rays (start, count into t): their points, the
+ * encodings into pos and dir, the MLP's outputs from row row0 on */
+static nc_status eval_samples(nc_nerf *n, int k, int rays, nc_buf *start, nc_buf *count, nc_buf *t, int N,
+                              nc_buf *pos, nc_buf *dir, long row0)
+{
+    nc_backend *be = n->be;
+    nc_points_params pp = {rays};
+    nc_points_args pa = {n->origins, n->dirs, start, count, t, n->xyz, n->viewdir, n->ray_viewdir};
+    NC_CHECK(be->points(be, &pp, &pa));
+    if (n->enc->map)
+        NC_CHECK(n->enc->map(n, N));
+    NC_CHECK(n->enc->forward(n, k, N, pos));
+    nc_encode_params e2 = enc_dir(n, N);
+    if (n->cfg.net.view_dep)
+        NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, dir));
+    nc_buf *in[2] = {pos, dir};
+    return nc_mlp_forward_at(k ? n->fine : n->coarse, in, N, row0);
+}
+
 static nc_status net_forward(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
 {
     nc_backend *be = n->be;
@@ -608,17 +627,7 @@ static nc_status net_forward(nc_nerf *n, int k, int rays, int S, nc_buf *bg)
                                 t->rgb, t->acc, t->depth, t->w, t->live, NULL};
     if (S == 0) /* every ray marched through empty space: background only */
         return be->composite_fwd(be, &cp, &ca);
-    nc_points_params pp = {rays};
-    nc_points_args pa = {n->origins, n->dirs, t->start, t->count, t->t, n->xyz, n->viewdir, n->ray_viewdir};
-    NC_CHECK(be->points(be, &pp, &pa));
-    if (n->enc->map)
-        NC_CHECK(n->enc->map(n, S));
-    NC_CHECK(n->enc->forward(n, k, S, t->enc_pos));
-    nc_encode_params e2 = enc_dir(n, S);
-    if (n->cfg.net.view_dep)
-        NC_CHECK(be->encode_fwd(be, &e2, n->viewdir, t->enc_dir));
-    nc_buf *in[2] = {t->enc_pos, t->enc_dir};
-    NC_CHECK(nc_mlp_forward(m, in, S));
+    NC_CHECK(eval_samples(n, k, rays, t->start, t->count, t->t, S, t->enc_pos, t->enc_dir, 0));
     return be->composite_fwd(be, &cp, &ca);
 }
 
@@ -707,20 +716,8 @@ static nc_status net_forward_rounds(nc_nerf *n, int k, int rays, int S, nc_buf *
             nc_gather_rows_args ga = {t->rows, src[i], v[i]};
             st = be->gather_rows(be, &gp, &ga);
         }
-        nc_points_params pp = {rays};
-        nc_points_args pa = {n->origins, n->dirs, t->seg_rel, t->seg_count, v[0], n->xyz, n->viewdir, n->ray_viewdir};
         if (st == NC_OK)
-            st = be->points(be, &pp, &pa);
-        if (st == NC_OK && n->enc->map)
-            st = n->enc->map(n, (int)N);
-        if (st == NC_OK)
-            st = n->enc->forward(n, k, (int)N, v[2]);
-        nc_encode_params e2 = enc_dir(n, (int)N);
-        if (st == NC_OK && n->cfg.net.view_dep)
-            st = be->encode_fwd(be, &e2, n->viewdir, v[3]);
-        nc_buf *in[2] = {v[2], v[3]};
-        if (st == NC_OK)
-            st = nc_mlp_forward_at(m, in, (int)N, base);
+            st = eval_samples(n, k, rays, t->seg_rel, t->seg_count, v[0], (int)N, v[2], v[3], base);
         for (int i = 0; i < 4; i++)
             nc_buf_release(v[i]);
         NC_CHECK(st);

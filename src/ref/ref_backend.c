@@ -329,14 +329,13 @@ static nc_status rb_composite_fwd(nc_backend *be, const nc_composite_params *p,
     double *orgb = malloc((3 * R + 1) * sizeof(double)), *oacc = malloc((R + 1) * sizeof(double));
     double *odep = malloc((R + 1) * sizeof(double)), *w = din(a->weights, S);
     double *st = a->state ? din(a->state, 8 * R) : NULL;
-    if (st)
+    if (st) {
         ref_composite_fwd_state(p, a->ray_start->host, a->ray_count->host, sg, c, dl, t, bg, orgb, oacc, odep, w,
                                 a->ray_live ? a->ray_live->host : NULL, st);
-    else
+        dout(a->state, st, 8 * R);
+    } else
         ref_composite_fwd(p, a->ray_start->host, a->ray_count->host, sg, c, dl, t, bg, orgb, oacc,
                           odep, w, a->ray_live ? a->ray_live->host : NULL);
-    if (st)
-        dout(a->state, st, 8 * R);
     free(sg);
     free(c);
     free(dl);
