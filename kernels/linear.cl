@@ -545,7 +545,7 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
     {                                                                          \
         vt v_ = nc_actv(act, a##r##_##v);                                      \
         VSTORE(v_, 0, h + (rb + r) * NC_ROWP + ho + cb + NC_VW * v);           \
-        if (rb + r < nr)                                                       \
+        if (y && rb + r < nr)                                                  \
             nc_putv(y + (size_t)(r0 + rb + r) * out + cb + NC_VW * v, out - cb - NC_VW * v, v_); \
     }
 #define NC_FW_BLOCK(R, CW, LIST, WLIST)                                        \
@@ -557,7 +557,7 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
                 int src = t[NC_FT_SRC0 + c], k = t[NC_FT_K0 + c];              \
                 if (src < 0)                                                   \
                     continue;                                                  \
-                const float *x = src < 2 ? xin[src] : h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW]; \
+                const float *x = src < 2 ? xin + src * (16 * NC_FUSED_IN) : h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW]; \
                 int ldx = src < 2 ? NC_FUSED_IN : NC_ROWP;                     \
                 for (int q = 0; q < k; q++) {                                  \
                     __global const float *wq = wt + (size_t)(koff + q) * outp; \
@@ -569,25 +569,30 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
             LIST(NC_FW_OUT)                                                    \
         }
 
-__kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *pk,
-                            __global const float *in0, __global const float *in1, __global float *y0,
-                            __global float *y1, __global float *y2, __global float *y3, __global float *y4,
-                            __global float *y5, __global float *y6, __global float *y7)
+/* rows r0 .. r0 + 15 of the inputs into xin (2 x 16 rows of NC_FUSED_IN;
+ * rows past nr repeat the last; lanes past an input's width zero, which
+ * mlp_fused_grad's whole-vector reads of a row meet) */
+inline void nc_fused_load_in(__global const int *tab, int n_layers, __global const float *in0,
+                             __global const float *in1, float *xin, int r0, int nr)
 {
-    int r0 = get_global_id(0) * 16;
-    if (r0 >= n)
-        return;
-    int nr = min(16, n - r0);
-    float h[16 * NC_ROWP], xin[2][16 * NC_FUSED_IN];
     for (int s = 0; s < 2; s++) {
         int k = nc_fused_in_width(tab, n_layers, s);
         __global const float *x = s == 0 ? in0 : in1;
         for (int r = 0; r < 16; r++) {
             __global const float *xr = x + (size_t)(r0 + min(r, nr - 1)) * k;
-            for (int q = 0; q < k; q++)
-                xin[s][r * NC_FUSED_IN + q] = xr[q];
+            for (int q = 0; q < NC_FUSED_IN; q++)
+                xin[s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN + q] = q < k ? xr[q] : 0.0f;
         }
     }
+}
+
+/* The forward of one 16-row tile: every layer's outputs into the private
+ * rows h, and into y_j (rows r0 .., the first nr) where y_j is not NULL */
+inline void nc_fused_tile_fwd(int n_layers, __global const int *tab, __global const float *pk, const float *xin,
+                              float *h, int r0, int nr, __global float *y0, __global float *y1,
+                              __global float *y2, __global float *y3, __global float *y4, __global float *y5,
+                              __global float *y6, __global float *y7)
+{
     for (int j = 0; j < n_layers; j++) {
         __global const int *t = tab + NC_FUSED_TAB * j;
         int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], outp = t[NC_FT_OUTP], K = t[NC_FT_K0] + t[NC_FT_K1];
@@ -610,6 +615,21 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
             NC_FW_BLOCK(2, 32, NC_L2x4, NC_V4)
 #endif
     }
+}
+
+/* y_j may be NULL: that layer's outputs are not stored */
+__kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __global const float *pk,
+                            __global const float *in0, __global const float *in1, __global float *y0,
+                            __global float *y1, __global float *y2, __global float *y3, __global float *y4,
+                            __global float *y5, __global float *y6, __global float *y7)
+{
+    int r0 = get_global_id(0) * 16;
+    if (r0 >= n)
+        return;
+    int nr = min(16, n - r0);
+    float h[16 * NC_ROWP], xin[2 * 16 * NC_FUSED_IN];
+    nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
+    nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, y0, y1, y2, y3, y4, y5, y6, y7);
 }
 
 /* backward to a source of width k: accumulator (r, v) is row rb + r, the
@@ -709,5 +729,145 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         for (int r = 0; r < nr; r++)
             for (int q = 0; q < k; q++)
                 gx[(size_t)(r0 + r) * k + q] = gin[s][r * NC_FUSED_IN + q];
+    }
+}
+
+/* weight gradients of a source of width k (at column koff of the layer's K)
+ * from the tile's dz (g at ho) and the source's rows xs (stride lds), into
+ * the chunk's partial pw ([out][K], params' layout): accumulator (m, v) is
+ * output o0 + m (clamped to out - 1, stored only below out), columns cb +
+ * NC_VW v .. + NC_VW - 1; each sum continues over the tile's rows in order */
+#define NC_DW_INIT(m, v) vt a##m##_##v = nc_getv(pw + (size_t)min(o0 + m, out - 1) * K + koff + cb + NC_VW * v, k - cb - NC_VW * v);
+#define NC_DW_X(v) vt x##v = VLOAD(0, xr + cb + NC_VW * v);
+#define NC_DW_FMA(m, v) a##m##_##v = fma((vt)(gr[min(o0 + m, out - 1)]), x##v, a##m##_##v);
+#define NC_DW_OUT(m, v)                                                        \
+    if (o0 + m < out)                                                          \
+        nc_putv(pw + (size_t)(o0 + m) * K + koff + cb + NC_VW * v, k - cb - NC_VW * v, a##m##_##v);
+#define NC_DW_BLOCK(M, CW, LIST, XLIST)                                        \
+    for (int cb = 0; cb < k; cb += CW)                                         \
+        for (int o0 = 0; o0 < out; o0 += M) {                                  \
+            LIST(NC_DW_INIT)                                                   \
+            for (int r = 0; r < nr; r++) {                                     \
+                const float *xr = xs + r * lds, *gr = g + r * NC_ROWP + ho;    \
+                XLIST(NC_DW_X)                                                 \
+                LIST(NC_DW_FMA)                                                \
+            }                                                                  \
+            LIST(NC_DW_OUT)                                                    \
+        }
+
+/* The small MLP's parameter gradients in one pass, the forward recomputed
+ * (nothing of it saved between the passes): work-item c takes rows c chunk
+ * .. c chunk + chunk - 1 in tiles of 16.  For each tile: the forward as
+ * mlp_fused_fwd's (into private rows h), then for j from the last layer
+ * down g_j = (out_mask bit j ? dy_j (d_j) : 0) + what its consumers sent
+ * back, dz_j = g_j act_j'(y_j), dW_j += dz_j^T x and
+ * db_j += dz_j over the tile's rows in order into the chunk's partial
+ * part[c] (n_par floats, params' layout, zeroed first), and dz_j W_j to
+ * the sources as mlp_fused_bwd's (an input's into gx0/gx1 when given).
+ * A tile's rows past the chunk's end (repeats of its last) are computed
+ * but never summed or stored.
+ * linear_reduce then adds the chunks in order: the same bits for any
+ * work-group size. */
+__kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n_par, __global const int *tab,
+                             __global const float *pk, __global const float *in0, __global const float *in1,
+                             __global float *gx0, __global float *gx1, __global const float *d0,
+                             __global const float *d1, __global const float *d2, __global const float *d3,
+                             __global const float *d4, __global const float *d5, __global const float *d6,
+                             __global const float *d7, __global float *part)
+{
+    int c = get_global_id(0), c0 = c * chunk;
+    if (c0 >= n)
+        return;
+    __global float *pc = part + (size_t)c * n_par;
+    for (int i = 0; i < n_par; i++)
+        pc[i] = 0.0f;
+    float h[16 * NC_ROWP], g[16 * NC_ROWP], xin[2 * 16 * NC_FUSED_IN], gin[2 * 16 * NC_FUSED_IN];
+    int c1 = min(n, c0 + chunk);
+    for (int r0 = c0; r0 < c1; r0 += 16) {
+        int nr = min(16, c1 - r0);
+        nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
+        nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, 0, 0, 0, 0, 0, 0, 0, 0);
+        for (int q = 0; q < 16 * NC_ROWP; q++)
+            g[q] = 0.0f;
+        for (int q = 0; q < 2 * 16 * NC_FUSED_IN; q++)
+            gin[q] = 0.0f;
+        for (int j = n_layers - 1; j >= 0; j--) {
+            __global const int *t = tab + NC_FUSED_TAB * j;
+            int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], Kp = t[NC_FT_KP];
+            int K = t[NC_FT_K0] + t[NC_FT_K1];
+            __global const float *wp = pk + t[NC_FT_WP_OFF];
+            __global const float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
+                                                   : j == 6 ? d6 : d7;
+            int is_out = (out_mask >> j) & 1;
+            for (int r = 0; r < 16; r++) { /* dz into g (its padding lanes land in the next layer's g, done with) */
+                size_t at = (size_t)(r0 + min(r, nr - 1)) * out;
+                float *gr = g + r * NC_ROWP + ho;
+                const float *hr = h + r * NC_ROWP + ho;
+                for (int o = 0; o < out; o += NC_VW) {
+                    vt dv = is_out ? nc_getv(d + at + o, out - o) : (vt)(0.0f);
+                    vt gz = (VLOAD(0, gr + o) + dv) * nc_act_gradv(act, VLOAD(0, hr + o));
+                    VSTORE(gz, 0, gr + o);
+                }
+            }
+            { /* the bias: db += the tile's dz, rows in order */
+                __global float *pb = pc + t[NC_FT_B_OFF];
+                for (int o = 0; o < out; o += NC_VW) {
+                    vt s = nc_getv(pb + o, out - o);
+                    for (int r = 0; r < nr; r++)
+                        s += VLOAD(0, g + r * NC_ROWP + ho + o);
+                    nc_putv(pb + o, out - o, s);
+                }
+            }
+            int koff = 0;
+            __global float *pw = pc + t[NC_FT_W_OFF];
+            for (int cs = 0; cs < 2; cs++) { /* the weights, then the sources */
+                int src = t[NC_FT_SRC0 + cs], k = t[NC_FT_K0 + cs];
+                if (src < 0)
+                    continue;
+                const float *xs = src < 2 ? xin + src * (16 * NC_FUSED_IN) : h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW];
+                int lds = src < 2 ? NC_FUSED_IN : NC_ROWP;
+#if NC_VW == 16
+                if (k <= 16)
+                    NC_DW_BLOCK(16, 16, NC_L16x1, NC_V1)
+                else if (k <= 32)
+                    NC_DW_BLOCK(8, 32, NC_L8x2, NC_V2)
+                else
+                    NC_DW_BLOCK(4, 64, NC_L4x4, NC_V4)
+#else /* a source of out <= 8 has only 8 lanes of its row written (NC_FW_BLOCK(8, 8, ..)) */
+                if (k <= 8)
+                    NC_DW_BLOCK(8, 8, NC_L8x1, NC_V1)
+                else if (k <= 16)
+                    NC_DW_BLOCK(4, 16, NC_L4x2, NC_V2)
+                else
+                    NC_DW_BLOCK(2, 32, NC_L2x4, NC_V4)
+#endif
+                float *gs = src < 2 ? gin + src * (16 * NC_FUSED_IN) : g + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW];
+                if (!(src < 2 && !(src == 0 ? gx0 : gx1))) {
+#if NC_VW == 16
+                    if (k <= 16)
+                        NC_BW_BLOCK(16, 16, NC_L16x1, NC_V1)
+                    else if (k <= 32)
+                        NC_BW_BLOCK(8, 32, NC_L8x2, NC_V2)
+                    else
+                        NC_BW_BLOCK(4, 64, NC_L4x4, NC_V4)
+#else
+                    if (k <= 16)
+                        NC_BW_BLOCK(4, 16, NC_L4x2, NC_V2)
+                    else
+                        NC_BW_BLOCK(2, 32, NC_L2x4, NC_V4)
+#endif
+                }
+                koff += k;
+            }
+        }
+        for (int s = 0; s < 2; s++) {
+            __global float *gx = s == 0 ? gx0 : gx1;
+            if (!gx)
+                continue;
+            int k = nc_fused_in_width(tab, n_layers, s);
+            for (int r = 0; r < nr; r++)
+                for (int q = 0; q < k; q++)
+                    gx[(size_t)(r0 + r) * k + q] = gin[s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN + q];
+        }
     }
 }

@@ -57,7 +57,7 @@ foreach tile : [['tm5-vw8', '5,8,16,1,1'], ['tm7-vn2', '7,16,16,1,2'], ['tm3-vw8
   tile_env.set('NERFCL_TUNE', tile[1])
   tile_env.set('NERFCL_AUTOTUNE', '0')
   tile_env.set('NERFCL_TUNE_FILE', no_tune_file)
-  foreach op : ['linear_fwd', 'linear_bwd', 'mlp_fused_fwd', 'mlp_fused_bwd']
+  foreach op : ['linear_fwd', 'linear_bwd', 'mlp_fused_fwd', 'mlp_fused_bwd', 'mlp_fused_grad']
     test('ops-' + op + '-' + tile[0], test_ops, args : [op], env : tile_env, suite : 'ops', timeout : 900)
   endforeach
 endforeach
@@ -66,9 +66,10 @@ endforeach
 # forward (a work-item per point and level; CPUs take hash_fwd8 for 2
 # features), Adam (a parameter a work-item; CPUs take adam_step16) and the
 # weight gradients' chunk sums (an output a work-item; CPUs take
-# linear_reduce32)
+# linear_reduce32; the linear and the fused MLP's)
 foreach form : [['hash_fwd', 'per-point', 'NERFCL_HASH_FWD8'], ['adam', 'per-param', 'NERFCL_ADAM16'],
-                ['linear_bwd', 'reduce-per-output', 'NERFCL_REDUCE32']]
+                ['linear_bwd', 'reduce-per-output', 'NERFCL_REDUCE32'],
+                ['mlp_fused_grad', 'reduce-per-output', 'NERFCL_REDUCE32']]
   form_env = environment()
   form_env.set('NERFCL_AUTOTUNE', '0')
   form_env.set('NERFCL_TUNE_FILE', no_tune_file)

@@ -163,13 +163,14 @@ static void forms_identical(const char *op_name, const char *env, uint64_t seed,
  * order, so the same bits: the built-in block against the ops tests' 5 x 1
  * x 8, 7 x 2 x 16 and 3 x 2 x 8 with 4 x 4 work-groups (their kernels
  * shared through PoCL's cache), on every linear and fused-MLP shape (the
- * fused backward's weight gradients are GEMMs).  This is why the build id
+ * fused backward's weight gradients are GEMMs; mlp_fused_grad's sums run
+ * over its fixed chunks' rows in order whatever the vector width).  This is why the build id
  * leaves them out and ranks tuned apart agree. */
 static void gemm_blocks_identical(void)
 {
-    static const char *const ops[] = {"linear_fwd", "linear_bwd", "mlp_fused_bwd"};
+    static const char *const ops[] = {"linear_fwd", "linear_bwd", "mlp_fused_bwd", "mlp_fused_grad"};
     static const char *const blocks[] = {"5,8,16,1,1", "7,16,16,1,2", "3,8,4,4,2"};
-    for (int o = 0; o < 3; o++) {
+    for (int o = 0; o < 4; o++) {
         nc_backend *be[4];
         unsetenv("NERFCL_TUNE");
         be[0] = th_open_cl(NULL, 0);

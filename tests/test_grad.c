@@ -486,26 +486,35 @@ static double mlp_loss(void *v)
     return L;
 }
 
-/* layered: NERFCL_NO_FUSED=1, so OpenCL takes the layer-by-layer GEMM path
- * of src/model/mlp.c (shared by both backends: only FD can see its
- * mistakes); width 80 is past the fused kernels' limit of 64 anyway.
- * accum: the parameter gradients start from known values and must gain
- * exactly the gradient. */
-static void test_mlp_skip(int width, int layered, int accum)
+/* path 1 (layered): NERFCL_NO_FUSED=1, so OpenCL takes the layer-by-layer
+ * GEMM path of src/model/mlp.c (shared by both backends: only FD can see
+ * its mistakes); width 80 is past the fused kernels' limit of 64 anyway.
+ * Path 0: fused, the backward recomputing the forward (mlp_fused_grad);
+ * path 2: fused, the backward from the saved activations
+ * (NERFCL_NO_RECOMPUTE=1: mlp_fused_bwd and the GEMMs).  21 rows: two
+ * of the fused kernels' 16-row tiles, the last one short.  accum: the
+ * parameter gradients start from known values and must gain exactly the
+ * gradient. */
+static void test_mlp_skip(int width, int mode, int accum)
 {
+    int layered = mode == 1;
     nc_nerf_net_config nc = {4, width, 2, 9, 5, 1, 7, NC_ACT_SOFTPLUS, 0, 0};
     nc_mlp_desc d;
     CHECK(nc_mlp_desc_nerf(&nc, &d) == NC_OK, "%s", nc_last_error());
-    int n = 5;
+    int n = 21;
     nc_mlp *m[2];
     nc_backend *bes[2] = {cl, rf};
     if (layered)
         setenv("NERFCL_NO_FUSED", "1", 1);
+    if (mode == 2)
+        setenv("NERFCL_NO_RECOMPUTE", "1", 1);
     for (int k = 0; k < 2; k++)
         CHECK(nc_mlp_create(bes[k], &d, n, 7, 1, &m[k]) == NC_OK, "%s", nc_last_error());
     unsetenv("NERFCL_NO_FUSED");
-    const char *path = layered || width > 64 ? "layered" : "fused";
-    CHECK(m[0]->fused == (strcmp(path, "fused") == 0), "width %d: OpenCL takes the %s path", width, path);
+    unsetenv("NERFCL_NO_RECOMPUTE");
+    const char *path = layered || width > 64 ? "layered" : mode == 2 ? "fused, saved activations" : "fused, recomputed";
+    CHECK(m[0]->fused == !(layered || width > 64) && m[0]->recompute == (m[0]->fused && mode == 0),
+          "width %d: OpenCL takes the %s path", width, path);
     size_t np = m[1]->n_params;
     /* the double context uses the ref backend's layout */
     mlp_ctx c = {m[1], malloc(np * 8), {0}, {0}, n};
@@ -754,7 +763,9 @@ int main(void)
     test_hash_deterministic();
     for (int a = 0; a < NC_ACT_COUNT; a++)
         test_linear((nc_act)a);
-    test_mlp_skip(12, 0, 0); /* fused on OpenCL */
+    test_mlp_skip(12, 0, 0); /* fused on OpenCL, the forward recomputed */
+    test_mlp_skip(12, 0, 1);
+    test_mlp_skip(12, 2, 0); /* fused from the saved activations */
     test_mlp_skip(12, 1, 0); /* the same graph layer by layer */
     test_mlp_skip(12, 1, 1);
     test_mlp_skip(80, 0, 0); /* too wide to fuse */

@@ -408,6 +408,20 @@ typedef struct {
     nc_buf *params, *table, *y[NC_FUSED_MAX_LAYERS], *d[NC_FUSED_MAX_LAYERS], *gx[2];
     int out_mask;
 } nc_mlp_fused_bwd_args;
+/* Its parameter gradients in one pass that recomputes the forward (none of
+ * the forward's outputs needed): inputs as mlp_fused_fwd's; d[j] holds dy of
+ * the output layers (bit j of out_mask; the others are not read); grads
+ * (params' layout, its whole size) receives (accum: gains) every layer's
+ * dW = sum over rows of dz^T x and db = sum of dz, zero elsewhere in its
+ * first n_par floats (the parameters' count); gx[s]
+ * (optional) receives the gradient of input s.  The rows are summed in
+ * chunks of NC_FUSED_GRAD_CHUNK, each over its rows in order, then the
+ * chunks in order: the same bits on every device. */
+#define NC_FUSED_GRAD_CHUNK 256
+typedef struct {
+    nc_buf *params, *table, *inputs[2], *d[NC_FUSED_MAX_LAYERS], *gx[2], *grads;
+    int n_par, out_mask, accum;
+} nc_mlp_fused_grad_args;
 /* The device table of p's layers (NC_FUSED_TAB ints each) into tab; returns
  * the floats of the packed copy it lays out (per layer w^T [K][outp] and the
  * bias [outp], outp the outputs rounded up to 16, 32 or 64, then w [out][Kp],
@@ -556,6 +570,7 @@ struct nc_backend {
     nc_status (*contract_bwd)(nc_backend *, const nc_contract_params *, const nc_contract_bwd_args *);
     nc_status (*mlp_fused_fwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_args *);
     nc_status (*mlp_fused_bwd)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_bwd_args *);
+    nc_status (*mlp_fused_grad)(nc_backend *, const nc_mlp_fused_params *, const nc_mlp_fused_grad_args *);
     nc_status (*hash_fwd)(nc_backend *, const nc_hash_params *, const nc_hash_fwd_args *);
     nc_status (*hash_bwd)(nc_backend *, const nc_hash_params *, const nc_hash_bwd_args *);
     nc_status (*hash_dx)(nc_backend *, const nc_hash_params *, const nc_hash_dx_args *);

@@ -28,6 +28,8 @@ typedef struct {
     int reduce32;           /* NERFCL_REDUCE32: 1 / 0 the weight gradients' chunk sums as linear_reduce32 /
                                linear_reduce (-1: unset; tests) */
     int no_fused;           /* NERFCL_NO_FUSED=1: the fused MLP forward off (tests) */
+    int no_recompute;       /* NERFCL_NO_RECOMPUTE=1: the fused MLP's backward from saved activations
+                               (mlp_fused_bwd + the GEMMs) instead of mlp_fused_grad (tests, benches) */
     int debug_ckpt_pause_ms; /* NERFCL_DEBUG_CKPT_PAUSE_MS: a pause mid-write of a checkpoint (tests: kills) */
     long debug_nan_step;    /* NERFCL_DEBUG_NAN_STEP: a NaN planted in that step's gradient (tests; -1: none) */
     int mpi_rank;           /* OMPI_COMM_WORLD_RANK / PMIX_RANK / PMI_RANK: set by an MPI launcher (-1: none) */

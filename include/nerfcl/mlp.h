@@ -77,6 +77,10 @@ typedef struct nc_mlp {
     /* the one-kernel forward (backend.h, 4b) when every width is <= 64 and
      * the backend has it ($NERFCL_NO_FUSED=1: layer by layer) */
     int fused;
+    /* fused and the backend has mlp_fused_grad ($NERFCL_NO_RECOMPUTE=1: not
+     * used): the forward stores only the output layers, and the backward
+     * recomputes the rest (one kernel: dz, input and parameter gradients) */
+    int recompute;
     nc_mlp_fused_params fused_p;
     nc_buf *fused_tab;
 } nc_mlp;

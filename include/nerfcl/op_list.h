@@ -30,6 +30,7 @@ X(contract_fwd) \
 X(contract_bwd) \
 X(mlp_fused_fwd) \
 X(mlp_fused_bwd) \
+X(mlp_fused_grad) \
 X(hash_fwd) \
 X(hash_bwd) \
 X(hash_dx) \

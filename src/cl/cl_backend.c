@@ -774,16 +774,20 @@ static nc_status cb_adam(nc_backend *be, const nc_adam_params *p, const nc_adam_
 
 /* 16 rows per work-item, in groups of the device's wg_fused (unless a test
  * overrides the work-group size) */
-static nc_status run_fused(nc_backend *be, cl_kernel k, const char *name, int n)
+static nc_status run_fused_items(nc_backend *be, cl_kernel k, const char *name, size_t items)
 {
     clb *b = CLB(be);
     size_t save = b->wg_override;
     if (!save)
         b->wg_override = b->cl->tun.wg_fused > 0 ? b->cl->tun.wg_fused : 1;
-    size_t it[1] = {(size_t)(n + 15) / 16};
+    size_t it[1] = {items};
     nc_status s = run_kernel(be, k, name, 1, it);
     b->wg_override = save;
     return s;
+}
+static nc_status run_fused(nc_backend *be, cl_kernel k, const char *name, int n)
+{
+    return run_fused_items(be, k, name, (size_t)(n + 15) / 16);
 }
 
 /* the weights of p's layers packed for the fused kernels (w^T and w, padded;
@@ -835,6 +839,32 @@ static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
                    d[2], d[3], d[4], d[5], d[6], d[7]));
     NC_CHECK(run_fused(be, k, kname_, p->n));
     return NC_OK;
+}
+
+/* one work-item a chunk of NC_FUSED_GRAD_CHUNK rows, its partial sums
+ * (the params' layout) then added in order into grads */
+static nc_status cb_mlp_fused_grad(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_grad_args *a)
+{
+    int n_par = a->n_par;
+    if (p->n <= 0 && !a->accum) { /* no rows: zero gradients */
+        KERNEL("linear", "linear_reduce");
+        NC_CHECK(kargs(be, k, kname_, "iiiiiibb", n_par, n_par, n_par, 0, 0, 0, a->grads, a->grads));
+        RUN1((size_t)n_par);
+    }
+    if (p->n <= 0)
+        return NC_OK;
+    NC_CHECK(fused_pack(be, p, a->table, a->params));
+    int n_chunks = (int)cdiv((size_t)p->n, NC_FUSED_GRAD_CHUNK);
+    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * n_par * sizeof(float)));
+    KERNEL("linear", "mlp_fused_grad");
+    nc_buf *d[NC_FUSED_MAX_LAYERS], *pk = CLB(be)->fpk;
+    for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++)
+        d[j] = j < p->n_layers && (a->out_mask >> j & 1) ? a->d[j] : pk; /* unread slots: any valid buffer */
+    NC_CHECK(kargs(be, k, kname_, "iiiiibbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, NC_FUSED_GRAD_CHUNK,
+                   n_par, a->table, pk, a->inputs[0] ? a->inputs[0] : pk, a->inputs[1] ? a->inputs[1] : pk,
+                   a->gx[0], a->gx[1], d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], CLB(be)->part));
+    NC_CHECK(run_fused_items(be, k, kname_, (size_t)n_chunks));
+    return reduce_into(be, n_par, n_par, n_par, 0, n_chunks, a->accum, CLB(be)->part, a->grads);
 }
 
 static nc_status cb_contract_fwd(nc_backend *be, const nc_contract_params *p, const nc_contract_fwd_args *a)
@@ -923,6 +953,7 @@ nc_status nc_cl_backend_create(const nc_cl_options *opt, nc_backend **out)
     be->mlp_fused_fwd = cb_mlp_fused_fwd;
     be->fused_mlp = cl->tun.wg_fused > 0;
     be->mlp_fused_bwd = cb_mlp_fused_bwd;
+    be->mlp_fused_grad = cb_mlp_fused_grad;
     be->hash_fwd = cb_hash_fwd;
     be->hash_bwd = cb_hash_bwd;
     be->occ_points = cb_occ_points;

@@ -31,6 +31,7 @@ nc_env nc_env_read(void)
     e.adam16 = (v = str("NERFCL_ADAM16")) ? (*v == '1' ? 1 : 0) : -1;
     e.reduce32 = (v = str("NERFCL_REDUCE32")) ? (*v == '1' ? 1 : 0) : -1;
     e.no_fused = (v = str("NERFCL_NO_FUSED")) && *v == '1';
+    e.no_recompute = (v = str("NERFCL_NO_RECOMPUTE")) && *v == '1';
     e.debug_ckpt_pause_ms = (v = str("NERFCL_DEBUG_CKPT_PAUSE_MS")) ? atoi(v) : 0;
     e.debug_nan_step = (v = str("NERFCL_DEBUG_NAN_STEP")) ? atol(v) : -1;
     e.mpi_rank = (v = str("OMPI_COMM_WORLD_RANK")) || (v = str("PMIX_RANK")) || (v = str("PMI_RANK")) ? atoi(v) : -1;

@@ -222,6 +222,14 @@ void nc_mlp_init_params(const nc_mlp *m, uint64_t seed, float *host)
     }
 }
 
+static int is_output(const nc_mlp_desc *d, int j)
+{
+    for (int k = 0; k < d->n_outputs; k++)
+        if (d->outputs[k] == j)
+            return 1;
+    return 0;
+}
+
 static size_t align_up(size_t x, size_t a) { return (x + a - 1) / a * a; }
 
 /* the fused forward's layer list, if the graph fits it (fills m->fused_p) */
@@ -307,6 +315,7 @@ nc_status nc_mlp_create(nc_backend *be, const nc_mlp_desc *d, int max_batch, uin
         TRY(be->buf_alloc(be, sizeof tab, &m->fused_tab));
         TRY(be->buf_write(m->fused_tab, 0, sizeof tab, tab));
         m->fused = 1;
+        m->recompute = be->mlp_fused_grad && !nc_env_read().no_recompute;
     }
 #undef TRY
     free(host);
@@ -363,7 +372,7 @@ nc_status nc_mlp_forward(nc_mlp *m, nc_buf *const *inputs, int n)
         p.n = n;
         nc_mlp_fused_args a = {m->params, {inputs[0], m->desc.n_inputs > 1 ? inputs[1] : NULL}, {NULL}, m->fused_tab};
         for (int j = 0; j < m->desc.n_layers; j++)
-            a.out[j] = m->act[j];
+            a.out[j] = !m->recompute || is_output(&m->desc, j) ? m->act[j] : NULL;
         return m->be->mlp_fused_fwd(m->be, &p, &a);
     }
     for (int j = 0; j < m->desc.n_layers; j++) {
@@ -407,6 +416,8 @@ nc_status nc_mlp_forward_at(nc_mlp *m, nc_buf *const *inputs, int n, long row0)
 nc_status nc_mlp_keep_rows(nc_mlp *m, nc_buf *rows, int n_rows)
 {
     for (int j = 0; j < m->desc.n_layers; j++) {
+        if (m->recompute && !is_output(&m->desc, j))
+            continue; /* not stored, not read */
         nc_gather_rows_params p = {n_rows, m->desc.layers[j].out};
         nc_gather_rows_args a = {rows, m->act[j], m->dact[j]};
         NC_CHECK(m->be->gather_rows(m->be, &p, &a));
@@ -448,9 +459,30 @@ static nc_status backward_fused(nc_mlp *m, nc_buf *const *inputs, int n, int acc
     return NC_OK;
 }
 
+/* recompute: the whole backward in mlp_fused_grad (the forward again,
+ * nothing of it saved but the outputs, which composite read) */
+static nc_status backward_recompute(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
+{
+    const nc_mlp_desc *d = &m->desc;
+    nc_mlp_fused_params p = m->fused_p;
+    p.n = n;
+    nc_mlp_fused_grad_args a = {m->params, m->fused_tab, {inputs[0], d->n_inputs > 1 ? inputs[1] : NULL},
+                                {NULL}, {NULL, NULL}, m->grads, (int)m->n_params, 0, accum};
+    for (int k = 0; k < d->n_outputs; k++) {
+        a.out_mask |= 1 << d->outputs[k];
+        a.d[d->outputs[k]] = m->dact[d->outputs[k]];
+    }
+    for (int s = 0; s < d->n_inputs; s++)
+        if (m->input_grads >> s & 1u)
+            a.gx[s] = m->dinput[s];
+    return m->be->mlp_fused_grad(m->be, &p, &a);
+}
+
 nc_status nc_mlp_backward(nc_mlp *m, nc_buf *const *inputs, int n, int accum)
 {
     const nc_mlp_desc *d = &m->desc;
+    if (m->recompute)
+        return backward_recompute(m, inputs, n, accum);
     if (m->fused && m->be->mlp_fused_bwd)
         return backward_fused(m, inputs, n, accum);
     int written[NC_MLP_MAX_INPUTS + NC_MLP_MAX_LAYERS] = {0}; /* by source id */

@@ -1056,6 +1056,62 @@ static const nc_op_desc op_mlp_fused_bwd = {
     {{{1, 0}}, {{7, 1}}, {{16, 0}}, {{93, 0}}, {{93, 1}}, {{255, 2}}, {{4099, 2}}, {{65536, 0}}},
     {{65536, 0}}, fused_bwd_setup, fused_bwd_run, fused_bwd_flops, fused_bytes};
 
+/* its parameter gradients in one pass (the forward recomputed): inputs as
+ * mlp_fused_fwd's, dy on the output layers (garbage in the others' d,
+ * which must not be read), the gradients' buffer in params' layout; d[2] 1:
+ * it starts from known values and must gain exactly the gradient */
+static nc_status fused_grad_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)
+{
+    const int g = s->d[1];
+    nc_mlp_fused_params *p = &c->p.fused;
+    fused_graph(c, g, s->d[0], seed);
+    size_t np = c->t[0].count;
+    for (int q = 0; q < 2; q++) {
+        size_t n = (size_t)p->n * (q < G_FUSED[g].n_in ? G_FUSED[g].in[q] : 0);
+        nc_fill_uniform(add(c, q ? "in1" : "in0", NC_F32, NC_IN, n), n, seed, 1 + (uint32_t)q, -1.0f, 1.0f);
+    }
+    int32_t *tab = add(c, "table", NC_I32, NC_IN, NC_FUSED_MAX_LAYERS * NC_FUSED_TAB);
+    nc_mlp_fused_table(p, tab);
+    static const char *dn[8] = {"d0", "d1", "d2", "d3", "d4", "d5", "d6", "d7"};
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        float *d = add(c, dn[j], NC_F32, NC_IN, m);
+        nc_fill_uniform(d, m, seed, 20 + (uint32_t)j, -1.0f, 1.0f);
+        if (!(G_FUSED[g].out_mask >> j & 1))
+            for (size_t i = 0; i < m; i++)
+                d[i] = i % 3 ? 1e30f : NAN;
+    }
+    for (int q = 0; q < 2; q++) {
+        add(c, q ? "gx1" : "gx0", NC_F32, NC_OUT, (size_t)p->n * (q < G_FUSED[g].n_in ? G_FUSED[g].in[q] : 0));
+        tol(c, 1e-5, 1e-4, 1e-10);
+    }
+    float *gr = add(c, "grads", NC_F32, s->d[2] ? NC_INOUT : NC_OUT, np);
+    if (s->d[2])
+        nc_fill_uniform(gr, np, seed, 40, -2.0f, 2.0f);
+    /* sums over the rows: float's error grows with them */
+    tol(c, 1e-5 * sqrt((double)p->n + 1.0), 1e-4, 1e-10);
+    return NC_OK;
+}
+static nc_status fused_grad_run(nc_backend *be, nc_op_case *c, nc_buf **b)
+{
+    const nc_mlp_fused_params *p = &c->p.fused;
+    int L = p->n_layers;
+    nc_mlp_fused_grad_args a = {b[0], b[3], {b[1], b[2]}, {NULL}, {b[4 + L], b[5 + L]}, b[6 + L],
+                                (int)c->t[0].count, G_FUSED[c->shape.d[1]].out_mask, c->shape.d[2]};
+    if (c->t[2].count == 0)
+        a.inputs[1] = a.gx[1] = NULL;
+    for (int j = 0; j < L; j++)
+        a.d[j] = b[4 + j];
+    return be->mlp_fused_grad(be, p, &a);
+}
+static double fused_grad_flops(const nc_shape *s) { return 3.0 * fused_flops(s); }
+static double fused_grad_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (48 + 48 + 4); }
+static const nc_op_desc op_mlp_fused_grad = {
+    "mlp_fused_grad", "rows, graph (as mlp_fused_fwd), accumulate", 9,
+    {{{1, 0, 0}}, {{7, 1, 0}}, {{16, 0, 1}}, {{93, 0, 0}}, {{93, 1, 1}}, {{255, 2, 0}}, {{700, 0, 1}},
+     {{4099, 2, 1}}, {{65536, 0, 0}}},
+    {{65536, 0, 0}}, fused_grad_setup, fused_grad_run, fused_grad_flops, fused_grad_bytes};
+
 /* the non-finite check: one NaN/inf at position d[1] (-1: none) of kind d[2]
  * (0 NaN, 1 +inf, 2 -inf); the flag starts at d[3] (a set flag stays set) */
 static nc_status nonfinite_setup(nc_op_case *c, const nc_shape *s, uint64_t seed)

@@ -514,6 +514,39 @@ static nc_status rb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
     return NC_OK;
 }
 
+static nc_status rb_mlp_fused_grad(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_grad_args *a)
+{
+    (void)be;
+    size_t np = a->params->bytes / sizeof(float), ng = (size_t)a->n_par;
+    double *w = din(a->params, np), *x[2] = {NULL, NULL}, *dy[NC_FUSED_MAX_LAYERS] = {NULL}, *gx[2] = {NULL, NULL};
+    int kin[2] = {0, 0};
+    for (int j = 0; j < p->n_layers; j++) {
+        for (int q = 0; q < 2; q++)
+            if (p->layers[j].src[q] >= 0 && p->layers[j].src[q] < 2)
+                kin[p->layers[j].src[q]] = p->layers[j].k[q];
+        if ((a->out_mask >> j) & 1)
+            dy[j] = din(a->d[j], (size_t)p->n * p->layers[j].out);
+    }
+    for (int s = 0; s < 2; s++) {
+        if (kin[s])
+            x[s] = din(a->inputs[s], (size_t)p->n * kin[s]);
+        if (a->gx[s])
+            gx[s] = calloc((size_t)p->n * kin[s] + 1, sizeof(double));
+    }
+    double *g = a->accum ? din(a->grads, ng) : calloc(ng + 1, sizeof(double));
+    ref_mlp_fused_grad(p, w, (const double *const *)x, (const double *const *)dy, gx, a->out_mask, g);
+    dout(a->grads, g, ng);
+    for (int s = 0; s < 2; s++) {
+        if (a->gx[s])
+            dout(a->gx[s], gx[s], (size_t)p->n * kin[s]);
+        free(x[s]);
+    }
+    for (int j = 0; j < p->n_layers; j++)
+        free(dy[j]);
+    free(w);
+    return NC_OK;
+}
+
 static nc_status rb_nonfinite(nc_backend *be, const nc_nonfinite_params *p, const nc_nonfinite_args *a)
 {
     (void)be;
@@ -663,6 +696,7 @@ nc_status nc_ref_backend_create(nc_backend **out)
     be->contract_bwd = rb_contract_bwd;
     be->mlp_fused_fwd = rb_mlp_fused_fwd;
     be->mlp_fused_bwd = rb_mlp_fused_bwd;
+    be->mlp_fused_grad = rb_mlp_fused_grad;
     be->hash_fwd = rb_hash_fwd;
     be->hash_bwd = rb_hash_bwd;
     be->occ_points = rb_occ_points;

@@ -1129,6 +1129,43 @@ void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const doub
         free(g[j]);
 }
 
+void ref_mlp_fused_grad(const nc_mlp_fused_params *p, const double *w, const double *const *x,
+                        const double *const *dy, double **gx, int out_mask, double *g)
+{
+    double *y[NC_FUSED_MAX_LAYERS], *dz[NC_FUSED_MAX_LAYERS];
+    for (int j = 0; j < p->n_layers; j++) {
+        size_t m = (size_t)p->n * p->layers[j].out;
+        y[j] = calloc(m + 1, sizeof(double));
+        dz[j] = calloc(m + 1, sizeof(double));
+        if ((out_mask >> j) & 1)
+            for (size_t i = 0; i < m; i++)
+                dz[j][i] = dy[j][i];
+    }
+    ref_mlp_fused_fwd(p, w, x, y);
+    ref_mlp_fused_bwd(p, w, (const double *const *)y, dz, gx, out_mask);
+    for (int j = 0; j < p->n_layers; j++) {
+        const nc_fused_layer *l = &p->layers[j];
+        int K = l->k[0] + l->k[1];
+        for (int r = 0; r < p->n; r++)
+            for (int o = 0; o < l->out; o++) {
+                double dzo = dz[j][(size_t)r * l->out + o];
+                g[l->b_off + o] += dzo;
+                for (int s = 0, koff = 0; s < 2; koff += l->k[s], s++) {
+                    if (l->src[s] < 0)
+                        continue;
+                    const double *in = l->src[s] < 2 ? x[l->src[s]] + (size_t)r * l->k[s]
+                                                     : y[l->src[s] - 2] + (size_t)r * p->layers[l->src[s] - 2].out;
+                    for (int q = 0; q < l->k[s]; q++)
+                        g[l->w_off + (size_t)o * K + koff + q] += dzo * in[q];
+                }
+            }
+    }
+    for (int j = 0; j < p->n_layers; j++) {
+        free(y[j]);
+        free(dz[j]);
+    }
+}
+
 int ref_any_nonfinite(const float *x, int n)
 {
     for (int i = 0; i < n; i++)

@@ -77,6 +77,11 @@ void ref_undistort(const double *k, double ud, double vd, double *u, double *v);
 void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const double *const *x, double **y);
 void ref_mlp_fused_bwd(const nc_mlp_fused_params *p, const double *w, const double *const *y, double **d,
                        double **gx, int out_mask);
+/* its parameter gradients (backend.h, mlp_fused_grad): the forward, the
+ * backward from dy[j] (the output layers'), and every layer's
+ * dW = sum_r dz^T x, db = sum_r dz added into g (params' layout) */
+void ref_mlp_fused_grad(const nc_mlp_fused_params *p, const double *w, const double *const *x,
+                        const double *const *dy, double **gx, int out_mask, double *g);
 int ref_any_nonfinite(const float *x, int n);
 void ref_contract_fwd(const nc_contract_params *p, const double *x, double *y);
 /* the stratified depth at s in [0, 1) of a ray from near to far (linear; lindisp 1:
