@@ -60,8 +60,9 @@ def machine(secs):
             "gather256mb_greads": v["gather256MB"]}
 
 
-def per_sample(cfg, table_floats, samples_per_step):
-    """flops, bytes and gathers/atomics per sample of each kernel, from its arithmetic"""
+def per_sample(cfg, table_floats, samples_per_step, recompute):
+    """flops, bytes and gathers/atomics per sample of each kernel, from its arithmetic (recompute: the MLP's
+    backward is mlp_fused_grad, and the forward stores only the output layers)"""
     L, F = cfg["hash_levels"], cfg["hash_feats"]
     corners = L * 8 * F                         # table floats touched per sample
     sh = cfg["dir_freqs"] ** 2 if cfg.get("dir_enc") == "sh" else 3 + 6 * cfg["dir_freqs"]
@@ -74,6 +75,7 @@ def per_sample(cfg, table_floats, samples_per_step):
     # refined (the first colour layer's sh x VW products are skipped otherwise)
     mac_bwd = mac - (0 if cfg.get("refine_cams") else sh * VW)
     acts = sum(b for _, b in layers)             # every layer's output, kept for the backward
+    saved = 4 if recompute else acts             # what the forward stores: sigma and rgb, or every layer's output
     per_step_table = table_floats / samples_per_step
     work = {
         # gathers: 8 corners x features per level; 3 weights per corner; writes L x F features
@@ -84,18 +86,21 @@ def per_sample(cfg, table_floats, samples_per_step):
         # per table entry, once a step (read 2 words, write a float; zero 2 words)
         "hash_bwd_finish": {"flops": per_step_table, "bytes": 12 * per_step_table},
         "hash_zero": {"flops": 0, "bytes": 8 * per_step_table},
-        "mlp_fused_fwd": {"flops": 2 * mac, "bytes": 4 * (L * F + sh + acts)},
+        "mlp_fused_fwd": {"flops": 2 * mac, "bytes": 4 * (L * F + sh + saved)},
+        # the forward again, the backward and the weight gradients; reads the encodings and dy, writes the hash
+        # features' gradient (the chunks' partial sums stay in cache: one write a chunk of 256 rows)
+        "mlp_fused_grad": {"flops": 2 * (2 * mac + mac_bwd), "bytes": 4 * (2 * L * F + sh + 4)},
         "mlp_fused_bwd": {"flops": 2 * mac_bwd, "bytes": 4 * (2 * acts + L * F)},
         "linear_dw_partial": {"flops": 2 * mac, "bytes": 4 * (2 * acts + L * F + sh)},
         # the backward's compaction: every saved activation, the encodings, t and delta, read and written
-        "gather_rows": {"flops": 0, "bytes": 8 * (acts + L * F + sh + 2)},
+        "gather_rows": {"flops": 0, "bytes": 8 * (saved + L * F + sh + 2)},
     }
     work["hash_fwd8"] = work["hash_fwd"]  # the CPU's form of the same forward (8 points a work-item)
     return work
 
 
 # kernels that run over the samples before each ray's termination only (the rest are dropped first)
-LIVE_ONLY = ("hash_bwd_scatter", "mlp_fused_bwd", "linear_dw_partial", "gather_rows")
+LIVE_ONLY = ("hash_bwd_scatter", "mlp_fused_bwd", "mlp_fused_grad", "linear_dw_partial", "gather_rows")
 # kernels that run over the samples the forward evaluates: in rounds, each ray's next samples only while it lives
 FORWARD = ("hash_fwd", "hash_fwd8", "mlp_fused_fwd")
 
@@ -242,7 +247,7 @@ def main():
     total_dev = sum(v["s"] for v in prof_dev.values())
     T = 1 << cfg["hash_log2_size"]
     table_floats = cfg["hash_levels"] * T * cfg["hash_feats"]
-    work = per_sample(cfg, table_floats, samples_step)
+    work = per_sample(cfg, table_floats, samples_step, "mlp_fused_grad" in prof_dev)
     samples_all = samples_step * a.steps
     res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale,
            "sets": a.set, "repeat": len(mine), "samples_per_ray": spr, "steady_from": w0,
