@@ -469,7 +469,8 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
 #define NC_FT_WP_OFF 10
 #define NC_FT_OUTP 11
 #define NC_FT_KP 12
-#define NC_FUSED_TAB 13
+#define NC_FT_GP_OFF 13
+#define NC_FUSED_TAB 14
 #define NC_FUSED_ROW 384
 #define NC_FUSED_IN 64
 #define NC_ROWP (NC_FUSED_ROW + 32) /* a private row; the last layer's padding lanes (up to 31) land past its end */
@@ -732,17 +733,17 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
     }
 }
 
-/* weight gradients of a source of width k (at column koff of the layer's K)
- * from the tile's dz (g at ho) and the source's rows xs (stride lds), into
- * the chunk's partial pw ([out][K], params' layout): accumulator (m, v) is
- * output o0 + m (clamped to out - 1, stored only below out), columns cb +
- * NC_VW v .. + NC_VW - 1; each sum continues over the tile's rows in order */
-#define NC_DW_INIT(m, v) vt a##m##_##v = nc_getv(pw + (size_t)min(o0 + m, out - 1) * K + koff + cb + NC_VW * v, k - cb - NC_VW * v);
+/* weight gradients of a source of width k from the tile's dz (g at ho)
+ * and the source's rows xs (stride lds), into the chunk's partial pw (rows
+ * of ka floats, the source's columns from kc; nc_mlp_fused_grad_layout):
+ * accumulator (m, v) is output o0 + m, columns cb + NC_VW v .. + NC_VW -
+ * 1, all within the padded layout (the lanes past out or k sum garbage,
+ * never read back), so every access is a whole aligned vector; each sum
+ * continues over the tile's rows in order */
+#define NC_DW_INIT(m, v) vt a##m##_##v = VLOAD(0, pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v);
 #define NC_DW_X(v) vt x##v = VLOAD(0, xr + cb + NC_VW * v);
-#define NC_DW_FMA(m, v) a##m##_##v = fma((vt)(gr[min(o0 + m, out - 1)]), x##v, a##m##_##v);
-#define NC_DW_OUT(m, v)                                                        \
-    if (o0 + m < out)                                                          \
-        nc_putv(pw + (size_t)(o0 + m) * K + koff + cb + NC_VW * v, k - cb - NC_VW * v, a##m##_##v);
+#define NC_DW_FMA(m, v) a##m##_##v = fma((vt)(gr[o0 + m]), x##v, a##m##_##v);
+#define NC_DW_OUT(m, v) VSTORE(a##m##_##v, 0, pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v);
 #define NC_DW_BLOCK(M, CW, LIST, XLIST)                                        \
     for (int cb = 0; cb < k; cb += CW)                                         \
         for (int o0 = 0; o0 < out; o0 += M) {                                  \
@@ -755,6 +756,9 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
             LIST(NC_DW_OUT)                                                    \
         }
 
+/* a source's columns in the partial sums (nc_mlp_fused_grad_layout) */
+inline int nc_grad_cols(int k) { return k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64; }
+
 /* The small MLP's parameter gradients in one pass, the forward recomputed
  * (nothing of it saved between the passes): work-item c takes rows c chunk
  * .. c chunk + chunk - 1 in tiles of 16.  For each tile: the forward as
@@ -762,13 +766,14 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
  * down g_j = (out_mask bit j ? dy_j (d_j) : 0) + what its consumers sent
  * back, dz_j = g_j act_j'(y_j), dW_j += dz_j^T x and
  * db_j += dz_j over the tile's rows in order into the chunk's partial
- * part[c] (n_par floats, params' layout, zeroed first), and dz_j W_j to
+ * part[c] (n_part floats, nc_mlp_fused_grad_layout's padded rows, zeroed
+ * first), and dz_j W_j to
  * the sources as mlp_fused_bwd's (an input's into gx0/gx1 when given).
  * A tile's rows past the chunk's end (repeats of its last) are computed
  * but never summed or stored.
- * linear_reduce then adds the chunks in order: the same bits for any
+ * mlp_fused_grad_sum then adds the chunks in order: the same bits for any
  * work-group size. */
-__kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n_par, __global const int *tab,
+__kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n_part, __global const int *tab,
                              __global const float *pk, __global const float *in0, __global const float *in1,
                              __global float *gx0, __global float *gx1, __global const float *d0,
                              __global const float *d1, __global const float *d2, __global const float *d3,
@@ -778,8 +783,8 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
     int c = get_global_id(0), c0 = c * chunk;
     if (c0 >= n)
         return;
-    __global float *pc = part + (size_t)c * n_par;
-    for (int i = 0; i < n_par; i++)
+    __global float *pc = part + (size_t)c * n_part;
+    for (int i = 0; i < n_part; i++)
         pc[i] = 0.0f;
     float h[16 * NC_ROWP], g[16 * NC_ROWP], xin[2 * 16 * NC_FUSED_IN], gin[2 * 16 * NC_FUSED_IN];
     int c1 = min(n, c0 + chunk);
@@ -794,8 +799,9 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
         for (int j = n_layers - 1; j >= 0; j--) {
             __global const int *t = tab + NC_FUSED_TAB * j;
             int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], Kp = t[NC_FT_KP];
-            int K = t[NC_FT_K0] + t[NC_FT_K1];
+            int ka = nc_grad_cols(t[NC_FT_K0]) + nc_grad_cols(t[NC_FT_K1]), op16 = (out + 15) / 16 * 16;
             __global const float *wp = pk + t[NC_FT_WP_OFF];
+            __global float *pw = pc + t[NC_FT_GP_OFF];
             __global const float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
                                                    : j == 6 ? d6 : d7;
             int is_out = (out_mask >> j) & 1;
@@ -809,17 +815,16 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
                     VSTORE(gz, 0, gr + o);
                 }
             }
-            { /* the bias: db += the tile's dz, rows in order */
-                __global float *pb = pc + t[NC_FT_B_OFF];
+            { /* the bias (after the weights' rows): db += the tile's dz, rows in order */
+                __global float *pb = pw + (size_t)op16 * ka;
                 for (int o = 0; o < out; o += NC_VW) {
-                    vt s = nc_getv(pb + o, out - o);
+                    vt s = VLOAD(0, pb + o);
                     for (int r = 0; r < nr; r++)
                         s += VLOAD(0, g + r * NC_ROWP + ho + o);
-                    nc_putv(pb + o, out - o, s);
+                    VSTORE(s, 0, pb + o);
                 }
             }
-            int koff = 0;
-            __global float *pw = pc + t[NC_FT_W_OFF];
+            int koff = 0, kc = 0;
             for (int cs = 0; cs < 2; cs++) { /* the weights, then the sources */
                 int src = t[NC_FT_SRC0 + cs], k = t[NC_FT_K0 + cs];
                 if (src < 0)
@@ -858,6 +863,7 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
 #endif
                 }
                 koff += k;
+                kc += nc_grad_cols(k);
             }
         }
         for (int s = 0; s < 2; s++) {
@@ -870,4 +876,47 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
                     gx[(size_t)(r0 + r) * k + q] = gin[s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN + q];
         }
     }
+}
+
+/* grads (+)= the chunks' partial sums of mlp_fused_grad, chunks in order
+ * (each float the same adds as linear_reduce's): a work-item per 16
+ * floats of the padded layout (one layer's, one row's, one source's or
+ * the bias's: every region is a multiple of 16), scattered to the params'
+ * layout; the padding's lanes are dropped and the rest of grads is not
+ * written */
+__kernel void mlp_fused_grad_sum(int n_layers, __global const int *tab, int n_part, int n_chunks, int accum,
+                                 __global const float *part, __global float *grads)
+{
+    int p0 = get_global_id(0) * 16;
+    if (p0 >= n_part)
+        return;
+    float16 acc = (float16)(0.0f);
+    for (int c = 0; c < n_chunks; c++)
+        acc += vload16(0, part + (size_t)c * n_part + p0);
+    int j = n_layers - 1;
+    while (j > 0 && tab[NC_FUSED_TAB * j + NC_FT_GP_OFF] > p0)
+        j--;
+    __global const int *t = tab + NC_FUSED_TAB * j;
+    int out = t[NC_FT_OUT], k0 = t[NC_FT_K0], k1 = t[NC_FT_K1], c0 = nc_grad_cols(k0), ka = c0 + nc_grad_cols(k1);
+    int op16 = (out + 15) / 16 * 16, rel = p0 - t[NC_FT_GP_OFF];
+    union {
+        float16 v;
+        float s[16];
+    } u;
+    u.v = acc;
+    int o0 = rel / ka, col = rel % ka, lim, step;
+    __global float *dst;
+    if (rel >= op16 * ka) { /* the bias: lanes are outputs */
+        o0 = rel - op16 * ka;
+        dst = grads + t[NC_FT_B_OFF] + o0;
+        lim = out - o0;
+    } else if (o0 >= out) {
+        return;
+    } else { /* one row's columns of one source */
+        int s1 = col >= c0, q0 = s1 ? col - c0 : col;
+        dst = grads + t[NC_FT_W_OFF] + (size_t)o0 * (k0 + k1) + (s1 ? k0 : 0) + q0;
+        lim = (s1 ? k1 : k0) - q0;
+    }
+    for (int l = 0; l < 16 && l < lim; l++)
+        dst[l] = accum ? dst[l] + u.s[l] : u.s[l];
 }

@@ -376,7 +376,8 @@ typedef struct {
  * and all outputs together <= 384 floats.  out[j] receives layer j's output
  * [n][out].  table is the same layer list on the device (NC_FUSED_TAB ints
  * per layer: src0 src1 k0 k1 out act w_off b_off row_off, then the layout
- * of a device's packed copy of the weights: wt_off wp_off outp Kp), made by
+ * of a device's packed copy of the weights: wt_off wp_off outp Kp, then
+ * gp_off, the layer's place in mlp_fused_grad's partial sums), made by
  * nc_mlp_fused_table. */
 #define NC_FUSED_MAX_LAYERS 8
 #define NC_FUSED_MAX_W 64
@@ -384,9 +385,9 @@ typedef struct {
 /* a layer's fields in the table (kernels/linear.cl defines the same names) */
 enum {
     NC_FT_SRC0, NC_FT_SRC1, NC_FT_K0, NC_FT_K1, NC_FT_OUT, NC_FT_ACT, NC_FT_W_OFF, NC_FT_B_OFF, NC_FT_ROW,
-    NC_FT_WT_OFF, NC_FT_WP_OFF, NC_FT_OUTP, NC_FT_KP
+    NC_FT_WT_OFF, NC_FT_WP_OFF, NC_FT_OUTP, NC_FT_KP, NC_FT_GP_OFF
 };
-#define NC_FUSED_TAB 13 /* ints per layer: the fields above */
+#define NC_FUSED_TAB 14 /* ints per layer: the fields above */
 typedef struct {
     int src[2], k[2], out;
     nc_act act;
@@ -427,6 +428,11 @@ typedef struct {
  * bias [outp], outp the outputs rounded up to 16, 32 or 64, then w [out][Kp],
  * Kp >= K + 31 a multiple of 16: every 16-wide read of a row stays in it). */
 size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab);
+/* mlp_fused_grad's partial sums of one chunk on a device: per layer (at
+ * gp_off floats, NC_FT_GP_OFF in tab when tab != NULL) its weights' rows,
+ * the outputs rounded up to 16, each of [each source's columns rounded up
+ * to 16, 32 or 64], then the bias likewise; returns the floats a chunk */
+size_t nc_mlp_fused_grad_layout(const nc_mlp_fused_params *p, int32_t *tab);
 
 /* ---- 8b. non-finite check ------------------------------------------------------
  * flag[0] = 1 if any of x[0..n) is NaN or infinite; otherwise flag is left

@@ -842,29 +842,33 @@ static nc_status cb_mlp_fused_bwd(nc_backend *be, const nc_mlp_fused_params *p, 
 }
 
 /* one work-item a chunk of NC_FUSED_GRAD_CHUNK rows, its partial sums
- * (the params' layout) then added in order into grads */
+ * (nc_mlp_fused_grad_layout) then added in order into grads */
+static nc_status grad_sum(nc_backend *be, const nc_mlp_fused_params *p, nc_buf *table, int n_part, int n_chunks,
+                          int accum, nc_buf *part, nc_buf *grads)
+{
+    KERNEL("linear", "mlp_fused_grad_sum");
+    NC_CHECK(kargs(be, k, kname_, "ibiiibb", p->n_layers, table, n_part, n_chunks, accum, part, grads));
+    RUN1((size_t)n_part / 16);
+    return NC_OK;
+}
+
 static nc_status cb_mlp_fused_grad(nc_backend *be, const nc_mlp_fused_params *p, const nc_mlp_fused_grad_args *a)
 {
-    int n_par = a->n_par;
-    if (p->n <= 0 && !a->accum) { /* no rows: zero gradients */
-        KERNEL("linear", "linear_reduce");
-        NC_CHECK(kargs(be, k, kname_, "iiiiiibb", n_par, n_par, n_par, 0, 0, 0, a->grads, a->grads));
-        RUN1((size_t)n_par);
-    }
-    if (p->n <= 0)
-        return NC_OK;
+    int n_part = (int)nc_mlp_fused_grad_layout(p, NULL);
+    if (p->n <= 0) /* no rows: zero gradients, or nothing to add */
+        return a->accum ? NC_OK : grad_sum(be, p, a->table, n_part, 0, 0, a->grads, a->grads);
     NC_CHECK(fused_pack(be, p, a->table, a->params));
     int n_chunks = (int)cdiv((size_t)p->n, NC_FUSED_GRAD_CHUNK);
-    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * n_par * sizeof(float)));
+    NC_CHECK(scratch(be, &CLB(be)->part, (size_t)n_chunks * n_part * sizeof(float)));
     KERNEL("linear", "mlp_fused_grad");
     nc_buf *d[NC_FUSED_MAX_LAYERS], *pk = CLB(be)->fpk;
     for (int j = 0; j < NC_FUSED_MAX_LAYERS; j++)
         d[j] = j < p->n_layers && (a->out_mask >> j & 1) ? a->d[j] : pk; /* unread slots: any valid buffer */
     NC_CHECK(kargs(be, k, kname_, "iiiiibbbbbbbbbbbbbbb", p->n, p->n_layers, a->out_mask, NC_FUSED_GRAD_CHUNK,
-                   n_par, a->table, pk, a->inputs[0] ? a->inputs[0] : pk, a->inputs[1] ? a->inputs[1] : pk,
+                   n_part, a->table, pk, a->inputs[0] ? a->inputs[0] : pk, a->inputs[1] ? a->inputs[1] : pk,
                    a->gx[0], a->gx[1], d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], CLB(be)->part));
     NC_CHECK(run_fused_items(be, k, kname_, (size_t)n_chunks));
-    return reduce_into(be, n_par, n_par, n_par, 0, n_chunks, a->accum, CLB(be)->part, a->grads);
+    return grad_sum(be, p, a->table, n_part, n_chunks, a->accum, CLB(be)->part, a->grads);
 }
 
 static nc_status cb_contract_fwd(nc_backend *be, const nc_contract_params *p, const nc_contract_fwd_args *a)

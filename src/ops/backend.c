@@ -95,6 +95,24 @@ size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
         t[NC_FT_OUTP] = outp;
         t[NC_FT_KP] = Kp;
     }
+    nc_mlp_fused_grad_layout(p, tab);
     return pk;
+}
+
+/* a source's columns in mlp_fused_grad's partial sums: its width rounded
+ * up to the kernel's column block (16, 32 or 64) */
+static int grad_cols(int k) { return k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64; }
+
+size_t nc_mlp_fused_grad_layout(const nc_mlp_fused_params *p, int32_t *tab)
+{
+    size_t gp = 0;
+    for (int j = 0; j < p->n_layers; j++) {
+        const nc_fused_layer *l = &p->layers[j];
+        int op = (l->out + 15) / 16 * 16, ka = grad_cols(l->k[0]) + grad_cols(l->k[1]);
+        if (tab)
+            tab[NC_FUSED_TAB * j + NC_FT_GP_OFF] = (int32_t)gp;
+        gp += (size_t)op * (size_t)(ka + 1);
+    }
+    return gp;
 }
 
