@@ -413,8 +413,8 @@ typedef struct {
  * the forward's outputs needed): inputs as mlp_fused_fwd's; d[j] holds dy of
  * the output layers (bit j of out_mask; the others are not read); grads
  * (params' layout, its whole size) receives (accum: gains) every layer's
- * dW = sum over rows of dz^T x and db = sum of dz, zero elsewhere in its
- * first n_par floats (the parameters' count); gx[s]
+ * dW = sum over rows of dz^T x and db = sum of dz at the layers' w_off
+ * and b_off (its other floats, of the n_par, left as they are); gx[s]
  * (optional) receives the gradient of input s.  The rows are summed in
  * chunks of NC_FUSED_GRAD_CHUNK, each over its rows in order, then the
  * chunks in order: the same bits on every device. */

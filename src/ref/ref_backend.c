@@ -533,7 +533,14 @@ static nc_status rb_mlp_fused_grad(nc_backend *be, const nc_mlp_fused_params *p,
         if (a->gx[s])
             gx[s] = calloc((size_t)p->n * kin[s] + 1, sizeof(double));
     }
-    double *g = a->accum ? din(a->grads, ng) : calloc(ng + 1, sizeof(double));
+    double *g = din(a->grads, ng); /* only the layers' w and b change */
+    for (int j = 0; !a->accum && j < p->n_layers; j++) {
+        const nc_fused_layer *l = &p->layers[j];
+        for (int i = 0; i < l->out * (l->k[0] + l->k[1]); i++)
+            g[l->w_off + i] = 0.0;
+        for (int i = 0; i < l->out; i++)
+            g[l->b_off + i] = 0.0;
+    }
     ref_mlp_fused_grad(p, w, (const double *const *)x, (const double *const *)dy, gx, a->out_mask, g);
     dout(a->grads, g, ng);
     for (int s = 0; s < 2; s++) {
