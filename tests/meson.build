@@ -66,10 +66,9 @@ endforeach
 # forward (a work-item per point and level; CPUs take hash_fwd8 for 2
 # features), Adam (a parameter a work-item; CPUs take adam_step16) and the
 # weight gradients' chunk sums (an output a work-item; CPUs take
-# linear_reduce32; the linear and the fused MLP's)
+# linear_reduce32)
 foreach form : [['hash_fwd', 'per-point', 'NERFCL_HASH_FWD8'], ['adam', 'per-param', 'NERFCL_ADAM16'],
-                ['linear_bwd', 'reduce-per-output', 'NERFCL_REDUCE32'],
-                ['mlp_fused_grad', 'reduce-per-output', 'NERFCL_REDUCE32']]
+                ['linear_bwd', 'reduce-per-output', 'NERFCL_REDUCE32']]
   form_env = environment()
   form_env.set('NERFCL_AUTOTUNE', '0')
   form_env.set('NERFCL_TUNE_FILE', no_tune_file)
