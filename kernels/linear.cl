@@ -652,6 +652,23 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
             LIST(NC_BW_OUT)                                                    \
         }
 
+/* the block for a source of width k: by k, as the register file holds */
+#if NC_VW == 16
+#define NC_BW_SOURCE                                                           \
+    if (k <= 16)                                                               \
+        NC_BW_BLOCK(16, 16, NC_L16x1, NC_V1)                                   \
+    else if (k <= 32)                                                          \
+        NC_BW_BLOCK(8, 32, NC_L8x2, NC_V2)                                     \
+    else                                                                       \
+        NC_BW_BLOCK(4, 64, NC_L4x4, NC_V4)
+#else
+#define NC_BW_SOURCE                                                           \
+    if (k <= 16)                                                               \
+        NC_BW_BLOCK(4, 16, NC_L4x2, NC_V2)                                     \
+    else                                                                       \
+        NC_BW_BLOCK(2, 32, NC_L2x4, NC_V4)
+#endif
+
 /* The small MLP's backward through the layers (dz and input gradients) in
  * one kernel, 16 rows per work-item like mlp_fused_fwd: for j from the last
  * layer down, g_j = (out_mask bit j ? dy_j (read from d_j) : 0) + the
@@ -705,19 +722,7 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
             float *gs = src < 2 ? gin[src] : g + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW];
             int lds = src < 2 ? NC_FUSED_IN : NC_ROWP;
             if (!(src < 2 && !(src == 0 ? gx0 : gx1))) {
-#if NC_VW == 16
-                if (k <= 16)
-                    NC_BW_BLOCK(16, 16, NC_L16x1, NC_V1)
-                else if (k <= 32)
-                    NC_BW_BLOCK(8, 32, NC_L8x2, NC_V2)
-                else
-                    NC_BW_BLOCK(4, 64, NC_L4x4, NC_V4)
-#else
-                if (k <= 16)
-                    NC_BW_BLOCK(4, 16, NC_L4x2, NC_V2)
-                else
-                    NC_BW_BLOCK(2, 32, NC_L2x4, NC_V4)
-#endif
+                NC_BW_SOURCE
             }
             koff += k;
         }
@@ -848,19 +853,7 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
 #endif
                 float *gs = src < 2 ? gin + src * (16 * NC_FUSED_IN) : g + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW];
                 if (!(src < 2 && !(src == 0 ? gx0 : gx1))) {
-#if NC_VW == 16
-                    if (k <= 16)
-                        NC_BW_BLOCK(16, 16, NC_L16x1, NC_V1)
-                    else if (k <= 32)
-                        NC_BW_BLOCK(8, 32, NC_L8x2, NC_V2)
-                    else
-                        NC_BW_BLOCK(4, 64, NC_L4x4, NC_V4)
-#else
-                    if (k <= 16)
-                        NC_BW_BLOCK(4, 16, NC_L4x2, NC_V2)
-                    else
-                        NC_BW_BLOCK(2, 32, NC_L2x4, NC_V4)
-#endif
+                    NC_BW_SOURCE
                 }
                 koff += k;
                 kc += nc_grad_cols(k);

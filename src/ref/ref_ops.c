@@ -1072,6 +1072,14 @@ void ref_mse(const nc_mse_params *p, const double *pred, const double *target, d
     loss[0] = p->scale * acc / p->n;
 }
 
+/* row r of layer l's source s: an input's or an earlier layer's output */
+static const double *fused_src_row(const nc_mlp_fused_params *p, const nc_fused_layer *l, int s, int r,
+                                   const double *const *x, const double *const *y)
+{
+    int src = l->src[s];
+    return src < 2 ? x[src] + (size_t)r * l->k[s] : y[src - 2] + (size_t)r * p->layers[src - 2].out;
+}
+
 void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const double *const *x, double **y)
 {
     for (int j = 0; j < p->n_layers; j++) {
@@ -1083,8 +1091,7 @@ void ref_mlp_fused_fwd(const nc_mlp_fused_params *p, const double *w, const doub
                 for (int s = 0, koff = 0; s < 2; koff += l->k[s], s++) {
                     if (l->src[s] < 0)
                         continue;
-                    const double *in = l->src[s] < 2 ? x[l->src[s]] + (size_t)r * l->k[s]
-                                                     : y[l->src[s] - 2] + (size_t)r * p->layers[l->src[s] - 2].out;
+                    const double *in = fused_src_row(p, l, s, r, x, (const double *const *)y);
                     for (int q = 0; q < l->k[s]; q++)
                         acc += in[q] * w[l->w_off + (size_t)o * K + koff + q];
                 }
@@ -1153,8 +1160,7 @@ void ref_mlp_fused_grad(const nc_mlp_fused_params *p, const double *w, const dou
                 for (int s = 0, koff = 0; s < 2; koff += l->k[s], s++) {
                     if (l->src[s] < 0)
                         continue;
-                    const double *in = l->src[s] < 2 ? x[l->src[s]] + (size_t)r * l->k[s]
-                                                     : y[l->src[s] - 2] + (size_t)r * p->layers[l->src[s] - 2].out;
+                    const double *in = fused_src_row(p, l, s, r, x, (const double *const *)y);
                     for (int q = 0; q < l->k[s]; q++)
                         g[l->w_off + (size_t)o * K + koff + q] += dzo * in[q];
                 }
