@@ -36,14 +36,25 @@ typedef union {
     float s[NC_VW];
 } vt_u;
 
-/* NC_VW consecutive floats from p[c0..], zero past ncols */
-inline vt load_masked(__global const float *p, int c0, int ncols)
+/* m floats from p, zero past them: built lane by lane in a register (a
+ * union written through memory and read back as a vector stalls the load
+ * on the lanes' separate stores) */
+#define NC_GL(l, c) if (m > l) v.c = p[l];
+inline vt nc_getv(__global const float *p, int m)
 {
-    vt_u u;
-    for (int i = 0; i < NC_VW; i++)
-        u.s[i] = c0 + i < ncols ? p[c0 + i] : 0.0f;
-    return u.v;
+    if (m >= NC_VW)
+        return VLOAD(0, p);
+    vt v = (vt)(0.0f);
+    NC_GL(0, s0) NC_GL(1, s1) NC_GL(2, s2) NC_GL(3, s3) NC_GL(4, s4) NC_GL(5, s5) NC_GL(6, s6) NC_GL(7, s7)
+#if NC_VW == 16
+    NC_GL(8, s8) NC_GL(9, s9) NC_GL(10, sa) NC_GL(11, sb) NC_GL(12, sc) NC_GL(13, sd) NC_GL(14, se)
+#endif
+    return v;
 }
+#undef NC_GL
+
+/* NC_VW consecutive floats from p[c0..], zero past ncols */
+inline vt load_masked(__global const float *p, int c0, int ncols) { return nc_getv(p + c0, ncols - c0); }
 
 inline void store_row(__global float *p, int c0, int ncols, vt v, int accum)
 {
@@ -70,17 +81,6 @@ inline void nc_putv(__global float *p, int m, vt v)
     u.v = v;
     for (int l = 0; l < m; l++)
         p[l] = u.s[l];
-}
-
-/* m floats from p, zero past them */
-inline vt nc_getv(__global const float *p, int m)
-{
-    if (m >= NC_VW)
-        return VLOAD(0, p);
-    vt_u u;
-    for (int l = 0; l < NC_VW; l++)
-        u.s[l] = l < m ? p[l] : 0.0f;
-    return u.v;
 }
 
 /* nc_act and nc_act_grad on a whole vector (the same cases, NaN kept):
@@ -473,7 +473,16 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
 #define NC_FUSED_TAB 14
 #define NC_FUSED_ROW 384
 #define NC_FUSED_IN 64
-#define NC_ROWP (NC_FUSED_ROW + 32) /* a private row; the last layer's padding lanes (up to 31) land past its end */
+#define NC_ROWP (NC_FUSED_ROW + 32) /* a private row; a layer's block padding (outp past its 16-float place, up to 16) lands in the next's place, or past the end */
+/* The private rows are whole aligned vectors: every layer's place in a row
+ * (the table's row_off, nc_mlp_fused_table) and every column block start at
+ * a multiple of 16 floats, and so do the partial sums' regions, so they are
+ * read and written as vectors in place (a vstore of a private vector came
+ * out of PoCL as three stores, which a following vector load of the same
+ * place waits on) */
+#define NC_ALIGNED __attribute__((aligned(64)))
+#define NC_PV(p) (*(vt *)(p))
+#define NC_GV(p) (*(__global vt *)(p))
 
 /* accumulator lists (row r, vector v) of 16 (NC_VW 16) or 8 (NC_VW 8)
  * vectors: as many as the registers hold beside a few weight vectors */
@@ -490,17 +499,15 @@ __kernel void linear_reduce32(int count, int cols, int ld, int off, int n_chunks
 #define NC_V2(X) X(0) X(1)
 #define NC_V4(X) X(0) X(1) X(2) X(3)
 
-/* p[0..m) += v's lanes (a source's gradient ends where it does) */
+/* a private vector += v where any of its m lanes is the source's (m > 0):
+ * all NC_VW lanes, those past the source's width too (every layer's place
+ * in a row is whole vectors, and the lanes past a width are never read
+ * back); a block's vectors wholly past the width are not added (they would
+ * land in the next layer's place) */
 inline void nc_addv(float *p, int m, vt v)
 {
-    if (m >= NC_VW) {
-        VSTORE(VLOAD(0, p) + v, 0, p);
-        return;
-    }
-    vt_u u;
-    u.v = v;
-    for (int l = 0; l < m; l++)
-        p[l] += u.s[l];
+    if (m > 0)
+        NC_PV(p) += v;
 }
 
 /* The packed weights (layout in the header above); one work-item per
@@ -545,7 +552,7 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
 #define NC_FW_OUT(r, v)                                                        \
     {                                                                          \
         vt v_ = nc_actv(act, a##r##_##v);                                      \
-        VSTORE(v_, 0, h + (rb + r) * NC_ROWP + ho + cb + NC_VW * v);           \
+        NC_PV(h + (rb + r) * NC_ROWP + ho + cb + NC_VW * v) = v_;              \
         if (y && rb + r < nr)                                                  \
             nc_putv(y + (size_t)(r0 + rb + r) * out + cb + NC_VW * v, out - cb - NC_VW * v, v_); \
     }
@@ -577,12 +584,13 @@ inline void nc_fused_load_in(__global const int *tab, int n_layers, __global con
                              __global const float *in1, float *xin, int r0, int nr)
 {
     for (int s = 0; s < 2; s++) {
-        int k = nc_fused_in_width(tab, n_layers, s);
+        int k = nc_fused_in_width(tab, n_layers, s), kz = k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64;
         __global const float *x = s == 0 ? in0 : in1;
         for (int r = 0; r < 16; r++) {
             __global const float *xr = x + (size_t)(r0 + min(r, nr - 1)) * k;
-            for (int q = 0; q < NC_FUSED_IN; q++)
-                xin[s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN + q] = q < k ? xr[q] : 0.0f;
+            float *dst = xin + s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN;
+            for (int q = 0; q < kz; q += NC_VW)
+                NC_PV(dst + q) = nc_getv(xr + q, k - q);
         }
     }
 }
@@ -628,7 +636,7 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
     if (r0 >= n)
         return;
     int nr = min(16, n - r0);
-    float h[16 * NC_ROWP], xin[2 * 16 * NC_FUSED_IN];
+    float h[16 * NC_ROWP] NC_ALIGNED, xin[2 * 16 * NC_FUSED_IN] NC_ALIGNED;
     nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
     nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, y0, y1, y2, y3, y4, y5, y6, y7);
 }
@@ -688,7 +696,7 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
     if (r0 >= n)
         return;
     int nr = min(16, n - r0);
-    float g[16 * NC_ROWP], gin[2][16 * NC_FUSED_IN];
+    float g[16 * NC_ROWP] NC_ALIGNED, gin[2][16 * NC_FUSED_IN] NC_ALIGNED;
     for (int q = 0; q < 16 * NC_ROWP; q++)
         g[q] = 0.0f;
     for (int q = 0; q < 16 * NC_FUSED_IN; q++)
@@ -702,14 +710,14 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
         __global float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
                                          : j == 6 ? d6 : d7;
         int is_out = (out_mask >> j) & 1;
-        for (int r = 0; r < 16; r++) { /* dz, written over d (the padding lanes land in the next layer's g, done with) */
+        for (int r = 0; r < 16; r++) { /* dz, written over d (its padding lanes in g: garbage, never read) */
             size_t at = (size_t)(r0 + min(r, nr - 1)) * out;
             float *gr = g + r * NC_ROWP + ho;
             for (int o = 0; o < out; o += NC_VW) {
                 vt yv = nc_getv(y + at + o, out - o);
                 vt dv = is_out ? nc_getv(d + at + o, out - o) : (vt)(0.0f);
-                vt gz = (VLOAD(0, gr + o) + dv) * nc_act_gradv(act, yv);
-                VSTORE(gz, 0, gr + o);
+                vt gz = (NC_PV(gr + o) + dv) * nc_act_gradv(act, yv);
+                NC_PV(gr + o) = gz;
                 if (r < nr)
                     nc_putv(d + at + o, out - o, gz);
             }
@@ -745,10 +753,10 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
  * 1, all within the padded layout (the lanes past out or k sum garbage,
  * never read back), so every access is a whole aligned vector; each sum
  * continues over the tile's rows in order */
-#define NC_DW_INIT(m, v) vt a##m##_##v = VLOAD(0, pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v);
-#define NC_DW_X(v) vt x##v = VLOAD(0, xr + cb + NC_VW * v);
+#define NC_DW_INIT(m, v) vt a##m##_##v = NC_GV(pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v);
+#define NC_DW_X(v) vt x##v = NC_PV(xr + cb + NC_VW * v);
 #define NC_DW_FMA(m, v) a##m##_##v = fma((vt)(gr[o0 + m]), x##v, a##m##_##v);
-#define NC_DW_OUT(m, v) VSTORE(a##m##_##v, 0, pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v);
+#define NC_DW_OUT(m, v) NC_GV(pw + (size_t)(o0 + m) * ka + kc + cb + NC_VW * v) = a##m##_##v;
 #define NC_DW_BLOCK(M, CW, LIST, XLIST)                                        \
     for (int cb = 0; cb < k; cb += CW)                                         \
         for (int o0 = 0; o0 < out; o0 += M) {                                  \
@@ -791,16 +799,25 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
     __global float *pc = part + (size_t)c * n_part;
     for (int i = 0; i < n_part; i++)
         pc[i] = 0.0f;
-    float h[16 * NC_ROWP], g[16 * NC_ROWP], xin[2 * 16 * NC_FUSED_IN], gin[2 * 16 * NC_FUSED_IN];
-    int c1 = min(n, c0 + chunk);
+    float h[16 * NC_ROWP] NC_ALIGNED, g[16 * NC_ROWP] NC_ALIGNED, xin[2 * 16 * NC_FUSED_IN] NC_ALIGNED,
+        gin[2 * 16 * NC_FUSED_IN] NC_ALIGNED;
+    int c1 = min(n, c0 + chunk), gend = 0, gink[2];
+    for (int j = 0; j < n_layers; j++)
+        gend = max(gend, tab[NC_FUSED_TAB * j + NC_FT_ROW] + tab[NC_FUSED_TAB * j + NC_FT_OUTP]);
+    for (int s = 0; s < 2; s++)
+        gink[s] = nc_fused_in_width(tab, n_layers, s);
     for (int r0 = c0; r0 < c1; r0 += 16) {
         int nr = min(16, c1 - r0);
         nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
         nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, 0, 0, 0, 0, 0, 0, 0, 0);
-        for (int q = 0; q < 16 * NC_ROWP; q++)
-            g[q] = 0.0f;
-        for (int q = 0; q < 2 * 16 * NC_FUSED_IN; q++)
-            gin[q] = 0.0f;
+        for (int r = 0; r < 16; r++)
+            for (int q = 0; q < gend; q += NC_VW)
+                NC_PV(g + r * NC_ROWP + q) = (vt)(0.0f);
+        for (int s = 0; s < 2; s++)
+            if (s == 0 ? gx0 : gx1)
+                for (int r = 0; r < 16; r++)
+                    for (int q = 0; q < gink[s]; q += NC_VW)
+                        NC_PV(gin + s * (16 * NC_FUSED_IN) + r * NC_FUSED_IN + q) = (vt)(0.0f);
         for (int j = n_layers - 1; j >= 0; j--) {
             __global const int *t = tab + NC_FUSED_TAB * j;
             int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], Kp = t[NC_FT_KP];
@@ -810,23 +827,23 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
             __global const float *d = j == 0 ? d0 : j == 1 ? d1 : j == 2 ? d2 : j == 3 ? d3 : j == 4 ? d4 : j == 5 ? d5
                                                    : j == 6 ? d6 : d7;
             int is_out = (out_mask >> j) & 1;
-            for (int r = 0; r < 16; r++) { /* dz into g (its padding lanes land in the next layer's g, done with) */
+            for (int r = 0; r < 16; r++) { /* dz into g (its padding lanes: garbage, never summed into a real output) */
                 size_t at = (size_t)(r0 + min(r, nr - 1)) * out;
                 float *gr = g + r * NC_ROWP + ho;
                 const float *hr = h + r * NC_ROWP + ho;
                 for (int o = 0; o < out; o += NC_VW) {
                     vt dv = is_out ? nc_getv(d + at + o, out - o) : (vt)(0.0f);
-                    vt gz = (VLOAD(0, gr + o) + dv) * nc_act_gradv(act, VLOAD(0, hr + o));
-                    VSTORE(gz, 0, gr + o);
+                    vt gz = (NC_PV(gr + o) + dv) * nc_act_gradv(act, NC_PV(hr + o));
+                    NC_PV(gr + o) = gz;
                 }
             }
             { /* the bias (after the weights' rows): db += the tile's dz, rows in order */
                 __global float *pb = pw + (size_t)op16 * ka;
                 for (int o = 0; o < out; o += NC_VW) {
-                    vt s = VLOAD(0, pb + o);
+                    vt s = NC_GV(pb + o);
                     for (int r = 0; r < nr; r++)
-                        s += VLOAD(0, g + r * NC_ROWP + ho + o);
-                    VSTORE(s, 0, pb + o);
+                        s += NC_PV(g + r * NC_ROWP + ho + o);
+                    NC_GV(pb + o) = s;
                 }
             }
             int koff = 0, kc = 0;

@@ -373,7 +373,9 @@ typedef struct {
  * sources (src -1: none, 0/1: inputs[0/1], 2 + l: layer l's output) of
  * widths k0, k1, has out outputs and activation act, weights at w_off
  * ([out][k0 + k1]) and bias at b_off in params (floats); every width <= 64
- * and all outputs together <= 384 floats.  out[j] receives layer j's output
+ * and all outputs together, each rounded up to 16, <= 384 floats (a
+ * layer's place in a kernel's private row is a whole number of 64-byte
+ * vectors).  out[j] receives layer j's output
  * [n][out].  table is the same layer list on the device (NC_FUSED_TAB ints
  * per layer: src0 src1 k0 k1 out act w_off b_off row_off, then the layout
  * of a device's packed copy of the weights: wt_off wp_off outp Kp, then
@@ -382,6 +384,7 @@ typedef struct {
 #define NC_FUSED_MAX_LAYERS 8
 #define NC_FUSED_MAX_W 64
 #define NC_FUSED_ROW 384
+#define NC_FUSED_ROW_W(out) (((out) + 15) / 16 * 16) /* a layer's floats in the private row */
 /* a layer's fields in the table (kernels/linear.cl defines the same names) */
 enum {
     NC_FT_SRC0, NC_FT_SRC1, NC_FT_K0, NC_FT_K1, NC_FT_OUT, NC_FT_ACT, NC_FT_W_OFF, NC_FT_B_OFF, NC_FT_ROW,

@@ -254,7 +254,7 @@ static int fused_eligible(nc_mlp *m)
         l->act = d->layers[j].act;
         l->w_off = (int)m->w_off[j];
         l->b_off = (int)m->b_off[j];
-        row += l->out;
+        row += NC_FUSED_ROW_W(l->out);
         if (l->out > NC_FUSED_MAX_W || row > NC_FUSED_ROW || m->n_params > (size_t)1 << 30)
             return 0;
     }

@@ -86,7 +86,7 @@ size_t nc_mlp_fused_table(const nc_mlp_fused_params *p, int32_t *tab)
         t[NC_FT_W_OFF] = l->w_off;
         t[NC_FT_B_OFF] = l->b_off;
         t[NC_FT_ROW] = row;
-        row += l->out;
+        row += NC_FUSED_ROW_W(l->out);
         int K = l->k[0] + l->k[1], outp = l->out <= 16 ? 16 : l->out <= 32 ? 32 : 64, Kp = (K + 31 + 15) / 16 * 16;
         t[NC_FT_WT_OFF] = (int32_t)pk;
         pk += (size_t)(K + 1) * (size_t)outp;

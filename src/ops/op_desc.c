@@ -918,8 +918,9 @@ static const nc_op_desc op_adam = {
 
 /* the one-kernel small MLP: d[1] picks the graph; 0: the fast preset's net
  * (hash features 32 -> 64 relu -> sigma (exp) and 15 features; [features,
- * SH 16] -> 64 -> 64 relu -> 3 sigmoid), 1: odd widths with a skip and
- * softplus, 2: the limits (two 64-wide inputs, six 64-wide layers: a
+ * SH 16] -> 64 -> 64 relu -> 3 sigmoid), 1: odd widths with skips and
+ * softplus (a 41-wide layer, in a 64-wide block, that the last layer
+ * reads past the two between), 2: the limits (two 64-wide inputs, six 64-wide layers: a
  * 384-float row; outputs that later layers also read) */
 static const struct {
     int n_in, in[2], n_layers;
@@ -929,7 +930,8 @@ static const struct {
 } G_FUSED[3] = {
     {2, {32, 16}, 6, {{0, -1}, {2, -1}, {2, -1}, {4, 1}, {5, -1}, {6, -1}}, {64, 1, 15, 64, 64, 3},
      {NC_ACT_RELU, NC_ACT_EXP, NC_ACT_NONE, NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID}, 1 << 1 | 1 << 5},
-    {1, {7, 0}, 3, {{0, -1}, {0, 2}, {3, -1}}, {13, 5, 1}, {NC_ACT_SOFTPLUS, NC_ACT_RELU, NC_ACT_NONE}, 1 << 2},
+    {1, {7, 0}, 4, {{0, -1}, {0, 2}, {3, -1}, {4, 2}}, {41, 5, 1, 3},
+     {NC_ACT_SOFTPLUS, NC_ACT_RELU, NC_ACT_NONE, NC_ACT_SIGMOID}, 1 << 2 | 1 << 3},
     {2, {64, 64}, 6, {{0, 1}, {2, -1}, {3, 0}, {4, -1}, {5, 1}, {6, -1}}, {64, 64, 64, 64, 64, 64},
      {NC_ACT_RELU, NC_ACT_RELU, NC_ACT_SIGMOID, NC_ACT_NONE, NC_ACT_SOFTPLUS, NC_ACT_NONE},
      1 << 1 | 1 << 3 | 1 << 5},
@@ -996,7 +998,7 @@ static nc_status fused_run(nc_backend *be, nc_op_case *c, nc_buf **b)
 static double fused_flops(const nc_shape *s)
 {
     static const double per_row[3] = {2.0 * (32 * 64 + 64 * 16 + 31 * 64 + 64 * 64 + 64 * 3),
-                                      2.0 * (7 * 13 + 20 * 5 + 5), 2.0 * (3 * 128 * 64 + 3 * 64 * 64)};
+                                      2.0 * (7 * 41 + 48 * 5 + 5 + 42 * 3), 2.0 * (3 * 128 * 64 + 3 * 64 * 64)};
     return per_row[s->d[1]] * s->d[0];
 }
 static double fused_bytes(const nc_shape *s) { return 4.0 * s->d[0] * (48 + 211); }
