@@ -556,6 +556,15 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
         if (y && rb + r < nr)                                                  \
             nc_putv(y + (size_t)(r0 + rb + r) * out + cb + NC_VW * v, out - cb - NC_VW * v, v_); \
     }
+/* one source's k inputs into the block: rows LDX floats apart (a constant:
+ * each row's broadcast an offset from one pointer) */
+#define NC_FW_SRC(LDX, LIST, WLIST)                                            \
+    const int ldx = (LDX);                                                     \
+    for (int q = 0; q < k; q++) {                                              \
+        __global const float *wq = wt + (size_t)(koff + q) * outp;             \
+        WLIST(NC_FW_W)                                                         \
+        LIST(NC_FW_FMA)                                                        \
+    }
 #define NC_FW_BLOCK(R, CW, LIST, WLIST)                                        \
     for (int cb = 0; cb < out; cb += CW)                                       \
         for (int rb = 0; rb < 16; rb += R) {                                   \
@@ -565,12 +574,12 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
                 int src = t[NC_FT_SRC0 + c], k = t[NC_FT_K0 + c];              \
                 if (src < 0)                                                   \
                     continue;                                                  \
-                const float *x = src < 2 ? xin + src * (16 * NC_FUSED_IN) : h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW]; \
-                int ldx = src < 2 ? NC_FUSED_IN : NC_ROWP;                     \
-                for (int q = 0; q < k; q++) {                                  \
-                    __global const float *wq = wt + (size_t)(koff + q) * outp; \
-                    WLIST(NC_FW_W)                                             \
-                    LIST(NC_FW_FMA)                                            \
+                if (src < 2) {                                                 \
+                    const float *x = xin + src * (16 * NC_FUSED_IN);           \
+                    NC_FW_SRC(NC_FUSED_IN, LIST, WLIST)                        \
+                } else {                                                       \
+                    const float *x = h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW]; \
+                    NC_FW_SRC(NC_ROWP, LIST, WLIST)                            \
                 }                                                              \
                 koff += k;                                                     \
             }                                                                  \
