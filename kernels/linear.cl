@@ -586,14 +586,19 @@ inline int nc_fused_in_width(__global const int *tab, int n_layers, int s)
             LIST(NC_FW_OUT)                                                    \
         }
 
-/* rows r0 .. r0 + 15 of the inputs into xin (2 x 16 rows of NC_FUSED_IN;
- * rows past nr repeat the last; lanes past an input's width zero, which
- * mlp_fused_grad's whole-vector reads of a row meet) */
-inline void nc_fused_load_in(__global const int *tab, int n_layers, __global const float *in0,
-                             __global const float *in1, float *xin, int r0, int nr)
+/* a source's columns in the partial sums (nc_mlp_fused_grad_layout), and
+ * the lanes of an input row that the fused kernels read */
+inline int nc_grad_cols(int k) { return k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64; }
+
+/* rows r0 .. r0 + 15 of the inputs (of widths kin[0], kin[1]: see
+ * nc_fused_in_width) into xin (2 x 16 rows of NC_FUSED_IN; rows past nr
+ * repeat the last; lanes past an input's width zero up to its column block,
+ * which mlp_fused_grad's whole-vector reads of a row meet) */
+inline void nc_fused_load_in(const int *kin, __global const float *in0, __global const float *in1, float *xin,
+                             int r0, int nr)
 {
     for (int s = 0; s < 2; s++) {
-        int k = nc_fused_in_width(tab, n_layers, s), kz = k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64;
+        int k = kin[s], kz = nc_grad_cols(k);
         __global const float *x = s == 0 ? in0 : in1;
         for (int r = 0; r < 16; r++) {
             __global const float *xr = x + (size_t)(r0 + min(r, nr - 1)) * k;
@@ -646,7 +651,8 @@ __kernel void mlp_fused_fwd(int n, int n_layers, __global const int *tab, __glob
         return;
     int nr = min(16, n - r0);
     float h[16 * NC_ROWP] NC_ALIGNED, xin[2 * 16 * NC_FUSED_IN] NC_ALIGNED;
-    nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
+    int kin[2] = {nc_fused_in_width(tab, n_layers, 0), nc_fused_in_width(tab, n_layers, 1)};
+    nc_fused_load_in(kin, in0, in1, xin, r0, nr);
     nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, y0, y1, y2, y3, y4, y5, y6, y7);
 }
 
@@ -778,9 +784,6 @@ __kernel void mlp_fused_bwd(int n, int n_layers, int out_mask, __global const in
             LIST(NC_DW_OUT)                                                    \
         }
 
-/* a source's columns in the partial sums (nc_mlp_fused_grad_layout) */
-inline int nc_grad_cols(int k) { return k <= 0 ? 0 : k <= 16 ? 16 : k <= 32 ? 32 : 64; }
-
 /* The small MLP's parameter gradients in one pass, the forward recomputed
  * (nothing of it saved between the passes): work-item c takes rows c chunk
  * .. c chunk + chunk - 1 in tiles of 16.  For each tile: the forward as
@@ -817,7 +820,7 @@ __kernel void mlp_fused_grad(int n, int n_layers, int out_mask, int chunk, int n
         gink[s] = nc_fused_in_width(tab, n_layers, s);
     for (int r0 = c0; r0 < c1; r0 += 16) {
         int nr = min(16, c1 - r0);
-        nc_fused_load_in(tab, n_layers, in0, in1, xin, r0, nr);
+        nc_fused_load_in(gink, in0, in1, xin, r0, nr);
         nc_fused_tile_fwd(n_layers, tab, pk, xin, h, r0, nr, 0, 0, 0, 0, 0, 0, 0, 0);
         for (int r = 0; r < 16; r++)
             for (int q = 0; q < gend; q += NC_VW)
