@@ -609,6 +609,195 @@ inline void nc_fused_load_in(const int *kin, __global const float *in0, __global
     }
 }
 
+/* A layer of at most NC_DOT_MAX outputs (sigma, rgb) is not a block of 16
+ * padded columns: for each output o, each row's products with w[o] are
+ * summed along k in 16-lane chunks of each source (lane l of a row's sum:
+ * k = l, l + 16, .. in order, lanes past k zero), then each row's 16 lanes
+ * in a tree (lanes l and l + 8, then + 4, + 2, + 1), 16 rows at once by
+ * shuffles (nc_hs1 .. nc_hs4: lane r of the result is row r's sum), then
+ * the bias.  An 8-wide build keeps each chunk's two halves apart (lanes
+ * 0-7 and 8-15) and adds them first: the same sums in the same order, so
+ * the same bits at either width.  A 1- or 3-wide layer so costs its own
+ * products and a few shuffles, not a 16-wide block's. */
+#define NC_DOT_MAX 4
+#if NC_VW == 16
+/* rows (a, b): lanes 0-7 a's l + (l + 8), 8-15 b's (the shuffles written
+ * lane by lane, as nc_cat8; PoCL's LLVM makes shuffles of them again) */
+inline float16 nc_hs1(float16 a, float16 b)
+{
+    return (float16)(a.s0, a.s1, a.s2, a.s3, a.s4, a.s5, a.s6, a.s7, b.s0, b.s1, b.s2, b.s3, b.s4, b.s5, b.s6, b.s7) +
+           (float16)(a.s8, a.s9, a.sa, a.sb, a.sc, a.sd, a.se, a.sf, b.s8, b.s9, b.sa, b.sb, b.sc, b.sd, b.se, b.sf);
+}
+/* 8-lane groups to 4: rows (a's two, b's two) */
+inline float16 nc_hs2(float16 a, float16 b)
+{
+    return (float16)(a.s0, a.s1, a.s2, a.s3, a.s8, a.s9, a.sa, a.sb, b.s0, b.s1, b.s2, b.s3, b.s8, b.s9, b.sa, b.sb) +
+           (float16)(a.s4, a.s5, a.s6, a.s7, a.sc, a.sd, a.se, a.sf, b.s4, b.s5, b.s6, b.s7, b.sc, b.sd, b.se, b.sf);
+}
+/* 4-lane groups to 2 */
+inline float16 nc_hs3(float16 a, float16 b)
+{
+    return (float16)(a.s0, a.s1, a.s4, a.s5, a.s8, a.s9, a.sc, a.sd, b.s0, b.s1, b.s4, b.s5, b.s8, b.s9, b.sc, b.sd) +
+           (float16)(a.s2, a.s3, a.s6, a.s7, a.sa, a.sb, a.se, a.sf, b.s2, b.s3, b.s6, b.s7, b.sa, b.sb, b.se, b.sf);
+}
+/* pairs to one lane a row */
+inline float16 nc_hs4(float16 a, float16 b)
+{
+    return (float16)(a.s0, a.s2, a.s4, a.s6, a.s8, a.sa, a.sc, a.se, b.s0, b.s2, b.s4, b.s6, b.s8, b.sa, b.sc, b.se) +
+           (float16)(a.s1, a.s3, a.s5, a.s7, a.s9, a.sb, a.sd, a.sf, b.s1, b.s3, b.s5, b.s7, b.s9, b.sb, b.sd, b.sf);
+}
+#define NC_DOT_INIT(r, _) float16 a##r = (float16)(0.0f);
+#define NC_DOT_FMA(r, _) a##r = fma(NC_PV(x + r * ldx + q), w, a##r);
+#define NC_DOT_FMAM(r, _) a##r = fma(select(NC_PV(x + r * ldx + q), (float16)(0.0f), m), w, a##r);
+/* one 16-lane chunk of a source at q (rows x, LDX floats apart); lanes of
+ * the rows and of w past k zeroed (there: another layer's place or padding) */
+#define NC_DOT_CHUNK                                                           \
+    {                                                                          \
+        float16 w = nc_getv(wo + koff + q, k - q);                             \
+        if (k - q >= 16) {                                                     \
+            NC_L16x1(NC_DOT_FMA)                                               \
+        } else {                                                               \
+            int16 m = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15) >= (int16)(k - q); \
+            NC_L16x1(NC_DOT_FMAM)                                              \
+        }                                                                      \
+    }
+#define NC_DOT_RB 16 /* rows a pass */
+#define NC_DOT_SUM                                                             \
+    nc_hs4(nc_hs3(nc_hs2(nc_hs1(a0, a1), nc_hs1(a2, a3)), nc_hs2(nc_hs1(a4, a5), nc_hs1(a6, a7))), \
+           nc_hs3(nc_hs2(nc_hs1(a8, a9), nc_hs1(a10, a11)), nc_hs2(nc_hs1(a12, a13), nc_hs1(a14, a15))))
+#define NC_DOT_TILE(F) F(0)
+#define NC_ZPAD 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f
+#else
+/* the same tree on 8-lane halves: nc_hs2 .. nc_hs4 of the 16-wide build */
+inline float8 nc_hs2(float8 a, float8 b)
+{
+    return (float8)(a.s0, a.s1, a.s2, a.s3, b.s0, b.s1, b.s2, b.s3) +
+           (float8)(a.s4, a.s5, a.s6, a.s7, b.s4, b.s5, b.s6, b.s7);
+}
+inline float8 nc_hs3(float8 a, float8 b)
+{
+    return (float8)(a.s0, a.s1, a.s4, a.s5, b.s0, b.s1, b.s4, b.s5) +
+           (float8)(a.s2, a.s3, a.s6, a.s7, b.s2, b.s3, b.s6, b.s7);
+}
+inline float8 nc_hs4(float8 a, float8 b)
+{
+    return (float8)(a.s0, a.s2, a.s4, a.s6, b.s0, b.s2, b.s4, b.s6) +
+           (float8)(a.s1, a.s3, a.s5, a.s7, b.s1, b.s3, b.s5, b.s7);
+}
+#define NC_DOT_R4(X) X(0, 0) X(1, 0) X(2, 0) X(3, 0)
+#define NC_DOT_INIT(r, _) float8 a##r = (float8)(0.0f), b##r = (float8)(0.0f);
+#define NC_DOT_FMA(r, _)                                                       \
+    a##r = fma(NC_PV(x + r * ldx + q), wa, a##r);                              \
+    b##r = fma(NC_PV(x + r * ldx + q + 8), wb, b##r);
+#define NC_DOT_FMAM(r, _)                                                      \
+    a##r = fma(select(NC_PV(x + r * ldx + q), (float8)(0.0f), ma), wa, a##r);  \
+    b##r = fma(select(NC_PV(x + r * ldx + q + 8), (float8)(0.0f), mb), wb, b##r);
+#define NC_DOT_CHUNK                                                           \
+    {                                                                          \
+        float8 wa = nc_getv(wo + koff + q, k - q), wb = nc_getv(wo + koff + q + 8, k - q - 8); \
+        if (k - q >= 16) {                                                     \
+            NC_DOT_R4(NC_DOT_FMA)                                              \
+        } else {                                                               \
+            int8 l = (int8)(0, 1, 2, 3, 4, 5, 6, 7), ma = l >= (int8)(k - q), mb = l >= (int8)(k - q - 8); \
+            NC_DOT_R4(NC_DOT_FMAM)                                             \
+        }                                                                      \
+    }
+#define NC_DOT_RB 4 /* rows a pass (16 ymm registers): lanes as the 16-wide nc_hs3's half */
+#define NC_DOT_SUM nc_hs3(nc_hs2(a0 + b0, a1 + b1), nc_hs2(a2 + b2, a3 + b3))
+/* (a, b) as one vector, lane by lane (Oclgrind 21.10's uninitialised-value
+ * check crashes on the shufflevector with undefined lanes that clang makes
+ * of (float16)(a, b) at -O0) */
+inline float16 nc_cat8(float8 a, float8 b)
+{
+    return (float16)(a.s0, a.s1, a.s2, a.s3, a.s4, a.s5, a.s6, a.s7, b.s0, b.s1, b.s2, b.s3, b.s4, b.s5, b.s6, b.s7);
+}
+#define NC_DOT_TILE(F) nc_cat8(nc_hs4(F(0), F(4)), nc_hs4(F(8), F(12)))
+#define NC_ZPAD 0.0f, 0.0f, 0.0f, 0.0f
+#endif
+
+/* rows rb .. rb + NC_DOT_RB - 1's sums over k of x w[o] (wo: w's row o in
+ * the packed wp), before the last steps of the tree (NC_DOT_TILE) */
+inline vt nc_dot_rows(__global const int *tab, __global const int *t, const float *xin, const float *h,
+                      __global const float *wo, int rb)
+{
+#if NC_VW == 16
+    NC_L16x1(NC_DOT_INIT)
+#else
+    NC_DOT_R4(NC_DOT_INIT)
+#endif
+    int koff = 0;
+    for (int c = 0; c < 2; c++) {
+        int src = t[NC_FT_SRC0 + c], k = t[NC_FT_K0 + c];
+        if (src < 0)
+            continue;
+        if (src < 2) {
+            const float *x = xin + src * (16 * NC_FUSED_IN) + rb * NC_FUSED_IN;
+            const int ldx = NC_FUSED_IN;
+            for (int q = 0; q < k; q += 16)
+                NC_DOT_CHUNK
+        } else {
+            const float *x = h + tab[NC_FUSED_TAB * (src - 2) + NC_FT_ROW] + rb * NC_ROWP;
+            const int ldx = NC_ROWP;
+            for (int q = 0; q < k; q += 16)
+                NC_DOT_CHUNK
+        }
+        koff += k;
+    }
+    return NC_DOT_SUM;
+}
+
+/* m <= 16 floats of v at p */
+inline void nc_put16(__global float *p, int m, float16 v)
+{
+    if (m >= 16) {
+        vstore16(v, 0, p);
+        return;
+    }
+    union {
+        float16 v;
+        float s[16];
+    } u;
+    u.v = v;
+    for (int l = 0; l < m; l++)
+        p[l] = u.s[l];
+}
+
+/* row r's outputs (lanes of the four sums; zero past out) as its place's
+ * first vector, and into y */
+#define NC_DOT_ROW(r, l)                                                       \
+    {                                                                          \
+        vt v_ = (vt)(s0.l, s1.l, s2.l, s3.l, NC_ZPAD);                         \
+        NC_PV(h + r * NC_ROWP + ho) = v_;                                      \
+        if (y && out > 1 && r < nr)                                            \
+            nc_putv(y + (size_t)(r0 + r) * out, out, v_);                      \
+    }
+#define NC_LANES16(X) X(0, s0) X(1, s1) X(2, s2) X(3, s3) X(4, s4) X(5, s5) X(6, s6) X(7, s7) \
+    X(8, s8) X(9, s9) X(10, sa) X(11, sb) X(12, sc) X(13, sd) X(14, se) X(15, sf)
+
+/* a layer of out <= NC_DOT_MAX outputs for the tile's 16 rows */
+inline void nc_fused_dot(__global const int *tab, __global const int *t, __global const float *pk,
+                         __global const float *bias, const float *xin, float *h, __global float *y, int r0, int nr)
+{
+    int out = t[NC_FT_OUT], act = t[NC_FT_ACT], ho = t[NC_FT_ROW], Kp = t[NC_FT_KP];
+    __global const float *wp = pk + t[NC_FT_WP_OFF];
+#define NC_DOT_O(o, rb) nc_dot_rows(tab, t, xin, h, wp + o * Kp, rb)
+#define NC_DOT_O0(rb) NC_DOT_O(0, rb)
+#define NC_DOT_O1(rb) NC_DOT_O(1, rb)
+#define NC_DOT_O2(rb) NC_DOT_O(2, rb)
+#define NC_DOT_O3(rb) NC_DOT_O(3, rb)
+    float16 s0 = nc_act16(act, NC_DOT_TILE(NC_DOT_O0) + bias[0]), s1 = (float16)(0.0f), s2 = (float16)(0.0f),
+            s3 = (float16)(0.0f);
+    if (out > 1)
+        s1 = nc_act16(act, NC_DOT_TILE(NC_DOT_O1) + bias[1]);
+    if (out > 2)
+        s2 = nc_act16(act, NC_DOT_TILE(NC_DOT_O2) + bias[2]);
+    if (out > 3)
+        s3 = nc_act16(act, NC_DOT_TILE(NC_DOT_O3) + bias[3]);
+    NC_LANES16(NC_DOT_ROW)
+    if (y && out == 1) /* the tile's sums are its rows' outputs */
+        nc_put16(y + r0, nr, s0);
+}
+
 /* The forward of one 16-row tile: every layer's outputs into the private
  * rows h, and into y_j (rows r0 .., the first nr) where y_j is not NULL */
 inline void nc_fused_tile_fwd(int n_layers, __global const int *tab, __global const float *pk, const float *xin,
@@ -622,6 +811,10 @@ inline void nc_fused_tile_fwd(int n_layers, __global const int *tab, __global co
         __global const float *wt = pk + t[NC_FT_WT_OFF], *bias = wt + (size_t)K * outp;
         __global float *y = j == 0 ? y0 : j == 1 ? y1 : j == 2 ? y2 : j == 3 ? y3 : j == 4 ? y4 : j == 5 ? y5
                                          : j == 6 ? y6 : y7;
+        if (out <= NC_DOT_MAX) {
+            nc_fused_dot(tab, t, pk, bias, xin, h, y, r0, nr);
+            continue;
+        }
 #if NC_VW == 16
         if (outp == 16)
             NC_FW_BLOCK(16, 16, NC_L16x1, NC_V1)
