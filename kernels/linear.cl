@@ -661,7 +661,6 @@ inline float16 nc_hs4(float16 a, float16 b)
             NC_L16x1(NC_DOT_FMAM)                                              \
         }                                                                      \
     }
-#define NC_DOT_RB 16 /* rows a pass */
 #define NC_DOT_SUM                                                             \
     nc_hs4(nc_hs3(nc_hs2(nc_hs1(a0, a1), nc_hs1(a2, a3)), nc_hs2(nc_hs1(a4, a5), nc_hs1(a6, a7))), \
            nc_hs3(nc_hs2(nc_hs1(a8, a9), nc_hs1(a10, a11)), nc_hs2(nc_hs1(a12, a13), nc_hs1(a14, a15))))
@@ -702,7 +701,7 @@ inline float8 nc_hs4(float8 a, float8 b)
             NC_DOT_R4(NC_DOT_FMAM)                                             \
         }                                                                      \
     }
-#define NC_DOT_RB 4 /* rows a pass (16 ymm registers): lanes as the 16-wide nc_hs3's half */
+/* 4 rows a pass (16 ymm registers): its sums are lanes as the 16-wide nc_hs3's half */
 #define NC_DOT_SUM nc_hs3(nc_hs2(a0 + b0, a1 + b1), nc_hs2(a2 + b2, a3 + b3))
 /* (a, b) as one vector, lane by lane (Oclgrind 21.10's uninitialised-value
  * check crashes on the shufflevector with undefined lanes that clang makes
@@ -715,7 +714,7 @@ inline float16 nc_cat8(float8 a, float8 b)
 #define NC_ZPAD 0.0f, 0.0f, 0.0f, 0.0f
 #endif
 
-/* rows rb .. rb + NC_DOT_RB - 1's sums over k of x w[o] (wo: w's row o in
+/* rows rb .. (16 or 4 rows: a pass)'s sums over k of x w[o] (wo: w's row o in
  * the packed wp), before the last steps of the tree (NC_DOT_TILE) */
 inline vt nc_dot_rows(__global const int *tab, __global const int *t, const float *xin, const float *h,
                       __global const float *wo, int rb)
