@@ -620,32 +620,27 @@ inline void nc_fused_load_in(const int *kin, __global const float *in0, __global
  * the same bits at either width.  A 1- or 3-wide layer so costs its own
  * products and a few shuffles, not a 16-wide block's. */
 #define NC_DOT_MAX 4
+/* a step of the rows' sum tree: the lanes lo of (a, b) plus the lanes hi */
+#define NC_DEF_HS(T, NAME, LO, HI)                                             \
+    inline T NAME(T a, T b) { return (T)LO + (T)HI; }
 #if NC_VW == 16
 /* rows (a, b): lanes 0-7 a's l + (l + 8), 8-15 b's (the shuffles written
  * lane by lane, as nc_cat8; PoCL's LLVM makes shuffles of them again) */
-inline float16 nc_hs1(float16 a, float16 b)
-{
-    return (float16)(a.s0, a.s1, a.s2, a.s3, a.s4, a.s5, a.s6, a.s7, b.s0, b.s1, b.s2, b.s3, b.s4, b.s5, b.s6, b.s7) +
-           (float16)(a.s8, a.s9, a.sa, a.sb, a.sc, a.sd, a.se, a.sf, b.s8, b.s9, b.sa, b.sb, b.sc, b.sd, b.se, b.sf);
-}
+NC_DEF_HS(float16, nc_hs1,
+          (a.s0, a.s1, a.s2, a.s3, a.s4, a.s5, a.s6, a.s7, b.s0, b.s1, b.s2, b.s3, b.s4, b.s5, b.s6, b.s7),
+          (a.s8, a.s9, a.sa, a.sb, a.sc, a.sd, a.se, a.sf, b.s8, b.s9, b.sa, b.sb, b.sc, b.sd, b.se, b.sf))
 /* 8-lane groups to 4: rows (a's two, b's two) */
-inline float16 nc_hs2(float16 a, float16 b)
-{
-    return (float16)(a.s0, a.s1, a.s2, a.s3, a.s8, a.s9, a.sa, a.sb, b.s0, b.s1, b.s2, b.s3, b.s8, b.s9, b.sa, b.sb) +
-           (float16)(a.s4, a.s5, a.s6, a.s7, a.sc, a.sd, a.se, a.sf, b.s4, b.s5, b.s6, b.s7, b.sc, b.sd, b.se, b.sf);
-}
+NC_DEF_HS(float16, nc_hs2,
+          (a.s0, a.s1, a.s2, a.s3, a.s8, a.s9, a.sa, a.sb, b.s0, b.s1, b.s2, b.s3, b.s8, b.s9, b.sa, b.sb),
+          (a.s4, a.s5, a.s6, a.s7, a.sc, a.sd, a.se, a.sf, b.s4, b.s5, b.s6, b.s7, b.sc, b.sd, b.se, b.sf))
 /* 4-lane groups to 2 */
-inline float16 nc_hs3(float16 a, float16 b)
-{
-    return (float16)(a.s0, a.s1, a.s4, a.s5, a.s8, a.s9, a.sc, a.sd, b.s0, b.s1, b.s4, b.s5, b.s8, b.s9, b.sc, b.sd) +
-           (float16)(a.s2, a.s3, a.s6, a.s7, a.sa, a.sb, a.se, a.sf, b.s2, b.s3, b.s6, b.s7, b.sa, b.sb, b.se, b.sf);
-}
+NC_DEF_HS(float16, nc_hs3,
+          (a.s0, a.s1, a.s4, a.s5, a.s8, a.s9, a.sc, a.sd, b.s0, b.s1, b.s4, b.s5, b.s8, b.s9, b.sc, b.sd),
+          (a.s2, a.s3, a.s6, a.s7, a.sa, a.sb, a.se, a.sf, b.s2, b.s3, b.s6, b.s7, b.sa, b.sb, b.se, b.sf))
 /* pairs to one lane a row */
-inline float16 nc_hs4(float16 a, float16 b)
-{
-    return (float16)(a.s0, a.s2, a.s4, a.s6, a.s8, a.sa, a.sc, a.se, b.s0, b.s2, b.s4, b.s6, b.s8, b.sa, b.sc, b.se) +
-           (float16)(a.s1, a.s3, a.s5, a.s7, a.s9, a.sb, a.sd, a.sf, b.s1, b.s3, b.s5, b.s7, b.s9, b.sb, b.sd, b.sf);
-}
+NC_DEF_HS(float16, nc_hs4,
+          (a.s0, a.s2, a.s4, a.s6, a.s8, a.sa, a.sc, a.se, b.s0, b.s2, b.s4, b.s6, b.s8, b.sa, b.sc, b.se),
+          (a.s1, a.s3, a.s5, a.s7, a.s9, a.sb, a.sd, a.sf, b.s1, b.s3, b.s5, b.s7, b.s9, b.sb, b.sd, b.sf))
 #define NC_DOT_INIT(r, _) float16 a##r = (float16)(0.0f);
 #define NC_DOT_FMA(r, _) a##r = fma(NC_PV(x + r * ldx + q), w, a##r);
 #define NC_DOT_FMAM(r, _) a##r = fma(select(NC_PV(x + r * ldx + q), (float16)(0.0f), m), w, a##r);
@@ -668,21 +663,15 @@ inline float16 nc_hs4(float16 a, float16 b)
 #define NC_ZPAD 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f
 #else
 /* the same tree on 8-lane halves: nc_hs2 .. nc_hs4 of the 16-wide build */
-inline float8 nc_hs2(float8 a, float8 b)
-{
-    return (float8)(a.s0, a.s1, a.s2, a.s3, b.s0, b.s1, b.s2, b.s3) +
-           (float8)(a.s4, a.s5, a.s6, a.s7, b.s4, b.s5, b.s6, b.s7);
-}
-inline float8 nc_hs3(float8 a, float8 b)
-{
-    return (float8)(a.s0, a.s1, a.s4, a.s5, b.s0, b.s1, b.s4, b.s5) +
-           (float8)(a.s2, a.s3, a.s6, a.s7, b.s2, b.s3, b.s6, b.s7);
-}
-inline float8 nc_hs4(float8 a, float8 b)
-{
-    return (float8)(a.s0, a.s2, a.s4, a.s6, b.s0, b.s2, b.s4, b.s6) +
-           (float8)(a.s1, a.s3, a.s5, a.s7, b.s1, b.s3, b.s5, b.s7);
-}
+NC_DEF_HS(float8, nc_hs2,
+          (a.s0, a.s1, a.s2, a.s3, b.s0, b.s1, b.s2, b.s3),
+          (a.s4, a.s5, a.s6, a.s7, b.s4, b.s5, b.s6, b.s7))
+NC_DEF_HS(float8, nc_hs3,
+          (a.s0, a.s1, a.s4, a.s5, b.s0, b.s1, b.s4, b.s5),
+          (a.s2, a.s3, a.s6, a.s7, b.s2, b.s3, b.s6, b.s7))
+NC_DEF_HS(float8, nc_hs4,
+          (a.s0, a.s2, a.s4, a.s6, b.s0, b.s2, b.s4, b.s6),
+          (a.s1, a.s3, a.s5, a.s7, b.s1, b.s3, b.s5, b.s7))
 #define NC_DOT_R4(X) X(0, 0) X(1, 0) X(2, 0) X(3, 0)
 #define NC_DOT_INIT(r, _) float8 a##r = (float8)(0.0f), b##r = (float8)(0.0f);
 #define NC_DOT_FMA(r, _)                                                       \
@@ -822,7 +811,7 @@ inline void nc_fused_tile_fwd(int n_layers, __global const int *tab, __global co
         else
             NC_FW_BLOCK(4, 64, NC_L4x4, NC_V4)
 #else
-        if (out <= 8) /* one 8-wide vector: half the products of a 16-wide block (sigma, rgb) */
+        if (out <= 8) /* one 8-wide vector: half the products of a 16-wide block (5 to 8 outputs) */
             NC_FW_BLOCK(8, 8, NC_L8x1, NC_V1)
         else if (outp == 16)
             NC_FW_BLOCK(4, 16, NC_L4x2, NC_V2)
