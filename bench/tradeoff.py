@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """bench/run tradeoff [--presets preview,fast,small] [--budgets 1,3,10] [--downscale 2] [--views 20]
-                     [--sweep] [--sweep-minutes 2] [--ablation MIN] [--out DIR]
+                     [--sweep] [--sweep-minutes 2] [--ablation M,..] [--out DIR]
 
 The measured speed/accuracy trade on data/objects: each preset trains once
 for the longest budget, saving snapshots at the shorter ones (train
@@ -12,9 +12,11 @@ and its marching statistics.  --sweep also moves one knob at a time around
 smaller table, fewer levels, a narrower MLP, fewer rays, no view
 dependence) for --sweep-minutes each and writes DIR/sweep.csv.
 
-A snapshot at M minutes is the state of a run scheduled for the longest
-budget: its learning rate has decayed less than a run scheduled for M
-minutes would have; both are honest, this one is one run per preset."""
+A snapshot at M minutes is what an M-minute run of the same preset would
+end with: the learning rate follows the preset's step schedule (iters), and
+a budget only stops the run, so one run per preset (and per ablation
+variant) gives every budget.  --ablation 3,10 likewise trains each variant
+for the longest and scores its snapshots at the shorter."""
 import argparse
 import csv
 import json
@@ -72,6 +74,29 @@ def rate(log):
     return float(its[-1]) if its else float('nan')
 
 
+def train_budgets(rd, preset, sets, budgets, a):
+    """one run of PRESET (with --set SETS) for the longest budget, snapshots at the shorter; returns its log and,
+    per budget, (minutes, step, psnr, ssim, the minute its schedule ended or None, whether that was before this
+    budget: then its last step is what the budget gets)"""
+    subprocess.run(['rm', '-rf', rd])
+    cmd = [nerfcl, 'train', data, '--out', rd, '--preset', preset, '--downscale', str(a.downscale),
+           '--minutes', '%g' % budgets[-1], '--set', 'eval_every=0']
+    for v in sets:
+        cmd += ['--set', v]
+    snaps = ','.join('%g' % b for b in budgets[:-1])
+    if snaps:
+        cmd += ['--snapshots', snaps]
+    log = run(cmd)
+    ended, finished = run_end(rd)
+    scores = []
+    for b in budgets:
+        early = finished and ended < b
+        d = rd if b == budgets[-1] or early else os.path.join(rd, 'snap_%gmin' % b)
+        step, psnr, ssim = evaluate(d, a.views)
+        scores.append((b, step, psnr, ssim, ended if finished else None, early))
+    return log, scores
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--presets', default='preview,fast,small')
@@ -80,9 +105,10 @@ def main():
     ap.add_argument('--views', type=int, default=20)
     ap.add_argument('--sweep', action='store_true')
     ap.add_argument('--sweep-minutes', type=float, default=1)
-    ap.add_argument('--ablation', type=float, metavar='MIN', default=0,
+    ap.add_argument('--ablation', default='', metavar='MIN,..',
                     help="also the paper's ablation: the full `small` model against no positional encoding, no view "
-                    "dependence and no hierarchical sampling, MIN minutes each (equal wall time)")
+                    "dependence and no hierarchical sampling, at each budget (equal wall time; one run a variant, "
+                    "scored at its snapshots)")
     ap.add_argument('--out', default=os.path.join(root, 'bench', 'results'))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -100,24 +126,14 @@ def main():
     rows = []
     for preset in [p for p in a.presets.split(',') if p]:  # --presets '': the ablation or sweep alone
         rd = os.path.join(work, preset)
-        subprocess.run(['rm', '-rf', rd])
-        snaps = ','.join('%g' % b for b in budgets[:-1])
-        cmd = [nerfcl, 'train', data, '--out', rd, '--preset', preset, '--downscale', str(a.downscale),
-               '--minutes', '%g' % budgets[-1], '--set', 'eval_every=0']
-        if snaps:
-            cmd += ['--snapshots', snaps]
-        log = run(cmd)
+        log, scores = train_budgets(rd, preset, [], budgets, a)
         spr, skip = march_stats(log)
         its = rate(log)
         r200 = render_time(rd)
-        ended, finished = run_end(rd)
-        for b in budgets:
-            early = finished and ended < b  # the schedule ended first: its last step is what this budget gets
-            d = rd if b == budgets[-1] or early else os.path.join(rd, 'snap_%gmin' % b)
-            step, psnr, ssim = evaluate(d, a.views)
+        for b, step, psnr, ssim, ended, early in scores:
             rows.append(dict(preset=preset, minutes=b, steps=step, test_psnr=round(psnr, 3), test_ssim=round(ssim, 4),
                              it_per_s=its, render_s_200=r200, samples_per_ray=spr, skipped_pct=skip,
-                             schedule_ended_min=round(ended, 2) if finished else ''))
+                             schedule_ended_min=round(ended, 2) if ended is not None else ''))
             print('%-8s %5.1f min  step %6d  psnr %6.2f dB  ssim %.4f  (%.2f it/s, render %.2f s/200x200, '
                   '%.1f samples/ray, %.1f%% skipped)%s' % (preset, b, step, psnr, ssim, its, r200, spr, skip,
                   '  (its schedule ended at %.2f min)' % ended if early else ''), flush=True)
@@ -153,25 +169,20 @@ def main():
             w.writeheader()
             w.writerows(sw)
         print('sweep: %s' % os.path.join(a.out, 'sweep.csv'))
-    if a.ablation > 0:
+    if a.ablation:
         # NeRF's Table 4 rows on the small preset: PE off (pos_freqs 0: xyz only), view dependence off, the fine
         # net off (n_coarse 64: the same 64 samples a ray as 32 + 32)
         variants = [('full (small)', []), ('no positional encoding', ['pos_freqs=0']),
                     ('no view dependence', ['view_dep=0']), ('no hierarchical sampling', ['n_fine=0', 'n_coarse=64'])]
+        ab_budgets = sorted(float(b) for b in a.ablation.split(','))
         ab = []
-        for name, sets in variants:
-            rd = os.path.join(work, 'ablation_%d' % len(ab))
-            subprocess.run(['rm', '-rf', rd])
-            cmd = [nerfcl, 'train', data, '--out', rd, '--preset', 'small', '--downscale', str(a.downscale),
-                   '--minutes', '%g' % a.ablation, '--set', 'eval_every=0']
-            for v in sets:
-                cmd += ['--set', v]
-            log = run(cmd)
-            step, psnr, ssim = evaluate(rd, a.views)
-            ab.append(dict(variant=name, sets=' '.join(sets), minutes=a.ablation, steps=step, it_per_s=rate(log),
-                           test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
-            print('ablation %-26s step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f' % (name, step, rate(log), psnr, ssim),
-                  flush=True)
+        for i, (name, sets) in enumerate(variants):
+            log, scores = train_budgets(os.path.join(work, 'ablation_%d' % i), 'small', sets, ab_budgets, a)
+            for b, step, psnr, ssim, ended, early in scores:
+                ab.append(dict(variant=name, sets=' '.join(sets), minutes=b, steps=step, it_per_s=rate(log),
+                               test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
+                print('ablation %-26s %5.1f min  step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f' %
+                      (name, b, step, rate(log), psnr, ssim), flush=True)
         with open(os.path.join(a.out, 'ablation.csv'), 'w', newline='') as f:
             w = csv.DictWriter(f, fieldnames=list(ab[0].keys()))
             w.writeheader()
