@@ -7,7 +7,8 @@ and puts each kernel's time next to what it must do per sample and what the
 machine can do, all measured in this one run:
   - the machine: FP32 FMA peak (build/bench/fma_peak), streaming bandwidth
     and random 4-byte gathers from an 8 MB table (build/bench/mem_peak; 8 MB
-    is the fast preset's hash table: 16 levels x 2^16 slots x 2 floats);
+    is the fast preset's hash table: 16 levels x 2^16 slots x 2 floats),
+    probed before and after the runs, each limit the better of the two;
   - the work: flops, bytes and gathers (or atomics) per sample counted from
     each kernel's arithmetic and the run's config (below, `per_sample`), not
     from hardware counters; samples per step from nerfcl's own marching
@@ -241,6 +242,10 @@ def main():
     steady_spr = mine[0]["spr"]  # the same in every run of this build (bit-identical training)
     psnr = held_out(nbin, run)
     samples_step = spr * n_rays
+    # the machine probed again after the runs: one probe can land on a slow moment of a shared host (a kernel
+    # then "exceeds" the peak), so each limit is the better of the two, and both are recorded
+    probes = [m, machine(1.0)]
+    m = {k: max(pr[k] for pr in probes) for k in m}
     prof_dev = {}
     for name, calls, ms in re.findall(r"profile: (\S+)\s+(\d+) calls\s+([\d.]+) ms", p.stderr):
         prof_dev[name] = {"calls": int(calls), "s": float(ms) / 1000}
@@ -249,7 +254,7 @@ def main():
     table_floats = cfg["hash_levels"] * T * cfg["hash_feats"]
     work = per_sample(cfg, table_floats, samples_step, "mlp_fused_grad" in prof_dev)
     samples_all = samples_step * a.steps
-    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "steps": a.steps, "downscale": a.downscale,
+    res = {"cpu": cpu_name(), "tunables": tunables(nbin), "machine": m, "machine_probes": probes, "steps": a.steps, "downscale": a.downscale,
            "sets": a.set, "repeat": len(mine), "samples_per_ray": spr, "steady_from": w0,
            "steady_samples_per_ray": steady_spr, "steady_ms_per_step": 1000 * ss_time,
            "steady_rays_per_s": n_rays / ss_time, "whole_rays_per_s": n_rays / whole,
@@ -263,8 +268,11 @@ def main():
           % (res["cpu"], a.downscale, 200 // a.downscale, 200 // a.downscale, cfg["hash_max_res"],
              cfg["hash_log2_size"], cfg["occ_res"], a.steps))
     print("tunables: %s" % res["tunables"])
-    print("machine: FMA peak %.0f GFLOP/s, stream %.1f GB/s, random gathers %.3f G/s from 8 MB (%.3f from 256 MB)"
-          % (m["fma_gflops"], m["stream_gbs"], m["gather8mb_greads"], m["gather256mb_greads"]))
+    print("machine (the better of probes before and after the runs): FMA peak %.0f GFLOP/s (%s), stream %.1f GB/s "
+          "(%s), random gathers %.3f G/s from 8 MB (%s; %.3f from 256 MB)"
+          % (m["fma_gflops"], " / ".join("%.0f" % pr["fma_gflops"] for pr in probes), m["stream_gbs"],
+             " / ".join("%.1f" % pr["stream_gbs"] for pr in probes), m["gather8mb_greads"],
+             " / ".join("%.3f" % pr["gather8mb_greads"] for pr in probes), m["gather256mb_greads"]))
     rng = lambda k: ("" if len(mine) < 2 else " (%.0f-%.0f over %d runs)" % (
         res[k + "_spread"]["min"], res[k + "_spread"]["max"], len(mine)))
     print("steady state (steps %d-%d): %.0f ms a step, %.0f rays/s%s, %s samples a ray there%s; whole run %.0f "
