@@ -49,8 +49,7 @@ def evaluate(rundir, views):
 def run_end(rundir):
     """the training's wall time at its last logged step (metrics.csv), in minutes, and whether that step ended its
     schedule (config.json's iters) rather than its budget"""
-    with open(os.path.join(rundir, 'metrics.csv'), newline='') as f:
-        rows = list(csv.DictReader(f))
+    rows = metrics(rundir)
     iters = json.load(open(os.path.join(rundir, 'config.json'))).get('iters', 0)
     if not rows:
         return 0.0, False
@@ -72,6 +71,22 @@ def march_stats(log):
 def rate(log):
     its = re.findall(r'([0-9.]+) it/s', log)
     return float(its[-1]) if its else float('nan')
+
+
+def metrics(rd):
+    with open(os.path.join(rd, 'metrics.csv'), newline='') as f:
+        return list(csv.DictReader(f))
+
+
+def last_step(rd):
+    rows = metrics(rd)
+    return int(rows[-1]['step']) if rows else 0
+
+
+def train_psnr_window(rd, s0, s1):
+    """the mean training-batch PSNR of the logged steps s0..s1 (metrics.csv)"""
+    v = [float(r['train_psnr']) for r in metrics(rd) if s0 <= int(r['step']) <= s1]
+    return sum(v) / len(v) if v else float('nan')
 
 
 def train_budgets(rd, preset, sets, budgets, a):
@@ -183,6 +198,16 @@ def main():
                                test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
                 print('ablation %-26s %5.1f min  step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f' %
                       (name, b, step, rate(log), psnr, ssim), flush=True)
+        # the paper compares at equal steps: each variant's training-batch PSNR (metrics.csv) over the last tenth
+        # of the steps the slowest variant reached, the same window for all
+        runs = [os.path.join(work, 'ablation_%d' % i) for i in range(len(variants))]
+        last = min(last_step(rd) for rd in runs)
+        for i, rd in enumerate(runs):
+            eq = train_psnr_window(rd, last - last // 10, last)
+            for row in ab[i * len(ab_budgets):(i + 1) * len(ab_budgets)]:
+                row['train_psnr_steps_%d_%d' % (last - last // 10, last)] = round(eq, 3)
+            print('ablation %-26s training PSNR over steps %d-%d (equal steps): %.2f dB'
+                  % (variants[i][0], last - last // 10, last, eq), flush=True)
         with open(os.path.join(a.out, 'ablation.csv'), 'w', newline='') as f:
             w = csv.DictWriter(f, fieldnames=list(ab[0].keys()))
             w.writeheader()
