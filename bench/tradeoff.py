@@ -78,14 +78,14 @@ def metrics(rd):
         return list(csv.DictReader(f))
 
 
-def last_step(rd):
-    rows = metrics(rd)
-    return int(rows[-1]['step']) if rows else 0
+def minutes_list(s):
+    """'3,10' -> [3.0, 10.0], the longest last"""
+    return sorted(float(b) for b in s.split(','))
 
 
-def train_psnr_window(rd, s0, s1):
-    """the mean training-batch PSNR of the logged steps s0..s1 (metrics.csv)"""
-    v = [float(r['train_psnr']) for r in metrics(rd) if s0 <= int(r['step']) <= s1]
+def train_psnr_window(rows, s0, s1):
+    """the mean training-batch PSNR of a run's logged steps s0..s1 (its metrics.csv rows)"""
+    v = [float(r['train_psnr']) for r in rows if s0 <= int(r['step']) <= s1]
     return sum(v) / len(v) if v else float('nan')
 
 
@@ -137,7 +137,7 @@ def main():
     subprocess.run(['rm', '-rf', os.path.join(work, 'presets')])
     subprocess.run(['cp', '-r', os.path.join(root, 'data', 'presets'), os.path.join(work, 'presets')], check=True)
     os.environ['NERFCL_PRESETS'] = os.path.join(work, 'presets')
-    budgets = sorted(float(b) for b in a.budgets.split(','))
+    budgets = minutes_list(a.budgets)
     rows = []
     for preset in [p for p in a.presets.split(',') if p]:  # --presets '': the ablation or sweep alone
         rd = os.path.join(work, preset)
@@ -189,25 +189,30 @@ def main():
         # net off (n_coarse 64: the same 64 samples a ray as 32 + 32)
         variants = [('full (small)', []), ('no positional encoding', ['pos_freqs=0']),
                     ('no view dependence', ['view_dep=0']), ('no hierarchical sampling', ['n_fine=0', 'n_coarse=64'])]
-        ab_budgets = sorted(float(b) for b in a.ablation.split(','))
-        ab = []
-        for i, (name, sets) in enumerate(variants):
-            log, scores = train_budgets(os.path.join(work, 'ablation_%d' % i), 'small', sets, ab_budgets, a)
+        ab_budgets = minutes_list(a.ablation)
+        runs = [os.path.join(work, 'ablation_%d' % i) for i in range(len(variants))]
+        per_variant = []  # each variant's rows, one a budget
+        for rd, (name, sets) in zip(runs, variants):
+            log, scores = train_budgets(rd, 'small', sets, ab_budgets, a)
+            its = rate(log)
+            per_variant.append([])
             for b, step, psnr, ssim, ended, early in scores:
-                ab.append(dict(variant=name, sets=' '.join(sets), minutes=b, steps=step, it_per_s=rate(log),
-                               test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
+                per_variant[-1].append(dict(variant=name, sets=' '.join(sets), minutes=b, steps=step, it_per_s=its,
+                                            test_psnr=round(psnr, 3), test_ssim=round(ssim, 4)))
                 print('ablation %-26s %5.1f min  step %6d  %.2f it/s  psnr %6.2f dB  ssim %.4f' %
-                      (name, b, step, rate(log), psnr, ssim), flush=True)
+                      (name, b, step, its, psnr, ssim), flush=True)
         # the paper compares at equal steps: each variant's training-batch PSNR (metrics.csv) over the last tenth
         # of the steps the slowest variant reached, the same window for all
-        runs = [os.path.join(work, 'ablation_%d' % i) for i in range(len(variants))]
-        last = min(last_step(rd) for rd in runs)
-        for i, rd in enumerate(runs):
-            eq = train_psnr_window(rd, last - last // 10, last)
-            for row in ab[i * len(ab_budgets):(i + 1) * len(ab_budgets)]:
-                row['train_psnr_steps_%d_%d' % (last - last // 10, last)] = round(eq, 3)
-            print('ablation %-26s training PSNR over steps %d-%d (equal steps): %.2f dB'
-                  % (variants[i][0], last - last // 10, last, eq), flush=True)
+        logs = [metrics(rd) for rd in runs]
+        last = min(int(m[-1]['step']) if m else 0 for m in logs)
+        s0 = last - last // 10
+        for (name, _), m, rows_v in zip(variants, logs, per_variant):
+            eq = train_psnr_window(m, s0, last)
+            for row in rows_v:
+                row['train_psnr_steps_%d_%d' % (s0, last)] = round(eq, 3)
+            print('ablation %-26s training PSNR over steps %d-%d (equal steps): %.2f dB' % (name, s0, last, eq),
+                  flush=True)
+        ab = [row for rows_v in per_variant for row in rows_v]
         with open(os.path.join(a.out, 'ablation.csv'), 'w', newline='') as f:
             w = csv.DictWriter(f, fieldnames=list(ab[0].keys()))
             w.writeheader()
